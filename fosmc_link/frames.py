@@ -1,0 +1,105 @@
+"""Every conversion between MAVLink's NED/FRD and the paper's z-up frame.
+
+The paper's world frame is (x north, y west, z up) and its body frame is
+(x forward, y left, z up): NED and FRD with y and z flipped. Under that flip roll
+keeps its sign and pitch and yaw change sign (docs/frames.md derives it and the
+tests fly a closed-loop step on each axis to check it).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+_FLIP = np.array([1.0, -1.0, -1.0])
+
+
+def ned_to_paper(v_ned: np.ndarray) -> np.ndarray:
+    """A world vector (position, velocity, ...) from NED to the paper's (N, W, Up)."""
+    return np.asarray(v_ned, dtype=float) * _FLIP
+
+
+def paper_to_ned(v_paper: np.ndarray) -> np.ndarray:
+    return np.asarray(v_paper, dtype=float) * _FLIP
+
+
+def frd_to_paper_body(v_frd: np.ndarray) -> np.ndarray:
+    """A body vector (rates, moments) from FRD to the paper's (fwd, left, up)."""
+    return np.asarray(v_frd, dtype=float) * _FLIP
+
+
+def paper_body_to_frd(v_paper: np.ndarray) -> np.ndarray:
+    return np.asarray(v_paper, dtype=float) * _FLIP
+
+
+def euler_frd_to_paper(euler_frd_rad: np.ndarray) -> np.ndarray:
+    """ZYX Euler angles of FRD in NED -> (phi, theta, psi) of the paper: (r, -p, -y)."""
+    return np.asarray(euler_frd_rad, dtype=float) * _FLIP
+
+
+def euler_paper_to_frd(euler_paper_rad: np.ndarray) -> np.ndarray:
+    return np.asarray(euler_paper_rad, dtype=float) * _FLIP
+
+
+def euler_rates(euler_rad: np.ndarray, body_rate_rad_s: np.ndarray) -> np.ndarray:
+    """Eq. 5: Euler angle rates from body rates, both in the same frame convention.
+
+    The matrix is the same for FRD/NED and for the paper's frame, since the flip maps
+    one ZYX parametrisation onto the other. Singular at |theta| = 90 deg: there the
+    cosine is floored at 1e-6 so the result stays finite.
+    """
+    phi, theta = float(euler_rad[0]), float(euler_rad[1])
+    p, q, r = (float(v) for v in body_rate_rad_s)
+    sphi, cphi = math.sin(phi), math.cos(phi)
+    cth = math.cos(theta)
+    if abs(cth) < 1e-6:
+        cth = math.copysign(1e-6, cth)
+    tth = math.sin(theta) / cth
+    return np.array([
+        p + (sphi * q + cphi * r) * tth,
+        cphi * q - sphi * r,
+        (sphi * q + cphi * r) / cth,
+    ])
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleState:
+    """What the controller sees, in the paper's frame (x north, y west, z up)."""
+
+    t_s: float
+    position_m: np.ndarray
+    velocity_m_s: np.ndarray
+    euler_rad: np.ndarray  # phi, theta, psi (paper)
+    euler_rate_rad_s: np.ndarray  # Eq. 5 applied to the body rates
+    body_rate_rad_s: np.ndarray  # p, q, r about the paper's body axes
+
+    @classmethod
+    def from_ned(
+        cls,
+        t_s: float,
+        position_ned_m: np.ndarray,
+        velocity_ned_m_s: np.ndarray,
+        euler_frd_rad: np.ndarray,
+        body_rate_frd_rad_s: np.ndarray,
+    ) -> VehicleState:
+        euler = euler_frd_to_paper(euler_frd_rad)
+        rates = frd_to_paper_body(body_rate_frd_rad_s)
+        return cls(
+            t_s=float(t_s),
+            position_m=ned_to_paper(position_ned_m),
+            velocity_m_s=ned_to_paper(velocity_ned_m_s),
+            euler_rad=euler,
+            euler_rate_rad_s=euler_rates(euler, rates),
+            body_rate_rad_s=rates,
+        )
+
+    def is_finite(self) -> bool:
+        return bool(
+            math.isfinite(self.t_s)
+            and np.all(np.isfinite(self.position_m))
+            and np.all(np.isfinite(self.velocity_m_s))
+            and np.all(np.isfinite(self.euler_rad))
+            and np.all(np.isfinite(self.body_rate_rad_s))
+        )

@@ -1,0 +1,407 @@
+"""The simulated vehicle: its parameters and the JSBSim files made from them.
+
+`aircraft/fosmc_quad/params.toml` states Table 1 of Shi et al. (2020) once. This
+module reads it into `AircraftParams`, applies mission overrides (model-mismatch
+tests), and renders the JSBSim aircraft and planet XML. The committed
+`aircraft/fosmc_quad/fosmc_quad.xml` is the rendering of the default parameters;
+`python -m sitl.aircraft --write` regenerates it and a test keeps the two in sync.
+
+Unit conversions use exact definitions (1 ft = 0.3048 m, 1 lbm = 0.45359237 kg,
+1 lbf = 4.4482216152605 N) rather than JSBSim's rounded `unit=` factors.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import fosmc_aircraft
+
+AIRCRAFT_NAME = fosmc_aircraft.AIRCRAFT_NAME
+
+FT_M = 0.3048
+LBM_KG = 0.45359237
+LBF_N = 4.4482216152605
+FTLBF_NM = FT_M * LBF_N
+# JSBSim turns the empty weight in lbs into slugs with its own g0 (FGJSBBase::slugtolb).
+JSBSIM_SLUGTOLB = 32.174049
+SLUG_KG = LBM_KG * JSBSIM_SLUGTOLB  # the slug as JSBSim's mass readback implies it
+SLUG_FT2_KG_M2 = SLUG_KG * FT_M**2
+
+#: Radius of the non-rotating spherical planet (m). Its GM is chosen so that gravity at
+#: the home altitude equals Table 1's g (see `planet_xml`).
+PLANET_RADIUS_M = 6_371_000.0
+
+
+class AircraftError(ValueError):
+    """A parameter file or override that cannot describe a vehicle."""
+
+
+@dataclass(frozen=True, slots=True)
+class AircraftParams:
+    """Physical parameters of the simulated quadrotor, SI units, body axes principal."""
+
+    mass_kg: float
+    gravity_m_s2: float
+    inertia_kg_m2: tuple[float, float, float]
+    arm_m: float
+    thrust_coeff_n_s2: float
+    yaw_coeff_n_m_s2: float
+    rotor_inertia_kg_m2: float
+    drag_coeff_n_s_m: tuple[float, float, float]
+    rot_drag_coeff_n_m_s2: tuple[float, float, float]
+    omega_max_rad_s: float
+    motor_time_constant_s: float
+    contact_below_cg_m: float
+    contact_spring_n_m: float
+    contact_damping_n_s_m: float
+    static_friction: float
+    dynamic_friction: float
+    #: +1 applies Eq. 7's gyroscopic torque as printed; -1 the opposite sign, which is
+    #: what the rotor spin directions implied by Eq. 1's yaw row give (docs/frames.md).
+    gyroscopic_sign: float = 1.0
+
+    def __post_init__(self) -> None:
+        positive = {
+            "mass_kg": self.mass_kg,
+            "gravity_m_s2": self.gravity_m_s2,
+            "arm_m": self.arm_m,
+            "thrust_coeff_n_s2": self.thrust_coeff_n_s2,
+            "yaw_coeff_n_m_s2": self.yaw_coeff_n_m_s2,
+            "omega_max_rad_s": self.omega_max_rad_s,
+            "contact_below_cg_m": self.contact_below_cg_m,
+            "contact_spring_n_m": self.contact_spring_n_m,
+        }
+        for i, v in enumerate(self.inertia_kg_m2):
+            positive[f"inertia_kg_m2[{i}]"] = v
+        for name, value in positive.items():
+            if not (math.isfinite(value) and value > 0):
+                raise AircraftError(f"{name} must be a finite number > 0, got {value!r}")
+        non_negative = {
+            "rotor_inertia_kg_m2": self.rotor_inertia_kg_m2,
+            "motor_time_constant_s": self.motor_time_constant_s,
+            "contact_damping_n_s_m": self.contact_damping_n_s_m,
+            "static_friction": self.static_friction,
+            "dynamic_friction": self.dynamic_friction,
+        }
+        for i, v in enumerate(self.drag_coeff_n_s_m):
+            non_negative[f"drag_coeff_n_s_m[{i}]"] = v
+        for i, v in enumerate(self.rot_drag_coeff_n_m_s2):
+            non_negative[f"rot_drag_coeff_n_m_s2[{i}]"] = v
+        for name, value in non_negative.items():
+            if not (math.isfinite(value) and value >= 0):
+                raise AircraftError(f"{name} must be a finite number >= 0, got {value!r}")
+        if self.gyroscopic_sign not in (1.0, -1.0):
+            raise AircraftError(f"gyroscopic_sign must be +1 or -1, got {self.gyroscopic_sign!r}")
+
+    @property
+    def hover_thrust_n(self) -> float:
+        return self.mass_kg * self.gravity_m_s2
+
+    @property
+    def hover_command(self) -> float:
+        """Normalised motor command u that holds hover with four equal motors."""
+        omega = math.sqrt(self.hover_thrust_n / (4.0 * self.thrust_coeff_n_s2))
+        return omega / self.omega_max_rad_s
+
+    def with_overrides(self, overrides: dict[str, Any]) -> AircraftParams:
+        """A copy with fields replaced; unknown names raise `AircraftError`."""
+        fields = {f.name for f in dataclasses.fields(self)}
+        unknown = sorted(set(overrides) - fields)
+        if unknown:
+            raise AircraftError(
+                f"unknown vehicle parameter(s) {unknown}; expected any of {sorted(fields)}"
+            )
+        cleaned: dict[str, Any] = {}
+        for name, value in overrides.items():
+            current = getattr(self, name)
+            if isinstance(current, tuple):
+                if isinstance(value, (int, float)):
+                    value = (float(value),) * 3
+                if not (isinstance(value, (list, tuple)) and len(value) == 3):
+                    raise AircraftError(f"{name} must be a number or a list of 3 numbers")
+                cleaned[name] = tuple(float(v) for v in value)
+            else:
+                if isinstance(value, bool) or not isinstance(value, (int, float)):
+                    raise AircraftError(f"{name} must be a number, got {value!r}")
+                cleaned[name] = float(value)
+        return dataclasses.replace(self, **cleaned)
+
+
+def aircraft_root() -> Path:
+    """The folder holding `<name>/<name>.xml` (the installed `fosmc_aircraft` package)."""
+    return fosmc_aircraft.ROOT
+
+
+def default_params_path() -> Path:
+    return fosmc_aircraft.params_path(AIRCRAFT_NAME)
+
+
+def _triple(table: dict[str, Any], key: str, path: Path) -> tuple[float, float, float]:
+    value = table[key]
+    if not (isinstance(value, list) and len(value) == 3):
+        raise AircraftError(f"{path}: '{key}' must be a list of 3 numbers, got {value!r}")
+    return (float(value[0]), float(value[1]), float(value[2]))
+
+
+def load_params(path: Path | None = None) -> AircraftParams:
+    """Read a params.toml (default: the shipped Table 1 vehicle)."""
+    if path is None:
+        path, data = default_params_path(), fosmc_aircraft.load_table()
+    else:
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"vehicle parameter file not found: {path}")
+        with path.open("rb") as fh:
+            data = tomllib.load(fh)
+    try:
+        t1, motor, ground = data["table1"], data["motor"], data["ground"]
+        conventions = data.get("conventions", {})
+        return AircraftParams(
+            mass_kg=float(t1["mass_kg"]),
+            gravity_m_s2=float(t1["gravity_m_s2"]),
+            inertia_kg_m2=_triple(t1, "inertia_kg_m2", path),
+            arm_m=float(t1["arm_m"]),
+            thrust_coeff_n_s2=float(t1["thrust_coeff_n_s2"]),
+            yaw_coeff_n_m_s2=float(t1["yaw_coeff_n_m_s2"]),
+            rotor_inertia_kg_m2=float(t1["rotor_inertia_kg_m2"]),
+            drag_coeff_n_s_m=_triple(t1, "drag_coeff_n_s_m", path),
+            rot_drag_coeff_n_m_s2=_triple(t1, "rot_drag_coeff_n_m_s2", path),
+            omega_max_rad_s=float(motor["omega_max_rad_s"]),
+            motor_time_constant_s=float(motor["time_constant_s"]),
+            contact_below_cg_m=float(ground["contact_below_cg_m"]),
+            contact_spring_n_m=float(ground["spring_n_m"]),
+            contact_damping_n_s_m=float(ground["damping_n_s_m"]),
+            static_friction=float(ground["static_friction"]),
+            dynamic_friction=float(ground["dynamic_friction"]),
+            gyroscopic_sign=float(conventions.get("gyroscopic_sign", 1.0)),
+        )
+    except KeyError as exc:
+        raise AircraftError(f"{path}: missing key {exc.args[0]!r}") from None
+
+
+def _g(x: float) -> str:
+    return repr(float(x))
+
+
+def aircraft_xml(p: AircraftParams) -> str:
+    """JSBSim aircraft definition for `p` (the rotor and drag physics of Eq. 1-7).
+
+    Frames: JSBSim's structural frame (x aft, y right, z up) places the rotors; forces
+    and moments use BODY (FRD) or LOCAL (NED). Paper-frame signs are converted here,
+    as docs/frames.md derives: roll keeps its sign, pitch and yaw flip.
+    """
+    n_to_lbf = 1.0 / LBF_N
+    nm_to_ftlbf = 1.0 / FTLBF_NM
+    fps_to_m_s = FT_M
+    ix, iy, iz = (v / SLUG_FT2_KG_M2 for v in p.inertia_kg_m2)
+    weight_lbs = p.mass_kg / LBM_KG
+    spring = p.contact_spring_n_m * n_to_lbf * FT_M  # lbs/ft
+    damping = p.contact_damping_n_s_m * n_to_lbf * FT_M  # lbs/ft/sec
+    # rotor i (1-based): structural location, and its yaw-row sign in Eq. 1
+    rotors = [
+        (1, -p.arm_m, 0.0, -1.0),  # front
+        (2, 0.0, p.arm_m, 1.0),  # right
+        (3, p.arm_m, 0.0, -1.0),  # rear
+        (4, 0.0, -p.arm_m, 1.0),  # left
+    ]
+    out: list[str] = []
+    w = out.append
+    w('<?xml version="1.0"?>')
+    w("<!-- Generated from params.toml by sitl/aircraft.py (its write option). Do not edit. -->")
+    w(f'<fdm_config name="{AIRCRAFT_NAME}" version="2.0" release="BETA">')
+    w("  <fileheader>")
+    w("    <author>fosmc-link</author>")
+    w("    <description>Plus-configuration quadrotor of Shi et al., IEEE Access 8 (2020), "
+      "Table 1 and Eq. 1-7</description>")
+    w("  </fileheader>")
+    w("  <metrics>")
+    w(f'    <wingarea unit="M2">{_g((2 * p.arm_m) ** 2)}</wingarea>')
+    w(f'    <wingspan unit="M">{_g(2 * p.arm_m)}</wingspan>')
+    w(f'    <chord unit="M">{_g(2 * p.arm_m)}</chord>')
+    w("    <htailarea>0</htailarea> <htailarm>0</htailarm>")
+    w("    <vtailarea>0</vtailarea> <vtailarm>0</vtailarm>")
+    for name in ("AERORP", "EYEPOINT", "VRP"):
+        w(f'    <location name="{name}" unit="M"> <x>0</x> <y>0</y> <z>0</z> </location>')
+    w("  </metrics>")
+    w("  <mass_balance>")
+    w(f'    <ixx unit="SLUG*FT2">{_g(ix)}</ixx>')
+    w(f'    <iyy unit="SLUG*FT2">{_g(iy)}</iyy>')
+    w(f'    <izz unit="SLUG*FT2">{_g(iz)}</izz>')
+    w('    <ixy unit="SLUG*FT2">0</ixy> <ixz unit="SLUG*FT2">0</ixz> <iyz unit="SLUG*FT2">0</iyz>')
+    w(f'    <emptywt unit="LBS">{_g(weight_lbs)}</emptywt>')
+    w('    <location name="CG" unit="M"> <x>0</x> <y>0</y> <z>0</z> </location>')
+    w("  </mass_balance>")
+    w("  <ground_reactions>")
+    for i, x, y, _ in rotors:
+        w(f'    <contact type="STRUCTURE" name="foot{i}">')
+        w(f'      <location unit="M"> <x>{_g(x)}</x> <y>{_g(y)}</y> '
+          f'<z>{_g(-p.contact_below_cg_m)}</z> </location>')
+        w(f"      <static_friction>{_g(p.static_friction)}</static_friction>")
+        w(f"      <dynamic_friction>{_g(p.dynamic_friction)}</dynamic_friction>")
+        w(f'      <spring_coeff unit="LBS/FT">{_g(spring)}</spring_coeff>')
+        w(f'      <damping_coeff unit="LBS/FT/SEC">{_g(damping)}</damping_coeff>')
+        w("    </contact>")
+    w("  </ground_reactions>")
+    w("  <propulsion/>")
+    w('  <system name="motors">')
+    w("    <!-- Inputs: normalised commands u in [0, 1]; Omega = u * omega_max. The optional")
+    w("         motor lag is applied to u by sitl.plant, which can start it in equilibrium. -->")
+    for i in range(4):
+        w(f'    <property value="0">fcs/motor-cmd-norm[{i}]</property>')
+    w('    <channel name="rotor speeds">')
+    for i in range(4):
+        w(f'      <pure_gain name="rotor{i + 1}-omega-cmd">')
+        w(f"        <input>fcs/motor-cmd-norm[{i}]</input>")
+        w(f"        <gain>{_g(p.omega_max_rad_s)}</gain>")
+        w(f"        <clipto> <min>0</min> <max>{_g(p.omega_max_rad_s)}</max> </clipto>")
+        w(f"        <output>propulsion/rotor[{i}]/omega-rad_s</output>")
+        w("      </pure_gain>")
+    w('      <fcs_function name="rotor-omega-sum">')
+    w("        <description>Omega_r = sum (-1)^i Omega_i (Eq. 7)</description>")
+    w("        <function> <sum>")
+    for i, *_, sign in rotors:
+        w(f"          <product> <value>{_g(sign)}</value> "
+          f"<property>propulsion/rotor[{i - 1}]/omega-rad_s</property> </product>")
+    w("        </sum> </function>")
+    w("        <output>propulsion/rotor-omega-sum-rad_s</output>")
+    w("      </fcs_function>")
+    w("    </channel>")
+    w("  </system>")
+    w("  <external_reactions>")
+    for axis in ("north", "east", "down"):
+        w(f'    <property value="0">disturbance/force-{axis}-n</property>')
+    for axis in ("roll", "pitch", "yaw"):
+        w(f'    <property value="0">disturbance/moment-{axis}-n_m</property>')
+    for i, x, y, _ in rotors:
+        w(f'    <force name="rotor{i}" frame="BODY">')
+        w(f"      <function> <product> <value>{_g(p.thrust_coeff_n_s2 * n_to_lbf)}</value>")
+        w(f"        <property>propulsion/rotor[{i - 1}]/omega-rad_s</property>")
+        w(f"        <property>propulsion/rotor[{i - 1}]/omega-rad_s</property>")
+        w("      </product> </function>")
+        w(f'      <location unit="M"> <x>{_g(x)}</x> <y>{_g(y)}</y> <z>0</z> </location>')
+        w("      <direction> <x>0</x> <y>0</y> <z>-1</z> </direction>")
+        w("    </force>")
+    w('    <moment name="rotor-yaw-reaction" frame="BODY">')
+    w("      <!-- Eq. 1 U_psi is about the paper's z-up axis: FRD yaw is its negative -->")
+    w("      <function> <sum>")
+    for i, *_, sign in rotors:
+        w(f"        <product> <value>{_g(-sign * p.yaw_coeff_n_m_s2 * nm_to_ftlbf)}</value>")
+        w(f"          <property>propulsion/rotor[{i - 1}]/omega-rad_s</property>")
+        w(f"          <property>propulsion/rotor[{i - 1}]/omega-rad_s</property> </product>")
+    w("      </sum> </function>")
+    w("      <direction> <x>0</x> <y>0</y> <z>1</z> </direction>")
+    w("    </moment>")
+    gyro = p.gyroscopic_sign * p.rotor_inertia_kg_m2 * nm_to_ftlbf
+    # Eq. 7 in the paper's body frame: (-Ir q Om, +Ir p Om, 0); FRD: L = +Ir q Om, M = -Ir p Om
+    for name, rate, coeff, direction in (
+        ("gyroscopic-roll", "q", gyro, "<x>1</x> <y>0</y> <z>0</z>"),
+        ("gyroscopic-pitch", "p", -gyro, "<x>0</x> <y>1</y> <z>0</z>"),
+    ):
+        w(f'    <moment name="{name}" frame="BODY">')
+        w(f"      <function> <product> <value>{_g(coeff)}</value>")
+        w(f"        <property>velocities/{rate}-rad_sec</property>")
+        w("        <property>propulsion/rotor-omega-sum-rad_s</property>")
+        w("      </product> </function>")
+        w(f"      <direction> {direction} </direction>")
+        w("    </moment>")
+    # Rotational drag, Eq. 7 with its sign corrected: -K p|p| (the paper prints -K p^2).
+    for name, rate, coeff, direction in zip(
+        ("rot-drag-roll", "rot-drag-pitch", "rot-drag-yaw"),
+        ("p", "q", "r"),
+        p.rot_drag_coeff_n_m_s2,
+        ("<x>1</x> <y>0</y> <z>0</z>", "<x>0</x> <y>1</y> <z>0</z>", "<x>0</x> <y>0</y> <z>1</z>"),
+        strict=True,
+    ):
+        w(f'    <moment name="{name}" frame="BODY">')
+        w(f"      <function> <product> <value>{_g(-coeff * nm_to_ftlbf)}</value>")
+        w(f"        <property>velocities/{rate}-rad_sec</property>")
+        w(f"        <abs><property>velocities/{rate}-rad_sec</property></abs>")
+        w("      </product> </function>")
+        w(f"      <direction> {direction} </direction>")
+        w("    </moment>")
+    # Translational drag, Eq. 3, on the air-relative velocity in the local (NED) frame.
+    for axis, coeff, direction in zip(
+        ("north", "east", "down"),
+        p.drag_coeff_n_s_m,
+        ("<x>1</x> <y>0</y> <z>0</z>", "<x>0</x> <y>1</y> <z>0</z>", "<x>0</x> <y>0</y> <z>1</z>"),
+        strict=True,
+    ):
+        w(f'    <force name="drag-{axis}" frame="LOCAL">')
+        w(f"      <function> <product> <value>{_g(-coeff * fps_to_m_s * n_to_lbf)}</value>")
+        w(f"        <difference> <property>velocities/v-{axis}-fps</property>")
+        w(f"          <property>atmosphere/total-wind-{axis}-fps</property> </difference>")
+        w("      </product> </function>")
+        w('      <location unit="M"> <x>0</x> <y>0</y> <z>0</z> </location>')
+        w(f"      <direction> {direction} </direction>")
+        w("    </force>")
+    for axis, direction in zip(
+        ("north", "east", "down"),
+        ("<x>1</x> <y>0</y> <z>0</z>", "<x>0</x> <y>1</y> <z>0</z>", "<x>0</x> <y>0</y> <z>1</z>"),
+        strict=True,
+    ):
+        w(f'    <force name="disturbance-{axis}" frame="LOCAL">')
+        w(f"      <function> <product> <value>{_g(n_to_lbf)}</value>")
+        w(f"        <property>disturbance/force-{axis}-n</property> </product> </function>")
+        w('      <location unit="M"> <x>0</x> <y>0</y> <z>0</z> </location>')
+        w(f"      <direction> {direction} </direction>")
+        w("    </force>")
+    for axis, direction in zip(
+        ("roll", "pitch", "yaw"),
+        ("<x>1</x> <y>0</y> <z>0</z>", "<x>0</x> <y>1</y> <z>0</z>", "<x>0</x> <y>0</y> <z>1</z>"),
+        strict=True,
+    ):
+        w(f'    <moment name="disturbance-{axis}" frame="BODY">')
+        w(f"      <function> <product> <value>{_g(nm_to_ftlbf)}</value>")
+        w(f"        <property>disturbance/moment-{axis}-n_m</property> </product> </function>")
+        w(f"      <direction> {direction} </direction>")
+        w("    </moment>")
+    w("  </external_reactions>")
+    w("  <aerodynamics>")
+    w("    <!-- Every aerodynamic effect is an external reaction; JSBSim needs this element. -->")
+    for axis in ("DRAG", "SIDE", "LIFT", "ROLL", "PITCH", "YAW"):
+        w(f'    <axis name="{axis}"/>')
+    w("  </aerodynamics>")
+    w("</fdm_config>")
+    return "\n".join(out) + "\n"
+
+
+def planet_xml(gravity_m_s2: float, altitude_m: float) -> str:
+    """A non-rotating sphere whose gravity at `altitude_m` equals `gravity_m_s2`.
+
+    The default rotating WGS84 Earth makes a hover at m*9.80665 sink (NOTES 5); the
+    paper's model has neither Earth rotation nor the WGS84 gravity field.
+    """
+    r = PLANET_RADIUS_M
+    gm = gravity_m_s2 * (r + altitude_m) ** 2
+    return (
+        '<planet name="fosmc flat-gravity sphere">\n'
+        f'  <semimajor_axis unit="FT">{_g(r / FT_M)}</semimajor_axis>\n'
+        f'  <semiminor_axis unit="FT">{_g(r / FT_M)}</semiminor_axis>\n'
+        '  <rotation_rate unit="RAD/SEC">0</rotation_rate>\n'
+        f'  <GM unit="FT3/SEC2">{_g(gm / FT_M**3)}</GM>\n'
+        "  <J2>0</J2>\n"
+        "</planet>\n"
+    )
+
+
+def _main() -> None:
+    parser = argparse.ArgumentParser(description="Render the JSBSim aircraft from params.toml")
+    parser.add_argument("--write", action="store_true", help="overwrite the committed XML")
+    args = parser.parse_args()
+    text = aircraft_xml(load_params())
+    target = aircraft_root() / AIRCRAFT_NAME / f"{AIRCRAFT_NAME}.xml"
+    if args.write:
+        target.write_text(text)
+        print(f"wrote {target}")
+    else:
+        print(text, end="")
+
+
+if __name__ == "__main__":
+    _main()

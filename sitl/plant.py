@@ -1,0 +1,378 @@
+"""The JSBSim plant: the Table 1 quadrotor stepped at a fixed dt.
+
+Frames: position and velocity in the local NED frame of the home point, attitude
+as FRD body axes relative to NED (ZYX Euler and a w-x-y-z quaternion), body rates
+in FRD. All SI. The paper's z-up frame never appears here (docs/frames.md).
+
+JSBSim specifics handled here (NOTES 5): it prints nothing; the four integrators
+run Adams-Bashforth 2; gravity comes from a non-rotating sphere that gives Table
+1's g at home; commands set before `run()` k move the state from `run()` k+1 on,
+because JSBSim propagates before it evaluates the forces.
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import jsbsim
+import numpy as np
+
+from sitl.aircraft import (
+    AIRCRAFT_NAME,
+    FT_M,
+    AircraftParams,
+    aircraft_root,
+    aircraft_xml,
+    load_params,
+    planet_xml,
+)
+
+_INTEGRATORS = (
+    "simulation/integrator/rate/rotational",
+    "simulation/integrator/rate/translational",
+    "simulation/integrator/position/rotational",
+    "simulation/integrator/position/translational",
+)
+ADAMS_BASHFORTH_2 = 3
+_IC_PROPERTIES = (
+    "ic/lat-geod-rad", "ic/long-gc-rad", "ic/h-sl-ft", "ic/phi-rad", "ic/theta-rad",
+    "ic/psi-true-rad", "ic/vn-fps", "ic/ve-fps", "ic/vd-fps", "ic/p-rad_sec", "ic/q-rad_sec",
+    "ic/r-rad_sec",
+)
+_ENVIRONMENT_PROPERTIES = (
+    "position/terrain-elevation-asl-ft", "atmosphere/wind-north-fps", "atmosphere/wind-east-fps",
+    "atmosphere/wind-down-fps", "atmosphere/turb-type",
+    "atmosphere/turbulence/milspec/windspeed_at_20ft_AGL-fps",
+    "atmosphere/turbulence/milspec/severity", "atmosphere/randomseed",
+)
+
+TURBULENCE_TYPES = {"none": 0, "dryden": 3, "tustin": 4}
+
+
+class PlantInputError(ValueError):
+    """A motor command or disturbance the plant refuses (NaN, inf, wrong shape)."""
+
+
+@dataclass(frozen=True, slots=True)
+class HomePosition:
+    """Origin of the local NED frame. Default: PX4's SITL home (Zurich)."""
+
+    latitude_deg: float = 47.397742
+    longitude_deg: float = 8.545594
+    altitude_m: float = 488.0
+
+
+@dataclass(frozen=True, slots=True)
+class InitialState:
+    """Where the vehicle starts. `on_ground` places it resting on its feet at the
+    horizontal position given, ignoring the down coordinate."""
+
+    position_ned_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    velocity_ned_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    euler_frd_rad: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    body_rate_frd_rad_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    #: motor commands held at start; None = hover thrust in the air, 0 on the ground
+    motor_cmd: tuple[float, float, float, float] | None = None
+    on_ground: bool = False
+
+
+@dataclass(frozen=True, slots=True)
+class PlantState:
+    """Ground truth at `t_s`. Arrays are float64 copies."""
+
+    t_s: float
+    position_ned_m: np.ndarray
+    velocity_ned_m_s: np.ndarray
+    euler_frd_rad: np.ndarray  # roll, pitch, yaw (ZYX) of FRD relative to NED
+    quaternion_wxyz: np.ndarray  # FRD -> NED rotation
+    body_rate_frd_rad_s: np.ndarray
+    specific_force_frd_m_s2: np.ndarray  # what an accelerometer at the CG reads
+    rotor_omega_rad_s: np.ndarray
+    latitude_deg: float
+    longitude_deg: float
+    altitude_m: float
+    air_velocity_ned_m_s: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+
+@dataclass(slots=True)
+class InputCounters:
+    """Commands the plant clamped to [0, 1] (it never uses a value outside)."""
+
+    clamped_commands: int = 0
+
+
+class JsbsimQuad:
+    """The quadrotor in JSBSim.
+
+    `step(motor_cmd)` takes four normalised commands u in [0, 1] (rotor 1 front,
+    2 right, 3 rear, 4 left; Omega_i = u_i * omega_max). A NaN or infinite command
+    raises `PlantInputError` before anything changes; finite values outside [0, 1]
+    are clamped and counted in `counters`: a controller asking for 1.02 is normal
+    saturation, not an error.
+    """
+
+    def __init__(
+        self,
+        params: AircraftParams | None = None,
+        *,
+        dt_s: float = 0.001,
+        home: HomePosition = HomePosition(),
+        terrain_below_home_m: float = 0.0,
+        initial: InitialState = InitialState(),
+    ) -> None:
+        if not (math.isfinite(dt_s) and 0 < dt_s <= 0.05):
+            raise ValueError(f"dt_s must be in (0, 0.05] s, got {dt_s!r}")
+        if not (math.isfinite(terrain_below_home_m) and terrain_below_home_m >= 0):
+            raise ValueError(f"terrain_below_home_m must be >= 0, got {terrain_below_home_m!r}")
+        default = load_params()
+        self.params = params if params is not None else default
+        self.dt_s = float(dt_s)
+        self.home = home
+        self.terrain_below_home_m = float(terrain_below_home_m)
+        self.counters = InputCounters()
+        self._tmp = tempfile.TemporaryDirectory(prefix="fosmc-jsbsim-")
+        tmp = Path(self._tmp.name)
+        if self.params == default:
+            root = aircraft_root()
+        else:  # a model-mismatch vehicle: render it beside the planet file
+            root = tmp / "aircraft"
+            (root / AIRCRAFT_NAME).mkdir(parents=True)
+            (root / AIRCRAFT_NAME / f"{AIRCRAFT_NAME}.xml").write_text(aircraft_xml(self.params))
+        self.aircraft_file = root / AIRCRAFT_NAME / f"{AIRCRAFT_NAME}.xml"
+        if not self.aircraft_file.is_file():
+            raise FileNotFoundError(f"JSBSim aircraft file not found: {self.aircraft_file}")
+        planet = tmp / "planet.xml"
+        planet.write_text(planet_xml(self.params.gravity_m_s2, home.altitude_m))
+
+        jsbsim.FGJSBBase().debug_lvl = 0  # must precede construction to silence the banner
+        fdm = jsbsim.FGFDMExec(str(tmp), None)
+        fdm.set_debug_level(0)
+        fdm.disable_output()
+        fdm.set_aircraft_path(str(root))
+        fdm.set_dt(self.dt_s)  # before load_model: FCS filters take dt when they are built
+        if not fdm.load_planet(str(planet), False):
+            raise RuntimeError(f"JSBSim refused the planet file {planet}")
+        if not fdm.load_model(AIRCRAFT_NAME):
+            raise RuntimeError(f"JSBSim could not load {self.aircraft_file}")
+        fdm.set_dt(self.dt_s)
+        for name in _INTEGRATORS:
+            fdm[name] = ADAMS_BASHFORTH_2
+        self._fdm = fdm
+        pm = fdm.get_property_manager()
+
+        def node(path: str):  # noqa: ANN202 - jsbsim's node type
+            n = pm.get_node(path)
+            if n is None:
+                raise RuntimeError(f"JSBSim property {path} missing from {self.aircraft_file}")
+            return n
+
+        self._cmd_nodes = [node(f"fcs/motor-cmd-norm[{i}]") for i in range(4)]
+        self._force_nodes = [node(f"disturbance/force-{a}-n") for a in ("north", "east", "down")]
+        self._moment_nodes = [node(f"disturbance/moment-{a}-n_m") for a in ("roll", "pitch", "yaw")]
+        read = [
+            "simulation/sim-time-sec",
+            "position/lat-geod-rad",
+            "position/long-gc-rad",
+            "position/h-sl-meters",
+            "velocities/v-north-fps",
+            "velocities/v-east-fps",
+            "velocities/v-down-fps",
+            "attitude/phi-rad",
+            "attitude/theta-rad",
+            "attitude/psi-rad",
+            "velocities/p-rad_sec",
+            "velocities/q-rad_sec",
+            "velocities/r-rad_sec",
+            "accelerations/a-pilot-x-ft_sec2",
+            "accelerations/a-pilot-y-ft_sec2",
+            "accelerations/a-pilot-z-ft_sec2",
+            "atmosphere/total-wind-north-fps",
+            "atmosphere/total-wind-east-fps",
+            "atmosphere/total-wind-down-fps",
+        ] + [f"propulsion/rotor[{i}]/omega-rad_s" for i in range(4)]
+        self._read_nodes = [node(p) for p in read]
+        for name in (*_IC_PROPERTIES, *_ENVIRONMENT_PROPERTIES):
+            node(name)  # JSBSim creates a misspelt property silently: fail here instead
+        self._last_cmd: list[float] = [0.0] * 4
+        tau = self.params.motor_time_constant_s
+        # exact zero-order-hold discretisation of du/dt = (u_cmd - u) / tau
+        self._lag_alpha = 1.0 - math.exp(-self.dt_s / tau) if tau > 0 else None
+        self._lagged: list[float] = [0.0] * 4
+        self.reset(initial)
+
+    # -- set-up ---------------------------------------------------------------
+    def reset(self, initial: InitialState = InitialState()) -> PlantState:
+        """Put the vehicle at `initial` with time 0 and return its state."""
+        p = self.params
+        fdm = self._fdm
+        fdm["position/terrain-elevation-asl-ft"] = (
+            self.home.altitude_m - self.terrain_below_home_m
+        ) / FT_M
+        n, e, d = (float(v) for v in initial.position_ned_m)
+        if initial.on_ground:
+            static_compression = p.hover_thrust_n / 4.0 / p.contact_spring_n_m
+            d = self.terrain_below_home_m - p.contact_below_cg_m + static_compression
+        self._r_home_m = 6_371_000.0 + self.home.altitude_m
+        self._lat0 = math.radians(self.home.latitude_deg)
+        self._lon0 = math.radians(self.home.longitude_deg)
+        self._cos_lat0 = math.cos(self._lat0)
+        fdm["ic/lat-geod-rad"] = self._lat0 + n / self._r_home_m
+        fdm["ic/long-gc-rad"] = self._lon0 + e / (self._r_home_m * self._cos_lat0)
+        fdm["ic/h-sl-ft"] = (self.home.altitude_m - d) / FT_M
+        roll, pitch, yaw = initial.euler_frd_rad
+        fdm["ic/phi-rad"] = roll
+        fdm["ic/theta-rad"] = pitch
+        fdm["ic/psi-true-rad"] = yaw
+        vn, ve, vd = initial.velocity_ned_m_s
+        fdm["ic/vn-fps"] = vn / FT_M
+        fdm["ic/ve-fps"] = ve / FT_M
+        fdm["ic/vd-fps"] = vd / FT_M
+        pr, qr, rr = initial.body_rate_frd_rad_s
+        fdm["ic/p-rad_sec"] = pr
+        fdm["ic/q-rad_sec"] = qr
+        fdm["ic/r-rad_sec"] = rr
+        if initial.motor_cmd is not None:
+            cmd = initial.motor_cmd
+        elif initial.on_ground:
+            cmd = (0.0,) * 4
+        else:
+            cmd = (p.hover_command,) * 4
+        self.set_disturbance(np.zeros(3), np.zeros(3))
+        self._apply(cmd)  # before run_ic, or step 1 falls freely
+        self._lagged = list(self._last_cmd)  # motors start in equilibrium with the command
+        self._write(self._lagged)
+        if not fdm.run_ic():
+            raise RuntimeError("JSBSim run_ic failed")
+        return self.state()
+
+    # -- inputs ---------------------------------------------------------------
+    def _apply(self, cmd: object) -> None:
+        # Pure-Python checks: for four values they cost a third of numpy's.
+        values = cmd.tolist() if isinstance(cmd, np.ndarray) else list(cmd)  # type: ignore[call-overload]
+        if len(values) != 4 or not all(isinstance(v, (int, float)) for v in values):
+            raise PlantInputError(f"motor_cmd must be 4 numbers, got {values!r}")
+        clamped = False
+        for i, v in enumerate(values):
+            if not math.isfinite(v):
+                raise PlantInputError(f"motor_cmd must be finite, got {values}")
+            if v < 0.0 or v > 1.0:
+                values[i] = 0.0 if v < 0.0 else 1.0
+                clamped = True
+        if clamped:
+            self.counters.clamped_commands += 1
+        self._last_cmd = values
+        if self._lag_alpha is None:
+            self._write(values)
+
+    def _write(self, values: list[float]) -> None:
+        n0, n1, n2, n3 = self._cmd_nodes
+        n0.set_double_value(values[0])
+        n1.set_double_value(values[1])
+        n2.set_double_value(values[2])
+        n3.set_double_value(values[3])
+
+    def set_disturbance(self, force_ned_n: np.ndarray, moment_frd_n_m: np.ndarray) -> None:
+        """External force at the CG (NED, N) and moment (FRD body axes, N*m), held until changed."""
+        f = np.asarray(force_ned_n, dtype=float)
+        m = np.asarray(moment_frd_n_m, dtype=float)
+        if f.shape != (3,) or m.shape != (3,):
+            raise PlantInputError("disturbance force and moment must have 3 values each")
+        if not (np.all(np.isfinite(f)) and np.all(np.isfinite(m))):
+            raise PlantInputError(f"disturbance must be finite, got {f.tolist()} {m.tolist()}")
+        for node, value in zip(self._force_nodes, f.tolist(), strict=True):
+            node.set_double_value(value)
+        for node, value in zip(self._moment_nodes, m.tolist(), strict=True):
+            node.set_double_value(value)
+
+    def set_wind(self, wind_ned_m_s: np.ndarray) -> None:
+        """Steady wind (the air's velocity over ground, NED, m/s)."""
+        w = np.asarray(wind_ned_m_s, dtype=float)
+        if w.shape != (3,) or not np.all(np.isfinite(w)):
+            raise PlantInputError(f"wind must be 3 finite values, got {w!r}")
+        fdm = self._fdm
+        fdm["atmosphere/wind-north-fps"] = w[0] / FT_M
+        fdm["atmosphere/wind-east-fps"] = w[1] / FT_M
+        fdm["atmosphere/wind-down-fps"] = w[2] / FT_M
+
+    def set_turbulence(self, kind: str, wind_at_20ft_m_s: float = 0.0, severity: int = 3) -> None:
+        """JSBSim's own turbulence: 'none', 'dryden' (MIL-F-8785C) or 'tustin'.
+
+        `severity` is JSBSim's probability-of-exceedance index (1..7)."""
+        if kind not in TURBULENCE_TYPES:
+            raise PlantInputError(f"turbulence kind must be one of {sorted(TURBULENCE_TYPES)}")
+        if not (math.isfinite(wind_at_20ft_m_s) and wind_at_20ft_m_s >= 0):
+            raise PlantInputError("wind_at_20ft_m_s must be a finite number >= 0")
+        if not (isinstance(severity, int) and 0 <= severity <= 7):
+            raise PlantInputError("severity must be an integer in 0..7")
+        fdm = self._fdm
+        fdm["atmosphere/turb-type"] = TURBULENCE_TYPES[kind]
+        fdm["atmosphere/turbulence/milspec/windspeed_at_20ft_AGL-fps"] = wind_at_20ft_m_s / FT_M
+        fdm["atmosphere/turbulence/milspec/severity"] = severity
+
+    # -- stepping -------------------------------------------------------------
+    def step(self, motor_cmd: np.ndarray | list[float] | None = None) -> None:
+        """Advance one dt with `motor_cmd` (held from the last call when None)."""
+        if motor_cmd is not None:
+            self._apply(motor_cmd)
+        if self._lag_alpha is not None:
+            a, lagged = self._lag_alpha, self._lagged
+            for i, target in enumerate(self._last_cmd):
+                lagged[i] += a * (target - lagged[i])
+            self._write(lagged)
+        self._fdm.run()
+
+    @property
+    def t_s(self) -> float:
+        return self._read_nodes[0].get_double_value()
+
+    @property
+    def motor_cmd(self) -> np.ndarray:
+        return np.array(self._last_cmd)
+
+    def state(self) -> PlantState:
+        (t, lat, lon, h, vn, ve, vd, roll, pitch, yaw, p, q, r, ax, ay, az, wn, we, wd,
+         o1, o2, o3, o4) = (n.get_double_value() for n in self._read_nodes)
+        north = (lat - self._lat0) * self._r_home_m
+        east = (lon - self._lon0) * self._r_home_m * self._cos_lat0
+        down = self.home.altitude_m - h
+        yaw = math.remainder(yaw, math.tau)  # JSBSim reports [0, 2 pi)
+        vel = np.array([vn, ve, vd]) * FT_M
+        cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+        cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+        cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+        quat = np.array([
+            cr * cp * cy + sr * sp * sy,
+            sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy,
+        ])
+        return PlantState(
+            t_s=t,
+            position_ned_m=np.array([north, east, down]),
+            velocity_ned_m_s=vel,
+            euler_frd_rad=np.array([roll, pitch, yaw]),
+            quaternion_wxyz=quat,
+            body_rate_frd_rad_s=np.array([p, q, r]),
+            specific_force_frd_m_s2=np.array([ax, ay, az]) * FT_M,
+            rotor_omega_rad_s=np.array([o1, o2, o3, o4]),
+            latitude_deg=math.degrees(lat),
+            longitude_deg=math.degrees(lon),
+            altitude_m=h,
+            air_velocity_ned_m_s=vel - np.array([wn, we, wd]) * FT_M,
+        )
+
+    def property(self, name: str) -> float:
+        """Read any JSBSim property (slow path, for tests and diagnostics)."""
+        return float(self._fdm[name])
+
+    def close(self) -> None:
+        self._tmp.cleanup()
+
+    def __enter__(self) -> JsbsimQuad:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
