@@ -19,7 +19,8 @@ def _hover_check(args: argparse.Namespace) -> int:
         s = plant.state()
     drift_mm = (-s.position_ned_m[2] - 2.0) * 1e3
     print(f"hover check: {args.duration:.1f} s at dt {args.dt * 1e3:.2f} ms, u = {u:.4f}")
-    print(f"  altitude drift {drift_mm:+.4f} mm, horizontal {np.hypot(*s.position_ned_m[:2]):.2e} m")
+    horizontal_m = np.hypot(*s.position_ned_m[:2])
+    print(f"  altitude drift {drift_mm:+.4f} mm, horizontal {horizontal_m:.2e} m")
     return 0 if abs(drift_mm) <= 1.0 else 1
 
 

@@ -103,3 +103,28 @@ class VehicleState:
             and np.all(np.isfinite(self.euler_rad))
             and np.all(np.isfinite(self.body_rate_rad_s))
         )
+
+
+def euler_from_quaternion(q_wxyz: np.ndarray) -> np.ndarray:
+    """ZYX Euler angles (roll, pitch, yaw) of a unit quaternion, w first; same frames."""
+    w, x, y, z = (float(v) for v in q_wxyz)
+    norm = math.sqrt(w * w + x * x + y * y + z * z)
+    if not norm > 0:
+        raise ValueError(f"quaternion must be non-zero, got {q_wxyz!r}")
+    w, x, y, z = w / norm, x / norm, y / norm, z / norm
+    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return np.array([roll, pitch, yaw])
+
+
+def vehicle_state_from_truth(time_usec: int, position_ned_m, velocity_ned_m_s,
+                             quaternion_wxyz, body_rate_frd_rad_s) -> VehicleState:
+    """The controller's view of a ground-truth sample as MAVLink carries it (NED/FRD)."""
+    return VehicleState.from_ned(
+        time_usec * 1e-6,
+        np.asarray(position_ned_m, dtype=float),
+        np.asarray(velocity_ned_m_s, dtype=float),
+        euler_from_quaternion(np.asarray(quaternion_wxyz, dtype=float)),
+        np.asarray(body_rate_frd_rad_s, dtype=float),
+    )

@@ -74,7 +74,8 @@ class Mixer:
                 thrust_part = np.full(4, clipped)
             rp_scale = _max_scale(thrust_part, rp_part, upper)
             base = thrust_part + rp_scale * rp_part
-            yaw_scale = _max_scale(base, yaw_part, upper)
+            # strict priority: no yaw at all unless roll and pitch were met in full
+            yaw_scale = _max_scale(base, yaw_part, upper) if rp_scale >= 1.0 else 0.0
             omega_sq = np.clip(base + yaw_scale * yaw_part, 0.0, upper)
         motor_cmd = np.sqrt(omega_sq) / self._omega_max
         return MixerOutput(

@@ -16,9 +16,8 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
-
 import fosmc_aircraft
+import numpy as np
 
 
 @dataclass(frozen=True, slots=True)
@@ -73,7 +72,8 @@ class QuadModel:
 
 def mixer_matrix(model: QuadModel) -> np.ndarray:
     """M of Eq. 1: [U_z, U_phi, U_theta, U_psi] = M @ Omega^2 (N, N*m)."""
-    b, d, bl = model.thrust_coeff_n_s2, model.yaw_coeff_n_m_s2, model.thrust_coeff_n_s2 * model.arm_m
+    b, d = model.thrust_coeff_n_s2, model.yaw_coeff_n_m_s2
+    bl = b * model.arm_m
     return np.array(
         [
             [b, b, b, b],

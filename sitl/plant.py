@@ -246,6 +246,7 @@ class JsbsimQuad:
         self._write(self._lagged)
         if not fdm.run_ic():
             raise RuntimeError("JSBSim run_ic failed")
+        self._steps = 0
         return self.state()
 
     # -- inputs ---------------------------------------------------------------
@@ -323,17 +324,23 @@ class JsbsimQuad:
                 lagged[i] += a * (target - lagged[i])
             self._write(lagged)
         self._fdm.run()
+        self._steps += 1
 
     @property
     def t_s(self) -> float:
-        return self._read_nodes[0].get_double_value()
+        """Simulation time as steps * dt (JSBSim's own sum of dt drifts by 1e-13 s)."""
+        return self._steps * self.dt_s
+
+    def set_random_seed(self, seed: int) -> None:
+        """Seed JSBSim's turbulence generator (same seed, same gusts)."""
+        self._fdm["atmosphere/randomseed"] = int(seed)
 
     @property
     def motor_cmd(self) -> np.ndarray:
         return np.array(self._last_cmd)
 
     def state(self) -> PlantState:
-        (t, lat, lon, h, vn, ve, vd, roll, pitch, yaw, p, q, r, ax, ay, az, wn, we, wd,
+        (_, lat, lon, h, vn, ve, vd, roll, pitch, yaw, p, q, r, ax, ay, az, wn, we, wd,
          o1, o2, o3, o4) = (n.get_double_value() for n in self._read_nodes)
         north = (lat - self._lat0) * self._r_home_m
         east = (lon - self._lon0) * self._r_home_m * self._cos_lat0
@@ -350,7 +357,7 @@ class JsbsimQuad:
             cr * cp * sy - sr * sp * cy,
         ])
         return PlantState(
-            t_s=t,
+            t_s=self._steps * self.dt_s,
             position_ned_m=np.array([north, east, down]),
             velocity_ned_m_s=vel,
             euler_frd_rad=np.array([roll, pitch, yaw]),

@@ -2,10 +2,10 @@
 
 import math
 
+import fosmc_aircraft
 import numpy as np
 import pytest
 
-import fosmc_aircraft
 from fosmc_link.model import QuadModel
 from sitl.aircraft import (
     SLUG_FT2_KG_M2,

@@ -1,0 +1,164 @@
+"""Benchmark of fosmc_link.fractional: construction time, per-step cost, long-record accuracy.
+
+Usage: python benchmarks/bench_fractional.py [--json out.json]
+
+* construction: SoeGL(beta, 1 ms) with the kernel-fit cache cleared (a new beta), median of 5;
+* per-step cost (microseconds per call, 4 channels) of SoeGL.step and FullMemoryGL.step after
+  n = 1e3, 1e4, 1e5 samples of history: median over blocks of calls (block time / calls);
+  FullMemoryGL only while it stays under 5 ms per step;
+* accuracy: SoeGL over 1.8e6 steps at h = 1 ms against the exact GL sum (FFT convolution),
+  error_n = |D_soe - D_ref| / (h^-beta sum_k b_k |Delta f_{n-k}|), max over n and channels.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.signal import fftconvolve
+
+from fosmc_link import fractional
+from fosmc_link.fractional import FullMemoryGL, SoeGL, gl_increment_weights
+
+BETAS = (0.1, 0.2, 0.4, 0.6, 0.8, 0.9)
+HISTORY_STEPS = (1_000, 10_000, 100_000)
+CHANNELS = 4
+LONG_RECORD = 1_800_000
+FULL_LIMIT_US = 5_000.0
+
+
+def construction_times() -> list[dict[str, float]]:
+    rows = []
+    for beta in BETAS:
+        fresh = []
+        for _ in range(5):
+            fractional._fit_soe_kernel.cache_clear()  # force a new fit, as for a new beta
+            start = time.perf_counter()
+            operator = SoeGL(beta, 1e-3, CHANNELS)
+            fresh.append(time.perf_counter() - start)
+        cached = []
+        for _ in range(5):
+            start = time.perf_counter()
+            SoeGL(beta, 1e-3, CHANNELS)
+            cached.append(time.perf_counter() - start)
+        rows.append(
+            {
+                "beta": beta,
+                "construction_ms": 1e3 * statistics.median(fresh),
+                "construction_cached_ms": 1e3 * statistics.median(cached),
+                "n_exponentials": operator.n_exponentials,
+                "exact_lags": operator.exact_lags,
+                "kernel_rel_error": operator.kernel_rel_error,
+            }
+        )
+    return rows
+
+
+def per_step_us(
+    operator: FullMemoryGL | SoeGL, sample: np.ndarray, block: int, blocks: int
+) -> float:
+    step = operator.step
+    costs = []
+    for _ in range(blocks):
+        start = time.perf_counter()
+        for _ in range(block):
+            step(sample)
+        costs.append((time.perf_counter() - start) / block)
+    return 1e6 * statistics.median(costs)
+
+
+def step_costs() -> list[dict[str, float | int | None]]:
+    rng = np.random.default_rng(0)
+    sample = rng.normal(size=CHANNELS)
+    rows = []
+    full: FullMemoryGL | None = FullMemoryGL(0.4, 1e-3, CHANNELS)
+    for n in HISTORY_STEPS:
+        soe = SoeGL(0.4, 1e-3, CHANNELS)
+        soe.run(rng.normal(size=(n, CHANNELS)))
+        soe_us = per_step_us(soe, sample, block=1_000, blocks=30)
+        full_us = None
+        if full is not None:
+            while full.n_steps < n:
+                full.step(rng.normal(size=CHANNELS))
+            full_us = per_step_us(full, sample, block=50, blocks=11)
+            if full_us > FULL_LIMIT_US:
+                full = None
+        rows.append({"history_steps": n, "soe_step_us": soe_us, "full_step_us": full_us})
+    return rows
+
+
+def signals(step_s: float, count: int) -> np.ndarray:
+    t = np.arange(count) * step_s
+    duration = count * step_s
+    switching = np.sign(np.sin(2.0 * np.pi * t / (duration / 3.3)))
+    smooth = 0.3 + np.sin(2.0 * np.pi * t / 7.7) + 0.5 * np.sin(2.0 * np.pi * t / (duration / 2.1))
+    return np.stack([np.ones(count), switching, smooth], axis=1)
+
+
+def long_record_errors(step_s: float = 1e-3) -> list[dict[str, float]]:
+    values = signals(step_s, LONG_RECORD)
+    increments = np.diff(values, axis=0, prepend=np.zeros((1, values.shape[1])))
+    both = np.concatenate([increments, np.abs(increments)], axis=1)
+    silent = np.cumsum(np.abs(increments), axis=0) == 0.0
+    rows = []
+    for beta in (0.1, 0.4, 0.9):
+        operator = SoeGL(beta, step_s, values.shape[1])
+        start = time.perf_counter()
+        output = operator.run(values)
+        run_s = time.perf_counter() - start
+        weights = gl_increment_weights(beta, LONG_RECORD)
+        conv = fftconvolve(weights[:, None], both, axes=0)[:LONG_RECORD] * step_s**-beta
+        reference, scale = conv[:, :3], conv[:, 3:]
+        err = np.where(silent, 0.0, np.abs(output - reference) / np.where(silent, 1.0, scale))
+        rows.append(
+            {
+                "beta": beta,
+                "step_s": step_s,
+                "steps": LONG_RECORD,
+                "max_rel_error": float(err.max()),
+                "run_us_per_step": 1e6 * run_s / LONG_RECORD,
+            }
+        )
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--json", type=Path, help="write the results to this JSON file")
+    args = parser.parse_args()
+
+    results = {
+        "construction": construction_times(),
+        "step_cost": step_costs(),
+        "accuracy": long_record_errors(),
+    }
+
+    print("SoeGL construction (new beta, h = 1 ms, 4 channels)")
+    print(f"{'beta':>6} {'fresh ms':>9} {'cached ms':>10} {'L':>4} {'K0':>4} {'kernel err':>11}")
+    for row in results["construction"]:
+        print(
+            f"{row['beta']:6.2f} {row['construction_ms']:9.2f}"
+            f" {row['construction_cached_ms']:10.3f} {row['n_exponentials']:4d}"
+            f" {row['exact_lags']:4d} {row['kernel_rel_error']:11.2e}"
+        )
+    print("\nPer-step cost, 4 channels, beta = 0.4 (median, us per call)")
+    print(f"{'history n':>10} {'SoeGL.step':>11} {'FullMemoryGL.step':>18}")
+    for row in results["step_cost"]:
+        full = "-" if row["full_step_us"] is None else f"{row['full_step_us']:.1f}"
+        print(f"{row['history_steps']:10d} {row['soe_step_us']:11.2f} {full:>18}")
+    print(f"\nSoeGL vs exact GL sum over {LONG_RECORD} steps at h = 1 ms (3 signals)")
+    print(f"{'beta':>6} {'max rel err':>12} {'run() us/step':>14}")
+    for row in results["accuracy"]:
+        print(f"{row['beta']:6.2f} {row['max_rel_error']:12.2e} {row['run_us_per_step']:14.3f}")
+
+    if args.json is not None:
+        args.json.write_text(json.dumps(results, indent=2) + "\n")
+        print(f"\nwrote {args.json}")
+
+
+if __name__ == "__main__":
+    main()

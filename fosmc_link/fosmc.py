@@ -1,0 +1,297 @@
+"""The adaptive fractional-order sliding-mode law of Shi et al. (2020), Eq. 11-40.
+
+Four channels, z, phi, theta, psi, in the paper's frame (z up). For each channel
+
+    e1 = y - y_r,   s = de1/dt + (c + k) e1                                   (Eq. 11)
+    U  = equivalent control - lambda |s|^alpha D^beta sign(s) - d_hat - f_hat (Eq. 37-40)
+
+with the adaptive estimates integrated from their rates (NOTES 2.1: Eq. 33-36 print
+the estimates, the Lyapunov proof needs the rates):
+
+    f1_hat' = l11 s_z cos(phi) cos(theta)     dz_hat'   = l12 s_z
+    f2_hat' = (l21 / Ix) s_phi                dphi_hat' = l22 s_phi     (and theta, psi alike)
+
+Errata applied: e2 for phi, theta, psi uses c2, c3, c4 (the text repeats c1);
+U4's coupling term is phidot*thetadot (Eq. 24 prints phidot*psidot); rotational
+drag is K*rate*|rate|. Terms the paper lacks are named options that are zero in
+the "paper" preset:
+
+- `linear_gain`: a linear reaching term -k_s*s (without it, U_eq alone keeps s at
+  s(0) and the error at s(0)/(c+k), NOTES 2.6);
+- `boundary_layer`: sat(s/phi) in place of sign(s) inside D^beta. At a 250 Hz
+  control rate, sign(s) flips every tick once s is small, and D^beta of that
+  flip-flop is amplified by about (2/h)^beta (12x at 4 ms): a period-2 chatter;
+- `switching_limit`: a bound on |lambda |s|^alpha D^beta sign(s)| (the first
+  sample's D^beta impulse is h^-beta, NOTES 2.6 and 3);
+- `estimate_limit`: bounds on f_hat and d_hat (projection; the proof has none).
+
+Pure: numbers in, numbers out. The caller supplies the time step.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields, replace
+from typing import Any
+
+import numpy as np
+
+from fosmc_link.fractional import fractional_derivative
+from fosmc_link.model import QuadModel
+
+CHANNELS = ("z", "phi", "theta", "psi")
+
+
+@dataclass(frozen=True, slots=True)
+class ChannelGains:
+    """Gains of one channel. Units follow the channel (m or rad)."""
+
+    c: float  # e2 = de1 + c e1
+    k: float  # s = e2 + k e1
+    lam: float  # lambda of the switching law, Eq. 20
+    alpha: float  # power on |s|, in [0, 1)
+    beta: float  # fractional order of D^beta sign(s), in [0, 1); 0 = integer order
+    l_fault: float  # l_i1 of the fault estimate's rate
+    l_dist: float  # l_i2 of the disturbance estimate's rate
+    linear_gain: float = 0.0  # option (not in the paper): -linear_gain * s
+    boundary_layer: float = 0.0  # option: sign(s) -> sat(s / boundary_layer); 0 = sign
+    switching_limit: float = math.inf  # option: bound on the switching term
+    estimate_limit: tuple[float, float] = (math.inf, math.inf)  # option: |f_hat|, |d_hat| bounds
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            values = value if isinstance(value, tuple) else (value,)
+            for v in values:
+                if isinstance(v, bool) or not isinstance(v, (int, float)) or math.isnan(v):
+                    raise ValueError(f"gain {f.name} must be a number, got {value!r}")
+                if v < 0:
+                    raise ValueError(f"gain {f.name} must be >= 0, got {value!r}")
+        if not self.alpha < 1.0:
+            raise ValueError(f"gain alpha must be in [0, 1), got {self.alpha}")
+        if not self.beta < 1.0:
+            raise ValueError(f"gain beta must be in [0, 1), got {self.beta}")
+        if self.c + self.k <= 0:
+            raise ValueError("gains c + k must be > 0")
+
+
+@dataclass(frozen=True, slots=True)
+class FosmcGains:
+    z: ChannelGains
+    phi: ChannelGains
+    theta: ChannelGains
+    psi: ChannelGains
+    #: "soe" (O(1) per step) or "full" (reference, O(n) per step) fractional operator
+    fractional_method: str = "soe"
+
+    def channel(self, name: str) -> ChannelGains:
+        return getattr(self, name)
+
+    def with_overrides(self, overrides: dict[str, Any]) -> FosmcGains:
+        """Per-gain changes: {"lam": 3.0} for every channel or {"phi.lam": 3.0} for one."""
+        new = {name: self.channel(name) for name in CHANNELS}
+        method = self.fractional_method
+        gain_names = {f.name for f in fields(ChannelGains)}
+        for key, value in overrides.items():
+            if key == "fractional_method":
+                method = value
+                continue
+            chan, _, gain = key.rpartition(".")
+            targets = [chan] if chan else list(CHANNELS)
+            if chan and chan not in CHANNELS:
+                raise ValueError(f"unknown channel {chan!r} in gain {key!r}; expected {CHANNELS}")
+            if gain not in gain_names:
+                raise ValueError(f"unknown gain {gain!r}; expected one of {sorted(gain_names)}")
+            if gain == "estimate_limit":
+                value = tuple(value)
+            for t in targets:
+                new[t] = replace(new[t], **{gain: value})
+        return FosmcGains(**new, fractional_method=method)
+
+
+def _paper_channel(c: float, k: float, l_fault: float, l_dist: float) -> ChannelGains:
+    return ChannelGains(c=c, k=k, lam=0.002, alpha=0.5, beta=0.4, l_fault=l_fault, l_dist=l_dist)
+
+
+#: Shi et al. §IV exactly: c = (25, 2.5, 12, 14), k = (2, 80, 80, 0.5), lambda = 0.002,
+#: alpha = 0.5, beta = 0.4. The paper gives no l_ij. We set them to 0: with the printed
+#: lambda the switching term is negligible, so any l > 0 makes s' = -d_hat, d_hat' = l s,
+#: an undamped oscillator that the sample delay destabilises (docs/controller.md
+#: gives the measurement). Fly `paper` with {"l_fault": ..., "l_dist": ...} to see it.
+PAPER = FosmcGains(
+    z=_paper_channel(25.0, 2.0, 0.0, 0.0),
+    phi=_paper_channel(2.5, 80.0, 0.0, 0.0),
+    theta=_paper_channel(12.0, 80.0, 0.0, 0.0),
+    psi=_paper_channel(14.0, 0.5, 0.0, 0.0),
+)
+
+#: Tuned on the JSBSim plant (docs/controller.md gives the search and the figures).
+TUNED = FosmcGains(
+    z=ChannelGains(c=2.0, k=2.0, lam=5.0, alpha=0.5, beta=0.4, l_fault=40.0, l_dist=1.0,
+                   linear_gain=4.0, boundary_layer=0.05, switching_limit=10.0,
+                   estimate_limit=(5.0, 10.0)),
+    phi=ChannelGains(c=10.0, k=10.0, lam=5.0, alpha=0.5, beta=0.4, l_fault=0.0, l_dist=20.0,
+                     linear_gain=20.0, boundary_layer=0.05, switching_limit=20.0,
+                     estimate_limit=(0.05, 20.0)),
+    theta=ChannelGains(c=10.0, k=10.0, lam=5.0, alpha=0.5, beta=0.4, l_fault=0.0, l_dist=20.0,
+                       linear_gain=20.0, boundary_layer=0.05, switching_limit=20.0,
+                       estimate_limit=(0.05, 20.0)),
+    psi=ChannelGains(c=4.0, k=4.0, lam=2.0, alpha=0.5, beta=0.4, l_fault=0.0, l_dist=5.0,
+                     linear_gain=8.0, boundary_layer=0.05, switching_limit=5.0,
+                     estimate_limit=(0.01, 10.0)),
+)
+
+
+def _beta0(g: FosmcGains) -> FosmcGains:
+    return g.with_overrides({"beta": 0.0})
+
+
+def _classic_smc(g: FosmcGains, eta: tuple[float, float, float, float]) -> FosmcGains:
+    """eta*sign(s): alpha = beta = 0, no adaptation, same surfaces and U_eq."""
+    new = {}
+    for name, e in zip(CHANNELS, eta, strict=True):
+        ch = g.channel(name)
+        new[name] = replace(ch, lam=e, alpha=0.0, beta=0.0, l_fault=0.0, l_dist=0.0,
+                            boundary_layer=0.0, switching_limit=math.inf,
+                            estimate_limit=(0.0, 0.0))
+    return FosmcGains(**new)
+
+
+PRESETS: dict[str, FosmcGains] = {
+    "paper": PAPER,
+    "tuned": TUNED,
+    "paper-beta0": _beta0(PAPER),  # the paper's comparison: the same law, integer order
+    "tuned-beta0": _beta0(TUNED),
+    "smc": _classic_smc(TUNED, (3.0, 20.0, 20.0, 5.0)),
+}
+
+
+def preset(name: str) -> FosmcGains:
+    try:
+        return PRESETS[name]
+    except KeyError:
+        raise ValueError(
+            f"unknown FOSMC preset {name!r}; expected one of {sorted(PRESETS)}") from None
+
+
+@dataclass(frozen=True, slots=True)
+class AttitudeReference:
+    """What the inner law tracks: z and the three angles with two derivatives each."""
+
+    z_m: float
+    z_rate_m_s: float
+    z_accel_m_s2: float
+    euler_rad: np.ndarray  # phi_r, theta_r, psi_r
+    euler_rate_rad_s: np.ndarray
+    euler_accel_rad_s2: np.ndarray
+
+
+@dataclass(frozen=True, slots=True)
+class LawOutput:
+    u: np.ndarray  # U_1 (N), U_2..U_4 (N*m), paper frame
+    s: np.ndarray  # sliding variables z, phi, theta, psi
+    error: np.ndarray  # e1 per channel
+    switching: np.ndarray  # lambda |s|^alpha D^beta sign(s) per channel (acceleration units)
+    fault_hat: np.ndarray  # f_hat_1 (N), f_hat_2..4 (N*m)
+    dist_hat: np.ndarray  # d_hat_z (m/s^2), d_hat_phi.. (rad/s^2)
+
+
+def wrap_angle(a: float) -> float:
+    return math.remainder(a, math.tau)
+
+
+@dataclass
+class FosmcLaw:
+    """Streaming adaptive FOSMC. Call `update` once per control period `dt_s`."""
+
+    model: QuadModel
+    gains: FosmcGains
+    dt_s: float
+    _frac: list = field(init=False, repr=False)
+    _groups: list = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.dt_s) and self.dt_s > 0):
+            raise ValueError(f"dt_s must be > 0, got {self.dt_s!r}")
+        g = [self.gains.channel(n) for n in CHANNELS]
+        self._c_plus_k = np.array([ch.c + ch.k for ch in g])
+        self._lam = np.array([ch.lam for ch in g])
+        self._alpha = np.array([ch.alpha for ch in g])
+        self._lin = np.array([ch.linear_gain for ch in g])
+        layer = np.array([ch.boundary_layer for ch in g])
+        self._has_layer = layer > 0
+        self._inv_layer = np.where(self._has_layer, 1.0 / np.where(self._has_layer, layer, 1.0),
+                                   0.0)
+        self._sw_lim = np.array([ch.switching_limit for ch in g])
+        self._l_fault = np.array([ch.l_fault for ch in g])
+        self._l_dist = np.array([ch.l_dist for ch in g])
+        self._f_lim = np.array([ch.estimate_limit[0] for ch in g])
+        self._d_lim = np.array([ch.estimate_limit[1] for ch in g])
+        # one fractional operator per distinct beta, each over its channels
+        by_beta: dict[float, list[int]] = {}
+        for i, ch in enumerate(g):
+            by_beta.setdefault(ch.beta, []).append(i)
+        self._groups = [
+            (np.array(idx), fractional_derivative(beta, self.dt_s, len(idx),
+                                                  self.gains.fractional_method))
+            for beta, idx in by_beta.items()
+        ]
+        self.reset()
+
+    def reset(self) -> None:
+        self.fault_hat = np.zeros(4)
+        self.dist_hat = np.zeros(4)
+        for _, op in self._groups:
+            op.reset()
+
+    def update(self, y: np.ndarray, y_rate: np.ndarray, ref: AttitudeReference,
+               rotor_speed_sum_rad_s: float) -> LawOutput:
+        """One step. y = (z, phi, theta, psi), y_rate their rates (m, rad, paper frame);
+        `rotor_speed_sum_rad_s` is Omega of the gyroscopic terms (from the last command)."""
+        m, g0 = self.model.mass_kg, self.model.gravity_m_s2
+        ix, iy, iz = self.model.inertia_kg_m2
+        kdz = self.model.drag_coeff_n_s_m[2]
+        kax, kay, kaz = self.model.rot_drag_coeff_n_m_s2
+        ir = self.model.gyroscopic_sign * self.model.rotor_inertia_kg_m2
+        om = rotor_speed_sum_rad_s
+        z, phi, theta, _ = (float(v) for v in y)
+        dz, dphi, dtheta, dpsi = (float(v) for v in y_rate)
+        err = np.array([
+            z - ref.z_m,
+            phi - ref.euler_rad[0],
+            theta - ref.euler_rad[1],
+            wrap_angle(float(y[3]) - ref.euler_rad[2]),
+        ])
+        derr = np.array([
+            dz - ref.z_rate_m_s,
+            dphi - ref.euler_rate_rad_s[0],
+            dtheta - ref.euler_rate_rad_s[1],
+            dpsi - ref.euler_rate_rad_s[2],
+        ])
+        s = derr + self._c_plus_k * err
+        sign_s = np.where(self._has_layer, np.clip(s * self._inv_layer, -1.0, 1.0), np.sign(s))
+        dsign = np.empty(4)
+        for idx, op in self._groups:
+            dsign[idx] = op.step(sign_s[idx])
+        switching = self._lam * np.abs(s) ** self._alpha * dsign
+        switching = np.clip(switching, -self._sw_lim, self._sw_lim) + self._lin * s
+        ref_acc = np.array([ref.z_accel_m_s2, *ref.euler_accel_rad_s2])
+        # the bracketed terms of Eq. 37-40: acceleration each channel should have
+        common = ref_acc - self._c_plus_k * derr - switching - self.dist_hat
+        cc = math.cos(phi) * math.cos(theta)
+        cc_safe = math.copysign(max(abs(cc), 0.1), cc) if cc != 0.0 else 0.1
+        u = np.empty(4)
+        u[0] = m / cc_safe * (g0 + kdz * dz / m + common[0]) - self.fault_hat[0]
+        u[1] = ix * (-(iy - iz) / ix * dtheta * dpsi + kax * dphi * abs(dphi) / ix
+                     + ir / ix * om * dtheta + common[1]) - self.fault_hat[1]
+        u[2] = iy * (-(iz - ix) / iy * dphi * dpsi + kay * dtheta * abs(dtheta) / iy
+                     - ir / iy * om * dphi + common[2]) - self.fault_hat[2]
+        u[3] = iz * (-(ix - iy) / iz * dphi * dtheta + kaz * dpsi * abs(dpsi) / iz
+                     + common[3]) - self.fault_hat[3]
+        # adaptive laws as rates, explicit Euler over the control period
+        h = self.dt_s
+        rate_f = self._l_fault * s * np.array([cc, 1.0 / ix, 1.0 / iy, 1.0 / iz])
+        self.fault_hat = np.clip(self.fault_hat + h * rate_f, -self._f_lim, self._f_lim)
+        self.dist_hat = np.clip(self.dist_hat + h * self._l_dist * s, -self._d_lim, self._d_lim)
+        return LawOutput(u=u, s=s, error=err, switching=switching,
+                         fault_hat=self.fault_hat.copy(), dist_hat=self.dist_hat.copy())

@@ -1,0 +1,162 @@
+"""One flight's record: time series, metrics, CSV, and the figures (fosmc_link.plots).
+
+Frames: positions, velocities and angles are in the paper's frame (x north,
+y west, z up); U in the paper's frame; motor commands per rotor (1 front, 2 right,
+3 rear, 4 left). Each row is one control tick.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+#: name -> width of each per-tick series; the CSV columns follow this order.
+SERIES: dict[str, int] = {
+    "t_s": 1,
+    "position_m": 3,
+    "velocity_m_s": 3,
+    "euler_rad": 3,
+    "ref_position_m": 3,
+    "ref_yaw_rad": 1,
+    "attitude_ref_rad": 3,
+    "u_demand": 4,
+    "u_achieved": 4,
+    "motor_cmd": 4,
+    "motor_cmd_applied": 4,
+    "saturated": 1,
+    "tilt_limited": 1,
+    "s": 4,
+    "fault_hat": 4,
+    "dist_hat": 4,
+    "fault_true": 4,
+    "dist_true": 6,
+    "fault_clipped": 1,
+}
+
+
+@dataclass
+class FlightRecorder:
+    """Appends one row per control tick; `finish` freezes it into a `FlightResult`."""
+
+    rows: dict[str, list] = field(default_factory=lambda: {k: [] for k in SERIES})
+    active_faults: list[str] = field(default_factory=list)
+
+    def append(self, **values: Any) -> None:
+        if values.keys() != SERIES.keys():
+            missing = sorted(SERIES.keys() - values.keys())
+            extra = sorted(values.keys() - SERIES.keys())
+            raise KeyError(f"recorder row: missing {missing}, unexpected {extra}")
+        for k, v in values.items():
+            self.rows[k].append(v)
+
+    def finish(self, meta: dict[str, Any]) -> FlightResult:
+        data = {}
+        for k, width in SERIES.items():
+            arr = np.asarray(self.rows[k], dtype=float)
+            data[k] = arr.reshape(len(arr), width) if width > 1 else arr.reshape(len(arr))
+        return FlightResult(data=data, meta=dict(meta), active_faults=list(self.active_faults))
+
+
+@dataclass
+class FlightResult:
+    data: dict[str, np.ndarray]
+    meta: dict[str, Any]
+    active_faults: list[str]
+
+    def __getattr__(self, name: str) -> np.ndarray:
+        data = self.__dict__.get("data", {})
+        if name in data:
+            return data[name]
+        raise AttributeError(name)
+
+    @property
+    def position_error_m(self) -> np.ndarray:
+        """3-D distance between the vehicle and the reference, per tick."""
+        return np.linalg.norm(self.data["position_m"] - self.data["ref_position_m"], axis=1)
+
+    def window(self, start_s: float = 0.0, end_s: float = math.inf) -> np.ndarray:
+        t = self.data["t_s"]
+        return (t >= start_s) & (t <= end_s)
+
+    def rms_position_error_m(self, start_s: float = 0.0, end_s: float = math.inf) -> float:
+        e = self.position_error_m[self.window(start_s, end_s)]
+        return float(np.sqrt(np.mean(e**2))) if len(e) else math.nan
+
+    def max_position_error_m(self, start_s: float = 0.0, end_s: float = math.inf) -> float:
+        e = self.position_error_m[self.window(start_s, end_s)]
+        return float(np.max(e)) if len(e) else math.nan
+
+    def rms_attitude_error_rad(self, start_s: float = 0.0, end_s: float = math.inf) -> float:
+        w = self.window(start_s, end_s)
+        e = self.data["euler_rad"][w] - self.data["attitude_ref_rad"][w]
+        e[:, 2] = np.remainder(e[:, 2] + math.pi, math.tau) - math.pi
+        return float(np.sqrt(np.mean(np.sum(e**2, axis=1)))) if len(e) else math.nan
+
+    def chattering_index(self, start_s: float = 0.0, end_s: float = math.inf) -> dict[str, float]:
+        """Total variation of each U_i per second: sum |U_i[k+1] - U_i[k]| / T.
+
+        Units: N/s for U_1, N*m/s for U_2..U_4. Lower means smoother control."""
+        w = self.window(start_s, end_s)
+        u = self.data["u_achieved"][w]
+        t = self.data["t_s"][w]
+        if len(t) < 2:
+            return {f"U{i + 1}": math.nan for i in range(4)}
+        tv = np.sum(np.abs(np.diff(u, axis=0)), axis=0) / (t[-1] - t[0])
+        return {f"U{i + 1}": float(v) for i, v in enumerate(tv)}
+
+    def saturation_fraction(self) -> float:
+        return float(np.mean(self.data["saturated"])) if len(self.data["saturated"]) else 0.0
+
+    def altitude_deviation_m(self, start_s: float = 0.0, end_s: float = math.inf) -> float:
+        w = self.window(start_s, end_s)
+        dz = self.data["position_m"][w, 2] - self.data["ref_position_m"][w, 2]
+        return float(np.max(np.abs(dz))) if len(dz) else math.nan
+
+    def metrics(self, settle_s: float = 5.0) -> dict[str, Any]:
+        """Summary figures; tracking metrics from `settle_s` on (the paper's start has a
+        1 m error by construction)."""
+        t_end = float(self.data["t_s"][-1]) if len(self.data["t_s"]) else 0.0
+        return {
+            "rms_position_error_m": self.rms_position_error_m(settle_s),
+            "max_position_error_m": self.max_position_error_m(settle_s),
+            "rms_attitude_error_rad": self.rms_attitude_error_rad(settle_s),
+            "chattering_index": self.chattering_index(settle_s),
+            "saturation_fraction": self.saturation_fraction(),
+            "final_fault_hat": self.data["fault_hat"][-1].tolist() if t_end else [],
+            "final_fault_true": self.data["fault_true"][-1].tolist() if t_end else [],
+            "final_dist_hat": self.data["dist_hat"][-1].tolist() if t_end else [],
+            "final_dist_true": self.data["dist_true"][-1].tolist() if t_end else [],
+            "metrics_window_s": [settle_s, t_end],
+        }
+
+    # -- files ------------------------------------------------------------------
+    def csv_header(self) -> list[str]:
+        names = []
+        for k, width in SERIES.items():
+            names += [k] if width == 1 else [f"{k}[{i}]" for i in range(width)]
+        return names + ["active_faults"]
+
+    def write_csv(self, path: Path) -> Path:
+        """All series, one row per control tick; floats in repr form (round-trip exact)."""
+        path = Path(path)
+        n = len(self.data["t_s"])
+        cols = [self.data[k].reshape(n, -1) for k in SERIES]
+        table = np.hstack(cols)
+        with path.open("w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(self.csv_header())
+            for i in range(n):
+                w.writerow([repr(float(v)) for v in table[i]] + [self.active_faults[i]
+                                                                 if i < len(self.active_faults)
+                                                                 else ""])
+        return path
+
+    def plot(self, out_dir: Path) -> list[Path]:
+        from fosmc_link.plots import write_figures
+
+        return write_figures(self, Path(out_dir))

@@ -1,0 +1,109 @@
+"""The simulated vehicle between two control ticks: plant, faults, disturbance, wind.
+
+The SITL bridge and the in-process runner both advance the vehicle through
+`SimulatedVehicle.advance`, so a flight over MAVLink and a flight in one process
+see the same physics step for step (and can be compared to 1e-9 m).
+
+`truth_fields` is what the bridge puts on the wire for the controller: the
+ground-truth state rounded to float32, as LOCAL_POSITION_NED and
+ATTITUDE_QUATERNION carry it. The in-process runner hands the controller the
+same rounded values.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from sitl.aircraft import AircraftParams
+from sitl.disturbances import Disturbance, NoDisturbance
+from sitl.faults import Fault, FaultInjector, FaultResult
+from sitl.plant import HomePosition, InitialState, JsbsimQuad, PlantState
+
+
+@dataclass(frozen=True, slots=True)
+class TruthFields:
+    """Ground truth as float32 values (what MAVLink carries), plus the exact sim time."""
+
+    time_usec: int
+    position_ned_m: tuple[float, float, float]
+    velocity_ned_m_s: tuple[float, float, float]
+    quaternion_wxyz: tuple[float, float, float, float]
+    body_rate_frd_rad_s: tuple[float, float, float]
+
+
+def _f32(values: np.ndarray) -> tuple[float, ...]:
+    return tuple(float(v) for v in np.asarray(values, dtype=np.float32))
+
+
+def truth_fields(state: PlantState) -> TruthFields:
+    return TruthFields(
+        time_usec=round(state.t_s * 1e6),
+        position_ned_m=_f32(state.position_ned_m),  # type: ignore[arg-type]
+        velocity_ned_m_s=_f32(state.velocity_ned_m_s),  # type: ignore[arg-type]
+        quaternion_wxyz=_f32(state.quaternion_wxyz),  # type: ignore[arg-type]
+        body_rate_frd_rad_s=_f32(state.body_rate_frd_rad_s),  # type: ignore[arg-type]
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class TickRecord:
+    """What happened over one control period (values at its first physics step)."""
+
+    t_s: float
+    motor_cmd_in: np.ndarray
+    fault: FaultResult
+    disturbance_paper_accel: np.ndarray  # (6,) the truth of d_x..d_psi
+
+
+class SimulatedVehicle:
+    def __init__(
+        self,
+        params: AircraftParams | None = None,
+        *,
+        physics_dt_s: float = 0.001,
+        faults: Sequence[Fault] = (),
+        disturbance: Disturbance | None = None,
+        wind_ned_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        turbulence: tuple[str, float, int] = ("none", 0.0, 0),
+        seed: int = 0,
+        initial: InitialState = InitialState(),
+        home: HomePosition = HomePosition(),
+        terrain_below_home_m: float = 0.0,
+    ) -> None:
+        self.plant = JsbsimQuad(params, dt_s=physics_dt_s, home=home,
+                                terrain_below_home_m=terrain_below_home_m, initial=initial)
+        self.params = self.plant.params
+        self.faults = FaultInjector(self.params, faults)
+        self.disturbance = disturbance if disturbance is not None else NoDisturbance()
+        self.plant.set_wind(np.asarray(wind_ned_m_s, dtype=float))
+        self.plant.set_random_seed(seed)
+        kind, speed, severity = turbulence
+        self.plant.set_turbulence(kind, speed, severity)
+
+    @property
+    def t_s(self) -> float:
+        return self.plant.t_s
+
+    def state(self) -> PlantState:
+        return self.plant.state()
+
+    def advance(self, motor_cmd: np.ndarray, n_steps: int) -> TickRecord:
+        """Hold `motor_cmd` (before faults) for `n_steps` physics steps."""
+        first: TickRecord | None = None
+        for _ in range(n_steps):
+            t = self.plant.t_s
+            fault = self.faults.apply(t, motor_cmd)
+            dist = self.disturbance.evaluate(t)
+            self.plant.set_disturbance(dist.force_ned_n, dist.moment_frd_n_m)
+            self.plant.step(fault.motor_cmd)
+            if first is None:
+                first = TickRecord(t_s=t, motor_cmd_in=np.asarray(motor_cmd, dtype=float),
+                                   fault=fault, disturbance_paper_accel=dist.paper_accel)
+        assert first is not None
+        return first
+
+    def close(self) -> None:
+        self.plant.close()

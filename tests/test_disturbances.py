@@ -1,0 +1,144 @@
+"""External disturbances (sitl.disturbances): values, frame signs, and the plant's response."""
+
+import math
+
+import numpy as np
+import pytest
+
+from sitl.aircraft import load_params
+from sitl.disturbances import (
+    ConstantDisturbance,
+    Disturbance,
+    Gust,
+    NoDisturbance,
+    PaperSinusoid,
+    make_disturbance,
+)
+from sitl.plant import InitialState, JsbsimQuad
+
+P = load_params()
+MASS = P.mass_kg
+IX, IY, IZ = P.inertia_kg_m2
+
+
+def test_no_disturbance_is_zero():
+    s = NoDisturbance().evaluate(12.3)
+    assert isinstance(NoDisturbance(), Disturbance)
+    for a in (s.force_ned_n, s.moment_frd_n_m, s.paper_accel):
+        assert not np.any(a)
+
+
+@pytest.mark.parametrize("t", [0.0, 5.0, 10.0, 17.3, 40.0])
+def test_paper_sinusoid_values_and_frames(t):
+    dist = PaperSinusoid(P)  # Example 2: 0.5 sin(0.05 pi t) on all six channels
+    d = 0.5 * math.sin(0.05 * math.pi * t)
+    s = dist.evaluate(t)
+    np.testing.assert_allclose(s.paper_accel, np.full(6, d), atol=1e-15)
+    np.testing.assert_allclose(s.force_ned_n, MASS * np.array([d, -d, -d]), atol=1e-15)
+    np.testing.assert_allclose(s.moment_frd_n_m, np.array([IX * d, -IY * d, -IZ * d]),
+                               atol=1e-15)
+
+
+def test_paper_sinusoid_peak_and_sign_mapping():
+    dist = PaperSinusoid(P, channels=("y", "theta"))
+    s = dist.evaluate(10.0)  # quarter period of 0.05 pi rad/s: the +0.5 peak
+    np.testing.assert_allclose(s.paper_accel, [0, 0.5, 0, 0, 0.5, 0], atol=1e-12)
+    # d_y > 0 pushes west, i.e. a negative east force; d_theta > 0 is nose down: FRD M < 0
+    assert s.force_ned_n[1] == pytest.approx(-0.5 * MASS, rel=1e-12)
+    assert s.force_ned_n[0] == 0.0 and s.force_ned_n[2] == 0.0
+    assert s.moment_frd_n_m[1] == pytest.approx(-0.5 * IY, rel=1e-12)
+    late = PaperSinusoid(P, amplitude=2.0, omega_rad_s=1.0, channels="z", start_s=3.0,
+                         phase_rad=math.pi / 2)
+    assert not np.any(late.evaluate(2.99).paper_accel)
+    assert late.evaluate(3.0).paper_accel[2] == pytest.approx(2.0)
+    assert late.evaluate(3.0).force_ned_n[2] == pytest.approx(-2.0 * MASS)
+
+
+def test_constant_disturbance_window_and_paper_accel():
+    dist = ConstantDisturbance(P, force_ned_n=(1.0, 2.0, -3.0), moment_frd_n_m=(0.01, 0.02, 0.03),
+                               start_s=1.0, end_s=2.0)
+    assert not np.any(dist.evaluate(0.5).force_ned_n)
+    assert not np.any(dist.evaluate(2.0).force_ned_n)
+    s = dist.evaluate(1.5)
+    np.testing.assert_array_equal(s.force_ned_n, [1.0, 2.0, -3.0])
+    np.testing.assert_allclose(
+        s.paper_accel, [1 / MASS, -2 / MASS, 3 / MASS, 0.01 / IX, -0.02 / IY, -0.03 / IZ],
+        rtol=1e-12)
+
+
+def test_gust_is_one_minus_cosine():
+    g = Gust(P, direction_ned=(0.0, 3.0, 4.0), peak_force_n=2.0, start_s=1.0, duration_s=0.5)
+    assert g.force_n(0.99) == 0.0 and g.force_n(1.5) == 0.0
+    assert g.force_n(1.25) == pytest.approx(2.0)  # peak at mid-duration
+    assert g.force_n(1.125) == pytest.approx(1.0)  # half the peak a quarter in
+    s = g.evaluate(1.25)
+    np.testing.assert_allclose(s.force_ned_n, [0.0, 1.2, 1.6], rtol=1e-12)
+    np.testing.assert_allclose(s.paper_accel[:3], [0.0, -1.2 / MASS, -1.6 / MASS], rtol=1e-12)
+    assert not np.any(s.moment_frd_n_m)
+
+
+def test_make_disturbance_builds_each_kind():
+    assert isinstance(make_disturbance("none", P), NoDisturbance)
+    s = make_disturbance("sinusoid", P, amplitude=1.0, channels=["x"]).evaluate(10.0)
+    assert s.paper_accel[0] == pytest.approx(1.0)
+    assert make_disturbance("constant", P, force_ned_n=(0, 0, 1)).evaluate(0).force_ned_n[2] == 1
+    assert make_disturbance("gust", P, duration_s=2.0).evaluate(1.0).force_ned_n[0] == 1.0
+
+
+@pytest.mark.parametrize("build, message", [
+    (lambda: make_disturbance("tornado", P), r"unknown disturbance kind 'tornado'.*sinusoid"),
+    (lambda: make_disturbance("sinusoid", P, amp=1.0),
+     r"unknown parameter\(s\) \['amp'\].*amplitude"),
+    (lambda: make_disturbance("none", P, start_s=1.0), "unknown parameter"),
+    (lambda: PaperSinusoid(P, channels=("x", "w")), "unknown disturbance channel 'w'"),
+    (lambda: PaperSinusoid(P, channels=()), "at least one"),
+    (lambda: PaperSinusoid(P, channels=("x", "x")), "must not repeat"),
+    (lambda: PaperSinusoid(P, amplitude=math.nan), "amplitude must be a finite"),
+    (lambda: PaperSinusoid(P, omega_rad_s=-1.0), "omega_rad_s must be >= 0"),
+    (lambda: PaperSinusoid(P, start_s=-1.0), "start_s must be >= 0"),
+    (lambda: ConstantDisturbance(P, force_ned_n=(1.0, 2.0)), "force_ned_n must be 3 finite"),
+    (lambda: ConstantDisturbance(P, moment_frd_n_m=(0, math.inf, 0)), "moment_frd_n_m must be"),
+    (lambda: ConstantDisturbance(P, start_s=2.0, end_s=1.0), "end_s must be later"),
+    (lambda: Gust(P, duration_s=0.0), "duration_s must be > 0"),
+    (lambda: Gust(P, direction_ned=(0, 0, 0)), "non-zero"),
+    (lambda: Gust(P, peak_force_n=-1.0), "peak_force_n must be >= 0"),
+    (lambda: PaperSinusoid(None), "params must be AircraftParams"),
+])
+def test_invalid_disturbances_are_refused(build, message):
+    with pytest.raises(ValueError, match=message):
+        build()
+
+
+def test_constant_disturbance_on_the_plant_gives_d_z():
+    """Held at hover thrust, a vertical force makes the plant accelerate by d_z (z up)."""
+    dist = ConstantDisturbance(P, force_ned_n=(0.0, 0.0, -0.4), moment_frd_n_m=(0, 0, 0))
+    d_z = dist.evaluate(0.0).paper_accel[2]
+    assert d_z == pytest.approx(0.4 / MASS, rel=1e-12)
+    # and the sinusoid's force is m*d in the same mapping
+    s = PaperSinusoid(P, channels=("z",)).evaluate(10.0)
+    assert s.force_ned_n[2] == pytest.approx(-MASS * s.paper_accel[2], rel=1e-12)
+    with JsbsimQuad(initial=InitialState(position_ned_m=(0, 0, -10))) as plant:
+        t, vz = [], []
+        for _ in range(200):
+            sample = dist.evaluate(plant.t_s)
+            plant.set_disturbance(sample.force_ned_n, sample.moment_frd_n_m)
+            plant.step()
+            st = plant.state()
+            t.append(st.t_s)
+            vz.append(-st.velocity_ned_m_s[2])  # up
+    slope = np.polyfit(t[5:], vz[5:], 1)[0]
+    assert slope == pytest.approx(d_z, rel=0.01)
+
+
+def test_roll_moment_on_the_plant_matches_d_phi():
+    dist = ConstantDisturbance(P, moment_frd_n_m=(2e-3, 0.0, 0.0))
+    d_phi = dist.evaluate(0.0).paper_accel[3]
+    with JsbsimQuad(initial=InitialState(position_ned_m=(0, 0, -10))) as plant:
+        sample = dist.evaluate(0.0)
+        plant.set_disturbance(sample.force_ned_n, sample.moment_frd_n_m)
+        rates = []
+        for _ in range(100):
+            plant.step()
+            rates.append(plant.state().body_rate_frd_rad_s[0])  # paper roll = FRD roll
+    slope = (rates[-1] - rates[5]) / (94 * 0.001)
+    assert slope == pytest.approx(d_phi, rel=0.01)

@@ -1,0 +1,135 @@
+"""The FOSMC law on its own: presets, Eq. 11-40 against the model, adaptation, guards."""
+
+import math
+
+import numpy as np
+import pytest
+
+from fosmc_link.controller import FosmcController, NonFiniteStateError
+from fosmc_link.fosmc import (
+    CHANNELS,
+    PRESETS,
+    AttitudeReference,
+    ChannelGains,
+    FosmcLaw,
+    preset,
+)
+from fosmc_link.frames import VehicleState
+from fosmc_link.mixer import Mixer
+from fosmc_link.model import QuadModel, paper_dynamics
+from fosmc_link.trajectories import Hover
+
+MODEL = QuadModel.default()
+
+
+def test_paper_preset_is_section_iv_exactly():
+    p = preset("paper")
+    assert [p.channel(c).c for c in CHANNELS] == [25, 2.5, 12, 14]
+    assert [p.channel(c).k for c in CHANNELS] == [2, 80, 80, 0.5]
+    for c in CHANNELS:
+        ch = p.channel(c)
+        assert (ch.lam, ch.alpha, ch.beta) == (0.002, 0.5, 0.4)
+        # every option the tuned preset adds is off
+        assert ch.linear_gain == 0 and ch.boundary_layer == 0
+        assert ch.switching_limit == math.inf and ch.estimate_limit == (math.inf, math.inf)
+
+
+def test_beta0_and_smc_presets_are_the_same_law_reconfigured():
+    assert all(preset("tuned-beta0").channel(c).beta == 0 for c in CHANNELS)
+    smc = preset("smc")
+    for c in CHANNELS:
+        ch = smc.channel(c)
+        assert ch.alpha == 0 and ch.beta == 0 and ch.l_fault == 0 and ch.l_dist == 0
+    assert set(PRESETS) >= {"paper", "tuned", "paper-beta0", "tuned-beta0", "smc"}
+
+
+def ref_hover(z=2.0, euler=(0.0, 0.0, 0.0)):
+    return AttitudeReference(z_m=z, z_rate_m_s=0.0, z_accel_m_s2=0.0,
+                             euler_rad=np.array(euler), euler_rate_rad_s=np.zeros(3),
+                             euler_accel_rad_s2=np.zeros(3))
+
+
+def test_equivalent_control_makes_sdot_zero_on_the_model():
+    """With lambda = l = 0, U of Eq. 37-40 applied to Eq. 9-10 gives ds/dt = 0 per channel."""
+    gains = preset("paper").with_overrides({"lam": 0.0})
+    law = FosmcLaw(MODEL, gains, 0.004)
+    x = np.array([0.1, -0.2, 1.7, 0.05, -0.04, 0.3, 0.2, 0.1, -0.3, 0.4, -0.2, 0.1])
+    ref = ref_hover(euler=(0.01, 0.02, 0.25))
+    omega = np.full(4, 203.0)
+    for _ in range(30):  # the gyroscopic term uses Omega: iterate to the consistent speeds
+        law.reset()
+        out = law.update(x[[2, 3, 4, 5]], x[[8, 9, 10, 11]], ref,
+                         -omega[0] + omega[1] - omega[2] + omega[3])
+        omega_sq = Mixer(MODEL).omega_sq(out.u)
+        omega = np.sqrt(omega_sq)
+    assert np.all(omega_sq > 0)
+    dx = paper_dynamics(MODEL, x, np.sqrt(omega_sq))
+    ck = np.array([gains.channel(c).c + gains.channel(c).k for c in CHANNELS])
+    sdot = dx[[8, 9, 10, 11]] + ck * x[[8, 9, 10, 11]]  # e1'' + (c+k) e1' with static refs
+    np.testing.assert_allclose(sdot, 0.0, atol=1e-9)
+
+
+def test_adaptive_estimates_integrate_their_rates():
+    g = preset("tuned").with_overrides({"estimate_limit": [1e9, 1e9]})
+    law = FosmcLaw(MODEL, g, 0.01)
+    y, rate = np.array([1.9, 0.0, 0.0, 0.0]), np.zeros(4)  # 10 cm low: s_z < 0
+    out = law.update(y, rate, ref_hover(), 0.0)
+    s_z = out.s[0]
+    assert s_z == pytest.approx(-0.1 * (g.z.c + g.z.k))
+    assert out.fault_hat[0] == pytest.approx(0.01 * g.z.l_fault * s_z)  # cos = 1
+    assert out.dist_hat[0] == pytest.approx(0.01 * g.z.l_dist * s_z)
+    assert out.fault_hat[0] < 0  # a thrust deficit is believed: U_1 will rise
+
+
+def test_low_altitude_raises_thrust_and_signs_of_each_channel():
+    law = FosmcLaw(MODEL, preset("tuned"), 0.004)
+    hover = law.update(np.array([2.0, 0, 0, 0]), np.zeros(4), ref_hover(), 0.0).u
+    law.reset()
+    low = law.update(np.array([1.9, 0, 0, 0]), np.zeros(4), ref_hover(), 0.0).u
+    assert low[0] > hover[0]
+    for axis in (1, 2, 3):
+        law.reset()
+        y = np.zeros(4)
+        y[0] = 2.0
+        y[axis] = 0.1  # angle above its reference: the torque must push back
+        assert law.update(y, np.zeros(4), ref_hover(), 0.0).u[axis] < 0
+
+
+def test_cos_phi_cos_theta_near_zero_stays_finite():
+    law = FosmcLaw(MODEL, preset("tuned"), 0.004)
+    out = law.update(np.array([2.0, math.pi / 2 - 1e-12, 0.0, 0.0]), np.zeros(4),
+                     ref_hover(), 0.0)
+    assert np.all(np.isfinite(out.u))
+    assert out.u[0] <= MODEL.mass_kg / 0.1 * 30  # bounded by the 0.1 floor on cos*cos
+
+
+def test_nan_state_raises_before_any_state_changes():
+    ctl = FosmcController(MODEL, preset("tuned"), 0.004)
+    good = VehicleState(0.0, np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3))
+    ctl.update(good, Hover((0, 0, 0)).update(0.0))
+    before = (ctl.law.fault_hat.copy(), ctl.law.dist_hat.copy(), ctl.position.integral.copy())
+    bad = VehicleState(0.004, np.array([np.nan, 0, 0]), np.zeros(3), np.zeros(3), np.zeros(3),
+                       np.zeros(3))
+    with pytest.raises(NonFiniteStateError, match="non-finite"):
+        ctl.update(bad, Hover((0, 0, 0)).update(0.004))
+    after = (ctl.law.fault_hat, ctl.law.dist_hat, ctl.position.integral)
+    for a, b in zip(before, after, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("bad", [dict(alpha=1.0), dict(beta=-0.1), dict(lam=float("nan")),
+                                 dict(c=0.0, k=0.0), dict(l_dist=-1.0)])
+def test_bad_gains_are_rejected(bad):
+    base = dict(c=1.0, k=1.0, lam=1.0, alpha=0.5, beta=0.4, l_fault=0.0, l_dist=0.0)
+    with pytest.raises(ValueError):
+        ChannelGains(**{**base, **bad})
+
+
+def test_overrides_name_the_bad_key():
+    with pytest.raises(ValueError, match="unknown gain 'lamda'"):
+        preset("tuned").with_overrides({"lamda": 1.0})
+    with pytest.raises(ValueError, match="unknown channel 'yaw'"):
+        preset("tuned").with_overrides({"yaw.lam": 1.0})
+    with pytest.raises(ValueError, match="unknown FOSMC preset 'best'"):
+        preset("best")
+    assert preset("tuned").with_overrides({"phi.lam": 7.0}).phi.lam == 7.0
