@@ -1,9 +1,20 @@
-"""Command line: `fosmc-link <command>`."""
+"""Command line: `fosmc-link run | compare | control | hover-check`.
+
+    fosmc-link run                       # the built-in default: the paper's Example 2
+    fosmc-link run missions/hover-motor-loss.toml --out runs/hover
+    fosmc-link compare missions/comparison.toml --controllers fosmc:tuned,smc,pid
+    fosmc-link control --config controller.json --bridge 127.0.0.1:14560
+"""
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
+from pathlib import Path
+from typing import Any
+
+EXIT_OK, EXIT_FAILED, EXIT_MISSION, EXIT_FLIGHT = 0, 1, 2, 3
 
 
 def _hover_check(args: argparse.Namespace) -> int:
@@ -13,20 +24,170 @@ def _hover_check(args: argparse.Namespace) -> int:
 
     with JsbsimQuad(dt_s=args.dt, initial=InitialState(position_ned_m=(0, 0, -2))) as plant:
         u = plant.params.hover_command
-        steps = round(args.duration / args.dt)
-        for _ in range(steps):
+        for _ in range(round(args.duration / args.dt)):
             plant.step([u] * 4)
         s = plant.state()
     drift_mm = (-s.position_ned_m[2] - 2.0) * 1e3
-    print(f"hover check: {args.duration:.1f} s at dt {args.dt * 1e3:.2f} ms, u = {u:.4f}")
     horizontal_m = np.hypot(*s.position_ned_m[:2])
+    print(f"hover check: {args.duration:.1f} s at dt {args.dt * 1e3:.2f} ms, u = {u:.4f}")
     print(f"  altitude drift {drift_mm:+.4f} mm, horizontal {horizontal_m:.2e} m")
     return 0 if abs(drift_mm) <= 1.0 else 1
 
 
+class Progress:
+    """A one-line progress bar on stderr, silent when stderr is not a terminal."""
+
+    def __init__(self, label: str, enabled: bool | None = None) -> None:
+        self.label = label
+        self.enabled = sys.stderr.isatty() if enabled is None else enabled
+        self._last = -1
+
+    def __call__(self, fraction: float) -> None:
+        if not self.enabled:
+            return
+        pct = max(0, min(100, int(fraction * 100)))
+        if pct != self._last:
+            self._last = pct
+            bar = "#" * (pct // 4) + "." * (25 - pct // 4)
+            print(f"\r{self.label} [{bar}] {pct:3d}%", end="", file=sys.stderr, flush=True)
+
+    def done(self) -> None:
+        if self.enabled:
+            print(file=sys.stderr)
+
+
+def parse_controller(text: str) -> dict[str, Any]:
+    """'fosmc:tuned' -> {"kind": "fosmc", "preset": "tuned"}; 'smc', 'pid' -> their kind."""
+    kind, _, preset = text.strip().partition(":")
+    spec: dict[str, Any] = {"kind": kind}
+    if preset:
+        spec["preset"] = preset
+    return spec
+
+
+def _print_summary(s: dict[str, Any], out: Path) -> None:
+    print(f"mission {s['mission']}  controller {s['controller']}:{s['preset']}  "
+          f"({s['transport']}, {s['real_time_factor']:.1f}x real time)")
+    print(f"  RMS position error {s['rms_position_error_m']:.4f} m, max "
+          f"{s['max_position_error_m']:.4f} m (from t = {s['metrics_window_s'][0]:g} s); "
+          f"RMS attitude error {s['rms_attitude_error_rad']:.4f} rad")
+    print(f"  chattering U1 {s['chattering_index']['U1']:.3g} N/s; saturated "
+          f"{s['saturation_fraction']:.1%} of ticks")
+    print(f"  report: {out}")
+
+
+def _run(args: argparse.Namespace) -> int:
+    from fosmc_link.flight import FlightError, default_out_dir, fly_mission
+    from fosmc_link.mission import DEFAULT_MISSION, MissionError, load_mission
+
+    try:
+        mission = load_mission(args.mission or DEFAULT_MISSION)
+    except MissionError as exc:
+        print(f"fosmc-link: {exc}", file=sys.stderr)
+        return EXIT_MISSION
+    out = args.out or default_out_dir(mission)
+    progress = Progress(f"{mission.name}", None if not args.quiet else False)
+    try:
+        result = fly_mission(mission, out, transport="in-process" if args.in_process
+                             else "mavlink", figures=not args.no_figures, progress=progress,
+                             gcs_target=args.gcs_port)
+    except FlightError as exc:
+        progress.done()
+        print(f"fosmc-link: flight failed: {exc}", file=sys.stderr)
+        return EXIT_FLIGHT
+    except KeyboardInterrupt:
+        progress.done()
+        print("fosmc-link: interrupted; both processes stopped", file=sys.stderr)
+        return 130
+    progress.done()
+    _print_summary(result.summary, out)
+    if result.failures:
+        print(f"FAILED: {result.failures[0]}" + (f" (+{len(result.failures) - 1} more)"
+                                                 if len(result.failures) > 1 else ""))
+        return EXIT_FAILED
+    print("PASSED" if result.mission.expect else "done (no [expect] block)")
+    return EXIT_OK
+
+
+def _compare(args: argparse.Namespace) -> int:
+    from fosmc_link.flight import FlightError, default_out_dir, fly_mission
+    from fosmc_link.mission import DEFAULT_MISSION, MissionError, load_mission
+    from fosmc_link.plots import write_comparison
+
+    try:
+        base = load_mission(args.mission or DEFAULT_MISSION)
+        names = (args.controllers.split(",") if args.controllers
+                 else base.raw.get("compare", ["fosmc:tuned", "fosmc:tuned-beta0", "smc", "pid"]))
+        missions = [(n, base.with_controller(parse_controller(n))) for n in names]
+    except MissionError as exc:
+        print(f"fosmc-link: {exc}", file=sys.stderr)
+        return EXIT_MISSION
+    out = args.out or default_out_dir(base).with_name(default_out_dir(base).name + "-compare")
+    results = []
+    for name, m in missions:
+        progress = Progress(name, None if not args.quiet else False)
+        try:
+            r = fly_mission(m, out / name.replace(":", "-"), figures=not args.no_figures,
+                            transport="in-process" if args.in_process else "mavlink",
+                            progress=progress)
+        except FlightError as exc:
+            progress.done()
+            print(f"fosmc-link: {name}: flight failed: {exc}", file=sys.stderr)
+            return EXIT_FLIGHT
+        progress.done()
+        results.append((name, r))
+    rows = [{"controller": n, "rms_position_error_m": r.summary["rms_position_error_m"],
+             "max_position_error_m": r.summary["max_position_error_m"],
+             "rms_attitude_error_rad": r.summary["rms_attitude_error_rad"],
+             "chattering_U1_n_s": r.summary["chattering_index"]["U1"],
+             "chattering_U2_n_m_s": r.summary["chattering_index"]["U2"],
+             "saturation_fraction": r.summary["saturation_fraction"],
+             "passed": r.passed} for n, r in results]
+    (out / "comparison.json").write_text(json.dumps(rows, indent=2))
+    header = ("| controller | RMS pos (m) | max pos (m) | RMS att (rad) | chatter U1 (N/s) "
+              "| chatter U2 (N·m/s) | saturated |")
+    lines = [header, "|" + "---|" * 7]
+    for row in rows:
+        lines.append(f"| {row['controller']} | {row['rms_position_error_m']:.4g} | "
+                     f"{row['max_position_error_m']:.4g} | {row['rms_attitude_error_rad']:.4g} | "
+                     f"{row['chattering_U1_n_s']:.4g} | {row['chattering_U2_n_m_s']:.4g} | "
+                     f"{row['saturation_fraction']:.1%} |")
+    table = "\n".join(lines)
+    (out / "comparison.md").write_text(f"# {base.name}: controller comparison\n\n{table}\n")
+    if not args.no_figures:
+        write_comparison([r.flight for _, r in results], [n for n, _ in results], out)
+    print(table)
+    print(f"report: {out}")
+    return EXIT_OK
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="fosmc-link", description=__doc__)
+    parser = argparse.ArgumentParser(prog="fosmc-link", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="fly a mission end to end (bridge + controller)")
+    run.add_argument("mission", nargs="?", help="mission file or shipped name "
+                     "(default: paper-example-2)")
+    run.add_argument("--out", type=Path, help="report folder (default runs/<name>-<time>)")
+    run.add_argument("--in-process", action="store_true", help="no MAVLink: one process")
+    run.add_argument("--no-figures", action="store_true")
+    run.add_argument("--gcs-port", type=int, help="also send telemetry to a ground station "
+                     "listening on this UDP port of 127.0.0.1 (e.g. 14550)")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.set_defaults(func=_run)
+    cmp_ = sub.add_parser("compare", help="fly one mission with several controllers")
+    cmp_.add_argument("mission", nargs="?")
+    cmp_.add_argument("--controllers", help="comma list, e.g. fosmc:tuned,fosmc:paper,smc,pid")
+    cmp_.add_argument("--out", type=Path)
+    cmp_.add_argument("--in-process", action="store_true")
+    cmp_.add_argument("--no-figures", action="store_true")
+    cmp_.add_argument("--quiet", action="store_true")
+    cmp_.set_defaults(func=_compare)
+    ctl = sub.add_parser("control", help="the offboard controller process (flies a bridge)")
+    from fosmc_link.offboard import add_arguments, control_main
+
+    add_arguments(ctl)
+    ctl.set_defaults(func=control_main)
     hc = sub.add_parser("hover-check", help="open-loop hover of the JSBSim plant")
     hc.add_argument("--duration", type=float, default=10.0, help="seconds (default 10)")
     hc.add_argument("--dt", type=float, default=0.001, help="physics step, s (default 0.001)")

@@ -254,6 +254,18 @@ class FaultInjector:
                 kept.append(slot)
         self._slots = kept
 
+    def end(self, fault: Fault, t_s: float) -> None:
+        """End one fault (as added) at `t_s`; removed if it had not started by then."""
+        kept: list[_Slot] = []
+        for slot in self._slots:
+            if slot.fault is fault or slot.fault == fault:
+                if fault.start_s >= t_s:
+                    continue
+                if fault.end_s is None or fault.end_s > t_s:
+                    slot.fault = dataclasses.replace(fault, end_s=float(t_s))
+            kept.append(slot)
+        self._slots = kept
+
     # -- hot path -----------------------------------------------------------
     def apply(self, t_s: float, motor_cmd: object) -> FaultResult:
         """The command the actuators deliver at `t_s` for the commanded `motor_cmd`."""

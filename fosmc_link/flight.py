@@ -1,0 +1,328 @@
+"""Fly a mission end to end and write its report (the Python API behind `fosmc-link run`).
+
+    from fosmc_link.flight import fly_mission
+    result = fly_mission("paper-example-2", out_dir="runs/ex2")
+    assert result.passed, result.failures
+
+Over MAVLink (the default) it starts the bridge (`fosmc-sitl`) and the offboard
+controller (`fosmc-link control`) as two processes on free UDP ports of
+127.0.0.1, waits for both, and stops them on any error or Ctrl-C, so no child
+outlives it. `transport="in-process"` flies the same mission without sockets
+(fast tests); in lockstep both give the same trajectory bit for bit.
+
+The run folder holds: flight.tlog (everything the bridge sent and received),
+timeseries.csv (controller internals and bridge truth, one row per tick),
+bridge.csv and controller.csv (each side's own log), sim.json and
+controller.json (what each process was given), the processes' logs,
+summary.json and the figures.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fosmc_link.factory import build_controller, build_trajectory
+from fosmc_link.link import free_udp_port
+from fosmc_link.mission import Mission, load_mission
+from fosmc_link.result import SERIES, FlightResult
+
+BRIDGE_COLUMNS = ("motor_cmd_applied", "fault_true", "dist_true", "fault_clipped")
+
+
+class FlightError(RuntimeError):
+    """A flight that could not be completed; the message says which process and why."""
+
+
+@dataclass
+class MissionResult:
+    mission: Mission
+    flight: FlightResult
+    summary: dict[str, Any]
+    out_dir: Path | None
+    failures: list[str] = field(default_factory=list)
+    figures: list[Path] = field(default_factory=list)
+
+    @property
+    def passed(self) -> bool:
+        return not self.failures
+
+
+# -- merging the two sides' logs ---------------------------------------------------
+def _read_csv(path: Path) -> tuple[list[str], list[list[str]]]:
+    with path.open(newline="") as fh:
+        rows = list(csv.reader(fh))
+    if not rows:
+        raise FlightError(f"{path} is empty")
+    return rows[0], rows[1:]
+
+
+def merge_logs(controller_csv: Path, bridge_csv: Path, meta: dict[str, Any]) -> FlightResult:
+    """One FlightResult from the controller's internals and the bridge's truth, by tick."""
+    c_head, c_rows = _read_csv(controller_csv)
+    b_head, b_rows = _read_csv(bridge_csv)
+    n = min(len(c_rows), len(b_rows))
+    c_idx = {name: i for i, name in enumerate(c_head)}
+    b_idx = {name: i for i, name in enumerate(b_head)}
+    data: dict[str, np.ndarray] = {}
+    c_num = np.array([[float(v) for v in row] for row in c_rows[:n]]) if n else np.zeros(
+        (0, len(c_head)))
+    b_num_cols = [i for i, name in enumerate(b_head) if name not in ("active_faults", "event")]
+    b_num = np.array([[float(row[i]) for i in b_num_cols] for row in b_rows[:n]]) if n else \
+        np.zeros((0, len(b_num_cols)))
+    b_pos = {b_head[i]: j for j, i in enumerate(b_num_cols)}
+    for name, width in SERIES.items():
+        cols = [name] if width == 1 else [f"{name}[{i}]" for i in range(width)]
+        if name in BRIDGE_COLUMNS:
+            arr = b_num[:, [b_pos[c] for c in cols]]
+        else:
+            arr = c_num[:, [c_idx[c] for c in cols]]
+        data[name] = arr[:, 0] if width == 1 else arr
+    active = [row[b_idx["active_faults"]] for row in b_rows[:n]]
+    return FlightResult(data=data, meta=dict(meta), active_faults=active)
+
+
+# -- expectations ---------------------------------------------------------------------
+def evaluate(result: FlightResult, mission: Mission) -> tuple[dict[str, Any], list[str]]:
+    """The figures of summary.json and the list of broken expectations (one line each)."""
+    e = mission.expect
+    start = e.get("metrics_from_s", 5.0 if mission.duration_s > 10 else 0.0)
+    metrics = result.metrics(start)
+    failures: list[str] = []
+
+    def check(name: str, value: float, limit_key: str, unit: str) -> None:
+        if limit_key in e and not (value <= e[limit_key]):
+            failures.append(f"{name} {value:.4g} {unit} > expected {e[limit_key]:.4g} {unit}")
+
+    check("RMS position error", metrics["rms_position_error_m"], "rms_position_error_m", "m")
+    check("max position error", metrics["max_position_error_m"], "max_position_error_m", "m")
+    check("RMS attitude error", metrics["rms_attitude_error_rad"], "rms_attitude_error_rad",
+          "rad")
+    onsets = mission.fault_onsets_s
+    after = e.get("max_position_error_after_s", onsets[0] if onsets else start)
+    metrics["max_position_error_after_fault_m"] = result.max_position_error_m(after)
+    dz = result.altitude_deviation_m(onsets[0] if onsets else start)
+    metrics["max_altitude_deviation_m"] = dz
+    check("max altitude deviation", dz, "max_altitude_deviation_m", "m")
+    check("chattering of U1", metrics["chattering_index"]["U1"], "max_chattering_u1_n_s", "N/s")
+    if "recover_within_m" in e and onsets:
+        band = e["recover_within_m"]
+        t = result.t_s
+        w = t >= onsets[0]
+        dzs = np.abs(result.position_m[w, 2] - result.ref_position_m[w, 2])
+        outside = np.nonzero(dzs > band)[0]
+        recovered_s = (t[w][outside[-1]] - onsets[0]) if len(outside) else 0.0
+        metrics["altitude_recovery_s"] = float(recovered_s)
+        if "recover_within_s" in e and recovered_s > e["recover_within_s"]:
+            failures.append(f"altitude back within {band:g} m after {recovered_s:.3g} s > "
+                            f"expected {e['recover_within_s']:g} s")
+    if onsets:
+        metrics.update(fault_estimate_figures(result, onsets[0]))
+        if "fault_estimate_rel_error" in e:
+            within = metrics["fault_estimate_first_within_10pct_s"]
+            limit = e.get("fault_estimate_within_s", math.inf)
+            if within is None or within > limit:
+                failures.append(f"f_hat_1 not within {e['fault_estimate_rel_error']:.0%} of the "
+                                f"injected f_1 within {limit:g} s (first: {within})")
+    return metrics, failures
+
+
+def fault_estimate_figures(result: FlightResult, onset_s: float,
+                           rel: float = 0.1) -> dict[str, Any]:
+    """How fast f_hat_1 reaches the injected f_1, and the lumped thrust-channel estimate.
+
+    f_1 and d_z both enter z'' as accelerations and both estimates integrate s_z, so
+    only f_1/m + d_z is observable from z (docs/controller.md). We report both."""
+    t = result.t_s
+    w = t >= onset_s
+    f_true, f_hat = result.fault_true[w, 0], result.fault_hat[w, 0]
+    ok = (np.abs(f_true) > 1e-9) & (np.abs(f_hat - f_true) <= rel * np.abs(f_true))
+    first = float(t[w][np.argmax(ok)] - onset_s) if np.any(ok) else None
+    m = result.meta.get("mass_kg", 0.53)
+    lumped_true = result.fault_true[w, 0] / m + result.dist_true[w, 2]
+    lumped_hat = result.fault_hat[w, 0] / m + result.dist_hat[w, 0]
+    return {
+        "fault_estimate_first_within_10pct_s": first,
+        "fault_estimate_rel_error_final": float(abs(f_hat[-1] - f_true[-1]) / abs(f_true[-1]))
+        if len(f_true) and abs(f_true[-1]) > 1e-9 else None,
+        "lumped_z_estimate_rms_error_m_s2": float(np.sqrt(np.mean(
+            (lumped_hat - lumped_true) ** 2))) if len(lumped_true) else None,
+    }
+
+
+def write_report(result: FlightResult, mission: Mission, out_dir: Path, *,
+                 figures: bool = True) -> MissionResult:
+    metrics, failures = evaluate(result, mission)
+    kind, preset = mission.label()
+    summary = {
+        "mission": mission.name, "source": mission.source, "controller": kind,
+        "preset": preset, "transport": result.meta.get("transport"),
+        "duration_s": mission.duration_s, "seed": mission.seed,
+        "real_time_factor": result.meta.get("real_time_factor"),
+        **metrics, "expect": mission.expect, "passed": not failures, "failures": failures,
+        "faults": mission.faults, "disturbance": mission.disturbance,
+    }
+    for k in ("bridge", "controller_process"):
+        if k in result.meta:
+            summary[k] = result.meta[k]
+    out_dir.mkdir(parents=True, exist_ok=True)
+    result.write_csv(out_dir / "timeseries.csv")
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=_jsonable))
+    paths = result.plot(out_dir) if figures else []
+    return MissionResult(mission, result, summary, out_dir, failures, paths)
+
+
+def _jsonable(v: Any) -> Any:
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    if isinstance(v, (np.floating, np.integer)):
+        return v.item()
+    return str(v)
+
+
+# -- processes -----------------------------------------------------------------------
+def _spawn(args: list[str], log: Path) -> subprocess.Popen:
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    fh = log.open("w")
+    try:
+        return subprocess.Popen(args, stdout=fh, stderr=subprocess.STDOUT, env=env)
+    finally:
+        fh.close()
+
+
+def _stop(procs: list[subprocess.Popen]) -> None:
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(signal.SIGTERM)
+    deadline = time.monotonic() + 3.0
+    for p in procs:
+        try:
+            p.wait(max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+
+
+def _tail(path: Path, lines: int = 5) -> str:
+    try:
+        return " | ".join(path.read_text().strip().splitlines()[-lines:])
+    except OSError:
+        return ""
+
+
+def fly_over_mavlink(mission: Mission, out_dir: Path, *, gcs_target: int | None = None,
+                     progress: Callable[[float], None] | None = None,
+                     timeout_s: float | None = None) -> FlightResult:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    sim_port, gcs_port = free_udp_port(), free_udp_port()
+    (out_dir / "sim.json").write_text(json.dumps(
+        mission.sim_config(sim_port=sim_port, gcs_port=gcs_port, gcs_target=gcs_target),
+        indent=2))
+    (out_dir / "controller.json").write_text(json.dumps(mission.controller_config(), indent=2))
+    py = sys.executable
+    bridge_cmd = [py, "-m", "sitl.bridge", "--config", str(out_dir / "sim.json"),
+                  "--tlog", str(out_dir / "flight.tlog"), "--csv", str(out_dir / "bridge.csv"),
+                  "--summary", str(out_dir / "bridge_summary.json")]
+    ctl_cmd = [py, "-m", "fosmc_link.cli", "control", "--config",
+               str(out_dir / "controller.json"), "--bridge", f"127.0.0.1:{sim_port}",
+               "--log", str(out_dir / "controller.csv"),
+               "--summary", str(out_dir / "controller_summary.json"),
+               "--peer-timeout", str(mission.sim.get("peer_timeout_s", 10.0))]
+    limit = timeout_s if timeout_s is not None else 120.0 + 5.0 * mission.duration_s
+    wall0 = time.perf_counter()
+    procs: list[subprocess.Popen] = []
+    try:
+        procs.append(_spawn(bridge_cmd, out_dir / "bridge.log"))
+        procs.append(_spawn(ctl_cmd, out_dir / "controller.log"))
+        bridge, ctl = procs
+        while True:
+            codes = [p.poll() for p in procs]
+            if all(c is not None for c in codes):
+                break
+            for p, name, log in ((bridge, "bridge", "bridge.log"),
+                                 (ctl, "controller", "controller.log")):
+                code = p.poll()
+                if code not in (None, 0):
+                    raise FlightError(f"the {name} exited with code {code}: "
+                                      f"{_tail(out_dir / log)}")
+            if time.perf_counter() - wall0 > limit:
+                raise FlightError(f"flight did not finish within {limit:g} s of wall time")
+            if progress is not None:
+                progress(_progress_of(out_dir / "controller.csv", mission.duration_s))
+            time.sleep(0.1)
+    except KeyboardInterrupt:
+        _stop(procs)
+        raise
+    except BaseException:
+        _stop(procs)
+        raise
+    wall = time.perf_counter() - wall0
+    for name in ("bridge", "controller"):
+        code = procs[0 if name == "bridge" else 1].returncode
+        if code != 0:
+            raise FlightError(f"the {name} exited with code {code}: "
+                              f"{_tail(out_dir / (name + '.log'))}")
+    meta = {"transport": "mavlink-udp", "wall_time_s": wall,
+            "real_time_factor": mission.duration_s / wall,
+            "bridge": json.loads((out_dir / "bridge_summary.json").read_text()),
+            "controller_process": json.loads((out_dir / "controller_summary.json").read_text())}
+    return merge_logs(out_dir / "controller.csv", out_dir / "bridge.csv", meta)
+
+
+def _progress_of(csv_path: Path, duration_s: float) -> float:
+    try:
+        with csv_path.open("rb") as fh:
+            fh.seek(max(0, csv_path.stat().st_size - 2048))
+            tail = fh.read().splitlines()
+        return float(tail[-2].split(b",")[0]) / duration_s if len(tail) > 2 else 0.0
+    except (OSError, ValueError, IndexError):
+        return 0.0
+
+
+def fly_in_process(mission: Mission,
+                   progress: Callable[[float], None] | None = None) -> FlightResult:
+    from fosmc_link.runner import fly
+    from sitl.config import SimConfig
+
+    sim = SimConfig.from_dict(mission.sim_config(sim_port=0, gcs_port=0, gcs_target=None),
+                              mission.source)
+    controller = build_controller(mission.controller, mission.control_hz)
+    return fly(sim, controller, build_trajectory(mission.trajectory), progress)
+
+
+def default_out_dir(mission: Mission, root: Path = Path("runs")) -> Path:
+    stamp = datetime.now(UTC).strftime("%Y%m%d-%H%M%S")
+    return root / f"{mission.name}-{stamp}"
+
+
+def fly_mission(mission: Mission | str | Path, out_dir: Path | str | None = None, *,
+                transport: str = "mavlink", figures: bool = True,
+                progress: Callable[[float], None] | None = None,
+                gcs_target: int | None = None) -> MissionResult:
+    """Fly a mission (object, file or shipped name) and write its report to `out_dir`."""
+    if not isinstance(mission, Mission):
+        mission = load_mission(mission)
+    out = Path(out_dir) if out_dir is not None else default_out_dir(mission)
+    if transport == "mavlink":
+        result = fly_over_mavlink(mission, out, gcs_target=gcs_target, progress=progress)
+    elif transport == "in-process":
+        result = fly_in_process(mission, progress)
+    else:
+        raise ValueError(f"transport must be 'mavlink' or 'in-process', got {transport!r}")
+    kind, preset = mission.label()
+    result.meta.update(mission=mission.name, controller=kind, preset=preset,
+                       fault_onsets_s=mission.fault_onsets_s)
+    return write_report(result, mission, out, figures=figures)

@@ -1,0 +1,214 @@
+"""MAVLink 2 over UDP: one socket, one parser, counters and a telemetry log.
+
+Generic plumbing shared by the offboard controller's transport and the SITL
+bridge (docs/architecture.md says why this one module is shared). It knows
+nothing of control laws or of JSBSim.
+
+- Each UDP datagram is parsed on its own: the parser state is cleared before
+  every datagram, so a truncated frame cannot swallow the next good one.
+- Several messages sent together go out in one datagram (one system call).
+- Everything sent and received can go to a .tlog: per message an 8-byte
+  big-endian timestamp in microseconds, then the raw frame (mavutil reads it).
+- Signing: with a 32-byte key, outgoing frames are signed and unsigned or
+  wrongly signed incoming frames are rejected and counted.
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import socket
+import struct
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import BinaryIO
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+Address = tuple[str, int]
+MAX_DATAGRAM = 65535
+
+
+class LinkError(RuntimeError):
+    """A socket that cannot be opened or used; the message names the address."""
+
+
+@dataclass
+class LinkCounters:
+    datagrams_received: int = 0
+    datagrams_sent: int = 0
+    messages_received: int = 0
+    messages_sent: int = 0
+    bad_data: int = 0  # frames that failed the CRC, length or framing checks
+    bad_signature: int = 0  # signed link: unsigned or wrongly signed frames
+    dropped_by_filter: int = 0  # parsed but refused by the endpoint's owner (counted there)
+    by_type: dict[str, int] = field(default_factory=dict)
+
+    def as_dict(self) -> dict[str, object]:
+        return {
+            "datagrams_received": self.datagrams_received,
+            "datagrams_sent": self.datagrams_sent,
+            "messages_received": self.messages_received,
+            "messages_sent": self.messages_sent,
+            "bad_data": self.bad_data,
+            "bad_signature": self.bad_signature,
+            "dropped_by_filter": self.dropped_by_filter,
+        }
+
+
+def open_udp(bind: Address) -> socket.socket:
+    """A UDP socket bound to `bind`; a port in use raises LinkError naming it."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        sock.bind(bind)
+    except OSError as exc:
+        sock.close()
+        if exc.errno == errno.EADDRINUSE:
+            raise LinkError(f"UDP port {bind[1]} on {bind[0]} is already in use") from None
+        raise LinkError(f"cannot bind UDP {bind[0]}:{bind[1]}: {exc.strerror}") from None
+    return sock
+
+
+def free_udp_port(host: str = "127.0.0.1") -> int:
+    """A port the OS says is free now (another process may still take it)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind((host, 0))
+        return int(s.getsockname()[1])
+
+
+class MavlinkEndpoint:
+    """A bound UDP socket speaking MAVLink 2 as (system_id, component_id)."""
+
+    def __init__(
+        self,
+        bind: Address,
+        *,
+        system_id: int,
+        component_id: int,
+        remote: Address | None = None,
+        tlog: BinaryIO | None = None,
+        clock_usec: Callable[[], int] | None = None,
+        signing_key: bytes | None = None,
+        link_id: int = 0,
+    ) -> None:
+        self.sock = open_udp(bind)
+        self.address: Address = self.sock.getsockname()
+        self.remote = remote
+        self.mav = mavlink2.MAVLink(None, system_id, component_id)
+        self.mav.robust_parsing = True
+        self.counters = LinkCounters()
+        self.tlog = tlog
+        self.clock_usec = clock_usec or (lambda: int(time.time() * 1e6))
+        self._ts = struct.Struct(">Q")
+        if signing_key is not None:
+            if len(signing_key) != 32:
+                raise LinkError("a MAVLink 2 signing key must be 32 bytes")
+            self.mav.signing.secret_key = signing_key
+            self.mav.signing.link_id = link_id
+            self.mav.signing.sign_outgoing = True
+            # the timestamp must move forward; start from the MAVLink epoch (2015-01-01)
+            self.mav.signing.timestamp = int((time.time() - 1420070400) * 1e5)
+            self.mav.signing.allow_unsigned_callback = None
+        self.signed = signing_key is not None
+
+    # -- sending ------------------------------------------------------------------
+    def pack(self, msg: mavlink2.MAVLink_message) -> bytes:
+        return msg.pack(self.mav)
+
+    def send(self, msgs: Iterable[mavlink2.MAVLink_message], addr: Address | None = None) -> int:
+        """Pack `msgs` into one datagram and send it; returns the bytes sent (0: no peer)."""
+        target = addr or self.remote
+        frames = [m.pack(self.mav) for m in msgs]
+        if target is None or not frames:
+            return 0
+        data = b"".join(frames)
+        try:
+            self.sock.sendto(data, target)
+        except OSError as exc:
+            raise LinkError(f"send to {target[0]}:{target[1]} failed: {exc.strerror}") from None
+        self.counters.datagrams_sent += 1
+        self.counters.messages_sent += len(frames)
+        if self.tlog is not None:
+            ts = self._ts.pack(self.clock_usec())
+            self.tlog.write(b"".join(ts + f for f in frames))
+        return len(data)
+
+    # -- receiving ----------------------------------------------------------------
+    def receive(
+        self, timeout_s: float | None
+    ) -> tuple[list[mavlink2.MAVLink_message], Address | None]:
+        """One datagram's messages (or [] on timeout). Bad frames are counted, never returned."""
+        self.sock.settimeout(timeout_s)
+        try:
+            data, addr = self.sock.recvfrom(MAX_DATAGRAM)
+        except TimeoutError:
+            return [], None
+        except BlockingIOError:
+            return [], None
+        except OSError as exc:
+            if exc.errno in (errno.ECONNREFUSED, errno.EAGAIN):
+                return [], None
+            raise LinkError(f"receive on {self.address[0]}:{self.address[1]} failed: "
+                            f"{exc.strerror}") from None
+        return self.parse(data), addr
+
+    def parse(self, data: bytes) -> list[mavlink2.MAVLink_message]:
+        self.counters.datagrams_received += 1
+        mav = self.mav
+        # a datagram stands alone: forget whatever a previous one left half-parsed
+        mav.buf = bytearray()
+        mav.buf_index = 0
+        mav.expected_length = mavlink2.HEADER_LEN_V1 + 2
+        mav.have_prefix_error = False
+        good: list[mavlink2.MAVLink_message] = []
+        try:
+            msgs = mav.parse_buffer(data) or []
+        except (mavlink2.MAVError, struct.error, ValueError, IndexError, TypeError):
+            self.counters.bad_data += 1
+            return good
+        for m in msgs:
+            if isinstance(m, mavlink2.MAVLink_bad_data):
+                if "signature" in str(getattr(m, "reason", "")).lower():
+                    self.counters.bad_signature += 1
+                else:
+                    self.counters.bad_data += 1
+                continue
+            if self.signed and not getattr(m, "_signed", False):
+                self.counters.bad_signature += 1
+                continue
+            good.append(m)
+        self.counters.messages_received += len(good)
+        if self.tlog is not None and good:
+            ts = self._ts.pack(self.clock_usec())
+            self.tlog.write(b"".join(ts + bytes(m.get_msgbuf()) for m in good))
+        return good
+
+    def fileno(self) -> int:
+        return self.sock.fileno()
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+def read_signing_key(path: str | None, env: str = "FOSMC_MAVLINK_KEY") -> bytes | None:
+    """A 32-byte key from a file (hex or raw) or from the environment, never the command line."""
+    text: str | bytes | None = None
+    if path:
+        raw = Path(path).read_bytes()
+        text = raw.strip() if len(raw.strip()) == 64 else raw
+    elif os.environ.get(env):
+        text = os.environ[env].strip()
+    if text is None:
+        return None
+    if isinstance(text, str):
+        text = text.encode()
+    if len(text) == 64:
+        try:
+            return bytes.fromhex(text.decode())
+        except ValueError:
+            pass
+    if len(text) != 32:
+        raise LinkError("a MAVLink signing key must be 32 bytes or 64 hex digits")
+    return bytes(text)

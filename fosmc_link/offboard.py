@@ -1,0 +1,223 @@
+"""The offboard controller process (`fosmc-link control`).
+
+It waits for the bridge, arms, and flies: for every state it receives it runs the
+controller once and answers with HIL_ACTUATOR_CONTROLS stamped with that state's
+time. A state sent again (the bridge resends when a reply was lost) gets the same
+answer again, so the controller steps exactly once per tick and a lockstep flight
+is deterministic. It logs its internals per tick (CSV) and prints a summary at the
+end of the flight and on Ctrl-C.
+
+Exit codes: 0 flight complete; 2 bad configuration; 3 the bridge went silent;
+4 too many non-finite states; 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+
+from fosmc_link.controller import Controller, ControlOutput, NonFiniteStateError
+from fosmc_link.factory import SpecError, build_controller, build_trajectory
+from fosmc_link.frames import VehicleState, vehicle_state_from_truth
+from fosmc_link.link import LinkError, read_signing_key
+from fosmc_link.trajectories import FlatOutput, Trajectory
+from fosmc_link.transport import HilMavlinkLink, LinkLost, VehicleLink
+
+EXIT_OK, EXIT_CONFIG, EXIT_LINK_LOST, EXIT_NONFINITE, EXIT_INTERRUPTED = 0, 2, 3, 4, 130
+MAX_NONFINITE = 25  # consecutive bad states before the controller disarms and exits
+
+CONTROLLER_COLUMNS: dict[str, int] = {
+    "t_s": 1, "position_m": 3, "velocity_m_s": 3, "euler_rad": 3, "ref_position_m": 3,
+    "ref_yaw_rad": 1, "attitude_ref_rad": 3, "u_demand": 4, "u_achieved": 4, "motor_cmd": 4,
+    "saturated": 1, "tilt_limited": 1, "s": 4, "fault_hat": 4, "dist_hat": 4,
+}
+
+
+def _say(msg: str) -> None:
+    print(f"fosmc-link: {msg}", file=sys.stderr, flush=True)
+
+
+def controller_row(state: VehicleState, ref: FlatOutput, out: ControlOutput) -> list[float]:
+    return [state.t_s, *state.position_m, *state.velocity_m_s, *state.euler_rad,
+            *ref.position_m, ref.yaw_rad, *out.attitude_ref_rad, *out.u_demand,
+            *out.u_achieved, *out.motor_cmd, float(out.saturated), float(out.tilt_limited),
+            *out.s, *out.fault_hat, *out.dist_hat]
+
+
+def csv_header(columns: dict[str, int]) -> str:
+    names = []
+    for k, w in columns.items():
+        names += [k] if w == 1 else [f"{k}[{i}]" for i in range(w)]
+    return ",".join(names)
+
+
+def motor_command_on_the_wire(out: ControlOutput) -> np.ndarray:
+    """HIL_ACTUATOR_CONTROLS carries float32: round here so every path sees the same value."""
+    return np.asarray(out.motor_cmd, dtype=np.float32).astype(float)
+
+
+@dataclass
+class OffboardStats:
+    ticks: int = 0
+    resent_states: int = 0
+    nonfinite_states: int = 0
+    saturated_ticks: int = 0
+    wall_s: float = 0.0
+    t_end_s: float = 0.0
+    max_position_error_m: float = 0.0
+    sum_sq_error: float = 0.0
+    exit_reason: str = ""
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def summary(self) -> dict[str, Any]:
+        rms = (self.sum_sq_error / self.ticks) ** 0.5 if self.ticks else float("nan")
+        return {"ticks": self.ticks, "t_end_s": self.t_end_s, "wall_s": self.wall_s,
+                "real_time_factor": self.t_end_s / self.wall_s if self.wall_s else None,
+                "rms_position_error_m": rms, "max_position_error_m": self.max_position_error_m,
+                "saturated_ticks": self.saturated_ticks, "resent_states": self.resent_states,
+                "nonfinite_states": self.nonfinite_states, "exit": self.exit_reason,
+                **self.extra}
+
+
+class Offboard:
+    def __init__(self, controller: Controller, trajectory: Trajectory, link: VehicleLink,
+                 log: TextIO | None = None, peer_timeout_s: float = 5.0) -> None:
+        self.controller = controller
+        self.trajectory = trajectory
+        self.link = link
+        self.log = log
+        self.peer_timeout_s = peer_timeout_s
+        self.stats = OffboardStats()
+        self._stop = False
+        if log is not None:
+            log.write(csv_header(CONTROLLER_COLUMNS) + "\n")
+
+    def stop(self, *_: object) -> None:
+        self._stop = True
+
+    def run(self) -> int:
+        stats = self.stats
+        self.controller.reset()
+        last_usec: int | None = None
+        last_cmd = np.zeros(4)
+        armed = True
+        bad_run = 0
+        start = time.perf_counter()
+        try:
+            self.link.wait_for_vehicle(self.peer_timeout_s)
+            while not self._stop:
+                sample = self.link.receive_state(self.peer_timeout_s)
+                if sample is None:
+                    stats.exit_reason = "flight complete"
+                    return EXIT_OK
+                if sample.time_usec == last_usec:  # the bridge resent: answer the same
+                    stats.resent_states += 1
+                    self.link.send_motors(sample.time_usec, last_cmd, armed)
+                    continue
+                state = vehicle_state_from_truth(sample.time_usec, sample.position_ned_m,
+                                                 sample.velocity_ned_m_s,
+                                                 sample.quaternion_wxyz,
+                                                 sample.body_rate_frd_rad_s)
+                ref = self.trajectory.update(state.t_s)
+                try:
+                    out = self.controller.update(state, ref)
+                except NonFiniteStateError:
+                    stats.nonfinite_states += 1
+                    bad_run += 1
+                    if bad_run >= MAX_NONFINITE:
+                        self.link.send_motors(sample.time_usec, np.zeros(4), False)
+                        stats.exit_reason = f"{bad_run} non-finite states in a row: disarmed"
+                        return EXIT_NONFINITE
+                    self.link.send_motors(sample.time_usec, last_cmd, armed)  # hold
+                    last_usec = sample.time_usec
+                    continue
+                bad_run = 0
+                last_cmd = motor_command_on_the_wire(out)
+                self.link.send_motors(sample.time_usec, last_cmd, armed)
+                last_usec = sample.time_usec
+                stats.ticks += 1
+                stats.t_end_s = state.t_s
+                stats.saturated_ticks += int(out.saturated)
+                err = float(np.linalg.norm(state.position_m - ref.position_m))
+                stats.sum_sq_error += err * err
+                stats.max_position_error_m = max(stats.max_position_error_m, err)
+                if self.log is not None:
+                    self.log.write(",".join(repr(float(v))
+                                            for v in controller_row(state, ref, out)) + "\n")
+            stats.exit_reason = "interrupted"
+            return EXIT_INTERRUPTED
+        except LinkLost as exc:
+            stats.exit_reason = str(exc)
+            _say(f"error: {exc}")
+            return EXIT_LINK_LOST
+        finally:
+            stats.wall_s = time.perf_counter() - start
+            if self.log is not None:
+                self.log.flush()
+
+
+def load_config(path: Path | None, overrides: dict[str, Any]) -> dict[str, Any]:
+    cfg: dict[str, Any] = {"controller": {"kind": "fosmc", "preset": "tuned"},
+                           "trajectory": {"kind": "hover", "position_m": [0.0, 0.0, 2.0]},
+                           "control_hz": 250}
+    if path is not None:
+        cfg.update(json.loads(path.read_text()))
+    cfg.update({k: v for k, v in overrides.items() if v is not None})
+    unknown = sorted(set(cfg) - {"controller", "trajectory", "control_hz", "peer_timeout_s"})
+    if unknown:
+        raise SpecError(f"controller config: unknown key(s) {unknown}")
+    return cfg
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", type=Path, help="controller config (JSON): controller, "
+                   "trajectory, control_hz")
+    p.add_argument("--bridge", default="127.0.0.1:14560", help="bridge address host:port "
+                   "(default 127.0.0.1:14560)")
+    p.add_argument("--control-hz", type=int, help="control rate (default 250)")
+    p.add_argument("--log", type=Path, help="write the controller's time series (CSV)")
+    p.add_argument("--tlog", type=Path, help="write a MAVLink telemetry log")
+    p.add_argument("--summary", type=Path, help="write the summary as JSON at exit")
+    p.add_argument("--peer-timeout", type=float, default=5.0,
+                   help="seconds of bridge silence before giving up (default 5)")
+    p.add_argument("--key-file", help="MAVLink 2 signing key file (or $FOSMC_MAVLINK_KEY)")
+
+
+def control_main(args: argparse.Namespace) -> int:
+    try:
+        cfg = load_config(args.config, {"control_hz": args.control_hz})
+        controller = build_controller(cfg["controller"], int(cfg["control_hz"]))
+        trajectory = build_trajectory(cfg["trajectory"])
+        host, _, port = args.bridge.rpartition(":")
+        key = read_signing_key(args.key_file)
+        tlog = args.tlog.open("wb") if args.tlog else None
+        link = HilMavlinkLink((host or "127.0.0.1", int(port)), signing_key=key, tlog=tlog)
+    except (SpecError, ValueError, OSError, LinkError, json.JSONDecodeError) as exc:
+        _say(f"error: {exc}")
+        return EXIT_CONFIG
+    log = args.log.open("w") if args.log else None
+    off = Offboard(controller, trajectory, link, log, args.peer_timeout)
+    signal.signal(signal.SIGINT, off.stop)
+    signal.signal(signal.SIGTERM, off.stop)
+    code = off.run()
+    summary = off.stats.summary()
+    summary["controller"] = controller.name
+    summary["link"] = link.endpoint.counters.as_dict()
+    _say(f"{summary['exit']}: {summary['ticks']} ticks, t = {summary['t_end_s']:.3f} s, "
+         f"RMS error {summary['rms_position_error_m']:.4f} m, "
+         f"max {summary['max_position_error_m']:.4f} m")
+    if args.summary:
+        args.summary.write_text(json.dumps(summary, indent=2))
+    link.close()
+    for fh in (log, tlog):
+        if fh is not None:
+            fh.close()
+    return code

@@ -1,0 +1,158 @@
+"""Transport adapters between the controller and a vehicle.
+
+The control core never sees MAVLink: it gets `StateSample`s and returns four
+normalised motor commands. `VehicleLink` is the contract; `HilMavlinkLink` is the
+adapter for the fosmc-sitl bridge, which speaks PX4's simulator (HIL) protocol.
+An adapter for a real autopilot would implement the same three calls
+(docs/mavlink.md, "A real autopilot link").
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink2
+
+from fosmc_link.link import Address, MavlinkEndpoint
+
+CONTROLLER_SYSTEM_ID = 1
+CONTROLLER_COMPONENT_ID = 191  # MAV_COMP_ID_ONBOARD_COMPUTER
+BRIDGE_SYSTEM_ID = 1
+ARMED = mavlink2.MAV_MODE_FLAG_SAFETY_ARMED
+LOCKSTEP_FLAG = 1  # HIL_ACTUATOR_CONTROLS.flags bit 0
+
+
+class LinkLost(RuntimeError):
+    """The vehicle stopped talking; the message says for how long."""
+
+
+@dataclass(frozen=True, slots=True)
+class StateSample:
+    """Ground truth at `time_usec` (sim time), NED/FRD, as the bridge sends it (float32)."""
+
+    time_usec: int
+    position_ned_m: tuple[float, float, float]
+    velocity_ned_m_s: tuple[float, float, float]
+    quaternion_wxyz: tuple[float, float, float, float]
+    body_rate_frd_rad_s: tuple[float, float, float]
+
+
+class VehicleLink(Protocol):
+    finished: bool
+
+    def wait_for_vehicle(self, timeout_s: float) -> None: ...
+
+    def receive_state(self, timeout_s: float) -> StateSample | None: ...
+
+    def send_motors(self, time_usec: int, motor_cmd: np.ndarray, armed: bool) -> None: ...
+
+    def close(self) -> None: ...
+
+
+class HilMavlinkLink:
+    """The controller's end of the bridge's HIL link (UDP, MAVLink 2)."""
+
+    def __init__(self, bridge: Address, bind: Address = ("127.0.0.1", 0), *,
+                 signing_key: bytes | None = None, tlog=None) -> None:
+        self.endpoint = MavlinkEndpoint(bind, system_id=CONTROLLER_SYSTEM_ID,
+                                        component_id=CONTROLLER_COMPONENT_ID, remote=bridge,
+                                        signing_key=signing_key, tlog=tlog,
+                                        clock_usec=lambda: self._last_usec)
+        self.bridge = bridge
+        self.finished = False
+        self.final_text = ""
+        self.wrong_system = 0
+        self.incomplete = 0
+        self._last_usec = 0
+        self._pending: StateSample | None = None
+        mav = self.endpoint.mav
+        self._heartbeat = mav.heartbeat_encode(mavlink2.MAV_TYPE_ONBOARD_CONTROLLER,
+                                               mavlink2.MAV_AUTOPILOT_INVALID, 0, 0,
+                                               mavlink2.MAV_STATE_ACTIVE)
+        self._controls = [0.0] * 16
+
+    def _heartbeat_now(self) -> None:
+        self.endpoint.send([self._heartbeat])
+
+    def _read(self, timeout_s: float) -> StateSample | None:
+        msgs, addr = self.endpoint.receive(timeout_s)
+        if addr is None:
+            return None
+        pos = vel = quat = rates = None
+        t_usec = None
+        for m in msgs:
+            if m.get_srcSystem() != BRIDGE_SYSTEM_ID:
+                self.wrong_system += 1
+                continue
+            kind = m.get_type()
+            if kind == "HIL_STATE_QUATERNION":
+                t_usec = int(m.time_usec)
+            elif kind == "LOCAL_POSITION_NED":
+                pos, vel = (m.x, m.y, m.z), (m.vx, m.vy, m.vz)
+            elif kind == "ATTITUDE_QUATERNION":
+                quat = (m.q1, m.q2, m.q3, m.q4)
+                rates = (m.rollspeed, m.pitchspeed, m.yawspeed)
+            elif kind == "STATUSTEXT" and "flight complete" in str(m.text):
+                self.finished = True
+                self.final_text = str(m.text)
+        if t_usec is None:
+            return None
+        if pos is None or quat is None:
+            self.incomplete += 1
+            return None
+        values = (*pos, *vel, *quat, *rates)
+        if not all(np.isfinite(values)):
+            self.incomplete += 1
+            return None
+        self._last_usec = t_usec
+        return StateSample(t_usec, pos, vel, quat, rates)  # type: ignore[arg-type]
+
+    def wait_for_vehicle(self, timeout_s: float) -> None:
+        """Send HEARTBEATs until the bridge answers with a state; LinkLost after `timeout_s`."""
+        start = time.monotonic()
+        print(f"fosmc-link: waiting for the bridge at udp {self.bridge[0]}:{self.bridge[1]} "
+              "(HIL_STATE_QUATERNION)", flush=True)
+        while True:
+            self._heartbeat_now()
+            sample = self._read(0.25)
+            if sample is not None:
+                self._pending = sample
+                return
+            if time.monotonic() - start > timeout_s:
+                raise LinkLost(f"no state from the bridge at {self.bridge[0]}:{self.bridge[1]} "
+                               f"after {timeout_s:g} s")
+
+    def receive_state(self, timeout_s: float) -> StateSample | None:
+        """The next state; None when the bridge said the flight is complete.
+        LinkLost when nothing arrives for `timeout_s`."""
+        if self._pending is not None:
+            sample, self._pending = self._pending, None
+            return sample
+        deadline = time.monotonic() + timeout_s
+        next_hb = time.monotonic() + 1.0
+        while True:
+            now = time.monotonic()
+            if now >= deadline:
+                raise LinkLost(f"the bridge at {self.bridge[0]}:{self.bridge[1]} has been "
+                               f"silent for {timeout_s:g} s")
+            sample = self._read(min(deadline - now, 0.5))
+            if self.finished:
+                return None
+            if sample is not None:
+                return sample
+            if time.monotonic() >= next_hb:  # keep the bridge's view of us fresh
+                next_hb += 1.0
+                self._heartbeat_now()
+
+    def send_motors(self, time_usec: int, motor_cmd: np.ndarray, armed: bool) -> None:
+        controls = self._controls
+        controls[0], controls[1], controls[2], controls[3] = (float(v) for v in motor_cmd)
+        msg = self.endpoint.mav.hil_actuator_controls_encode(
+            time_usec, controls, ARMED if armed else 0, LOCKSTEP_FLAG)
+        self.endpoint.send([msg])
+
+    def close(self) -> None:
+        self.endpoint.close()

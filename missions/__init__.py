@@ -1,0 +1,1 @@
+"""Shipped mission files (installed as `fosmc_missions`); see fosmc_link.mission."""

@@ -1,0 +1,659 @@
+"""The SITL bridge: JSBSim behind MAVLink 2 over UDP (console script `fosmc-sitl`).
+
+It speaks PX4's simulator protocol to the offboard controller on one socket and
+ground-station telemetry on another (docs/mavlink.md lists every message, port
+and rate):
+
+- to the controller, every control tick: HIL_STATE_QUATERNION (ground truth),
+  LOCAL_POSITION_NED and ATTITUDE_QUATERNION (the same truth in float32, which
+  the controller uses), HIL_SENSOR; HIL_GPS at 10 Hz;
+- from the controller: HIL_ACTUATOR_CONTROLS, motors in controls[0..3] in [0, 1],
+  mode bit 128 = armed; motors stay at 0 until armed;
+- to ground stations: HEARTBEAT, SYS_STATUS, ATTITUDE, LOCAL_POSITION_NED,
+  GLOBAL_POSITION_INT, ACTUATOR_OUTPUT_STATUS (motors after faults), STATUSTEXT;
+  from them PARAM_REQUEST_LIST/READ, PARAM_SET and COMMAND_LONG
+  (MAV_CMD_INJECT_FAILURE, gated by the parameter SYS_FAILURE_EN).
+
+Clock: in lockstep (the default) the bridge is the clock master: it sends the
+state at sim time t, waits for the actuator message stamped t, then steps to the
+next tick. In real time it steps at the wall clock's pace (times a speed factor),
+holds the last command, and cuts the motors (failsafe) when no command arrived for
+`command_timeout_s`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import select
+import signal
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, BinaryIO, TextIO
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink2
+
+from fosmc_link.link import LinkError, MavlinkEndpoint, read_signing_key
+from sitl.config import (
+    BRIDGE_COMPONENT_ID,
+    BRIDGE_SYSTEM_ID,
+    CONTROLLER_COMPONENT_ID,
+    CONTROLLER_SYSTEM_ID,
+    ConfigError,
+    SimConfig,
+)
+from sitl.faults import Fault, FaultError
+from sitl.plant import PlantState
+from sitl.vehicle import SimulatedVehicle, truth_fields
+
+ARMED = mavlink2.MAV_MODE_FLAG_SAFETY_ARMED  # 128
+FAILURE_UNIT_MOTOR = 101  # FAILURE_UNIT_SYSTEM_MOTOR
+MAV_CMD_INJECT_FAILURE = 420
+#: FAILURE_TYPE -> how the bridge realises it on a motor (docs/mavlink.md)
+FAILURE_TYPES = {0: "ok", 1: "off", 2: "stuck", 4: "wrong", 5: "slow"}
+EXIT_OK, EXIT_CONFIG, EXIT_PEER_LOST, EXIT_INTERRUPTED = 0, 2, 3, 130
+
+GCS_PERIODS_S = {  # ground-station message periods, in simulation time
+    "HEARTBEAT": 1.0, "SYS_STATUS": 1.0, "ATTITUDE": 0.02, "LOCAL_POSITION_NED": 1 / 30,
+    "GLOBAL_POSITION_INT": 0.1, "ACTUATOR_OUTPUT_STATUS": 0.1,
+}
+GPS_PERIOD_S = 0.1
+EARTH_FIELD_NED_GAUSS = np.array([0.21, 0.01, 0.43])  # roughly Zurich's field
+
+
+def _log(msg: str) -> None:
+    print(f"fosmc-sitl: {msg}", file=sys.stderr, flush=True)
+
+
+@dataclass
+class BridgeCounters:
+    actuator_messages: int = 0
+    rejected_controls: int = 0  # NaN, inf, out of [0, 1], or wrong length
+    wrong_system: int = 0  # from a system/component that is not the controller
+    stale_controls: int = 0  # stamped with a time other than the one awaited
+    unknown_messages: int = 0
+    commands: int = 0
+    params_set: int = 0
+    resent_states: int = 0
+    failsafes: int = 0
+
+    def as_dict(self) -> dict[str, int]:
+        return dict(self.__dict__)
+
+
+class FaultParameters:
+    """MAVLink parameters that inject faults (so `param set` in MAVProxy does it).
+
+    FLT_<T>_RHO, FLT_<T>_BIAS, FLT_<T>_DRIFT for T in M1..M4 (motors) and U1..U4
+    (virtual channels): setting one to a non-neutral value starts that fault now
+    (replacing the previous parameter fault of that kind on T); the neutral value
+    (1, 0, 0) ends it. SYS_FAILURE_EN gates MAV_CMD_INJECT_FAILURE.
+    FLT_INJ_RHO and FLT_INJ_BIAS size the SLOW and WRONG failure types.
+    """
+
+    KINDS = {"RHO": ("loss_of_effectiveness", "rho", 1.0), "BIAS": ("bias", "bias", 0.0),
+             "DRIFT": ("drift", "rate", 0.0)}
+
+    def __init__(self, vehicle: SimulatedVehicle, failure_enabled: bool) -> None:
+        self.vehicle = vehicle
+        self.values: dict[str, float] = {"SYS_FAILURE_EN": 1.0 if failure_enabled else 0.0,
+                                         "FLT_INJ_RHO": 0.5, "FLT_INJ_BIAS": 0.2}
+        for t in ("M1", "M2", "M3", "M4", "U1", "U2", "U3", "U4"):
+            for k, (_, _, neutral) in self.KINDS.items():
+                self.values[f"FLT_{t}_{k}"] = neutral
+        self._active: dict[str, Fault] = {}
+
+    @staticmethod
+    def target_name(t: str) -> str:
+        return f"motor{t[1]}" if t[0] == "M" else t
+
+    def set(self, name: str, value: float, t_s: float) -> str | None:
+        """Apply a PARAM_SET; returns an error text, or None when accepted."""
+        if name not in self.values:
+            return f"unknown parameter {name}"
+        if not math.isfinite(value):
+            return f"{name}: value must be finite"
+        if name == "SYS_FAILURE_EN":
+            if value not in (0.0, 1.0):
+                return "SYS_FAILURE_EN must be 0 or 1"
+        elif name.startswith("FLT_INJ_"):
+            pass
+        else:
+            _, t, k = name.split("_")
+            kind, attr, neutral = self.KINDS[k]
+            old = self._active.pop(name, None)
+            if old is not None:
+                self.vehicle.faults.end(old, t_s)
+            if value != neutral:
+                try:
+                    fault = Fault(self.target_name(t), kind, t_s, **{attr: value})
+                except FaultError as exc:
+                    return str(exc)
+                self.vehicle.faults.add(fault)
+                self._active[name] = fault
+        self.values[name] = float(value)
+        return None
+
+
+class BridgeLog:
+    """The bridge's time series: one CSV row per control tick."""
+
+    COLUMNS = (["t_s"] + [f"position_ned_m[{i}]" for i in range(3)]
+               + [f"velocity_ned_m_s[{i}]" for i in range(3)]
+               + [f"euler_frd_rad[{i}]" for i in range(3)]
+               + [f"body_rate_frd_rad_s[{i}]" for i in range(3)]
+               + [f"motor_cmd_in[{i}]" for i in range(4)]
+               + [f"motor_cmd_applied[{i}]" for i in range(4)]
+               + [f"fault_true[{i}]" for i in range(4)]
+               + [f"dist_true[{i}]" for i in range(6)]
+               + ["fault_clipped", "armed", "failsafe", "active_faults", "event"])
+
+    def __init__(self, fh: TextIO | None) -> None:
+        self.fh = fh
+        self.rows = 0
+        if fh is not None:
+            fh.write(",".join(self.COLUMNS) + "\n")
+
+    def write(self, state: PlantState, cmd_in: np.ndarray, tick: Any, armed: bool,
+              failsafe: bool, event: str) -> None:
+        if self.fh is None:
+            return
+        nums = [state.t_s, *state.position_ned_m, *state.velocity_ned_m_s, *state.euler_frd_rad,
+                *state.body_rate_frd_rad_s, *cmd_in, *tick.fault.motor_cmd, *tick.fault.fault_u,
+                *tick.disturbance_paper_accel, float(tick.fault.clipped), float(armed),
+                float(failsafe)]
+        text = ",".join(repr(float(v)) for v in nums)
+        self.fh.write(f'{text},"{";".join(tick.fault.active)}","{event}"\n')
+        self.rows += 1
+
+
+@dataclass
+class ControlSample:
+    time_usec: int
+    motor_cmd: np.ndarray
+    armed: bool
+    received_wall_s: float
+
+
+@dataclass
+class Bridge:
+    config: SimConfig
+    tlog: BinaryIO | None = None
+    csv: TextIO | None = None
+    signing_key: bytes | None = None
+    counters: BridgeCounters = field(default_factory=BridgeCounters)
+
+    def __post_init__(self) -> None:
+        cfg = self.config
+        self.vehicle = cfg.build_vehicle()
+        clock = self._sim_usec
+        self.sim = MavlinkEndpoint(cfg.sim_bind, system_id=BRIDGE_SYSTEM_ID,
+                                   component_id=BRIDGE_COMPONENT_ID, tlog=self.tlog,
+                                   clock_usec=clock, signing_key=self.signing_key)
+        self.gcs = MavlinkEndpoint(cfg.gcs_bind, system_id=BRIDGE_SYSTEM_ID,
+                                   component_id=BRIDGE_COMPONENT_ID, remote=cfg.gcs_target,
+                                   tlog=self.tlog, clock_usec=clock, signing_key=self.signing_key)
+        self.gcs_peers: set[tuple[str, int]] = set()
+        if cfg.gcs_target is not None:
+            self.gcs_peers.add(cfg.gcs_target)
+        self.params = FaultParameters(self.vehicle, cfg.failure_injection_enabled)
+        self.log = BridgeLog(self.csv)
+        self.controller_addr: tuple[str, int] | None = None
+        self.latest: ControlSample | None = None
+        self.failsafe = False
+        self.events: list[str] = []
+        self._pending_event = ""
+        self._next_gcs = dict.fromkeys(GCS_PERIODS_S, 0.0)
+        self._next_gps = 0.0
+        self._stop = False
+        self._tick_usec = 1_000_000 // cfg.control_hz
+
+    # -- time -----------------------------------------------------------------
+    def _sim_usec(self) -> int:
+        return round(self.vehicle.t_s * 1e6)
+
+    def event(self, text: str) -> None:
+        t = self.vehicle.t_s
+        line = f"t={t:.3f}s {text}"
+        self.events.append(line)
+        self._pending_event = (self._pending_event + "; " if self._pending_event else "") + text
+        _log(line)
+
+    # -- messages to the controller ------------------------------------------------
+    def state_messages(self, s: PlantState) -> list:
+        mav = self.sim.mav
+        tf = truth_fields(s)
+        t_ms = tf.time_usec // 1000
+        q = list(tf.quaternion_wxyz)
+        p, qr, r = tf.body_rate_frd_rad_s
+        vel_cm = np.clip(np.round(s.velocity_ned_m_s * 100), -32767, 32767).astype(int)
+        acc_mg = np.clip(np.round(s.specific_force_frd_m_s2 / 9.80665 * 1000), -32767,
+                         32767).astype(int)
+        air_cm = min(65535, round(float(np.linalg.norm(s.air_velocity_ned_m_s)) * 100))
+        lat, lon = round(s.latitude_deg * 1e7), round(s.longitude_deg * 1e7)
+        alt_mm = round(s.altitude_m * 1000)
+        msgs = [
+            mav.hil_state_quaternion_encode(tf.time_usec, q, p, qr, r, lat, lon, alt_mm,
+                                            *vel_cm.tolist(), air_cm, air_cm, *acc_mg.tolist()),
+            mav.local_position_ned_encode(t_ms, *tf.position_ned_m, *tf.velocity_ned_m_s),
+            mav.attitude_quaternion_encode(t_ms, *q, p, qr, r),
+        ]
+        if self.config.px4_sensors:
+            msgs.append(self._hil_sensor(s, tf.time_usec))
+            if s.t_s + 1e-9 >= self._next_gps:
+                self._next_gps += GPS_PERIOD_S
+                msgs.append(self._hil_gps(s, tf.time_usec, lat, lon, alt_mm))
+        return msgs
+
+    def _hil_sensor(self, s: PlantState, time_usec: int):
+        w, x, y, z = s.quaternion_wxyz
+        # NED -> FRD rotation (transpose of the body-to-NED matrix of the quaternion)
+        r_bn = np.array([
+            [1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)],
+            [2 * (x * y - w * z), 1 - 2 * (x * x + z * z), 2 * (y * z + w * x)],
+            [2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)],
+        ])
+        mag = r_bn @ EARTH_FIELD_NED_GAUSS
+        alt = s.altitude_m
+        temp_k = 288.15 - 0.0065 * alt
+        pressure_hpa = 1013.25 * (temp_k / 288.15) ** 5.2558
+        f = s.specific_force_frd_m_s2
+        g = s.body_rate_frd_rad_s
+        return self.sim.mav.hil_sensor_encode(
+            time_usec, f[0], f[1], f[2], g[0], g[1], g[2], mag[0], mag[1], mag[2],
+            pressure_hpa, 0.0, alt, temp_k - 273.15, 0x1FFF)
+
+    def _hil_gps(self, s: PlantState, time_usec: int, lat: int, lon: int, alt_mm: int):
+        v = s.velocity_ned_m_s
+        ground = math.hypot(v[0], v[1])
+        cog = round((math.degrees(math.atan2(v[1], v[0])) % 360) * 100) if ground > 0.1 else 65535
+        vn, ve, vd = (max(-32767, min(32767, round(c * 100))) for c in v)
+        return self.sim.mav.hil_gps_encode(time_usec, 3, lat, lon, alt_mm, 50, 80,
+                                           min(65534, round(ground * 100)), vn, ve, vd, cog, 12)
+
+    def send_state(self, s: PlantState) -> None:
+        if self.controller_addr is not None:
+            self.sim.send(self.state_messages(s), self.controller_addr)
+
+    # -- ground station ------------------------------------------------------------
+    def send_gcs(self, s: PlantState, motors_out: np.ndarray) -> None:
+        if not self.gcs_peers:
+            return
+        t = s.t_s
+        mav = self.gcs.mav
+        msgs = []
+        due = [k for k, nxt in self._next_gcs.items() if t + 1e-9 >= nxt]
+        for k in due:
+            self._next_gcs[k] += GCS_PERIODS_S[k]
+            t_ms = round(t * 1000)
+            if k == "HEARTBEAT":
+                armed = self.latest is not None and self.latest.armed and not self.failsafe
+                base = mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (ARMED if armed else 0)
+                msgs.append(mav.heartbeat_encode(mavlink2.MAV_TYPE_QUADROTOR,
+                                                 mavlink2.MAV_AUTOPILOT_GENERIC, base, 0,
+                                                 mavlink2.MAV_STATE_ACTIVE if armed
+                                                 else mavlink2.MAV_STATE_STANDBY))
+            elif k == "SYS_STATUS":
+                sensors = 0x20 | 0x8 | 0x1  # gps, absolute pressure, 3d gyro
+                msgs.append(mav.sys_status_encode(sensors, sensors, sensors, 0, 12000, -1, -1,
+                                                  0, 0, 0, 0, 0, 0))
+            elif k == "ATTITUDE":
+                e, r = s.euler_frd_rad, s.body_rate_frd_rad_s
+                msgs.append(mav.attitude_encode(t_ms, *e, *r))
+            elif k == "LOCAL_POSITION_NED":
+                msgs.append(mav.local_position_ned_encode(t_ms, *s.position_ned_m,
+                                                          *s.velocity_ned_m_s))
+            elif k == "GLOBAL_POSITION_INT":
+                v = s.velocity_ned_m_s
+                hdg = round((math.degrees(s.euler_frd_rad[2]) % 360) * 100)
+                msgs.append(mav.global_position_int_encode(
+                    t_ms, round(s.latitude_deg * 1e7), round(s.longitude_deg * 1e7),
+                    round(s.altitude_m * 1000), round(-s.position_ned_m[2] * 1000),
+                    *(max(-32767, min(32767, round(c * 100))) for c in v), hdg))
+            elif k == "ACTUATOR_OUTPUT_STATUS":
+                out = [float(v) for v in motors_out] + [0.0] * 28
+                msgs.append(mav.actuator_output_status_encode(round(t * 1e6), 0b1111, out))
+        if msgs:
+            for peer in self.gcs_peers:
+                self.gcs.send(msgs, peer)
+
+    def statustext(self, text: str, severity: int = mavlink2.MAV_SEVERITY_INFO) -> None:
+        msg = self.gcs.mav.statustext_encode(severity, text.encode()[:50])
+        for peer in self.gcs_peers:
+            self.gcs.send([msg], peer)
+
+    def handle_gcs(self, msgs: list, addr: tuple[str, int]) -> None:
+        for m in msgs:
+            kind = m.get_type()
+            if kind == "HEARTBEAT":
+                if addr not in self.gcs_peers:
+                    self.gcs_peers.add(addr)
+                    _log(f"ground station at {addr[0]}:{addr[1]}")
+            elif kind == "PARAM_REQUEST_LIST":
+                self._send_params(addr)
+            elif kind == "PARAM_REQUEST_READ":
+                name = m.param_id if isinstance(m.param_id, str) else m.param_id.decode()
+                self._send_params(addr, only=name.rstrip("\x00"), index=m.param_index)
+            elif kind == "PARAM_SET":
+                self._param_set(m, addr)
+            elif kind == "COMMAND_LONG":
+                self._command(m, addr)
+            else:
+                self.counters.unknown_messages += 1
+
+    def _targets_us(self, m) -> bool:
+        return m.target_system in (0, BRIDGE_SYSTEM_ID)
+
+    def _send_params(self, addr, only: str | None = None, index: int = -1) -> None:
+        names = list(self.params.values)
+        msgs = []
+        for i, name in enumerate(names):
+            if only is not None and name != only and not (only == "" and i == index):
+                continue
+            msgs.append(self.gcs.mav.param_value_encode(
+                name.encode(), self.params.values[name], mavlink2.MAV_PARAM_TYPE_REAL32,
+                len(names), i))
+        for start in range(0, len(msgs), 8):  # a few per datagram
+            self.gcs.send(msgs[start:start + 8], addr)
+
+    def _param_set(self, m, addr) -> None:
+        if not self._targets_us(m):
+            self.counters.wrong_system += 1
+            return
+        name = (m.param_id if isinstance(m.param_id, str) else m.param_id.decode()).rstrip("\x00")
+        error = self.params.set(name, float(m.param_value), self.vehicle.t_s)
+        self.counters.params_set += 1
+        if error:
+            self.event(f"PARAM_SET {name} refused: {error}")
+            self.statustext(f"param {name}: {error}"[:50], mavlink2.MAV_SEVERITY_WARNING)
+        else:
+            self.event(f"PARAM_SET {name} = {float(m.param_value):g}")
+        self._send_params(addr, only=name)
+
+    def _command(self, m, addr) -> None:
+        self.counters.commands += 1
+        if not self._targets_us(m):
+            self.counters.wrong_system += 1
+            return
+        result = mavlink2.MAV_RESULT_UNSUPPORTED
+        if m.command == MAV_CMD_INJECT_FAILURE:
+            result = self._inject_failure(int(m.param1), int(m.param2), int(m.param3))
+        ack = self.gcs.mav.command_ack_encode(m.command, result, 0, 0, m.get_srcSystem(),
+                                              m.get_srcComponent())
+        self.gcs.send([ack], addr)
+
+    def _inject_failure(self, unit: int, ftype: int, instance: int) -> int:
+        if self.params.values["SYS_FAILURE_EN"] != 1.0:
+            self.event("INJECT_FAILURE denied: SYS_FAILURE_EN is 0")
+            return mavlink2.MAV_RESULT_DENIED
+        if unit != FAILURE_UNIT_MOTOR or ftype not in FAILURE_TYPES or not 0 <= instance <= 4:
+            return mavlink2.MAV_RESULT_UNSUPPORTED
+        motors = range(1, 5) if instance == 0 else [instance]
+        t = self.vehicle.t_s
+        how = FAILURE_TYPES[ftype]
+        for i in motors:
+            target = f"motor{i}"
+            self.vehicle.faults.clear(target, t)
+            if how == "off":
+                self.vehicle.faults.add(Fault(target, "off", t))
+            elif how == "stuck":
+                self.vehicle.faults.add(Fault(target, "stuck", t))
+            elif how == "wrong":
+                self.vehicle.faults.add(Fault(target, "bias", t,
+                                              bias=self.params.values["FLT_INJ_BIAS"]))
+            elif how == "slow":
+                self.vehicle.faults.add(Fault(target, "loss_of_effectiveness", t,
+                                              rho=self.params.values["FLT_INJ_RHO"]))
+        self.event(f"INJECT_FAILURE motor {instance or 'all'}: {how}")
+        return mavlink2.MAV_RESULT_ACCEPTED
+
+    # -- from the controller -------------------------------------------------------
+    def handle_sim(self, msgs: list, addr: tuple[str, int]) -> None:
+        for m in msgs:
+            if (m.get_srcSystem(), m.get_srcComponent()) != (CONTROLLER_SYSTEM_ID,
+                                                             CONTROLLER_COMPONENT_ID):
+                self.counters.wrong_system += 1
+                continue
+            kind = m.get_type()
+            if kind == "HEARTBEAT":
+                if self.controller_addr != addr:
+                    self.controller_addr = addr
+                    _log(f"controller at {addr[0]}:{addr[1]}")
+            elif kind == "HIL_ACTUATOR_CONTROLS":
+                self.counters.actuator_messages += 1
+                cmd = np.array(m.controls[:4], dtype=float)
+                if len(m.controls) < 4 or not np.all(np.isfinite(cmd)) or np.any(cmd < 0) \
+                        or np.any(cmd > 1):
+                    self.counters.rejected_controls += 1
+                    continue
+                self.controller_addr = addr
+                self.latest = ControlSample(int(m.time_usec), cmd, bool(m.mode & ARMED),
+                                            time.monotonic())
+            else:
+                self.counters.unknown_messages += 1
+
+    def poll(self, timeout_s: float) -> None:
+        """Wait up to `timeout_s` for traffic on either socket and handle one datagram each."""
+        ready, _, _ = select.select([self.sim.sock, self.gcs.sock], [], [], max(0.0, timeout_s))
+        for sock in ready:
+            ep = self.sim if sock is self.sim.sock else self.gcs
+            msgs, addr = ep.receive(0.0)
+            if addr is None:
+                continue
+            if ep is self.sim:
+                self.handle_sim(msgs, addr)
+            else:
+                self.handle_gcs(msgs, addr)
+
+    # -- the loops -----------------------------------------------------------------
+    def stop(self, *_: object) -> None:
+        self._stop = True
+
+    def wait_for_controller(self) -> bool:
+        _log(f"waiting for a controller on udp {self.sim.address[0]}:{self.sim.address[1]} "
+             "(HEARTBEAT from system 1, component 191)")
+        start = time.monotonic()
+        next_hb = 0.0
+        while self.controller_addr is None and not self._stop:
+            now = time.monotonic()
+            if now - start > self.config.peer_timeout_s:
+                return False
+            if now >= next_hb:  # let ground stations see the vehicle while we wait
+                next_hb = now + 1.0
+                self._next_gcs["HEARTBEAT"] = 0.0
+                self.send_gcs(self.vehicle.state(), np.zeros(4))
+            self.poll(0.1)
+        return self.controller_addr is not None
+
+    def _command_now(self) -> tuple[np.ndarray, bool]:
+        if self.latest is None or not self.latest.armed or self.failsafe:
+            return np.zeros(4), False
+        return self.latest.motor_cmd, True
+
+    def _step(self, state: PlantState) -> PlantState:
+        cmd, armed = self._command_now()
+        tick = self.vehicle.advance(cmd, self.config.steps_per_tick)
+        self.log.write(state, cmd, tick, armed, self.failsafe, self._pending_event)
+        self._pending_event = ""
+        self.send_gcs(state, tick.fault.motor_cmd)
+        return self.vehicle.state()
+
+    def run_lockstep(self) -> int:
+        cfg = self.config
+        if not self.wait_for_controller():
+            _log(f"no controller after {cfg.peer_timeout_s:g} s: giving up")
+            return EXIT_PEER_LOST
+        state = self.vehicle.state()
+        k = 0
+        while (cfg.n_ticks is None or k < cfg.n_ticks) and not self._stop:
+            t_usec = k * self._tick_usec
+            self.send_state(state)
+            waited = 0.0
+            last_send = time.monotonic()
+            while not self._stop and (self.latest is None or self.latest.time_usec != t_usec):
+                before = self.latest
+                self.poll(0.05)
+                if self.latest is not before and self.latest is not None \
+                        and self.latest.time_usec != t_usec:
+                    self.counters.stale_controls += 1
+                now = time.monotonic()
+                if now - last_send > 0.2:  # a datagram may be lost: send the state again
+                    waited += now - last_send
+                    last_send = now
+                    self.counters.resent_states += 1
+                    self.send_state(state)
+                    if waited > cfg.peer_timeout_s:
+                        self.event(f"controller silent for {waited:.1f} s: stopping")
+                        return EXIT_PEER_LOST
+            if self._stop:
+                break
+            state = self._step(state)
+            k += 1
+        self._finish(state)
+        return EXIT_INTERRUPTED if self._stop and cfg.n_ticks is not None and k < cfg.n_ticks \
+            else EXIT_OK
+
+    def run_realtime(self) -> int:
+        cfg = self.config
+        self.wait_for_controller()  # in real time we fly on (motors off) without one
+        state = self.vehicle.state()
+        tick_s = 1.0 / cfg.control_hz / cfg.speed_factor
+        start = time.monotonic()
+        last_cmd_wall = start
+        k = 0
+        while (cfg.n_ticks is None or k < cfg.n_ticks) and not self._stop:
+            self.send_state(state)
+            deadline = start + (k + 1) * tick_s
+            while not self._stop:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    break
+                before = self.latest
+                self.poll(remaining)
+                if self.latest is not before:
+                    last_cmd_wall = time.monotonic()
+                    if self.failsafe and self.latest is not None:
+                        self.failsafe = False
+                        self.event("commands again: failsafe cleared")
+            silent = time.monotonic() - last_cmd_wall
+            if not self.failsafe and self.latest is not None and silent > cfg.command_timeout_s:
+                self.failsafe = True
+                self.counters.failsafes += 1
+                self.event(f"failsafe: no actuator command for {silent:.2f} s "
+                           f"(timeout {cfg.command_timeout_s:g} s): motors off")
+                self.statustext("failsafe: controller lost, motors off",
+                                mavlink2.MAV_SEVERITY_CRITICAL)
+            state = self._step(state)
+            k += 1
+        self._finish(state)
+        return EXIT_OK
+
+    def _finish(self, state: PlantState) -> None:
+        text = f"flight complete t={state.t_s:.3f}"
+        if self.controller_addr is not None:
+            self.sim.send([self.sim.mav.statustext_encode(mavlink2.MAV_SEVERITY_NOTICE,
+                                                          text.encode())], self.controller_addr)
+        self.statustext(text)
+        self.event(text)
+
+    def run(self) -> int:
+        try:
+            return self.run_lockstep() if self.config.mode == "lockstep" else self.run_realtime()
+        finally:
+            if self.csv is not None:
+                self.csv.flush()
+            if self.tlog is not None:
+                self.tlog.flush()
+
+    def summary(self) -> dict[str, Any]:
+        return {
+            "t_end_s": self.vehicle.t_s,
+            "ticks_logged": self.log.rows,
+            "bridge": self.counters.as_dict(),
+            "sim_link": self.sim.counters.as_dict(),
+            "gcs_link": self.gcs.counters.as_dict(),
+            "plant_clamped_commands": self.vehicle.plant.counters.clamped_commands,
+            "events": self.events,
+        }
+
+    def close(self) -> None:
+        self.sim.close()
+        self.gcs.close()
+        self.vehicle.close()
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="fosmc-sitl", description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--config", type=Path, help="simulation config (JSON, see sitl/config.py)")
+    p.add_argument("--duration", type=float, help="seconds of simulation (default: forever)")
+    p.add_argument("--mode", choices=SimConfig.MODES, help="clock mode (default lockstep)")
+    p.add_argument("--speed", type=float, help="real-time speed factor (default 1)")
+    p.add_argument("--physics-hz", type=int)
+    p.add_argument("--control-hz", type=int)
+    p.add_argument("--sim-port", type=int, help="controller socket (default 14560)")
+    p.add_argument("--gcs-port", type=int, help="ground-station socket (default 14551)")
+    p.add_argument("--gcs-target", type=int, help="send telemetry to this port (default 14550)")
+    p.add_argument("--failure-injection", action="store_true",
+                   help="start with SYS_FAILURE_EN = 1")
+    p.add_argument("--tlog", type=Path, help="write a MAVLink telemetry log")
+    p.add_argument("--csv", type=Path, help="write the time series")
+    p.add_argument("--summary", type=Path, help="write counters and events as JSON at exit")
+    p.add_argument("--key-file", help="MAVLink 2 signing key file (or $FOSMC_MAVLINK_KEY)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        raw: dict[str, Any] = {}
+        if args.config:
+            raw = json.loads(args.config.read_text())
+        for key, value in (("duration_s", args.duration), ("mode", args.mode),
+                           ("speed_factor", args.speed), ("physics_hz", args.physics_hz),
+                           ("control_hz", args.control_hz)):
+            if value is not None:
+                raw[key] = value
+        if args.sim_port is not None:
+            raw["sim_bind"] = ["127.0.0.1", args.sim_port]
+        if args.gcs_port is not None:
+            raw["gcs_bind"] = ["127.0.0.1", args.gcs_port]
+        if args.gcs_target is not None:
+            raw["gcs_target"] = ["127.0.0.1", args.gcs_target]
+        if args.failure_injection:
+            raw["failure_injection_enabled"] = True
+        config = SimConfig.from_dict(raw, str(args.config or "command line"))
+        key = read_signing_key(args.key_file)
+    except (ConfigError, LinkError, OSError, json.JSONDecodeError) as exc:
+        _log(f"error: {exc}")
+        return EXIT_CONFIG
+    tlog = args.tlog.open("wb") if args.tlog else None
+    csv_fh = args.csv.open("w") if args.csv else None
+    try:
+        bridge = Bridge(config, tlog=tlog, csv=csv_fh, signing_key=key)
+    except (LinkError, ConfigError, FaultError) as exc:
+        _log(f"error: {exc}")
+        return EXIT_CONFIG
+    signal.signal(signal.SIGINT, bridge.stop)
+    signal.signal(signal.SIGTERM, bridge.stop)
+    _log(f"{config.mode}, physics {config.physics_hz} Hz, control {config.control_hz} Hz; "
+         f"ground stations: udp {bridge.gcs.address[0]}:{bridge.gcs.address[1]} -> "
+         f"{config.gcs_target}")
+    try:
+        code = bridge.run()
+    finally:
+        if args.summary:
+            args.summary.write_text(json.dumps(bridge.summary(), indent=2))
+        bridge.close()
+        for fh in (tlog, csv_fh):
+            if fh is not None:
+                fh.close()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,236 @@
+"""What the bridge simulates: one validated, JSON-friendly configuration.
+
+`SimConfig.from_dict` checks every key and value and names the bad one, so a
+mission file's mistake stops before a process starts. Times in s, positions in
+NED metres, rates in Hz.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from sitl.aircraft import AircraftParams, load_params
+from sitl.disturbances import Disturbance, make_disturbance
+from sitl.faults import Fault
+from sitl.plant import HomePosition, InitialState
+from sitl.vehicle import SimulatedVehicle
+
+Address = tuple[str, int]
+
+#: Documented default ports (README, "Ports").
+DEFAULT_SIM_PORT = 14560  # bridge <-> offboard controller (HIL messages)
+DEFAULT_GCS_PORT = 14551  # the bridge's ground-station socket
+DEFAULT_GCS_TARGET_PORT = 14550  # where ground stations listen (QGroundControl's default)
+
+BRIDGE_SYSTEM_ID = 1
+BRIDGE_COMPONENT_ID = 1  # MAV_COMP_ID_AUTOPILOT1: what ground stations look for
+CONTROLLER_SYSTEM_ID = 1
+CONTROLLER_COMPONENT_ID = 191  # MAV_COMP_ID_ONBOARD_COMPUTER
+
+
+class ConfigError(ValueError):
+    """A configuration value that cannot be used; the message names the key."""
+
+
+def _num(d: dict, key: str, where: str, default: Any = None, *, low: float | None = None,
+         positive: bool = False, integer: bool = False) -> Any:
+    if key not in d:
+        if default is None:
+            raise ConfigError(f"{where}: missing key '{key}'")
+        return default
+    v = d[key]
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise ConfigError(f"{where}: key '{key}' must be a finite number, got {v!r}")
+    if integer and float(v) != int(v):
+        raise ConfigError(f"{where}: key '{key}' must be an integer, got {v!r}")
+    if positive and v <= 0:
+        raise ConfigError(f"{where}: key '{key}' must be > 0, got {v!r}")
+    if low is not None and v < low:
+        raise ConfigError(f"{where}: key '{key}' must be >= {low}, got {v!r}")
+    return int(v) if integer else float(v)
+
+
+def _vec(d: dict, key: str, where: str, n: int, default: tuple) -> tuple:
+    v = d.get(key, default)
+    if not (isinstance(v, (list, tuple)) and len(v) == n
+            and all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+                    for x in v)):
+        raise ConfigError(f"{where}: key '{key}' must be a list of {n} finite numbers, got {v!r}")
+    return tuple(float(x) for x in v)
+
+
+def _check_keys(d: dict, allowed: set[str], where: str) -> None:
+    unknown = sorted(set(d) - allowed)
+    if unknown:
+        raise ConfigError(f"{where}: unknown key(s) {unknown}; expected any of {sorted(allowed)}")
+
+
+def _address(d: dict, key: str, where: str, default: Address) -> Address:
+    v = d.get(key)
+    if v is None:
+        return default
+    if isinstance(v, int) and not isinstance(v, bool):
+        v = [default[0], v]
+    if not (isinstance(v, (list, tuple)) and len(v) == 2 and isinstance(v[0], str)
+            and isinstance(v[1], int) and 0 <= v[1] <= 65535):
+        raise ConfigError(f"{where}: key '{key}' must be a port or [host, port], got {v!r}")
+    return (v[0], v[1])
+
+
+FAULT_KEYS = {"target", "kind", "start_s", "end_s", "rho", "bias", "rate", "stuck_value"}
+
+
+def fault_from_dict(d: dict, where: str) -> Fault:
+    if not isinstance(d, dict):
+        raise ConfigError(f"{where}: a fault must be a table, got {d!r}")
+    _check_keys(d, FAULT_KEYS, where)
+    try:
+        return Fault(**d)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{where}: {exc}") from None
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    duration_s: float | None = None  # None: run until stopped (real time)
+    physics_hz: int = 1000
+    control_hz: int = 250
+    mode: str = "lockstep"
+    speed_factor: float = 1.0  # real time only: 2 = twice as fast as the wall clock
+    command_timeout_s: float = 0.5  # real time: no command for this long -> failsafe
+    peer_timeout_s: float = 10.0  # lockstep: stop if the controller is silent this long
+    faults: tuple[Fault, ...] = ()
+    disturbance: dict = field(default_factory=lambda: {"kind": "none"})
+    wind_ned_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    turbulence: tuple[str, float, int] = ("none", 0.0, 0)
+    seed: int = 0
+    initial: InitialState = InitialState()
+    home: HomePosition = HomePosition()
+    terrain_below_home_m: float = 0.0
+    vehicle: dict = field(default_factory=dict)
+    sim_bind: Address = ("127.0.0.1", DEFAULT_SIM_PORT)
+    gcs_bind: Address = ("127.0.0.1", DEFAULT_GCS_PORT)
+    gcs_target: Address | None = ("127.0.0.1", DEFAULT_GCS_TARGET_PORT)
+    px4_sensors: bool = True  # HIL_SENSOR every tick and HIL_GPS at 10 Hz
+    failure_injection_enabled: bool = False  # SYS_FAILURE_EN at start
+
+    MODES = ("lockstep", "realtime")
+
+    @property
+    def steps_per_tick(self) -> int:
+        return self.physics_hz // self.control_hz
+
+    @property
+    def n_ticks(self) -> int | None:
+        return None if self.duration_s is None else round(self.duration_s * self.control_hz)
+
+    def aircraft(self) -> AircraftParams:
+        return load_params().with_overrides(self.vehicle)
+
+    def build_vehicle(self) -> SimulatedVehicle:
+        """The simulated vehicle this configuration describes (bridge and runner alike)."""
+        params = self.aircraft()
+        return SimulatedVehicle(
+            params, physics_dt_s=1.0 / self.physics_hz, faults=self.faults,
+            disturbance=self.make_disturbance(params), wind_ned_m_s=self.wind_ned_m_s,
+            turbulence=self.turbulence, seed=self.seed, initial=self.initial, home=self.home,
+            terrain_below_home_m=self.terrain_below_home_m)
+
+    def make_disturbance(self, params: AircraftParams) -> Disturbance:
+        d = dict(self.disturbance)
+        kind = d.pop("kind", "none")
+        return make_disturbance(kind, params, **d)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any], where: str = "sim config") -> SimConfig:
+        allowed = {"duration_s", "physics_hz", "control_hz", "mode", "speed_factor",
+                   "command_timeout_s", "peer_timeout_s", "faults", "disturbance",
+                   "wind_ned_m_s", "turbulence", "seed", "initial", "home",
+                   "terrain_below_home_m", "vehicle", "sim_bind", "gcs_bind", "gcs_target",
+                   "px4_sensors", "failure_injection_enabled"}
+        _check_keys(d, allowed, where)
+        duration = d.get("duration_s")
+        if duration is not None:
+            duration = _num(d, "duration_s", where, positive=True)
+        physics_hz = _num(d, "physics_hz", where, 1000, positive=True, integer=True)
+        control_hz = _num(d, "control_hz", where, 250, positive=True, integer=True)
+        if physics_hz % control_hz:
+            raise ConfigError(f"{where}: physics_hz ({physics_hz}) must be a multiple of "
+                              f"control_hz ({control_hz})")
+        mode = d.get("mode", "lockstep")
+        if mode not in cls.MODES:
+            raise ConfigError(f"{where}: key 'mode' must be one of {cls.MODES}, got {mode!r}")
+        faults_raw = d.get("faults", [])
+        if not isinstance(faults_raw, list):
+            raise ConfigError(f"{where}: key 'faults' must be a list of tables")
+        faults = tuple(fault_from_dict(f, f"{where}: faults[{i}]")
+                       for i, f in enumerate(faults_raw))
+        disturbance = d.get("disturbance", {"kind": "none"})
+        if not isinstance(disturbance, dict):
+            raise ConfigError(f"{where}: key 'disturbance' must be a table")
+        turb = d.get("turbulence", {})
+        if not isinstance(turb, dict):
+            raise ConfigError(f"{where}: key 'turbulence' must be a table")
+        _check_keys(turb, {"kind", "wind_at_20ft_m_s", "severity"}, f"{where}: turbulence")
+        turbulence = (str(turb.get("kind", "none")),
+                      _num(turb, "wind_at_20ft_m_s", f"{where}: turbulence", 0.0, low=0.0),
+                      _num(turb, "severity", f"{where}: turbulence", 3, low=0, integer=True))
+        ini = d.get("initial", {})
+        if not isinstance(ini, dict):
+            raise ConfigError(f"{where}: key 'initial' must be a table")
+        iw = f"{where}: initial"
+        _check_keys(ini, {"position_ned_m", "velocity_ned_m_s", "euler_frd_rad",
+                          "body_rate_frd_rad_s", "on_ground"}, iw)
+        initial = InitialState(
+            position_ned_m=_vec(ini, "position_ned_m", iw, 3, (0.0, 0.0, 0.0)),
+            velocity_ned_m_s=_vec(ini, "velocity_ned_m_s", iw, 3, (0.0, 0.0, 0.0)),
+            euler_frd_rad=_vec(ini, "euler_frd_rad", iw, 3, (0.0, 0.0, 0.0)),
+            body_rate_frd_rad_s=_vec(ini, "body_rate_frd_rad_s", iw, 3, (0.0, 0.0, 0.0)),
+            on_ground=bool(ini.get("on_ground", False)),
+        )
+        home_d = d.get("home", {})
+        hw = f"{where}: home"
+        _check_keys(home_d, {"latitude_deg", "longitude_deg", "altitude_m"}, hw)
+        dh = HomePosition()
+        home = HomePosition(_num(home_d, "latitude_deg", hw, dh.latitude_deg),
+                            _num(home_d, "longitude_deg", hw, dh.longitude_deg),
+                            _num(home_d, "altitude_m", hw, dh.altitude_m))
+        if not -90 < home.latitude_deg < 90 or not -180 <= home.longitude_deg <= 180:
+            raise ConfigError(f"{hw}: latitude must be in (-90, 90), longitude in [-180, 180]")
+        vehicle = d.get("vehicle", {})
+        if not isinstance(vehicle, dict):
+            raise ConfigError(f"{where}: key 'vehicle' must be a table")
+        try:
+            params = load_params().with_overrides(vehicle)
+        except ValueError as exc:
+            raise ConfigError(f"{where}: vehicle: {exc}") from None
+        gcs_target = d.get("gcs_target", ["127.0.0.1", DEFAULT_GCS_TARGET_PORT])
+        cfg = cls(
+            duration_s=duration, physics_hz=physics_hz, control_hz=control_hz, mode=mode,
+            speed_factor=_num(d, "speed_factor", where, 1.0, positive=True),
+            command_timeout_s=_num(d, "command_timeout_s", where, 0.5, positive=True),
+            peer_timeout_s=_num(d, "peer_timeout_s", where, 10.0, positive=True),
+            faults=faults, disturbance=dict(disturbance),
+            wind_ned_m_s=_vec(d, "wind_ned_m_s", where, 3, (0.0, 0.0, 0.0)),
+            turbulence=turbulence, seed=_num(d, "seed", where, 0, low=0, integer=True),
+            initial=initial, home=home,
+            terrain_below_home_m=_num(d, "terrain_below_home_m", where, 0.0, low=0.0),
+            vehicle=dict(vehicle),
+            sim_bind=_address(d, "sim_bind", where, ("127.0.0.1", DEFAULT_SIM_PORT)),
+            gcs_bind=_address(d, "gcs_bind", where, ("127.0.0.1", DEFAULT_GCS_PORT)),
+            gcs_target=None if gcs_target is None else _address(
+                {"gcs_target": gcs_target}, "gcs_target", where,
+                ("127.0.0.1", DEFAULT_GCS_TARGET_PORT)),
+            px4_sensors=bool(d.get("px4_sensors", True)),
+            failure_injection_enabled=bool(d.get("failure_injection_enabled", False)),
+        )
+        try:  # build the disturbance and turbulence once so their errors surface here
+            cfg.make_disturbance(params)
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"{where}: disturbance: {exc}") from None
+        if turbulence[0] not in ("none", "dryden", "tustin"):
+            raise ConfigError(f"{where}: turbulence: kind must be none, dryden or tustin, "
+                              f"got {turbulence[0]!r}")
+        return cfg
