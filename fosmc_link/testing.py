@@ -1,0 +1,44 @@
+"""A pytest plugin for scripted mission tests (registered as the `fosmc_link` plugin).
+
+    def test_my_controller_survives_a_motor_loss(fly):
+        result = fly("hover-motor-loss", controller={"kind": "fosmc", "preset": "tuned"})
+        assert result.passed, result.failures
+        assert result.summary["max_altitude_deviation_m"] < 0.05
+
+`fly(mission, **changes)` loads a mission (file or shipped name), applies top-level
+changes (controller=..., duration_s=..., expect=...), flies it over MAVLink with
+two processes (or `transport="in-process"`) into a temporary folder, and returns
+the `MissionResult` (summary, time series, figures, pass/fail).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from fosmc_link.flight import MissionResult, fly_mission
+from fosmc_link.mission import Mission, load_mission, mission_from_dict
+
+
+def prepare_mission(mission: str | Path | Mission, **changes: Any) -> Mission:
+    m = mission if isinstance(mission, Mission) else load_mission(mission)
+    if not changes:
+        return m
+    raw = {**m.raw, **changes}
+    return mission_from_dict(raw, m.source)
+
+
+@pytest.fixture
+def fly(tmp_path: Path) -> Callable[..., MissionResult]:
+    counter = iter(range(1_000_000))
+
+    def _fly(mission: str | Path | Mission, *, transport: str = "mavlink",
+             figures: bool = False, **changes: Any) -> MissionResult:
+        m = prepare_mission(mission, **changes)
+        out = tmp_path / f"{m.name}-{next(counter)}"
+        return fly_mission(m, out, transport=transport, figures=figures)
+
+    return _fly

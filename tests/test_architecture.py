@@ -1,0 +1,34 @@
+"""The house rules of docs/architecture.md, checked on the source."""
+
+import ast
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+CORE = ["fractional", "fosmc", "position_loop", "mixer", "pid", "trajectories", "frames",
+        "model", "controller"]
+
+
+def imports_of(path: Path) -> set[str]:
+    tree = ast.parse(path.read_text())
+    names = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.module:
+            names.add(node.module)
+    return names
+
+
+def test_control_core_is_pure():
+    for name in CORE:
+        mods = imports_of(ROOT / "fosmc_link" / f"{name}.py")
+        bad = {m for m in mods if m.split(".")[0] in
+               ("jsbsim", "sitl", "pymavlink", "socket", "subprocess", "select")}
+        assert not bad, f"fosmc_link/{name}.py imports {bad}"
+
+
+def test_simulator_never_imports_the_control_law():
+    for path in (ROOT / "sitl").glob("*.py"):
+        mods = imports_of(path)
+        bad = {m for m in mods if m.startswith("fosmc_link") and m != "fosmc_link.link"}
+        assert not bad, f"{path.name} imports {bad}"
