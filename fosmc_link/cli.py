@@ -162,10 +162,11 @@ def _compare(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="fosmc-link", description=__doc__,
+    parser = argparse.ArgumentParser(prog="fosmc-link", description=__doc__, allow_abbrev=False,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
-    run = sub.add_parser("run", help="fly a mission end to end (bridge + controller)")
+    run = sub.add_parser("run", allow_abbrev=False,
+                         help="fly a mission end to end (bridge + controller)")
     run.add_argument("mission", nargs="?", help="mission file or shipped name "
                      "(default: paper-example-2)")
     run.add_argument("--out", type=Path, help="report folder (default runs/<name>-<time>)")
@@ -175,7 +176,8 @@ def main(argv: list[str] | None = None) -> int:
                      "listening on this UDP port of 127.0.0.1 (e.g. 14550)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.set_defaults(func=_run)
-    cmp_ = sub.add_parser("compare", help="fly one mission with several controllers")
+    cmp_ = sub.add_parser("compare", allow_abbrev=False,
+                         help="fly one mission with several controllers")
     cmp_.add_argument("mission", nargs="?")
     cmp_.add_argument("--controllers", help="comma list, e.g. fosmc:tuned,fosmc:paper,smc,pid")
     cmp_.add_argument("--out", type=Path)
@@ -183,12 +185,14 @@ def main(argv: list[str] | None = None) -> int:
     cmp_.add_argument("--no-figures", action="store_true")
     cmp_.add_argument("--quiet", action="store_true")
     cmp_.set_defaults(func=_compare)
-    ctl = sub.add_parser("control", help="the offboard controller process (flies a bridge)")
+    ctl = sub.add_parser("control", allow_abbrev=False,
+                         help="the offboard controller process (flies a bridge)")
     from fosmc_link.offboard import add_arguments, control_main
 
     add_arguments(ctl)
     ctl.set_defaults(func=control_main)
-    hc = sub.add_parser("hover-check", help="open-loop hover of the JSBSim plant")
+    hc = sub.add_parser("hover-check", allow_abbrev=False,
+                         help="open-loop hover of the JSBSim plant")
     hc.add_argument("--duration", type=float, default=10.0, help="seconds (default 10)")
     hc.add_argument("--dt", type=float, default=0.001, help="physics step, s (default 0.001)")
     hc.set_defaults(func=_hover_check)

@@ -194,8 +194,10 @@ def _jsonable(v: Any) -> Any:
 
 
 # -- processes -----------------------------------------------------------------------
-def _spawn(args: list[str], log: Path) -> subprocess.Popen:
+def _spawn(args: list[str], log: Path, signing_key: bytes | None = None) -> subprocess.Popen:
     env = dict(os.environ, PYTHONUNBUFFERED="1")
+    if signing_key is not None:  # through the environment, never the command line
+        env["FOSMC_MAVLINK_KEY"] = signing_key.hex()
     fh = log.open("w")
     try:
         return subprocess.Popen(args, stdout=fh, stderr=subprocess.STDOUT, env=env)
@@ -225,7 +227,8 @@ def _tail(path: Path, lines: int = 5) -> str:
 
 def fly_over_mavlink(mission: Mission, out_dir: Path, *, gcs_target: int | None = None,
                      progress: Callable[[float], None] | None = None,
-                     timeout_s: float | None = None) -> FlightResult:
+                     timeout_s: float | None = None,
+                     signing_key: bytes | None = None) -> FlightResult:
     out_dir.mkdir(parents=True, exist_ok=True)
     sim_port, gcs_port = free_udp_port(), free_udp_port()
     (out_dir / "sim.json").write_text(json.dumps(
@@ -245,8 +248,8 @@ def fly_over_mavlink(mission: Mission, out_dir: Path, *, gcs_target: int | None 
     wall0 = time.perf_counter()
     procs: list[subprocess.Popen] = []
     try:
-        procs.append(_spawn(bridge_cmd, out_dir / "bridge.log"))
-        procs.append(_spawn(ctl_cmd, out_dir / "controller.log"))
+        procs.append(_spawn(bridge_cmd, out_dir / "bridge.log", signing_key))
+        procs.append(_spawn(ctl_cmd, out_dir / "controller.log", signing_key))
         bridge, ctl = procs
         while True:
             codes = [p.poll() for p in procs]
@@ -311,13 +314,15 @@ def default_out_dir(mission: Mission, root: Path = Path("runs")) -> Path:
 def fly_mission(mission: Mission | str | Path, out_dir: Path | str | None = None, *,
                 transport: str = "mavlink", figures: bool = True,
                 progress: Callable[[float], None] | None = None,
-                gcs_target: int | None = None) -> MissionResult:
+                gcs_target: int | None = None,
+                signing_key: bytes | None = None) -> MissionResult:
     """Fly a mission (object, file or shipped name) and write its report to `out_dir`."""
     if not isinstance(mission, Mission):
         mission = load_mission(mission)
     out = Path(out_dir) if out_dir is not None else default_out_dir(mission)
     if transport == "mavlink":
-        result = fly_over_mavlink(mission, out, gcs_target=gcs_target, progress=progress)
+        result = fly_over_mavlink(mission, out, gcs_target=gcs_target, progress=progress,
+                                  signing_key=signing_key)
     elif transport == "in-process":
         result = fly_in_process(mission, progress)
     else:

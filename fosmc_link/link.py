@@ -9,13 +9,17 @@ nothing of control laws or of JSBSim.
 - Several messages sent together go out in one datagram (one system call).
 - Everything sent and received can go to a .tlog: per message an 8-byte
   big-endian timestamp in microseconds, then the raw frame (mavutil reads it).
-- Signing: with a 32-byte key, outgoing frames are signed and unsigned or
-  wrongly signed incoming frames are rejected and counted.
+- Signing: with a 32-byte key, outgoing frames are signed, and every incoming
+  frame is checked here, before pymavlink sees it: unsigned, wrongly signed and
+  replayed frames are dropped and counted. pymavlink records a stream's
+  timestamp before it checks the signature, so a forged frame with a later
+  timestamp would lock the real sender out (NOTES 6); checking first prevents it.
 """
 
 from __future__ import annotations
 
 import errno
+import hashlib
 import os
 import socket
 import struct
@@ -112,6 +116,8 @@ class MavlinkEndpoint:
             self.mav.signing.timestamp = int((time.time() - 1420070400) * 1e5)
             self.mav.signing.allow_unsigned_callback = None
         self.signed = signing_key is not None
+        self._key = signing_key
+        self._stream_ts: dict[tuple[int, int, int], int] = {}
 
     # -- sending ------------------------------------------------------------------
     def pack(self, msg: mavlink2.MAVLink_message) -> bytes:
@@ -154,8 +160,43 @@ class MavlinkEndpoint:
                             f"{exc.strerror}") from None
         return self.parse(data), addr
 
+    def _verified(self, data: bytes) -> bytes:
+        """The frames of `data` that carry a valid signature and a fresh timestamp."""
+        out = bytearray()
+        i, n = 0, len(data)
+        key = self._key
+        assert key is not None
+        while i < n:
+            if data[i] != 0xFD or i + 12 > n:  # not a MAVLink 2 frame: nothing here is signed
+                self.counters.bad_signature += 1
+                break
+            total = 12 + data[i + 1] + (13 if data[i + 2] & 0x01 else 0)
+            frame = data[i:i + total]
+            i += total
+            if len(frame) < total:
+                self.counters.bad_data += 1
+                break
+            if not frame[2] & 0x01:
+                self.counters.bad_signature += 1
+                continue
+            if hashlib.sha256(key + frame[:-6]).digest()[:6] != frame[-6:]:
+                self.counters.bad_signature += 1
+                continue
+            stream = (frame[-13], frame[5], frame[6])
+            ts = int.from_bytes(frame[-12:-6], "little")
+            if ts <= self._stream_ts.get(stream, -1):
+                self.counters.bad_signature += 1  # a replay
+                continue
+            self._stream_ts[stream] = ts
+            out += frame
+        return bytes(out)
+
     def parse(self, data: bytes) -> list[mavlink2.MAVLink_message]:
         self.counters.datagrams_received += 1
+        if self.signed:
+            data = self._verified(data)
+            if not data:
+                return []
         mav = self.mav
         # a datagram stands alone: forget whatever a previous one left half-parsed
         mav.buf = bytearray()
@@ -174,9 +215,6 @@ class MavlinkEndpoint:
                     self.counters.bad_signature += 1
                 else:
                     self.counters.bad_data += 1
-                continue
-            if self.signed and not getattr(m, "_signed", False):
-                self.counters.bad_signature += 1
                 continue
             good.append(m)
         self.counters.messages_received += len(good)

@@ -588,6 +588,7 @@ class Bridge:
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="fosmc-sitl", description=__doc__.split("\n\n")[0],
+                                allow_abbrev=False,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--config", type=Path, help="simulation config (JSON, see sitl/config.py)")
     p.add_argument("--duration", type=float, help="seconds of simulation (default: forever)")

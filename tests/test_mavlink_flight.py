@@ -1,18 +1,16 @@
 """Two processes over real UDP on 127.0.0.1: the bridge and the offboard controller."""
 
 import json
-import subprocess
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
+from mavlink_helpers import GroundStation, Processes, read_bridge_csv
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink2
 
 from fosmc_link.flight import fly_in_process, fly_mission
-from fosmc_link.link import MavlinkEndpoint, free_udp_port
+from fosmc_link.link import MavlinkEndpoint
 from fosmc_link.testing import prepare_mission
 
 pytestmark = pytest.mark.slow
@@ -62,76 +60,9 @@ def test_tlog_replays_the_whole_flight(tmp_path):
 
 
 # -- real time -------------------------------------------------------------------
-class Processes:
-    def __init__(self, tmp: Path, sim: dict, controller: dict | None):
-        self.tmp = tmp
-        self.sim_port, self.gcs_port, self.gcs_target = (free_udp_port() for _ in range(3))
-        sim = {**sim, "sim_bind": ["127.0.0.1", self.sim_port],
-               "gcs_bind": ["127.0.0.1", self.gcs_port],
-               "gcs_target": ["127.0.0.1", self.gcs_target]}
-        (tmp / "sim.json").write_text(json.dumps(sim))
-        self.bridge = subprocess.Popen(
-            [sys.executable, "-m", "sitl.bridge", "--config", str(tmp / "sim.json"),
-             "--csv", str(tmp / "bridge.csv"), "--summary", str(tmp / "bridge.json")],
-            stderr=(tmp / "bridge.log").open("w"))
-        self.controller = None
-        if controller is not None:
-            (tmp / "ctl.json").write_text(json.dumps(controller))
-            self.controller = subprocess.Popen(
-                [sys.executable, "-m", "fosmc_link.cli", "control", "--config",
-                 str(tmp / "ctl.json"), "--bridge", f"127.0.0.1:{self.sim_port}",
-                 "--log", str(tmp / "controller.csv"), "--peer-timeout", "3"],
-                stderr=(tmp / "controller.log").open("w"))
-
-    def close(self):
-        for p in (self.controller, self.bridge):
-            if p is not None and p.poll() is None:
-                p.terminate()
-                try:
-                    p.wait(5)
-                except subprocess.TimeoutExpired:
-                    p.kill()
-
-
-class GroundStation:
-    """A pymavlink ground-station client on the port the bridge sends telemetry to."""
-
-    def __init__(self, port: int, bridge_port: int):
-        self.ep = MavlinkEndpoint(("127.0.0.1", port), system_id=255, component_id=190,
-                                  remote=("127.0.0.1", bridge_port))
-        self.seen: dict[str, list] = {}
-
-    def pump(self, seconds: float) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            msgs, _ = self.ep.receive(0.05)
-            for m in msgs:
-                self.seen.setdefault(m.get_type(), []).append((time.monotonic(), m))
-
-    def wait_for(self, kind: str, seconds: float, pred=lambda m: True):
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            msgs, _ = self.ep.receive(0.05)
-            for m in msgs:
-                self.seen.setdefault(m.get_type(), []).append((time.monotonic(), m))
-                if m.get_type() == kind and pred(m):
-                    return m
-        raise AssertionError(f"no {kind} within {seconds} s")
-
-    def send(self, msg) -> None:
-        self.ep.send([msg])
-
-
 HOVER_CONTROLLER = {"controller": {"kind": "fosmc", "preset": "tuned"},
                     "trajectory": {"kind": "hover", "position_m": [0, 0, 2]},
                     "control_hz": 250}
-
-
-def read_bridge_csv(path: Path):
-    import csv
-
-    rows = list(csv.DictReader(path.open()))
-    return rows
 
 
 def test_realtime_hover_holds_and_failsafe_fires_when_the_controller_dies(tmp_path):
