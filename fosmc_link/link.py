@@ -33,6 +33,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 Address = tuple[str, int]
 MAX_DATAGRAM = 65535
+RECEIVE_BUFFER_BYTES = 1 << 22
 
 
 class LinkError(RuntimeError):
@@ -65,6 +66,8 @@ class LinkCounters:
 def open_udp(bind: Address) -> socket.socket:
     """A UDP socket bound to `bind`; a port in use raises LinkError naming it."""
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    # a large receive buffer rides out bursts (and floods) without dropping real traffic
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECEIVE_BUFFER_BYTES)
     try:
         sock.bind(bind)
     except OSError as exc:

@@ -199,7 +199,8 @@ def control_main(args: argparse.Namespace) -> int:
         host, _, port = args.bridge.rpartition(":")
         key = read_signing_key(args.key_file)
         tlog = args.tlog.open("wb") if args.tlog else None
-        link = HilMavlinkLink((host or "127.0.0.1", int(port)), signing_key=key, tlog=tlog)
+        link = HilMavlinkLink((host or "127.0.0.1", int(port)), signing_key=key, tlog=tlog,
+                              tick_usec=1_000_000 // int(cfg["control_hz"]))
     except (SpecError, ValueError, OSError, LinkError, json.JSONDecodeError) as exc:
         _say(f"error: {exc}")
         return EXIT_CONFIG
@@ -210,7 +211,8 @@ def control_main(args: argparse.Namespace) -> int:
     code = off.run()
     summary = off.stats.summary()
     summary["controller"] = controller.name
-    summary["link"] = link.endpoint.counters.as_dict()
+    summary["link"] = link.counters()
+    summary["bind"] = list(link.endpoint.address)
     _say(f"{summary['exit']}: {summary['ticks']} ticks, t = {summary['t_end_s']:.3f} s, "
          f"RMS error {summary['rms_position_error_m']:.4f} m, "
          f"max {summary['max_position_error_m']:.4f} m")

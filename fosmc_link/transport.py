@@ -9,6 +9,7 @@ An adapter for a real autopilot would implement the same three calls
 
 from __future__ import annotations
 
+import sys
 import time
 from dataclasses import dataclass
 from typing import Protocol
@@ -52,11 +53,32 @@ class VehicleLink(Protocol):
     def close(self) -> None: ...
 
 
+#: bounds beyond which a state is not believed (a corrupted or hostile datagram)
+MAX_POSITION_M = 1e6
+MAX_VELOCITY_M_S = 1e3
+MAX_RATE_RAD_S = 100.0
+
+
+def plausible(pos, vel, quat, rates) -> bool:
+    values = (*pos, *vel, *quat, *rates)
+    if not all(np.isfinite(values)):
+        return False
+    qn = quat[0] ** 2 + quat[1] ** 2 + quat[2] ** 2 + quat[3] ** 2
+    return (max(abs(v) for v in pos) <= MAX_POSITION_M
+            and max(abs(v) for v in vel) <= MAX_VELOCITY_M_S
+            and max(abs(v) for v in rates) <= MAX_RATE_RAD_S and 0.9 <= qn <= 1.1)
+
+
 class HilMavlinkLink:
-    """The controller's end of the bridge's HIL link (UDP, MAVLink 2)."""
+    """The controller's end of the bridge's HIL link (UDP, MAVLink 2).
+
+    A state is believed only when it is complete, finite and plausible, and when
+    its time is the last one (a resend) or one control period later (the next
+    tick, once `tick_usec` is known); everything else is dropped and counted."""
 
     def __init__(self, bridge: Address, bind: Address = ("127.0.0.1", 0), *,
-                 signing_key: bytes | None = None, tlog=None) -> None:
+                 signing_key: bytes | None = None, tlog=None,
+                 tick_usec: int | None = None) -> None:
         self.endpoint = MavlinkEndpoint(bind, system_id=CONTROLLER_SYSTEM_ID,
                                         component_id=CONTROLLER_COMPONENT_ID, remote=bridge,
                                         signing_key=signing_key, tlog=tlog,
@@ -66,6 +88,9 @@ class HilMavlinkLink:
         self.final_text = ""
         self.wrong_system = 0
         self.incomplete = 0
+        self.rejected_states = 0  # implausible values or an unexpected time
+        self.tick_usec = tick_usec
+        self._accepted_usec: int | None = None
         self._last_usec = 0
         self._pending: StateSample | None = None
         mav = self.endpoint.mav
@@ -103,18 +128,25 @@ class HilMavlinkLink:
         if pos is None or quat is None:
             self.incomplete += 1
             return None
-        values = (*pos, *vel, *quat, *rates)
-        if not all(np.isfinite(values)):
-            self.incomplete += 1
+        if not plausible(pos, vel, quat, rates):
+            self.rejected_states += 1
             return None
+        last = self._accepted_usec
+        if last is not None and self.tick_usec is not None and t_usec not in (
+                last, last + self.tick_usec):
+            self.rejected_states += 1
+            return None
+        self._accepted_usec = t_usec
         self._last_usec = t_usec
         return StateSample(t_usec, pos, vel, quat, rates)  # type: ignore[arg-type]
 
     def wait_for_vehicle(self, timeout_s: float) -> None:
         """Send HEARTBEATs until the bridge answers with a state; LinkLost after `timeout_s`."""
         start = time.monotonic()
+        here = self.endpoint.address
         print(f"fosmc-link: waiting for the bridge at udp {self.bridge[0]}:{self.bridge[1]} "
-              "(HIL_STATE_QUATERNION)", flush=True)
+              f"(HIL_STATE_QUATERNION), from udp {here[0]}:{here[1]}", file=sys.stderr,
+              flush=True)
         while True:
             self._heartbeat_now()
             sample = self._read(0.25)
@@ -153,6 +185,10 @@ class HilMavlinkLink:
         msg = self.endpoint.mav.hil_actuator_controls_encode(
             time_usec, controls, ARMED if armed else 0, LOCKSTEP_FLAG)
         self.endpoint.send([msg])
+
+    def counters(self) -> dict[str, int]:
+        return {**self.endpoint.counters.as_dict(), "wrong_system": self.wrong_system,
+                "incomplete_states": self.incomplete, "rejected_states": self.rejected_states}
 
     def close(self) -> None:
         self.endpoint.close()

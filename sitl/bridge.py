@@ -76,6 +76,7 @@ class BridgeCounters:
     wrong_system: int = 0  # from a system/component that is not the controller
     stale_controls: int = 0  # stamped with a time other than the one awaited
     unknown_messages: int = 0
+    malformed_messages: int = 0  # decoded, but a field made no sense (NaN index, bad text)
     commands: int = 0
     params_set: int = 0
     resent_states: int = 0
@@ -328,22 +329,28 @@ class Bridge:
 
     def handle_gcs(self, msgs: list, addr: tuple[str, int]) -> None:
         for m in msgs:
-            kind = m.get_type()
-            if kind == "HEARTBEAT":
-                if addr not in self.gcs_peers:
-                    self.gcs_peers.add(addr)
-                    _log(f"ground station at {addr[0]}:{addr[1]}")
-            elif kind == "PARAM_REQUEST_LIST":
-                self._send_params(addr)
-            elif kind == "PARAM_REQUEST_READ":
-                name = m.param_id if isinstance(m.param_id, str) else m.param_id.decode()
-                self._send_params(addr, only=name.rstrip("\x00"), index=m.param_index)
-            elif kind == "PARAM_SET":
-                self._param_set(m, addr)
-            elif kind == "COMMAND_LONG":
-                self._command(m, addr)
-            else:
-                self.counters.unknown_messages += 1
+            try:
+                self._handle_gcs_message(m, addr)
+            except (ValueError, TypeError, OverflowError, UnicodeDecodeError, AttributeError):
+                self.counters.malformed_messages += 1
+
+    def _handle_gcs_message(self, m, addr: tuple[str, int]) -> None:
+        kind = m.get_type()
+        if kind == "HEARTBEAT":
+            if addr not in self.gcs_peers:
+                self.gcs_peers.add(addr)
+                _log(f"ground station at {addr[0]}:{addr[1]}")
+        elif kind == "PARAM_REQUEST_LIST":
+            self._send_params(addr)
+        elif kind == "PARAM_REQUEST_READ":
+            name = m.param_id if isinstance(m.param_id, str) else m.param_id.decode()
+            self._send_params(addr, only=name.rstrip("\x00"), index=m.param_index)
+        elif kind == "PARAM_SET":
+            self._param_set(m, addr)
+        elif kind == "COMMAND_LONG":
+            self._command(m, addr)
+        else:
+            self.counters.unknown_messages += 1
 
     def _targets_us(self, m) -> bool:
         return m.target_system in (0, BRIDGE_SYSTEM_ID)
@@ -381,7 +388,12 @@ class Bridge:
             return
         result = mavlink2.MAV_RESULT_UNSUPPORTED
         if m.command == MAV_CMD_INJECT_FAILURE:
-            result = self._inject_failure(int(m.param1), int(m.param2), int(m.param3))
+            params = (m.param1, m.param2, m.param3)
+            if not all(math.isfinite(v) and v == int(v) for v in params):
+                result = mavlink2.MAV_RESULT_DENIED
+                self.counters.malformed_messages += 1
+            else:
+                result = self._inject_failure(*(int(v) for v in params))
         ack = self.gcs.mav.command_ack_encode(m.command, result, 0, 0, m.get_srcSystem(),
                                               m.get_srcComponent())
         self.gcs.send([ack], addr)
@@ -414,27 +426,33 @@ class Bridge:
     # -- from the controller -------------------------------------------------------
     def handle_sim(self, msgs: list, addr: tuple[str, int]) -> None:
         for m in msgs:
-            if (m.get_srcSystem(), m.get_srcComponent()) != (CONTROLLER_SYSTEM_ID,
-                                                             CONTROLLER_COMPONENT_ID):
-                self.counters.wrong_system += 1
-                continue
-            kind = m.get_type()
-            if kind == "HEARTBEAT":
-                if self.controller_addr != addr:
-                    self.controller_addr = addr
-                    _log(f"controller at {addr[0]}:{addr[1]}")
-            elif kind == "HIL_ACTUATOR_CONTROLS":
-                self.counters.actuator_messages += 1
-                cmd = np.array(m.controls[:4], dtype=float)
-                if len(m.controls) < 4 or not np.all(np.isfinite(cmd)) or np.any(cmd < 0) \
-                        or np.any(cmd > 1):
-                    self.counters.rejected_controls += 1
-                    continue
+            try:
+                self._handle_sim_message(m, addr)
+            except (ValueError, TypeError, OverflowError, AttributeError):
+                self.counters.malformed_messages += 1
+
+    def _handle_sim_message(self, m, addr: tuple[str, int]) -> None:
+        if (m.get_srcSystem(), m.get_srcComponent()) != (CONTROLLER_SYSTEM_ID,
+                                                         CONTROLLER_COMPONENT_ID):
+            self.counters.wrong_system += 1
+            return
+        kind = m.get_type()
+        if kind == "HEARTBEAT":
+            if self.controller_addr != addr:
                 self.controller_addr = addr
-                self.latest = ControlSample(int(m.time_usec), cmd, bool(m.mode & ARMED),
-                                            time.monotonic())
-            else:
-                self.counters.unknown_messages += 1
+                _log(f"controller at {addr[0]}:{addr[1]}")
+        elif kind == "HIL_ACTUATOR_CONTROLS":
+            self.counters.actuator_messages += 1
+            cmd = np.array(m.controls[:4], dtype=float)
+            if len(m.controls) < 4 or not np.all(np.isfinite(cmd)) or np.any(cmd < 0) \
+                    or np.any(cmd > 1):
+                self.counters.rejected_controls += 1
+                return
+            self.controller_addr = addr
+            self.latest = ControlSample(int(m.time_usec), cmd, bool(m.mode & ARMED),
+                                        time.monotonic())
+        else:
+            self.counters.unknown_messages += 1
 
     def poll(self, timeout_s: float) -> None:
         """Wait up to `timeout_s` for traffic on either socket and handle one datagram each."""

@@ -18,7 +18,7 @@ def read_bridge_csv(path: Path) -> list[dict[str, str]]:
 
 class Processes:
     def __init__(self, tmp: Path, sim: dict, controller: dict | None, key: bytes | None = None,
-                 controller_key: bytes | None = None):
+                 controller_key: bytes | None = None, peer_timeout_s: float = 3.0):
         self.tmp = tmp
         self.sim_port, self.gcs_port, self.gcs_target = (free_udp_port() for _ in range(3))
         sim = {**sim, "sim_bind": ["127.0.0.1", self.sim_port],
@@ -40,7 +40,7 @@ class Processes:
             self.controller = subprocess.Popen(
                 [sys.executable, "-m", "fosmc_link.cli", "control", "--config",
                  str(tmp / "ctl.json"), "--bridge", f"127.0.0.1:{self.sim_port}",
-                 "--log", str(tmp / "controller.csv"), "--peer-timeout", "3"],
+                 "--log", str(tmp / "controller.csv"), "--peer-timeout", str(peer_timeout_s)],
                 stderr=(tmp / "controller.log").open("w"), env=ctl_env)
 
     def close(self):

@@ -1,0 +1,122 @@
+"""Parser robustness: 100,000 bad datagrams at every port of both processes during a flight."""
+
+import json
+import math
+import random
+import re
+import struct
+import time
+
+import numpy as np
+import pytest
+from mavlink_helpers import Processes, read_bridge_csv
+from pymavlink.dialects.v20 import common as mavlink2
+
+from fosmc_link.flight import fly_in_process
+from fosmc_link.link import MavlinkEndpoint
+from fosmc_link.testing import prepare_mission
+
+pytestmark = pytest.mark.slow
+N_DATAGRAMS = 100_000
+TIME_LIMIT_S = 90.0
+
+
+def valid_crc_frame(rng: random.Random, msg_id: int, sysid: int, compid: int) -> bytes:
+    """A MAVLink 2 frame with a correct checksum and a random payload."""
+    cls = mavlink2.mavlink_map[msg_id]
+    length = rng.randint(1, cls.unpacker.size)
+    payload = rng.randbytes(length)
+    header = struct.pack("<BBBBBBBHB", 0xFD, length, 0, 0, rng.randint(0, 255), sysid, compid,
+                         msg_id & 0xFFFF, msg_id >> 16)
+    crc = mavlink2.x25crc(header[1:] + payload)
+    crc.accumulate(struct.pack("B", cls.crc_extra))
+    return header + payload + struct.pack("<H", crc.crc)
+
+
+def test_fuzzing_every_port_neither_crashes_nor_reaches_the_plant(tmp_path):
+    mission = prepare_mission("paper-example-2", duration_s=90.0)
+    sim = mission.sim_config(sim_port=0, gcs_port=0, gcs_target=None)
+    for k in ("sim_bind", "gcs_bind", "gcs_target"):
+        sim.pop(k)
+    sim["peer_timeout_s"] = 30.0
+    cfg = mission.controller_config()
+    procs = Processes(tmp_path, sim, cfg, peer_timeout_s=30.0)
+    rng = random.Random(2026)
+    as_bridge = MavlinkEndpoint(("127.0.0.1", 0), system_id=1, component_id=1)
+    as_controller = MavlinkEndpoint(("127.0.0.1", 0), system_id=1, component_id=191)
+    as_gcs = MavlinkEndpoint(("127.0.0.1", 0), system_id=255, component_id=190)
+    ids = sorted(mavlink2.mavlink_map)
+    nan, inf = float("nan"), float("inf")
+    good = as_controller.pack(as_controller.mav.hil_actuator_controls_encode(0, [0.5] * 16,
+                                                                             128, 1))
+    try:
+        deadline = time.monotonic() + 15
+        ctl_port = None
+        while ctl_port is None and time.monotonic() < deadline:
+            m = re.search(r"from udp 127\.0\.0\.1:(\d+)", (tmp_path / "controller.log").read_text())
+            ctl_port = int(m.group(1)) if m else None
+            time.sleep(0.05)
+        assert ctl_port is not None
+        ports = [procs.sim_port, procs.gcs_port, ctl_port]
+        sent = 0
+        start = time.monotonic()
+        while sent < N_DATAGRAMS and time.monotonic() - start < TIME_LIMIT_S \
+                and procs.bridge.poll() is None:
+            port = ports[sent % 3]
+            addr = ("127.0.0.1", port)
+            kind = (sent // 3) % 5
+            if kind == 0:
+                data = rng.randbytes(rng.randint(1, 300))
+            elif kind == 1:
+                data = good[: rng.randint(1, len(good) - 1)]
+            elif kind == 2:
+                data = valid_crc_frame(rng, rng.choice(ids), rng.randint(0, 255),
+                                       rng.randint(0, 255))
+            elif kind == 3:  # the right ids, valid CRC, random payload of the messages used
+                msg_id = rng.choice([93, 115, 32, 31, 23, 76])
+                data = valid_crc_frame(rng, msg_id, 1, 191 if port != ctl_port else 1)
+            else:  # huge or NaN fields in well-formed messages from the expected ids
+                bad = rng.choice([nan, inf, -inf, 1e38, -1e30, 2.0, -1.0])
+                if port == procs.sim_port:
+                    data = as_controller.pack(as_controller.mav.hil_actuator_controls_encode(
+                        rng.getrandbits(40), [bad] + [0.5] * 15, 128, 1))
+                elif port == ctl_port:
+                    mav = as_bridge.mav
+                    data = b"".join(m.pack(mav) for m in (
+                        mav.hil_state_quaternion_encode(rng.getrandbits(40), [1, 0, 0, 0], 0,
+                                                        0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0),
+                        mav.local_position_ned_encode(0, bad, 0, -2, 0, 0, 0),
+                        mav.attitude_quaternion_encode(0, 1, 0, 0, 0, bad, 0, 0)))
+                else:
+                    mav = as_gcs.mav
+                    data = (mav.param_set_encode(1, 1, b"FLT_M1_RHO", bad, 9).pack(mav)
+                            + mav.command_long_encode(1, 1, 420, 0, bad, bad, bad, 0, 0, 0, 0)
+                            .pack(mav))
+            as_gcs.sock.sendto(data, addr)
+            sent += 1
+            if sent % 32 == 0:
+                time.sleep(0.008)  # about 3,000 datagrams/s: a flood the processes can parse
+        assert sent >= N_DATAGRAMS, f"only {sent} datagrams in {TIME_LIMIT_S} s"
+        assert procs.bridge.wait(120) == 0
+        assert procs.controller.wait(30) == 0
+    finally:
+        procs.close()
+    bridge = json.loads((tmp_path / "bridge.json").read_text())
+    sim_link, gcs_link, b = bridge["sim_link"], bridge["gcs_link"], bridge["bridge"]
+    rejected_bridge = (sim_link["bad_data"] + gcs_link["bad_data"] + b["rejected_controls"]
+                       + b["wrong_system"] + b["unknown_messages"] + b["stale_controls"]
+                       + b["params_set"] + b["commands"] + b["malformed_messages"])
+    fuzz_at_bridge = sim_link["datagrams_received"] + gcs_link["datagrams_received"] \
+        - b["actuator_messages"]
+    # every datagram the bridge received beyond the controller's is counted somewhere
+    assert rejected_bridge >= fuzz_at_bridge
+    assert fuzz_at_bridge >= 0.5 * (2 * N_DATAGRAMS / 3)  # most of them arrived
+    assert bridge["plant_clamped_commands"] == 0
+    assert not any("PARAM_SET FLT_M1_RHO = " in e for e in bridge["events"])  # NaN refused
+    # the flight went on and nothing reached the plant: same trajectory as a clean flight
+    rows = read_bridge_csv(tmp_path / "controller.csv")  # the (float32) state it flew on
+    pos = np.array([[float(r[f"position_m[{i}]"]) for i in range(3)] for r in rows])
+    clean = fly_in_process(mission)
+    assert len(pos) == len(clean.t_s) == 22500
+    assert np.max(np.abs(pos - clean.position_m)) == 0.0
+    assert math.isfinite(float(rows[-1]["t_s"]))
