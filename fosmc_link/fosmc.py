@@ -157,9 +157,15 @@ def _classic_smc(g: FosmcGains, eta: tuple[float, float, float, float]) -> Fosmc
     return FosmcGains(**new)
 
 
+#: TUNED with a slower attitude loop (c = k = 4, linear gain 6 on roll and pitch) for links
+#: with tens of milliseconds of latency: TUNED loses the hover at 20 ms each way.
+TUNED_SOFT = TUNED.with_overrides({"phi.c": 4.0, "phi.k": 4.0, "theta.c": 4.0, "theta.k": 4.0,
+                                   "phi.linear_gain": 6.0, "theta.linear_gain": 6.0})
+
 PRESETS: dict[str, FosmcGains] = {
     "paper": PAPER,
     "tuned": TUNED,
+    "tuned-soft": TUNED_SOFT,
     "paper-beta0": _beta0(PAPER),  # the paper's comparison: the same law, integer order
     "tuned-beta0": _beta0(TUNED),
     "smc": _classic_smc(TUNED, (3.0, 20.0, 20.0, 5.0)),

@@ -199,8 +199,7 @@ def control_main(args: argparse.Namespace) -> int:
         host, _, port = args.bridge.rpartition(":")
         key = read_signing_key(args.key_file)
         tlog = args.tlog.open("wb") if args.tlog else None
-        link = HilMavlinkLink((host or "127.0.0.1", int(port)), signing_key=key, tlog=tlog,
-                              tick_usec=1_000_000 // int(cfg["control_hz"]))
+        link = HilMavlinkLink((host or "127.0.0.1", int(port)), signing_key=key, tlog=tlog)
     except (SpecError, ValueError, OSError, LinkError, json.JSONDecodeError) as exc:
         _say(f"error: {exc}")
         return EXIT_CONFIG

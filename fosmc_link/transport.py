@@ -73,12 +73,12 @@ class HilMavlinkLink:
     """The controller's end of the bridge's HIL link (UDP, MAVLink 2).
 
     A state is believed only when it is complete, finite and plausible, and when
-    its time is the last one (a resend) or one control period later (the next
-    tick, once `tick_usec` is known); everything else is dropped and counted."""
+    its time is the last one (a resend) or later by at most `max_gap_usec` (lost
+    datagrams skip ticks in real time); everything else is dropped and counted."""
 
     def __init__(self, bridge: Address, bind: Address = ("127.0.0.1", 0), *,
                  signing_key: bytes | None = None, tlog=None,
-                 tick_usec: int | None = None) -> None:
+                 max_gap_usec: int = 1_000_000) -> None:
         self.endpoint = MavlinkEndpoint(bind, system_id=CONTROLLER_SYSTEM_ID,
                                         component_id=CONTROLLER_COMPONENT_ID, remote=bridge,
                                         signing_key=signing_key, tlog=tlog,
@@ -89,7 +89,7 @@ class HilMavlinkLink:
         self.wrong_system = 0
         self.incomplete = 0
         self.rejected_states = 0  # implausible values or an unexpected time
-        self.tick_usec = tick_usec
+        self.max_gap_usec = max_gap_usec
         self._accepted_usec: int | None = None
         self._last_usec = 0
         self._pending: StateSample | None = None
@@ -132,8 +132,7 @@ class HilMavlinkLink:
             self.rejected_states += 1
             return None
         last = self._accepted_usec
-        if last is not None and self.tick_usec is not None and t_usec not in (
-                last, last + self.tick_usec):
+        if last is not None and not last <= t_usec <= last + self.max_gap_usec:
             self.rejected_states += 1
             return None
         self._accepted_usec = t_usec

@@ -47,6 +47,7 @@ from sitl.config import (
     SimConfig,
 )
 from sitl.faults import Fault, FaultError
+from sitl.impairment import LinkImpairment
 from sitl.plant import PlantState
 from sitl.vehicle import SimulatedVehicle, truth_fields
 
@@ -212,6 +213,7 @@ class Bridge:
         self._next_gps = 0.0
         self._stop = False
         self._tick_usec = 1_000_000 // cfg.control_hz
+        self.impairment = LinkImpairment(cfg.link) if cfg.link.active else None
 
     # -- time -----------------------------------------------------------------
     def _sim_usec(self) -> int:
@@ -277,8 +279,22 @@ class Bridge:
                                            min(65534, round(ground * 100)), vn, ve, vd, cog, 12)
 
     def send_state(self, s: PlantState) -> None:
-        if self.controller_addr is not None:
-            self.sim.send(self.state_messages(s), self.controller_addr)
+        if self.controller_addr is None:
+            return
+        msgs = self.state_messages(s)
+        if self.impairment is not None:
+            self.impairment.schedule(("out", msgs, self.controller_addr), time.monotonic(),
+                                     self.vehicle.t_s)
+        else:
+            self.sim.send(msgs, self.controller_addr)
+
+    def _release_impaired(self) -> None:
+        assert self.impairment is not None
+        for direction, msgs, addr in self.impairment.due(time.monotonic()):
+            if direction == "out":
+                self.sim.send(msgs, addr)
+            else:
+                self.handle_sim(msgs, addr)
 
     # -- ground station ------------------------------------------------------------
     def send_gcs(self, s: PlantState, motors_out: np.ndarray) -> None:
@@ -455,17 +471,27 @@ class Bridge:
             self.counters.unknown_messages += 1
 
     def poll(self, timeout_s: float) -> None:
-        """Wait up to `timeout_s` for traffic on either socket and handle one datagram each."""
+        """Wait up to `timeout_s` for traffic on either socket and handle one datagram each
+        (impaired controller traffic is handled when its delay is over)."""
+        imp = self.impairment
+        if imp is not None:
+            nxt = imp.next_due()
+            if nxt is not None:
+                timeout_s = min(timeout_s, nxt - time.monotonic())
         ready, _, _ = select.select([self.sim.sock, self.gcs.sock], [], [], max(0.0, timeout_s))
         for sock in ready:
             ep = self.sim if sock is self.sim.sock else self.gcs
             msgs, addr = ep.receive(0.0)
             if addr is None:
                 continue
-            if ep is self.sim:
-                self.handle_sim(msgs, addr)
-            else:
+            if ep is self.gcs:
                 self.handle_gcs(msgs, addr)
+            elif imp is not None:
+                imp.schedule(("in", msgs, addr), time.monotonic(), self.vehicle.t_s)
+            else:
+                self.handle_sim(msgs, addr)
+        if imp is not None:
+            self._release_impaired()
 
     # -- the loops -----------------------------------------------------------------
     def stop(self, *_: object) -> None:
@@ -595,6 +621,7 @@ class Bridge:
             "sim_link": self.sim.counters.as_dict(),
             "gcs_link": self.gcs.counters.as_dict(),
             "plant_clamped_commands": self.vehicle.plant.counters.clamped_commands,
+            "link_impairment": None if self.impairment is None else self.impairment.counters,
             "events": self.events,
         }
 

@@ -14,6 +14,7 @@ from typing import Any
 from sitl.aircraft import AircraftParams, load_params
 from sitl.disturbances import Disturbance, make_disturbance
 from sitl.faults import Fault
+from sitl.impairment import ImpairmentConfig
 from sitl.plant import HomePosition, InitialState
 from sitl.vehicle import SimulatedVehicle
 
@@ -115,6 +116,7 @@ class SimConfig:
     gcs_target: Address | None = ("127.0.0.1", DEFAULT_GCS_TARGET_PORT)
     px4_sensors: bool = True  # HIL_SENSOR every tick and HIL_GPS at 10 Hz
     failure_injection_enabled: bool = False  # SYS_FAILURE_EN at start
+    link: ImpairmentConfig = ImpairmentConfig()  # impairments of the controller link
 
     MODES = ("lockstep", "realtime")
 
@@ -149,7 +151,7 @@ class SimConfig:
                    "command_timeout_s", "peer_timeout_s", "faults", "disturbance",
                    "wind_ned_m_s", "turbulence", "seed", "initial", "home",
                    "terrain_below_home_m", "vehicle", "sim_bind", "gcs_bind", "gcs_target",
-                   "px4_sensors", "failure_injection_enabled"}
+                   "px4_sensors", "failure_injection_enabled", "link"}
         _check_keys(d, allowed, where)
         duration = d.get("duration_s")
         if duration is not None:
@@ -207,6 +209,13 @@ class SimConfig:
         except ValueError as exc:
             raise ConfigError(f"{where}: vehicle: {exc}") from None
         gcs_target = d.get("gcs_target", ["127.0.0.1", DEFAULT_GCS_TARGET_PORT])
+        link_d = d.get("link", {})
+        if not isinstance(link_d, dict):
+            raise ConfigError(f"{where}: key 'link' must be a table")
+        try:
+            link = ImpairmentConfig.from_dict(link_d, f"{where}: link")
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from None
         cfg = cls(
             duration_s=duration, physics_hz=physics_hz, control_hz=control_hz, mode=mode,
             speed_factor=_num(d, "speed_factor", where, 1.0, positive=True),
@@ -225,6 +234,7 @@ class SimConfig:
                 ("127.0.0.1", DEFAULT_GCS_TARGET_PORT)),
             px4_sensors=bool(d.get("px4_sensors", True)),
             failure_injection_enabled=bool(d.get("failure_injection_enabled", False)),
+            link=link,
         )
         try:  # build the disturbance and turbulence once so their errors surface here
             cfg.make_disturbance(params)

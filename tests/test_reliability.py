@@ -1,0 +1,177 @@
+"""Link impairments, dead peers, and process lifecycles, with real processes on 127.0.0.1."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mavlink_helpers import Processes, read_bridge_csv
+
+pytestmark = pytest.mark.slow
+
+HOVER = {"controller": {"kind": "fosmc", "preset": "tuned"},
+         "trajectory": {"kind": "hover", "position_m": [0, 0, 20]}, "control_hz": 250}
+HOVER_SIM = {"mode": "realtime", "initial": {"position_ned_m": [0, 0, -20]}}
+
+
+def columns(rows, name, n=None):
+    if n is None:
+        return np.array([float(r[name]) for r in rows])
+    return np.array([[float(r[f"{name}[{i}]"]) for i in range(n)] for r in rows])
+
+
+def test_hover_holds_through_10pct_loss_and_20ms_delay(tmp_path):
+    """20 ms each way (40 ms round trip): the 'tuned' attitude loop (about 20 rad/s) loses
+    the hover there, so this flies the 'tuned-soft' preset made for slow links."""
+    sim = {**HOVER_SIM, "duration_s": 24.0,
+           "link": {"loss_pct": 10.0, "delay_s": 0.020, "jitter_s": 0.002, "seed": 5}}
+    soft = {**HOVER, "controller": {"kind": "fosmc", "preset": "tuned-soft"}}
+    procs = Processes(tmp_path, sim, soft)
+    try:
+        assert procs.bridge.wait(60) == 0
+    finally:
+        procs.close()
+    rows = read_bridge_csv(tmp_path / "bridge.csv")
+    t, pos, armed = columns(rows, "t_s"), columns(rows, "position_ned_m", 3), \
+        columns(rows, "armed")
+    start = t[np.argmax(armed > 0)]
+    window = (t >= start + 2.0) & (t <= start + 22.0)
+    assert np.sum(window) >= 4900
+    err = np.linalg.norm(pos[window] - np.array([0, 0, -20.0]), axis=1)
+    assert np.max(err) <= 0.10
+    summary = json.loads((tmp_path / "bridge.json").read_text())
+    imp = summary["link_impairment"]
+    assert imp["dropped"] > 0.05 * (imp["dropped"] + imp["passed"])  # the loss was real
+    assert summary["bridge"]["failsafes"] == 0
+
+
+def test_a_cut_link_fires_the_failsafe_and_says_when_and_why(tmp_path):
+    sim = {**HOVER_SIM, "duration_s": 6.0, "command_timeout_s": 0.5,
+           "link": {"cut_after_s": 4.0}}
+    procs = Processes(tmp_path, sim, HOVER, peer_timeout_s=30.0)
+    try:
+        assert procs.bridge.wait(60) == 0
+    finally:
+        procs.close()
+    summary = json.loads((tmp_path / "bridge.json").read_text())
+    fired = [e for e in summary["events"] if "failsafe:" in e]
+    assert len(fired) == 1 and "no actuator command for" in fired[0]
+    t_fired = float(fired[0].split("t=")[1].split("s")[0])
+    assert abs(t_fired - 4.5) <= 0.05  # the cut at 4 s plus the 0.5 s timeout, +- a few ticks
+    rows = read_bridge_csv(tmp_path / "bridge.csv")
+    fs = columns(rows, "failsafe")
+    applied = columns(rows, "motor_cmd_applied", 4)
+    assert np.all(applied[fs > 0] == 0.0)  # the failsafe's defined action: motors off
+
+
+def test_controller_killed_and_restarted_reconnects_and_recovers(tmp_path):
+    sim = {**HOVER_SIM, "duration_s": 16.0, "command_timeout_s": 0.3}
+    procs = Processes(tmp_path, sim, HOVER)
+    try:
+        time.sleep(5.0)
+        procs.controller.kill()
+        procs.controller.wait(5)
+        time.sleep(0.5)
+        restarted = subprocess.Popen(
+            [sys.executable, "-m", "fosmc_link.cli", "control", "--config",
+             str(tmp_path / "ctl.json"), "--bridge", f"127.0.0.1:{procs.sim_port}",
+             "--log", str(tmp_path / "controller2.csv"), "--peer-timeout", "3"],
+            stderr=(tmp_path / "controller2.log").open("w"))
+        assert procs.bridge.wait(60) == 0
+        assert restarted.wait(30) == 0  # it saw 'flight complete'
+    finally:
+        procs.close()
+    rows = read_bridge_csv(tmp_path / "bridge.csv")
+    t, pos, fs = columns(rows, "t_s"), columns(rows, "position_ned_m", 3), \
+        columns(rows, "failsafe")
+    assert np.any(fs > 0)  # the kill cut the motors
+    drop = np.max(pos[:, 2]) + 20.0
+    assert drop > 0.5  # it fell
+    late = t >= t[-1] - 2.0
+    assert np.max(np.abs(pos[late, 2] + 20.0)) <= 0.10  # and flies at 20 m again
+    assert fs[-1] == 0
+
+
+def test_when_the_bridge_dies_the_controller_says_so_and_exits_nonzero(tmp_path):
+    sim = {**HOVER_SIM, "duration_s": 60.0}
+    procs = Processes(tmp_path, sim, HOVER)
+    try:
+        time.sleep(4.0)
+        procs.bridge.kill()
+        code = procs.controller.wait(30)
+    finally:
+        procs.close()
+    assert code == 3
+    log = (tmp_path / "controller.log").read_text()
+    assert "has been silent for 3 s" in log
+    lines = (tmp_path / "controller.csv").read_text().splitlines()
+    assert len(lines) > 250  # seconds of flight were logged ...
+    assert len(lines[-1].split(",")) == len(lines[0].split(","))  # ... to a complete last row
+
+
+def children_of(pid: int) -> list[int]:
+    out = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                stat = (entry / "stat").read_text()
+            except OSError:
+                continue
+            ppid = int(stat.rsplit(")", 1)[1].split()[1])
+            if ppid == pid:
+                out.append(int(entry.name))
+    return out
+
+
+def alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    stat = Path(f"/proc/{pid}/stat")
+    return stat.exists() and stat.read_text().rsplit(")", 1)[1].split()[0] != "Z"
+
+
+def start_run(tmp_path: Path, mission: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "fosmc_link.cli", "run", mission, "--out",
+                             str(tmp_path / "run"), "--no-figures", "--quiet"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def wait_for_children(proc: subprocess.Popen, n: int) -> list[int]:
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline:
+        kids = children_of(proc.pid)
+        if len(kids) >= n:
+            return kids
+        time.sleep(0.1)
+    raise AssertionError("the run did not start its two processes")
+
+
+def test_ctrl_c_on_fosmc_link_run_leaves_no_orphans(tmp_path):
+    run = start_run(tmp_path, "paper-example-2")
+    kids = wait_for_children(run, 2)
+    time.sleep(1.5)
+    run.send_signal(signal.SIGINT)
+    _, err = run.communicate(timeout=30)
+    assert run.returncode == 130
+    assert "interrupted" in err
+    time.sleep(0.5)
+    assert not any(alive(k) for k in kids)
+
+
+def test_a_child_that_dies_stops_the_run_and_its_sibling(tmp_path):
+    run = start_run(tmp_path, "paper-example-2")
+    kids = wait_for_children(run, 2)
+    time.sleep(1.5)
+    os.kill(kids[0], signal.SIGKILL)  # the bridge (started first)
+    _, err = run.communicate(timeout=30)
+    assert run.returncode == 3
+    assert "flight failed" in err
+    time.sleep(0.5)
+    assert not any(alive(k) for k in kids)
