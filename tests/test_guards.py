@@ -1,0 +1,131 @@
+"""Numerical guards: defined behaviour for near-singular attitude, long saturation and NaN."""
+
+import math
+
+import numpy as np
+import pytest
+
+from fosmc_link.controller import FosmcController, NonFiniteStateError
+from fosmc_link.flight import fly_in_process
+from fosmc_link.fosmc import preset
+from fosmc_link.frames import VehicleState
+from fosmc_link.mission import MissionError, mission_from_dict
+from fosmc_link.model import QuadModel
+from fosmc_link.offboard import EXIT_NONFINITE, EXIT_OK, MAX_NONFINITE, Offboard
+from fosmc_link.testing import prepare_mission
+from fosmc_link.trajectories import Hover
+from fosmc_link.transport import StateSample
+
+MODEL = QuadModel.default()
+
+
+def state(t=0.0, euler=(0.0, 0.0, 0.0), pos=(0.0, 0.0, 2.0)):
+    return VehicleState(t, np.array(pos, float), np.zeros(3), np.array(euler, float),
+                        np.zeros(3), np.zeros(3))
+
+
+@pytest.mark.parametrize("euler", [(math.pi / 2, 0.0, 0.0), (0.0, math.pi / 2, 0.0),
+                                   (math.pi, 0.0, 0.0), (1.5707, 1.5707, 3.0)])
+def test_upside_down_or_on_edge_gives_finite_bounded_commands(euler):
+    ctl = FosmcController(MODEL, preset("tuned"), 0.004)
+    out = ctl.update(state(euler=euler), Hover((0, 0, 2)).update(0.0))
+    assert np.all(np.isfinite(out.u_demand)) and np.all(np.isfinite(out.motor_cmd))
+    assert np.all((out.motor_cmd >= 0) & (out.motor_cmd <= 1))
+
+
+@pytest.mark.slow
+def test_motors_saturated_for_six_seconds_then_recovery():
+    """U1 keeps 20 % from 2 s to 8 s: not enough to hover, so every motor sits at 1."""
+    mission = prepare_mission("hover-motor-loss", duration_s=32.0,
+                              world={"terrain_below_home_m": 200.0},
+                              faults=[{"target": "U1", "kind": "loss_of_effectiveness",
+                                       "start_s": 2.0, "end_s": 8.0, "rho": 0.2}],
+                              expect={})
+    r = fly_in_process(mission)
+    t = r.t_s
+    during = (t > 3.0) & (t < 8.0)
+    assert np.mean(r.motor_cmd[during] > 0.999) > 0.9  # flat out for the whole fault
+    for name in ("u_demand", "motor_cmd", "fault_hat", "dist_hat", "s"):
+        assert np.all(np.isfinite(r.data[name])), name
+    limit_f, limit_d = preset("tuned").z.estimate_limit
+    assert np.max(np.abs(r.fault_hat[:, 0])) <= limit_f + 1e-9  # no wind-up beyond the bound
+    assert np.max(np.abs(r.dist_hat[:, 0])) <= limit_d + 1e-9
+    fell = np.min(r.position_m[:, 2])
+    assert fell < -5.0  # it really could not hold altitude
+    late = t >= 29.0
+    assert np.max(np.abs(r.position_m[late, 2] - 2.0)) <= 0.10  # back at 2 m
+
+
+class FakeLink:
+    """A VehicleLink that plays a script of states and records the answers."""
+
+    def __init__(self, samples):
+        self.samples = list(samples)
+        self.sent = []
+        self.finished = False
+
+    def wait_for_vehicle(self, timeout_s):
+        pass
+
+    def receive_state(self, timeout_s):
+        if not self.samples:
+            self.finished = True
+            return None
+        return self.samples.pop(0)
+
+    def send_motors(self, time_usec, motor_cmd, armed):
+        self.sent.append((time_usec, np.array(motor_cmd), armed))
+
+    def close(self):
+        pass
+
+
+def sample(k, nan=False):
+    z = float("nan") if nan else -2.0
+    return StateSample(k * 4000, (0.0, 0.0, z), (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0),
+                       (0.0, 0.0, 0.0))
+
+
+def make_offboard(samples):
+    ctl = FosmcController(MODEL, preset("tuned"), 0.004)
+    link = FakeLink(samples)
+    return Offboard(ctl, Hover((0, 0, 2)), link), link
+
+
+def test_a_few_nan_states_hold_the_last_command():
+    off, link = make_offboard([sample(0), sample(1), sample(2, nan=True), sample(3, nan=True),
+                               sample(4)])
+    assert off.run() == EXIT_OK
+    assert off.stats.nonfinite_states == 2
+    held = [cmd for t, cmd, armed in link.sent if t in (8000, 12000)]
+    np.testing.assert_array_equal(held[0], link.sent[1][1])  # the last good command
+    np.testing.assert_array_equal(held[1], link.sent[1][1])
+    assert all(armed for *_, armed in link.sent)
+
+
+def test_a_run_of_nan_states_disarms_and_exits():
+    off, link = make_offboard([sample(0)] + [sample(k, nan=True)
+                                             for k in range(1, MAX_NONFINITE + 5)])
+    assert off.run() == EXIT_NONFINITE
+    assert off.stats.nonfinite_states == MAX_NONFINITE
+    last_t, last_cmd, armed = link.sent[-1]
+    assert not armed and np.all(last_cmd == 0)
+    assert "non-finite" in off.stats.exit_reason
+
+
+def test_nan_in_a_state_raises_before_the_controller_moves():
+    ctl = FosmcController(MODEL, preset("tuned"), 0.004)
+    with pytest.raises(NonFiniteStateError):
+        ctl.update(state(pos=(0.0, math.inf, 2.0)), Hover((0, 0, 2)).update(0.0))
+
+
+@pytest.mark.parametrize("change", [{"duration_s": float("nan")},
+                                    {"faults": [{"target": "U1", "kind": "bias",
+                                                 "start_s": 1.0, "bias": float("nan")}]},
+                                    {"controller": {"kind": "fosmc",
+                                                    "gains": {"lam": float("nan")}}},
+                                    {"vehicle": {"mass_kg": float("inf")}}])
+def test_nan_in_a_mission_is_refused(change):
+    base = {"name": "m", "duration_s": 5.0, "trajectory": {"kind": "hover"}}
+    with pytest.raises(MissionError):
+        mission_from_dict({**base, **change}, "missions/nan.toml")
