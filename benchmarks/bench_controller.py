@@ -238,9 +238,12 @@ def main() -> None:
     growth = longest["us_per_step"] / ten_s["us_per_step"]
     print(f"flatness: {longest['flight_s']:g} s / {ten_s['flight_s']:g} s = {growth:.2f}x")
 
+    end_load = os.getloadavg()
+    print(f"load average at the end: {end_load[0]:.2f} {end_load[1]:.2f} {end_load[2]:.2f}")
+
     if args.json is not None:
-        out = {"benchmark": "controller", "loadavg": load, "quick": args.quick,
-               "control_hz": CONTROL_HZ, "results": results, "targets": table,
+        out = {"benchmark": "controller", "loadavg": load, "loadavg_end": end_load,
+               "quick": args.quick, "control_hz": CONTROL_HZ, "results": results, "targets": table,
                "soe_growth_longest_over_10s": growth}
         args.json.write_text(json.dumps(out, indent=2) + "\n")
         print(f"wrote {args.json}")

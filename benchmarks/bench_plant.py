@@ -159,8 +159,12 @@ def main() -> None:
     lo, hi = r["step_list_spread"]
     print(f"(step(list) spread over repeats: {lo:,.0f} .. {hi:,.0f} steps/s)")
 
+    end_load = os.getloadavg()
+    print(f"load average at the end: {end_load[0]:.2f} {end_load[1]:.2f} {end_load[2]:.2f}")
+
     if args.json is not None:
-        out = {"benchmark": "plant", "loadavg": load, "quick": args.quick, "results": r}
+        out = {"benchmark": "plant", "loadavg": load, "loadavg_end": end_load,
+               "quick": args.quick, "results": r}
         args.json.write_text(json.dumps(out, indent=2) + "\n")
         print(f"wrote {args.json}")
 

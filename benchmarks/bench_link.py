@@ -1,0 +1,369 @@
+"""Benchmark of the MAVLink link: lockstep round trip between two processes, and closed-loop speed.
+
+Usage: python benchmarks/bench_link.py [--json out.json] [--quick]
+
+(d) Round trip, unsigned and signed (MAVLink 2 signing, a 32-byte key). Process A (this one)
+plays the bridge: per tick it encodes HIL_STATE_QUATERNION + LOCAL_POSITION_NED +
+ATTITUDE_QUATERNION with pymavlink (the fields the bridge fills), sends them in one datagram
+with fosmc_link.link.MavlinkEndpoint and waits for the HIL_ACTUATOR_CONTROLS stamped with that
+tick's time. Process B (multiprocessing, spawn) plays the controller with the project's own
+transport, fosmc_link.transport.HilMavlinkLink: receive_state() parses the datagram into a
+StateSample and send_motors() answers. No control law runs: the figure is the link alone.
+Figure: median microseconds per round trip over >= 5,000 ticks after 500 warm-up ticks (p90
+and p99 beside it). Breakdown, measured in this process: encode + pack of the three state
+messages, MavlinkEndpoint.parse of that datagram, encode + pack of HIL_ACTUATOR_CONTROLS and
+its parse (medians over blocks, fresh frames for every parse so signed frames are never
+replays). The rest of a round trip is two sendto/recvfrom pairs and two process wake-ups.
+No target is set for (d): ratio '-'.
+
+(e) Closed loop: fosmc_link.flight.fly_mission of "paper-example-2" (40 s, FOSMC tuned,
+lockstep, physics 1 kHz) at control 250 Hz and 500 Hz, two processes over UDP, figures off.
+meta["wall_time_s"] runs from spawning both processes until both have exited, so it contains
+their start-up (interpreter, imports, JSBSim load) and shutdown. Start-up estimate = wall time
+of the same mission with duration_s = 0.1 (25 or 50 ticks, a few ms of flying). Real-time
+factor = 40 s / (wall - start-up), targets 25x at 250 Hz and 12x at 500 Hz; the start-up target
+is <= 1.5 s. flight.py polls the processes every 0.1 s, so each wall time is up to 0.1 s long;
+this cancels on average in the difference. Also shown: 40 s / wall (start-up included) and the
+controller process's own figure (t_end / its wall time from the first wait for the bridge).
+Flights: median of 2 per rate (1 shorter flight with --quick).
+
+Ratios: rates and factors figure / limit, times limit / figure, so ratio >= 1 always means the
+target is met. The load average is printed at the start and at the end.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+import os
+import platform
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink2
+
+from fosmc_link.link import MavlinkEndpoint
+from fosmc_link.transport import (
+    BRIDGE_SYSTEM_ID,
+    CONTROLLER_COMPONENT_ID,
+    CONTROLLER_SYSTEM_ID,
+    HilMavlinkLink,
+)
+
+BRIDGE_COMPONENT_ID = 1  # sitl.config.BRIDGE_COMPONENT_ID
+LOCALHOST = "127.0.0.1"
+TICK_USEC = 4_000  # 250 Hz
+WARMUP_TICKS = 500
+KEY = bytes(range(32))
+RTF_TARGETS = {250: 25.0, 500: 12.0}
+STARTUP_LIMIT_S = 1.5
+MISSION = "paper-example-2"
+
+
+# -- the two ends ---------------------------------------------------------------------
+def responder(bridge: tuple[str, int], key: bytes | None, conn) -> None:
+    """Process B: the controller's transport, answering every state with motors."""
+    link = HilMavlinkLink(bridge, (LOCALHOST, 0), signing_key=key)
+    conn.send(link.endpoint.address)
+    cmd = np.array([0.51, 0.52, 0.53, 0.54])
+    try:
+        while True:
+            sample = link.receive_state(10.0)
+            if sample is None:  # STATUSTEXT "flight complete"
+                break
+            link.send_motors(sample.time_usec, cmd, True)
+    finally:
+        conn.send(link.endpoint.counters.as_dict())
+        link.close()
+
+
+def state_messages(mav: mavlink2.MAVLink, time_usec: int) -> list:
+    """What the bridge puts in one datagram for the controller (sitl.bridge.state_messages)."""
+    t_ms = time_usec // 1000
+    q = [0.9998, 0.012, -0.008, 0.015]
+    p, qr, r = 0.01, -0.02, 0.003
+    pos, vel = (0.01, -0.02, -2.0), (0.05, -0.01, 0.02)
+    return [
+        mav.hil_state_quaternion_encode(time_usec, q, p, qr, r, 473977420, 85455940, 490000,
+                                        5, -1, 2, 5, 5, 3, -1, -1000),
+        mav.local_position_ned_encode(t_ms, *pos, *vel),
+        mav.attitude_quaternion_encode(t_ms, *q, p, qr, r),
+    ]
+
+
+class Pair:
+    """Process A's endpoint and a responder process B for one variant (unsigned or signed)."""
+
+    def __init__(self, key: bytes | None) -> None:
+        ctx = mp.get_context("spawn")
+        self.ep = MavlinkEndpoint((LOCALHOST, 0), system_id=BRIDGE_SYSTEM_ID,
+                                  component_id=BRIDGE_COMPONENT_ID, signing_key=key)
+        self.conn, child = ctx.Pipe()
+        self.proc = ctx.Process(target=responder, args=(self.ep.address, key, child),
+                                daemon=True)
+        self.proc.start()
+        self.peer: tuple[str, int] | None = None
+        self.k = 0
+        self.resends = 0
+        self.times: list[float] = []
+        self.peer_counters: dict[str, object] = {}
+
+    def connect(self) -> None:
+        if not self.conn.poll(30.0):
+            raise RuntimeError("the responder process did not start within 30 s")
+        self.peer = tuple(self.conn.recv())
+
+    def run(self, ticks: int, record: bool) -> None:
+        ep, mav, peer = self.ep, self.ep.mav, self.peer
+        perf = time.perf_counter
+        for _ in range(ticks):
+            t_usec = self.k * TICK_USEC
+            self.k += 1
+            start = perf()
+            ep.send(state_messages(mav, t_usec), peer)
+            while True:
+                msgs, addr = ep.receive(1.0)
+                if addr is None:  # lost datagram (should not happen on localhost): resend
+                    self.resends += 1
+                    if self.resends > 20:
+                        raise RuntimeError("the responder stopped answering")
+                    ep.send(state_messages(mav, t_usec), peer)
+                    continue
+                if any(m.get_type() == "HIL_ACTUATOR_CONTROLS" and m.time_usec == t_usec
+                       for m in msgs):
+                    break
+            if record:
+                self.times.append(perf() - start)
+
+    def close(self) -> None:
+        try:
+            if self.peer is not None and self.proc.is_alive():
+                self.ep.send([self.ep.mav.statustext_encode(mavlink2.MAV_SEVERITY_NOTICE,
+                                                            b"flight complete")], self.peer)
+                self.peer_counters = self.conn.recv() if self.conn.poll(10.0) else {}
+            self.proc.join(10.0)
+        finally:
+            if self.proc.is_alive():
+                self.proc.terminate()
+                self.proc.join(5.0)
+            self.ep.close()
+
+    def summary(self) -> dict[str, object]:
+        us = np.array(self.times) * 1e6
+        return {"ticks": len(us), "median_us": float(np.median(us)),
+                "p90_us": float(np.percentile(us, 90)), "p99_us": float(np.percentile(us, 99)),
+                "mean_us": float(us.mean()), "resends": self.resends,
+                "a_counters": self.ep.counters.as_dict(), "b_counters": self.peer_counters}
+
+
+def round_trips(variants: dict[str, bytes | None], ticks: int,
+                chunk: int = 500) -> dict[str, dict[str, object]]:
+    """Both variants run side by side, alternating chunks of ticks, so a change in the
+    machine's load hits both alike."""
+    pairs = {name: Pair(key) for name, key in variants.items()}
+    try:
+        for pair in pairs.values():
+            pair.connect()
+        for pair in pairs.values():
+            pair.run(WARMUP_TICKS, record=False)
+        for _ in range(0, ticks, chunk):
+            for pair in pairs.values():
+                pair.run(chunk, record=True)
+    finally:
+        for pair in pairs.values():
+            pair.close()
+    return {name: pair.summary() for name, pair in pairs.items()}
+
+
+# -- in-process breakdown ---------------------------------------------------------------
+class Codec:
+    """Both ends' encode/pack and parse, in this process, for one variant."""
+
+    def __init__(self, key: bytes | None) -> None:
+        self.bridge = MavlinkEndpoint((LOCALHOST, 0), system_id=BRIDGE_SYSTEM_ID,
+                                      component_id=BRIDGE_COMPONENT_ID, signing_key=key)
+        self.ctl = MavlinkEndpoint((LOCALHOST, 0), system_id=CONTROLLER_SYSTEM_ID,
+                                   component_id=CONTROLLER_COMPONENT_ID, signing_key=key)
+        self.controls = [0.51, 0.52, 0.53, 0.54] + [0.0] * 12
+        self.k = 0
+
+    def pack_state(self) -> bytes:
+        self.k += 1
+        mav = self.bridge.mav
+        return b"".join(m.pack(mav) for m in state_messages(mav, self.k * TICK_USEC))
+
+    def pack_actuator(self) -> bytes:
+        self.k += 1
+        return self.ctl.mav.hil_actuator_controls_encode(
+            self.k * TICK_USEC, self.controls, mavlink2.MAV_MODE_FLAG_SAFETY_ARMED,
+            1).pack(self.ctl.mav)
+
+    def rejected(self) -> int:
+        c1, c2 = self.ctl.counters, self.bridge.counters
+        return c1.bad_signature + c2.bad_signature + c1.bad_data + c2.bad_data
+
+    def close(self) -> None:
+        self.bridge.close()
+        self.ctl.close()
+
+
+def _block_us(fn, args: list) -> float:
+    start = time.perf_counter()
+    for a in args:
+        fn(a)
+    return 1e6 * (time.perf_counter() - start) / len(args)
+
+
+def _calls_us(fn, calls: int) -> float:
+    start = time.perf_counter()
+    for _ in range(calls):
+        fn()
+    return 1e6 * (time.perf_counter() - start) / calls
+
+
+def breakdown(variants: dict[str, bytes | None], size: int = 200,
+              blocks: int = 20) -> dict[str, dict[str, float]]:
+    """Medians over `blocks` blocks of `size` calls; the variants alternate block by block.
+    Every parse gets a frame packed for it (after all earlier ones), so signed frames are
+    never replays."""
+    codecs = {name: Codec(key) for name, key in variants.items()}
+    costs: dict[str, dict[str, list[float]]] = {
+        name: {"state_encode_pack_us": [], "state_parse_us": [], "actuator_encode_pack_us": [],
+               "actuator_parse_us": []} for name in variants}
+    sizes: dict[str, dict[str, float]] = {}
+    try:
+        for c in codecs.values():  # warm-up, and the signing streams get set up
+            for _ in range(200):
+                c.ctl.parse(c.pack_state())
+                c.bridge.parse(c.pack_actuator())
+        for _ in range(blocks):
+            for name, c in codecs.items():
+                cost = costs[name]
+                cost["state_encode_pack_us"].append(_calls_us(c.pack_state, size))
+                cost["actuator_encode_pack_us"].append(_calls_us(c.pack_actuator, size))
+                frames = [c.pack_state() for _ in range(size)]
+                cost["state_parse_us"].append(_block_us(c.ctl.parse, frames))
+                sizes.setdefault(name, {})["state_datagram_bytes"] = len(frames[0])
+                frames = [c.pack_actuator() for _ in range(size)]
+                cost["actuator_parse_us"].append(_block_us(c.bridge.parse, frames))
+                sizes[name]["actuator_datagram_bytes"] = len(frames[0])
+        for name, c in codecs.items():
+            if c.rejected():
+                raise RuntimeError(f"{c.rejected()} frames were rejected in the {name} breakdown")
+    finally:
+        for c in codecs.values():
+            c.close()
+    return {name: {**{k: statistics.median(v) for k, v in costs[name].items()}, **sizes[name]}
+            for name in variants}
+
+
+# -- closed loop ----------------------------------------------------------------------------
+def fly(duration_s: float | None, control_hz: int) -> dict[str, object]:
+    from fosmc_link.flight import fly_mission
+    from fosmc_link.testing import prepare_mission
+
+    base = prepare_mission(MISSION)
+    changes: dict[str, object] = {"sim": {**base.sim, "physics_hz": 1000,
+                                          "control_hz": control_hz}}
+    if duration_s is not None:
+        changes["duration_s"] = duration_s
+    mission = prepare_mission(MISSION, **changes)
+    with tempfile.TemporaryDirectory(prefix="bench-link-") as tmp:
+        result = fly_mission(mission, Path(tmp) / "run", figures=False)
+    meta = result.flight.meta
+    return {"duration_s": mission.duration_s, "control_hz": control_hz,
+            "wall_time_s": meta["wall_time_s"], "real_time_factor": meta["real_time_factor"],
+            "controller_rtf": meta.get("controller_process", {}).get("real_time_factor"),
+            "ticks": meta.get("controller_process", {}).get("ticks"),
+            "passed": result.passed}
+
+
+def closed_loop(quick: bool) -> dict[str, object]:
+    duration = 5.0 if quick else None
+    repeats = 1 if quick else 2
+    startup_runs = [fly(0.1, 250) for _ in range(1 if quick else 3)]
+    startup = statistics.median(r["wall_time_s"] for r in startup_runs)
+    out: dict[str, object] = {"startup_runs": startup_runs, "startup_s": startup, "rates": {}}
+    for hz in RTF_TARGETS:
+        runs = [fly(duration, hz) for _ in range(repeats)]
+        wall = statistics.median(r["wall_time_s"] for r in runs)
+        sim_s = runs[0]["duration_s"]
+        out["rates"][hz] = {
+            "runs": runs, "sim_duration_s": sim_s, "wall_time_s": wall,
+            "rtf_net": sim_s / max(wall - startup, 1e-9), "rtf_with_startup": sim_s / wall,
+            "controller_rtf": statistics.median(r["controller_rtf"] or 0.0 for r in runs)}
+        print(f"  flew {hz} Hz x{repeats}: wall {wall:.2f} s", flush=True)
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--json", type=Path, help="write the results to this JSON file")
+    parser.add_argument("--quick", action="store_true",
+                        help="5,000 round trips, 5 s flights once each (under 20 s)")
+    args = parser.parse_args()
+
+    load = os.getloadavg()
+    print(f"load average (1, 5, 15 min): {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}"
+          f" on {os.cpu_count()} CPUs; python {platform.python_version()}")
+    ticks = 5_000 if args.quick else 10_000
+    variants = {"unsigned": None, "signed": KEY}
+    results: dict[str, object] = {
+        "round_trip": round_trips(variants, ticks),
+        "breakdown": breakdown(variants, blocks=10 if args.quick else 20),
+    }
+    results["closed_loop"] = closed_loop(args.quick)
+
+    rows: list[tuple[str, float, str, float | None, str]] = []
+    for name in ("unsigned", "signed"):
+        rt, bd = results["round_trip"][name], results["breakdown"][name]
+        rows.append((f"(d) round trip, {name} (median)", rt["median_us"], "us", None, ""))
+        rows.append((f"    p90 / p99, {name}", rt["p90_us"], "us", None,
+                     f"p99 {rt['p99_us']:.0f} us"))
+        rows.append((f"    state encode+pack, {name}", bd["state_encode_pack_us"], "us", None,
+                     f"{bd['state_datagram_bytes']} B"))
+        rows.append((f"    state parse, {name}", bd["state_parse_us"], "us", None, ""))
+        rows.append((f"    actuator encode+pack, {name}", bd["actuator_encode_pack_us"], "us",
+                     None, f"{bd['actuator_datagram_bytes']} B"))
+        rows.append((f"    actuator parse, {name}", bd["actuator_parse_us"], "us", None, ""))
+    cl = results["closed_loop"]
+    rows.append(("(e) start-up (0.1 s mission wall)", cl["startup_s"], "s", STARTUP_LIMIT_S,
+                 "limit / figure"))
+    for hz, target in RTF_TARGETS.items():
+        r = cl["rates"][hz]
+        rows.append((f"(e) RTF {hz} Hz, 40 s/(wall-start-up)" if not args.quick else
+                     f"(e) RTF {hz} Hz, {r['sim_duration_s']:g} s/(wall-start-up)",
+                     r["rtf_net"], "x", target, f"wall {r['wall_time_s']:.2f} s"))
+        rows.append((f"    RTF {hz} Hz incl. start-up", r["rtf_with_startup"], "x", None, ""))
+        rows.append((f"    RTF {hz} Hz, controller's own", r["controller_rtf"], "x", None, ""))
+
+    print(f"\nMAVLink link, {ticks} round trips per variant; {MISSION} lockstep, physics"
+          " 1 kHz (ratio >= 1 meets the target)")
+    print(f"{'measure':<40} {'figure':>9} {'unit':<4} {'limit':>6} {'ratio':>6}  note")
+    table = []
+    for name, value, unit, limit, note in rows:
+        ratio = None
+        if limit is not None:
+            ratio = limit / value if unit == "s" else value / limit
+        lim = "-" if limit is None else f"{limit:g}"
+        rat = "-" if ratio is None else f"{ratio:.2f}"
+        print(f"{name:<40} {value:>9.2f} {unit:<4} {lim:>6} {rat:>6}  {note}")
+        table.append({"measure": name.strip(), "figure": value, "unit": unit, "limit": limit,
+                      "ratio": ratio, "ratio_definition": None if limit is None else
+                      ("limit / figure" if unit == "s" else "figure / limit")})
+    end_load = os.getloadavg()
+    print(f"load average at the end: {end_load[0]:.2f} {end_load[1]:.2f} {end_load[2]:.2f}")
+
+    if args.json is not None:
+        out = {"benchmark": "link", "loadavg": load, "loadavg_end": end_load,
+               "quick": args.quick, "results": results, "table": table}
+        args.json.write_text(json.dumps(out, indent=2, default=str) + "\n")
+        print(f"wrote {args.json}")
+
+
+if __name__ == "__main__":
+    main()
