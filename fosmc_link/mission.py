@@ -19,7 +19,7 @@ from fosmc_link.factory import SpecError, build_controller, build_trajectory, co
 TOP_KEYS = {"name", "description", "duration_s", "seed", "sim", "world", "vehicle", "initial",
             "controller", "trajectory", "faults", "disturbance", "expect", "compare"}
 SIM_KEYS = {"physics_hz", "control_hz", "mode", "speed_factor", "command_timeout_s",
-            "peer_timeout_s", "px4_sensors", "failure_injection_enabled"}
+            "peer_timeout_s", "px4_sensors", "failure_injection_enabled", "link"}
 WORLD_KEYS = {"home_latitude_deg", "home_longitude_deg", "home_altitude_m",
               "terrain_below_home_m"}
 DISTURBANCE_KINDS = ("none", "sinusoid", "constant", "gust", "wind", "turbulence")
