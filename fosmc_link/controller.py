@@ -58,7 +58,7 @@ class Controller(Protocol):
 def check_finite(state: VehicleState, ref: FlatOutput) -> None:
     if not state.is_finite():
         raise NonFiniteStateError(f"non-finite vehicle state at t = {state.t_s}")
-    if not (np.all(np.isfinite(ref.position_m)) and math.isfinite(ref.yaw_rad)):
+    if not (math.isfinite(float(ref.position_m.sum())) and math.isfinite(ref.yaw_rad)):
         raise NonFiniteStateError(f"non-finite reference at t = {state.t_s}")
 
 

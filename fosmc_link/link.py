@@ -119,6 +119,7 @@ class MavlinkEndpoint:
             self.mav.signing.timestamp = int((time.time() - 1420070400) * 1e5)
             self.mav.signing.allow_unsigned_callback = None
         self.signed = signing_key is not None
+        self.spin_s = 0.0  # poll this long before blocking in receive (see receive)
         self._key = signing_key
         self._stream_ts: dict[tuple[int, int, int], int] = {}
 
@@ -148,7 +149,29 @@ class MavlinkEndpoint:
     def receive(
         self, timeout_s: float | None
     ) -> tuple[list[mavlink2.MAVLink_message], Address | None]:
-        """One datagram's messages (or [] on timeout). Bad frames are counted, never returned."""
+        """One datagram's messages (or [] on timeout). Bad frames are counted, never returned.
+
+        With `spin_s` > 0 it first polls without blocking for that long: in a lockstep
+        ping-pong on a small machine, waking a blocked process costs more than the
+        message itself."""
+        if self.spin_s > 0.0 and (timeout_s is None or timeout_s > 0.0):
+            sock = self.sock
+            sock.setblocking(False)
+            end = time.perf_counter() + min(self.spin_s, timeout_s or self.spin_s)
+            while True:
+                try:
+                    data, addr = sock.recvfrom(MAX_DATAGRAM)
+                    return self.parse(data), addr
+                except (BlockingIOError, InterruptedError):
+                    if time.perf_counter() >= end:
+                        break
+                except OSError as exc:
+                    if exc.errno in (errno.ECONNREFUSED, errno.EAGAIN):
+                        break
+                    raise LinkError(f"receive on {self.address[0]}:{self.address[1]} "
+                                    f"failed: {exc.strerror}") from None
+            if timeout_s is not None:
+                timeout_s = max(0.0, timeout_s - self.spin_s)
         self.sock.settimeout(timeout_s)
         try:
             data, addr = self.sock.recvfrom(MAX_DATAGRAM)

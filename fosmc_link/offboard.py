@@ -46,10 +46,11 @@ def _say(msg: str) -> None:
 
 
 def controller_row(state: VehicleState, ref: FlatOutput, out: ControlOutput) -> list[float]:
-    return [state.t_s, *state.position_m, *state.velocity_m_s, *state.euler_rad,
-            *ref.position_m, ref.yaw_rad, *out.attitude_ref_rad, *out.u_demand,
-            *out.u_achieved, *out.motor_cmd, float(out.saturated), float(out.tilt_limited),
-            *out.s, *out.fault_hat, *out.dist_hat]
+    return [state.t_s, *state.position_m.tolist(), *state.velocity_m_s.tolist(),
+            *state.euler_rad.tolist(), *ref.position_m.tolist(), float(ref.yaw_rad),
+            *out.attitude_ref_rad.tolist(), *out.u_demand.tolist(), *out.u_achieved.tolist(),
+            *out.motor_cmd.tolist(), float(out.saturated), float(out.tilt_limited),
+            *out.s.tolist(), *out.fault_hat.tolist(), *out.dist_hat.tolist()]
 
 
 def csv_header(columns: dict[str, int]) -> str:
@@ -99,6 +100,8 @@ class Offboard:
         self._stop = False
         if log is not None:
             log.write(csv_header(CONTROLLER_COLUMNS) + "\n")
+        # repr of every value: the CSV round-trips exactly
+        self._fmt = ",".join(["%r"] * sum(CONTROLLER_COLUMNS.values())) + "\n"
 
     def stop(self, *_: object) -> None:
         self._stop = True
@@ -150,8 +153,7 @@ class Offboard:
                 stats.sum_sq_error += err * err
                 stats.max_position_error_m = max(stats.max_position_error_m, err)
                 if self.log is not None:
-                    self.log.write(",".join(repr(float(v))
-                                            for v in controller_row(state, ref, out)) + "\n")
+                    self.log.write(self._fmt % tuple(controller_row(state, ref, out)))
             stats.exit_reason = "interrupted"
             return EXIT_INTERRUPTED
         except LinkLost as exc:
@@ -189,6 +191,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--peer-timeout", type=float, default=5.0,
                    help="seconds of bridge silence before giving up (default 5)")
     p.add_argument("--key-file", help="MAVLink 2 signing key file (or $FOSMC_MAVLINK_KEY)")
+    p.add_argument("--spin-wait", type=float, default=0.002,
+                   help="poll the socket this many seconds before blocking (default 0.002: "
+                   "faster lockstep on small machines; 0 to save CPU in real time)")
 
 
 def control_main(args: argparse.Namespace) -> int:
@@ -199,7 +204,8 @@ def control_main(args: argparse.Namespace) -> int:
         host, _, port = args.bridge.rpartition(":")
         key = read_signing_key(args.key_file)
         tlog = args.tlog.open("wb") if args.tlog else None
-        link = HilMavlinkLink((host or "127.0.0.1", int(port)), signing_key=key, tlog=tlog)
+        link = HilMavlinkLink((host or "127.0.0.1", int(port)), signing_key=key, tlog=tlog,
+                              spin_wait_s=max(0.0, args.spin_wait))
     except (SpecError, ValueError, OSError, LinkError, json.JSONDecodeError) as exc:
         _say(f"error: {exc}")
         return EXIT_CONFIG

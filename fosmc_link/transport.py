@@ -78,12 +78,13 @@ class HilMavlinkLink:
 
     def __init__(self, bridge: Address, bind: Address = ("127.0.0.1", 0), *,
                  signing_key: bytes | None = None, tlog=None,
-                 max_gap_usec: int = 1_000_000) -> None:
+                 max_gap_usec: int = 1_000_000, spin_wait_s: float = 0.0) -> None:
         self.endpoint = MavlinkEndpoint(bind, system_id=CONTROLLER_SYSTEM_ID,
                                         component_id=CONTROLLER_COMPONENT_ID, remote=bridge,
                                         signing_key=signing_key, tlog=tlog,
                                         clock_usec=lambda: self._last_usec)
         self.bridge = bridge
+        self.endpoint.spin_s = spin_wait_s
         self.finished = False
         self.final_text = ""
         self.wrong_system = 0

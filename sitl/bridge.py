@@ -63,7 +63,11 @@ GCS_PERIODS_S = {  # ground-station message periods, in simulation time
     "GLOBAL_POSITION_INT": 0.1, "ACTUATOR_OUTPUT_STATUS": 0.1,
 }
 GPS_PERIOD_S = 0.1
-EARTH_FIELD_NED_GAUSS = np.array([0.21, 0.01, 0.43])  # roughly Zurich's field
+EARTH_FIELD_NED_GAUSS = (0.21, 0.01, 0.43)  # roughly Zurich's field
+
+
+def _int16(x: float) -> int:
+    return max(-32767, min(32767, round(x)))
 
 
 def _log(msg: str) -> None:
@@ -157,6 +161,7 @@ class BridgeLog:
     def __init__(self, fh: TextIO | None) -> None:
         self.fh = fh
         self.rows = 0
+        self._fmt = ",".join(["%r"] * (len(self.COLUMNS) - 2)) + ',"%s","%s"\n'  # repr: exact
         if fh is not None:
             fh.write(",".join(self.COLUMNS) + "\n")
 
@@ -164,12 +169,13 @@ class BridgeLog:
               failsafe: bool, event: str) -> None:
         if self.fh is None:
             return
-        nums = [state.t_s, *state.position_ned_m, *state.velocity_ned_m_s, *state.euler_frd_rad,
-                *state.body_rate_frd_rad_s, *cmd_in, *tick.fault.motor_cmd, *tick.fault.fault_u,
-                *tick.disturbance_paper_accel, float(tick.fault.clipped), float(armed),
-                float(failsafe)]
-        text = ",".join(repr(float(v)) for v in nums)
-        self.fh.write(f'{text},"{";".join(tick.fault.active)}","{event}"\n')
+        f = tick.fault
+        self.fh.write(self._fmt % (
+            state.t_s, *state.position_ned_m.tolist(), *state.velocity_ned_m_s.tolist(),
+            *state.euler_frd_rad.tolist(), *state.body_rate_frd_rad_s.tolist(),
+            *np.asarray(cmd_in, dtype=float).tolist(), *f.motor_cmd.tolist(),
+            *f.fault_u.tolist(), *tick.disturbance_paper_accel.tolist(), float(f.clipped),
+            float(armed), float(failsafe), ";".join(f.active), event))
         self.rows += 1
 
 
@@ -214,6 +220,8 @@ class Bridge:
         self._stop = False
         self._tick_usec = 1_000_000 // cfg.control_hz
         self.impairment = LinkImpairment(cfg.link) if cfg.link.active else None
+        self.spin_s = cfg.spin_wait_s if cfg.mode == "lockstep" else 0.0
+        self.sim.spin_s = self.spin_s
 
     # -- time -----------------------------------------------------------------
     def _sim_usec(self) -> int:
@@ -233,15 +241,15 @@ class Bridge:
         t_ms = tf.time_usec // 1000
         q = list(tf.quaternion_wxyz)
         p, qr, r = tf.body_rate_frd_rad_s
-        vel_cm = np.clip(np.round(s.velocity_ned_m_s * 100), -32767, 32767).astype(int)
-        acc_mg = np.clip(np.round(s.specific_force_frd_m_s2 / 9.80665 * 1000), -32767,
-                         32767).astype(int)
-        air_cm = min(65535, round(float(np.linalg.norm(s.air_velocity_ned_m_s)) * 100))
+        vel_cm = [_int16(c * 100.0) for c in s.velocity_ned_m_s.tolist()]
+        acc_mg = [_int16(c / 9.80665 * 1000.0) for c in s.specific_force_frd_m_s2.tolist()]
+        ax, ay, az = s.air_velocity_ned_m_s.tolist()
+        air_cm = min(65535, round(math.sqrt(ax * ax + ay * ay + az * az) * 100))
         lat, lon = round(s.latitude_deg * 1e7), round(s.longitude_deg * 1e7)
         alt_mm = round(s.altitude_m * 1000)
         msgs = [
             mav.hil_state_quaternion_encode(tf.time_usec, q, p, qr, r, lat, lon, alt_mm,
-                                            *vel_cm.tolist(), air_cm, air_cm, *acc_mg.tolist()),
+                                            *vel_cm, air_cm, air_cm, *acc_mg),
             mav.local_position_ned_encode(t_ms, *tf.position_ned_m, *tf.velocity_ned_m_s),
             mav.attitude_quaternion_encode(t_ms, *q, p, qr, r),
         ]
@@ -253,21 +261,19 @@ class Bridge:
         return msgs
 
     def _hil_sensor(self, s: PlantState, time_usec: int):
-        w, x, y, z = s.quaternion_wxyz
-        # NED -> FRD rotation (transpose of the body-to-NED matrix of the quaternion)
-        r_bn = np.array([
-            [1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)],
-            [2 * (x * y - w * z), 1 - 2 * (x * x + z * z), 2 * (y * z + w * x)],
-            [2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)],
-        ])
-        mag = r_bn @ EARTH_FIELD_NED_GAUSS
+        w, x, y, z = s.quaternion_wxyz.tolist()
+        bn, be, bd = EARTH_FIELD_NED_GAUSS
+        # the Earth's field rotated from NED into FRD (transpose of body-to-NED)
+        mag_x = (1 - 2 * (y * y + z * z)) * bn + 2 * (x * y + w * z) * be + 2 * (x * z - w * y) * bd
+        mag_y = 2 * (x * y - w * z) * bn + (1 - 2 * (x * x + z * z)) * be + 2 * (y * z + w * x) * bd
+        mag_z = 2 * (x * z + w * y) * bn + 2 * (y * z - w * x) * be + (1 - 2 * (x * x + y * y)) * bd
         alt = s.altitude_m
         temp_k = 288.15 - 0.0065 * alt
         pressure_hpa = 1013.25 * (temp_k / 288.15) ** 5.2558
-        f = s.specific_force_frd_m_s2
-        g = s.body_rate_frd_rad_s
+        f0, f1, f2 = s.specific_force_frd_m_s2.tolist()
+        g0, g1, g2 = s.body_rate_frd_rad_s.tolist()
         return self.sim.mav.hil_sensor_encode(
-            time_usec, f[0], f[1], f[2], g[0], g[1], g[2], mag[0], mag[1], mag[2],
+            time_usec, f0, f1, f2, g0, g1, g2, mag_x, mag_y, mag_z,
             pressure_hpa, 0.0, alt, temp_k - 273.15, 0x1FFF)
 
     def _hil_gps(self, s: PlantState, time_usec: int, lat: int, lon: int, alt_mm: int):
@@ -478,6 +484,18 @@ class Bridge:
             nxt = imp.next_due()
             if nxt is not None:
                 timeout_s = min(timeout_s, nxt - time.monotonic())
+        if self.spin_s > 0.0 and imp is None:
+            # lockstep on a small machine: polling the controller socket for a moment is
+            # cheaper than being woken from select (see MavlinkEndpoint.receive); the
+            # ground-station socket gets a look every time, so it is never starved
+            msgs, addr = self.gcs.receive(0.0)
+            if addr is not None:
+                self.handle_gcs(msgs, addr)
+            msgs, addr = self.sim.receive(min(timeout_s, self.spin_s))
+            if addr is not None:
+                self.handle_sim(msgs, addr)
+                return
+            timeout_s = max(0.0, timeout_s - self.spin_s)
         ready, _, _ = select.select([self.sim.sock, self.gcs.sock], [], [], max(0.0, timeout_s))
         for sock in ready:
             ep = self.sim if sock is self.sim.sock else self.gcs
@@ -518,13 +536,18 @@ class Bridge:
             return np.zeros(4), False
         return self.latest.motor_cmd, True
 
-    def _step(self, state: PlantState) -> PlantState:
+    def _step(self, state: PlantState, send_next: bool = False) -> PlantState:
+        """Advance one tick; with `send_next` the next state goes out before this tick is
+        logged, so the logging overlaps the controller's work (lockstep)."""
         cmd, armed = self._command_now()
         tick = self.vehicle.advance(cmd, self.config.steps_per_tick)
+        new_state = self.vehicle.state()
+        if send_next:
+            self.send_state(new_state)
         self.log.write(state, cmd, tick, armed, self.failsafe, self._pending_event)
         self._pending_event = ""
         self.send_gcs(state, tick.fault.motor_cmd)
-        return self.vehicle.state()
+        return new_state
 
     def run_lockstep(self) -> int:
         cfg = self.config
@@ -533,9 +556,9 @@ class Bridge:
             return EXIT_PEER_LOST
         state = self.vehicle.state()
         k = 0
+        self.send_state(state)
         while (cfg.n_ticks is None or k < cfg.n_ticks) and not self._stop:
             t_usec = k * self._tick_usec
-            self.send_state(state)
             waited = 0.0
             last_send = time.monotonic()
             while not self._stop and (self.latest is None or self.latest.time_usec != t_usec):
@@ -555,7 +578,8 @@ class Bridge:
                         return EXIT_PEER_LOST
             if self._stop:
                 break
-            state = self._step(state)
+            last_tick = cfg.n_ticks is not None and k + 1 >= cfg.n_ticks
+            state = self._step(state, send_next=not last_tick)
             k += 1
         self._finish(state)
         return EXIT_INTERRUPTED if self._stop and cfg.n_ticks is not None and k < cfg.n_ticks \

@@ -117,6 +117,9 @@ class SimConfig:
     px4_sensors: bool = True  # HIL_SENSOR every tick and HIL_GPS at 10 Hz
     failure_injection_enabled: bool = False  # SYS_FAILURE_EN at start
     link: ImpairmentConfig = ImpairmentConfig()  # impairments of the controller link
+    #: lockstep: poll the controller socket this long before blocking (a wake-up from a
+    #: blocking read costs ~0.1 ms on a 2-core VM; polling burns the core meanwhile)
+    spin_wait_s: float = 0.002
 
     MODES = ("lockstep", "realtime")
 
@@ -151,7 +154,7 @@ class SimConfig:
                    "command_timeout_s", "peer_timeout_s", "faults", "disturbance",
                    "wind_ned_m_s", "turbulence", "seed", "initial", "home",
                    "terrain_below_home_m", "vehicle", "sim_bind", "gcs_bind", "gcs_target",
-                   "px4_sensors", "failure_injection_enabled", "link"}
+                   "px4_sensors", "failure_injection_enabled", "link", "spin_wait_s"}
         _check_keys(d, allowed, where)
         duration = d.get("duration_s")
         if duration is not None:
@@ -235,6 +238,7 @@ class SimConfig:
             px4_sensors=bool(d.get("px4_sensors", True)),
             failure_injection_enabled=bool(d.get("failure_injection_enabled", False)),
             link=link,
+            spin_wait_s=_num(d, "spin_wait_s", where, 0.002, low=0.0),
         )
         try:  # build the disturbance and turbulence once so their errors surface here
             cfg.make_disturbance(params)

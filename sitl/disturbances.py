@@ -125,6 +125,9 @@ class NoDisturbance:
     def evaluate(self, t_s: float) -> DisturbanceSample:
         return _ZERO_SAMPLE
 
+    def static_between(self, t0_s: float, t1_s: float) -> bool:
+        return True
+
     def __repr__(self) -> str:
         return "NoDisturbance()"
 

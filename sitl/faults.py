@@ -254,6 +254,17 @@ class FaultInjector:
                 kept.append(slot)
         self._slots = kept
 
+    def static_between(self, t0_s: float, t1_s: float) -> bool:
+        """True when `apply` gives the same result for the same command at every t in
+        [t0_s, t1_s): no fault starts or ends inside, and none active varies in time."""
+        for slot in self._slots:
+            f = slot.fault
+            if t0_s < f.start_s < t1_s or (f.end_s is not None and t0_s < f.end_s < t1_s):
+                return False
+            if f.kind == "drift" and f.active(t0_s):
+                return False
+        return True
+
     def end(self, fault: Fault, t_s: float) -> None:
         """End one fault (as added) at `t_s`; removed if it had not started by then."""
         kept: list[_Slot] = []

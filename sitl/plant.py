@@ -288,6 +288,13 @@ class JsbsimQuad:
         for node, value in zip(self._moment_nodes, m.tolist(), strict=True):
             node.set_double_value(value)
 
+    def set_disturbance_values(self, force_ned_n: np.ndarray, moment_frd_n_m: np.ndarray) -> None:
+        """`set_disturbance` for values already checked (the per-step hot path)."""
+        for node, value in zip(self._force_nodes, force_ned_n.tolist(), strict=True):
+            node.set_double_value(value)
+        for node, value in zip(self._moment_nodes, moment_frd_n_m.tolist(), strict=True):
+            node.set_double_value(value)
+
     def set_wind(self, wind_ned_m_s: np.ndarray) -> None:
         """Steady wind (the air's velocity over ground, NED, m/s)."""
         w = np.asarray(wind_ned_m_s, dtype=float)

@@ -12,6 +12,7 @@ same rounded values.
 
 from __future__ import annotations
 
+import struct
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -34,18 +35,16 @@ class TruthFields:
     body_rate_frd_rad_s: tuple[float, float, float]
 
 
-def _f32(values: np.ndarray) -> tuple[float, ...]:
-    return tuple(float(v) for v in np.asarray(values, dtype=np.float32))
+_FLOAT32_X13 = struct.Struct("<13f")
 
 
 def truth_fields(state: PlantState) -> TruthFields:
-    return TruthFields(
-        time_usec=round(state.t_s * 1e6),
-        position_ned_m=_f32(state.position_ned_m),  # type: ignore[arg-type]
-        velocity_ned_m_s=_f32(state.velocity_ned_m_s),  # type: ignore[arg-type]
-        quaternion_wxyz=_f32(state.quaternion_wxyz),  # type: ignore[arg-type]
-        body_rate_frd_rad_s=_f32(state.body_rate_frd_rad_s),  # type: ignore[arg-type]
-    )
+    """Round to float32 exactly as packing the MAVLink fields does (IEEE round to nearest)."""
+    v = _FLOAT32_X13.unpack(_FLOAT32_X13.pack(
+        *state.position_ned_m.tolist(), *state.velocity_ned_m_s.tolist(),
+        *state.quaternion_wxyz.tolist(), *state.body_rate_frd_rad_s.tolist()))
+    return TruthFields(round(state.t_s * 1e6), v[0:3], v[3:6], v[6:10],  # type: ignore[arg-type]
+                       v[10:13])  # type: ignore[arg-type]
 
 
 @dataclass(frozen=True, slots=True)
@@ -82,6 +81,7 @@ class SimulatedVehicle:
         self.plant.set_random_seed(seed)
         kind, speed, severity = turbulence
         self.plant.set_turbulence(kind, speed, severity)
+        self._last_dist: object = None  # the disturbance sample last written to the plant
 
     @property
     def t_s(self) -> float:
@@ -91,18 +91,33 @@ class SimulatedVehicle:
         return self.plant.state()
 
     def advance(self, motor_cmd: np.ndarray, n_steps: int) -> TickRecord:
-        """Hold `motor_cmd` (before faults) for `n_steps` physics steps."""
-        first: TickRecord | None = None
-        for _ in range(n_steps):
-            t = self.plant.t_s
-            fault = self.faults.apply(t, motor_cmd)
-            dist = self.disturbance.evaluate(t)
-            self.plant.set_disturbance(dist.force_ned_n, dist.moment_frd_n_m)
-            self.plant.step(fault.motor_cmd)
-            if first is None:
-                first = TickRecord(t_s=t, motor_cmd_in=np.asarray(motor_cmd, dtype=float),
-                                   fault=fault, disturbance_paper_accel=dist.paper_accel)
-        assert first is not None
+        """Hold `motor_cmd` (before faults) for `n_steps` physics steps.
+
+        Faults and the disturbance are evaluated at every physics step, except when
+        they cannot change within the tick (then the first step's values are reused:
+        the same numbers, computed once)."""
+        plant = self.plant
+        t0 = plant.t_s
+        t1 = t0 + n_steps * plant.dt_s
+        faults_static = self.faults.static_between(t0, t1)
+        static = getattr(self.disturbance, "static_between", None)
+        dist_static = static is not None and static(t0, t1)
+        fault = self.faults.apply(t0, motor_cmd)
+        dist = self.disturbance.evaluate(t0)
+        first = TickRecord(t_s=t0, motor_cmd_in=np.asarray(motor_cmd, dtype=float),
+                           fault=fault, disturbance_paper_accel=dist.paper_accel)
+        for k in range(n_steps):
+            if k:
+                t = plant.t_s
+                if not faults_static:
+                    fault = self.faults.apply(t, motor_cmd)
+                if not dist_static:
+                    dist = self.disturbance.evaluate(t)
+            if k == 0 or not dist_static:
+                if dist is not self._last_dist:
+                    plant.set_disturbance_values(dist.force_ned_n, dist.moment_frd_n_m)
+                    self._last_dist = dist
+            plant.step(fault.motor_cmd)
         return first
 
     def close(self) -> None:

@@ -34,7 +34,7 @@ def valid_crc_frame(rng: random.Random, msg_id: int, sysid: int, compid: int) ->
 
 
 def test_fuzzing_every_port_neither_crashes_nor_reaches_the_plant(tmp_path):
-    mission = prepare_mission("paper-example-2", duration_s=90.0)
+    mission = prepare_mission("paper-example-2", duration_s=200.0)
     sim = mission.sim_config(sim_port=0, gcs_port=0, gcs_target=None)
     for k in ("sim_bind", "gcs_bind", "gcs_target"):
         sim.pop(k)
@@ -94,8 +94,8 @@ def test_fuzzing_every_port_neither_crashes_nor_reaches_the_plant(tmp_path):
                             .pack(mav))
             as_gcs.sock.sendto(data, addr)
             sent += 1
-            if sent % 32 == 0:
-                time.sleep(0.008)  # about 3,000 datagrams/s: a flood the processes can parse
+            if sent % 48 == 0:
+                time.sleep(0.008)  # about 5,000 datagrams/s: a flood the processes can parse
         assert sent >= N_DATAGRAMS, f"only {sent} datagrams in {TIME_LIMIT_S} s"
         assert procs.bridge.wait(120) == 0
         assert procs.controller.wait(30) == 0
@@ -117,6 +117,6 @@ def test_fuzzing_every_port_neither_crashes_nor_reaches_the_plant(tmp_path):
     rows = read_bridge_csv(tmp_path / "controller.csv")  # the (float32) state it flew on
     pos = np.array([[float(r[f"position_m[{i}]"]) for i in range(3)] for r in rows])
     clean = fly_in_process(mission)
-    assert len(pos) == len(clean.t_s) == 22500
+    assert len(pos) == len(clean.t_s) == 50000
     assert np.max(np.abs(pos - clean.position_m)) == 0.0
     assert math.isfinite(float(rows[-1]["t_s"]))
