@@ -226,6 +226,7 @@ class FosmcLaw:
         self._lin = np.array([ch.linear_gain for ch in g])
         layer = np.array([ch.boundary_layer for ch in g])
         self._has_layer = layer > 0
+        self._any_sign = not bool(np.all(self._has_layer))
         self._inv_layer = np.where(self._has_layer, 1.0 / np.where(self._has_layer, layer, 1.0),
                                    0.0)
         self._sw_lim = np.array([ch.switching_limit for ch in g])
@@ -275,12 +276,14 @@ class FosmcLaw:
             dpsi - ref.euler_rate_rad_s[2],
         ])
         s = derr + self._c_plus_k * err
-        sign_s = np.where(self._has_layer, np.clip(s * self._inv_layer, -1.0, 1.0), np.sign(s))
+        # np.minimum/np.maximum: np.clip costs ~3 us a call on 4-element arrays
+        layered = np.minimum(np.maximum(s * self._inv_layer, -1.0), 1.0)
+        sign_s = np.where(self._has_layer, layered, np.sign(s)) if self._any_sign else layered
         dsign = np.empty(4)
         for idx, op in self._groups:
             dsign[idx] = op.step(sign_s[idx])
         switching = self._lam * np.abs(s) ** self._alpha * dsign
-        switching = np.clip(switching, -self._sw_lim, self._sw_lim) + self._lin * s
+        switching = np.minimum(np.maximum(switching, -self._sw_lim), self._sw_lim) + self._lin * s
         ref_acc = np.array([ref.z_accel_m_s2, *ref.euler_accel_rad_s2])
         # the bracketed terms of Eq. 37-40: acceleration each channel should have
         common = ref_acc - self._c_plus_k * derr - switching - self.dist_hat
@@ -297,7 +300,9 @@ class FosmcLaw:
         # adaptive laws as rates, explicit Euler over the control period
         h = self.dt_s
         rate_f = self._l_fault * s * np.array([cc, 1.0 / ix, 1.0 / iy, 1.0 / iz])
-        self.fault_hat = np.clip(self.fault_hat + h * rate_f, -self._f_lim, self._f_lim)
-        self.dist_hat = np.clip(self.dist_hat + h * self._l_dist * s, -self._d_lim, self._d_lim)
+        self.fault_hat = np.minimum(np.maximum(self.fault_hat + h * rate_f, -self._f_lim),
+                                    self._f_lim)
+        self.dist_hat = np.minimum(np.maximum(self.dist_hat + h * self._l_dist * s,
+                                              -self._d_lim), self._d_lim)
         return LawOutput(u=u, s=s, error=err, switching=switching,
                          fault_hat=self.fault_hat.copy(), dist_hat=self.dist_hat.copy())

@@ -53,7 +53,7 @@ class Mixer:
 
     def __call__(self, u: np.ndarray) -> MixerOutput:
         u = np.asarray(u, dtype=float)
-        if u.shape != (4,) or not np.all(np.isfinite(u)):
+        if u.shape != (4,) or not math.isfinite(float(u.sum())):
             raise ValueError(f"U must be 4 finite numbers, got {u!r}")
         inv, upper = self.inverse, self._upper
         thrust_part = inv[:, 0] * u[0]
@@ -61,7 +61,7 @@ class Mixer:
         yaw_part = inv[:, 3] * u[3]
         full = thrust_part + rp_part + yaw_part
         thrust_scale = rp_scale = yaw_scale = 1.0
-        if np.all(full >= 0.0) and np.all(full <= upper):
+        if full.min() >= 0.0 and full.max() <= upper:
             omega_sq = full
             saturated = False
         else:

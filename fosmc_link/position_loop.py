@@ -109,8 +109,9 @@ class PositionLoop:
         limit = g.integral_limit_m_s2
         if g.ki > 0:
             inside = np.abs(e) < g.integral_zone_m
-            self.integral = np.clip(self.integral + np.where(inside, e, 0.0) * self.dt_s,
-                                    -limit / g.ki, limit / g.ki)
+            bound = limit / g.ki
+            self.integral = np.minimum(np.maximum(
+                self.integral + np.where(inside, e, 0.0) * self.dt_s, -bound), bound)
         acc = (ref_accel_m_s2[:2] + g.kp * e + g.kd * de + g.ki * self.integral
                + np.array([kdx, kdy]) * velocity_m_s[:2] / m)
         # specific thrust wanted along world z (Eq. 9, third row), never below 20 % of g
