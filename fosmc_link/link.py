@@ -36,6 +36,19 @@ MAX_DATAGRAM = 65535
 RECEIVE_BUFFER_BYTES = 1 << 22
 
 
+@dataclass(frozen=True, slots=True)
+class StateSample:
+    """Ground truth at `time_usec` (sim time), NED/FRD, as it travels on the wire: the
+    float32 fields of LOCAL_POSITION_NED and ATTITUDE_QUATERNION. The bridge makes it,
+    the controller's transport reads it back: one definition for both ends."""
+
+    time_usec: int
+    position_ned_m: tuple[float, float, float]
+    velocity_ned_m_s: tuple[float, float, float]
+    quaternion_wxyz: tuple[float, float, float, float]
+    body_rate_frd_rad_s: tuple[float, float, float]
+
+
 class LinkError(RuntimeError):
     """A socket that cannot be opened or used; the message names the address."""
 

@@ -11,13 +11,12 @@ from __future__ import annotations
 
 import sys
 import time
-from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fosmc_link.link import Address, MavlinkEndpoint
+from fosmc_link.link import Address, MavlinkEndpoint, StateSample
 
 CONTROLLER_SYSTEM_ID = 1
 CONTROLLER_COMPONENT_ID = 191  # MAV_COMP_ID_ONBOARD_COMPUTER
@@ -28,17 +27,6 @@ LOCKSTEP_FLAG = 1  # HIL_ACTUATOR_CONTROLS.flags bit 0
 
 class LinkLost(RuntimeError):
     """The vehicle stopped talking; the message says for how long."""
-
-
-@dataclass(frozen=True, slots=True)
-class StateSample:
-    """Ground truth at `time_usec` (sim time), NED/FRD, as the bridge sends it (float32)."""
-
-    time_usec: int
-    position_ned_m: tuple[float, float, float]
-    velocity_ned_m_s: tuple[float, float, float]
-    quaternion_wxyz: tuple[float, float, float, float]
-    body_rate_frd_rad_s: tuple[float, float, float]
 
 
 class VehicleLink(Protocol):

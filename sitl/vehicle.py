@@ -18,32 +18,21 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fosmc_link.link import StateSample
 from sitl.aircraft import AircraftParams
 from sitl.disturbances import Disturbance, NoDisturbance
 from sitl.faults import Fault, FaultInjector, FaultResult
 from sitl.plant import HomePosition, InitialState, JsbsimQuad, PlantState
 
-
-@dataclass(frozen=True, slots=True)
-class TruthFields:
-    """Ground truth as float32 values (what MAVLink carries), plus the exact sim time."""
-
-    time_usec: int
-    position_ned_m: tuple[float, float, float]
-    velocity_ned_m_s: tuple[float, float, float]
-    quaternion_wxyz: tuple[float, float, float, float]
-    body_rate_frd_rad_s: tuple[float, float, float]
-
-
 _FLOAT32_X13 = struct.Struct("<13f")
 
 
-def truth_fields(state: PlantState) -> TruthFields:
+def truth_fields(state: PlantState) -> StateSample:
     """Round to float32 exactly as packing the MAVLink fields does (IEEE round to nearest)."""
     v = _FLOAT32_X13.unpack(_FLOAT32_X13.pack(
         *state.position_ned_m.tolist(), *state.velocity_ned_m_s.tolist(),
         *state.quaternion_wxyz.tolist(), *state.body_rate_frd_rad_s.tolist()))
-    return TruthFields(round(state.t_s * 1e6), v[0:3], v[3:6], v[6:10],  # type: ignore[arg-type]
+    return StateSample(round(state.t_s * 1e6), v[0:3], v[3:6], v[6:10],  # type: ignore[arg-type]
                        v[10:13])  # type: ignore[arg-type]
 
 
