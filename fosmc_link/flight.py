@@ -36,7 +36,6 @@ from typing import Any
 import numpy as np
 
 from fosmc_link.factory import build_controller, build_trajectory
-from fosmc_link.link import free_udp_port
 from fosmc_link.mission import Mission, load_mission
 from fosmc_link.result import SERIES, FlightResult
 
@@ -230,25 +229,28 @@ def fly_over_mavlink(mission: Mission, out_dir: Path, *, gcs_target: int | None 
                      timeout_s: float | None = None,
                      signing_key: bytes | None = None) -> FlightResult:
     out_dir.mkdir(parents=True, exist_ok=True)
-    sim_port, gcs_port = free_udp_port(), free_udp_port()
+    # port 0: the bridge lets the OS choose and reports what it got (no race for a port)
     (out_dir / "sim.json").write_text(json.dumps(
-        mission.sim_config(sim_port=sim_port, gcs_port=gcs_port, gcs_target=gcs_target),
-        indent=2))
+        mission.sim_config(sim_port=0, gcs_port=0, gcs_target=gcs_target), indent=2))
+    ports_file = out_dir / "ports.json"
+    ports_file.unlink(missing_ok=True)
     (out_dir / "controller.json").write_text(json.dumps(mission.controller_config(), indent=2))
     py = sys.executable
     bridge_cmd = [py, "-m", "sitl.bridge", "--config", str(out_dir / "sim.json"),
                   "--tlog", str(out_dir / "flight.tlog"), "--csv", str(out_dir / "bridge.csv"),
-                  "--summary", str(out_dir / "bridge_summary.json")]
-    ctl_cmd = [py, "-m", "fosmc_link.cli", "control", "--config",
-               str(out_dir / "controller.json"), "--bridge", f"127.0.0.1:{sim_port}",
-               "--log", str(out_dir / "controller.csv"),
-               "--summary", str(out_dir / "controller_summary.json"),
-               "--peer-timeout", str(mission.sim.get("peer_timeout_s", 10.0))]
+                  "--summary", str(out_dir / "bridge_summary.json"),
+                  "--ports-file", str(ports_file)]
     limit = timeout_s if timeout_s is not None else 120.0 + 5.0 * mission.duration_s
     wall0 = time.perf_counter()
     procs: list[subprocess.Popen] = []
     try:
         procs.append(_spawn(bridge_cmd, out_dir / "bridge.log", signing_key))
+        sim_port = wait_for_ports(ports_file, procs[0], out_dir / "bridge.log")["sim"]
+        ctl_cmd = [py, "-m", "fosmc_link.cli", "control", "--config",
+                   str(out_dir / "controller.json"), "--bridge", f"127.0.0.1:{sim_port}",
+                   "--log", str(out_dir / "controller.csv"),
+                   "--summary", str(out_dir / "controller_summary.json"),
+                   "--peer-timeout", str(mission.sim.get("peer_timeout_s", 10.0))]
         procs.append(_spawn(ctl_cmd, out_dir / "controller.log", signing_key))
         bridge, ctl = procs
         while True:
@@ -283,6 +285,20 @@ def fly_over_mavlink(mission: Mission, out_dir: Path, *, gcs_target: int | None 
             "bridge": json.loads((out_dir / "bridge_summary.json").read_text()),
             "controller_process": json.loads((out_dir / "controller_summary.json").read_text())}
     return merge_logs(out_dir / "controller.csv", out_dir / "bridge.csv", meta)
+
+
+def wait_for_ports(ports_file: Path, bridge: subprocess.Popen, log: Path,
+                   timeout_s: float = 20.0) -> dict[str, int]:
+    """The ports the bridge bound, from its --ports-file."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if ports_file.exists():
+            return json.loads(ports_file.read_text())
+        if bridge.poll() is not None:
+            raise FlightError(f"the bridge exited with code {bridge.returncode} before it "
+                              f"bound its ports: {_tail(log)}")
+        time.sleep(0.02)
+    raise FlightError(f"the bridge did not bind its ports within {timeout_s:g} s")
 
 
 def _progress_of(csv_path: Path, duration_s: float) -> float:

@@ -674,6 +674,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--csv", type=Path, help="write the time series")
     p.add_argument("--summary", type=Path, help="write counters and events as JSON at exit")
     p.add_argument("--key-file", help="MAVLink 2 signing key file (or $FOSMC_MAVLINK_KEY)")
+    p.add_argument("--ports-file", type=Path, help="once bound, write the actual ports as "
+                   "JSON here (bind port 0 to let the OS choose: no race for a free port)")
     return p
 
 
@@ -710,6 +712,10 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_CONFIG
     signal.signal(signal.SIGINT, bridge.stop)
     signal.signal(signal.SIGTERM, bridge.stop)
+    if args.ports_file:
+        tmp = args.ports_file.with_suffix(".tmp")
+        tmp.write_text(json.dumps({"sim": bridge.sim.address[1], "gcs": bridge.gcs.address[1]}))
+        tmp.replace(args.ports_file)  # atomic: a reader never sees half a file
     _log(f"{config.mode}, physics {config.physics_hz} Hz, control {config.control_hz} Hz; "
          f"ground stations: udp {bridge.gcs.address[0]}:{bridge.gcs.address[1]} -> "
          f"{config.gcs_target}")

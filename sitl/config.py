@@ -7,6 +7,7 @@ NED metres, rates in Hz.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -240,6 +241,16 @@ class SimConfig:
             link=link,
             spin_wait_s=_num(d, "spin_wait_s", where, 0.002, low=0.0),
         )
+        clearance = cfg.terrain_below_home_m - initial.position_ned_m[2] - params.contact_below_cg_m
+        if not initial.on_ground and clearance < 0 and "position_ned_m" not in ini \
+                and "on_ground" not in ini:
+            # nothing said: the origin is at ground level, so the vehicle rests there
+            cfg = dataclasses.replace(cfg, initial=dataclasses.replace(initial, on_ground=True))
+        elif not initial.on_ground and clearance < 0:
+            raise ConfigError(
+                f"{where}: initial: the vehicle's feet would start {-clearance:.3f} m below the "
+                f"ground (position_ned_m[2] = {initial.position_ned_m[2]:g}, terrain "
+                f"{cfg.terrain_below_home_m:g} m below home): raise it or set on_ground = true")
         try:  # build the disturbance and turbulence once so their errors surface here
             cfg.make_disturbance(params)
         except (TypeError, ValueError) as exc:

@@ -8,6 +8,7 @@ import sys
 import time
 from pathlib import Path
 
+from fosmc_link.flight import wait_for_ports
 from fosmc_link.link import MavlinkEndpoint, free_udp_port
 
 
@@ -20,9 +21,8 @@ class Processes:
     def __init__(self, tmp: Path, sim: dict, controller: dict | None, key: bytes | None = None,
                  controller_key: bytes | None = None, peer_timeout_s: float = 3.0):
         self.tmp = tmp
-        self.sim_port, self.gcs_port, self.gcs_target = (free_udp_port() for _ in range(3))
-        sim = {**sim, "sim_bind": ["127.0.0.1", self.sim_port],
-               "gcs_bind": ["127.0.0.1", self.gcs_port],
+        self.gcs_target = free_udp_port()
+        sim = {**sim, "sim_bind": ["127.0.0.1", 0], "gcs_bind": ["127.0.0.1", 0],
                "gcs_target": ["127.0.0.1", self.gcs_target]}
         (tmp / "sim.json").write_text(json.dumps(sim))
         env = dict(os.environ)
@@ -32,8 +32,11 @@ class Processes:
         ctl_env = dict(env, **({"FOSMC_MAVLINK_KEY": ctl_key.hex()} if ctl_key else {}))
         self.bridge = subprocess.Popen(
             [sys.executable, "-m", "sitl.bridge", "--config", str(tmp / "sim.json"),
-             "--csv", str(tmp / "bridge.csv"), "--summary", str(tmp / "bridge.json")],
+             "--csv", str(tmp / "bridge.csv"), "--summary", str(tmp / "bridge.json"),
+             "--ports-file", str(tmp / "ports.json")],
             stderr=(tmp / "bridge.log").open("w"), env=bridge_env)
+        ports = wait_for_ports(tmp / "ports.json", self.bridge, tmp / "bridge.log")
+        self.sim_port, self.gcs_port = ports["sim"], ports["gcs"]
         self.controller = None
         if controller is not None:
             (tmp / "ctl.json").write_text(json.dumps(controller))

@@ -63,6 +63,7 @@ BASE = {"name": "m", "duration_s": 5.0, "trajectory": {"kind": "hover"}}
     ({"vehicle": {"mass_kg": 0}}, "mass_kg must be a finite number > 0"),
     ({"disturbance": {"kind": "storm"}}, "disturbance.kind"),
     ({"expect": {"rms_error": 0.1}}, "expect.rms_error"),
+    ({"initial": {"position_ned_m": [0.0, 0.0, 0.0]}}, "feet would start 0.050 m below the"),
 ])
 def test_bad_mission_names_the_file_and_key(change, message):
     with pytest.raises(MissionError, match=message) as info:

@@ -57,6 +57,15 @@ def test_hover_with_half_a_motor(motor):
         np.sqrt(0.5) * r.motor_cmd[k, motor - 1], rel=1e-6)
 
 
+def test_takes_off_from_the_ground_when_the_origin_is_on_it():
+    from fosmc_link.mission import mission_from_dict
+
+    r = fly_in_process(mission_from_dict({"name": "takeoff", "duration_s": 6.0, "trajectory": {
+        "kind": "hover", "position_m": [0, 0, 2]}}))
+    assert 0.04 < r.position_m[0, 2] < 0.05  # resting on its feet, CG 5 cm up
+    assert abs(r.position_m[-1, 2] - 2.0) < 0.01 and np.max(np.abs(r.euler_rad[-1])) < 1e-3
+
+
 def test_paper_preset_does_not_track_as_the_notes_say():
     """Shi et al.'s printed gains: lambda = 0.002 leaves s at s(0) (NOTES 2.6)."""
     r = fly_in_process(prepare_mission("paper-example-1",
@@ -75,6 +84,9 @@ def test_fosmc_chatters_less_than_smc(example1, example2):
         c_fo, c_sm = fo.chattering_index(5.0), sm.chattering_index(5.0)
         for ch in ("U1", "U2", "U3", "U4"):
             assert c_fo[ch] < 0.01 * c_sm[ch], ch
-    # under faults and disturbance FOSMC also tracks better; on Example 1 both are < 1 mm
+    # under faults and disturbance FOSMC also tracks better
     assert example2.rms_position_error_m(5.0) < smc2.rms_position_error_m(5.0)
+    # on Example 1 both are far inside 1 cm; SMC's hard switching recovers faster from the
+    # paper's 1 m initial error (5-8 s), and once recovered the two track equally (13 um)
     assert example1.rms_position_error_m(5.0) < 1e-3 and smc1.rms_position_error_m(5.0) < 1e-3
+    assert example1.rms_position_error_m(10.0) <= 1.1 * smc1.rms_position_error_m(10.0)
