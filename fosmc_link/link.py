@@ -25,7 +25,7 @@ import socket
 import struct
 import time
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import BinaryIO
 
@@ -61,8 +61,6 @@ class LinkCounters:
     messages_sent: int = 0
     bad_data: int = 0  # frames that failed the CRC, length or framing checks
     bad_signature: int = 0  # signed link: unsigned or wrongly signed frames
-    dropped_by_filter: int = 0  # parsed but refused by the endpoint's owner (counted there)
-    by_type: dict[str, int] = field(default_factory=dict)
 
     def as_dict(self) -> dict[str, object]:
         return {
@@ -72,7 +70,6 @@ class LinkCounters:
             "messages_sent": self.messages_sent,
             "bad_data": self.bad_data,
             "bad_signature": self.bad_signature,
-            "dropped_by_filter": self.dropped_by_filter,
         }
 
 
