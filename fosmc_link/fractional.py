@@ -325,31 +325,14 @@ def _fit_soe_kernel(beta: float, rel_tol: float, max_steps: int) -> _SoeKernel:
 # ---------------------------------------------------------------------------------------------
 
 
-class FullMemoryGL:
-    """Exact Grünwald-Letnikov D^beta with the whole history: O(n) work per step (reference).
+class _StreamingGL:
+    """What both evaluators share: the checked order, step and channel count."""
 
-    Args:
-        beta: order, 0 <= beta < 1 (dimensionless); 0 gives the identity.
-        step_s: sample period h in seconds.
-        channels: number of independent signals differentiated together.
-
-    ``step(value)`` takes sample f_n (units [u]) and returns D^beta f at t_n = n h
-    (units [u] s^-beta), shape (channels,).
-    """
-
-    def __init__(self, beta: float, step_s: float, channels: int = 1) -> None:
+    def __init__(self, beta: float, step_s: float, channels: int) -> None:
         self._beta = _check_beta(beta)
         self._step_s = _check_step(step_s)
         self._channels = _check_channels(channels)
         self._identity = self._beta == 0.0
-        self._scale = self._step_s**-self._beta
-        self._scalar_buffer = np.zeros(1)
-        self._capacity = 0
-        self._weights = np.zeros(0)
-        self._history = np.zeros((0, self._channels))
-        self._last = np.zeros(self._channels)
-        self._n = 0
-        self._grow(1024)
 
     @property
     def beta(self) -> float:
@@ -365,6 +348,30 @@ class FullMemoryGL:
     def channels(self) -> int:
         """Number of channels."""
         return self._channels
+
+
+class FullMemoryGL(_StreamingGL):
+    """Exact Grünwald-Letnikov D^beta with the whole history: O(n) work per step (reference).
+
+    Args:
+        beta: order, 0 <= beta < 1 (dimensionless); 0 gives the identity.
+        step_s: sample period h in seconds.
+        channels: number of independent signals differentiated together.
+
+    ``step(value)`` takes sample f_n (units [u]) and returns D^beta f at t_n = n h
+    (units [u] s^-beta), shape (channels,).
+    """
+
+    def __init__(self, beta: float, step_s: float, channels: int = 1) -> None:
+        super().__init__(beta, step_s, channels)
+        self._scale = self._step_s**-self._beta
+        self._scalar_buffer = np.zeros(1)
+        self._capacity = 0
+        self._weights = np.zeros(0)
+        self._history = np.zeros((0, self._channels))
+        self._last = np.zeros(self._channels)
+        self._n = 0
+        self._grow(1024)
 
     @property
     def n_steps(self) -> int:
@@ -405,7 +412,7 @@ class FullMemoryGL:
         return self._weights[: self._n] @ self._history[slot:]
 
 
-class SoeGL:
+class SoeGL(_StreamingGL):
     """Grünwald-Letnikov D^beta in O(1) work per step (sum-of-exponentials memory).
 
     Args:
@@ -442,9 +449,7 @@ class SoeGL:
         rel_tol: float = 1e-8,
         max_steps: int = 10_000_000,
     ) -> None:
-        self._beta = _check_beta(beta)
-        self._step_s = _check_step(step_s)
-        self._channels = _check_channels(channels)
+        super().__init__(beta, step_s, channels)
         try:
             tol = float(rel_tol)
         except (TypeError, ValueError):
@@ -457,7 +462,6 @@ class SoeGL:
             raise ValueError(f"max_steps must be an integer >= 1, got {max_steps!r}")
         self._rel_tol = tol
         self._max_steps = int(max_steps)
-        self._identity = self._beta == 0.0
         self._scalar_buffer = np.zeros(1)
         self._last = np.zeros(self._channels)
         self._n = 0
@@ -501,21 +505,6 @@ class SoeGL:
         self._block_decay = (decay**ABSORB_BLOCK)[:, None]
         self._absorb_scratch = np.zeros((n_exp, self._channels))
         self._flush_mask = np.zeros((n_exp, self._channels), dtype=bool)
-
-    @property
-    def beta(self) -> float:
-        """Order of the derivative (dimensionless)."""
-        return self._beta
-
-    @property
-    def step_s(self) -> float:
-        """Sample period h in seconds."""
-        return self._step_s
-
-    @property
-    def channels(self) -> int:
-        """Number of channels."""
-        return self._channels
 
     @property
     def n_steps(self) -> int:
