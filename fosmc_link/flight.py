@@ -35,9 +35,10 @@ from typing import Any
 
 import numpy as np
 
-from fosmc_link.factory import build_controller, build_trajectory
+from fosmc_link.factory import build_controller, build_trajectory, model_from_spec
 from fosmc_link.mission import Mission, load_mission
 from fosmc_link.result import SERIES, FlightResult
+from sitl.aircraft import load_params
 
 BRIDGE_COLUMNS = ("motor_cmd_applied", "fault_true", "dist_true", "fault_clipped")
 
@@ -129,7 +130,9 @@ def evaluate(result: FlightResult, mission: Mission) -> tuple[dict[str, Any], li
             failures.append(f"altitude back within {band:g} m after {recovered_s:.3g} s > "
                             f"expected {e['recover_within_s']:g} s")
     if onsets:
-        metrics.update(fault_estimate_figures(result, onsets[0]))
+        metrics.update(fault_estimate_figures(
+            result, onsets[0], true_mass_kg=load_params().with_overrides(mission.vehicle).mass_kg,
+            believed_mass_kg=model_from_spec(mission.controller.get("model")).mass_kg))
         if "fault_estimate_rel_error" in e:
             within = metrics["fault_estimate_first_within_10pct_s"]
             limit = e.get("fault_estimate_within_s", math.inf)
@@ -139,8 +142,8 @@ def evaluate(result: FlightResult, mission: Mission) -> tuple[dict[str, Any], li
     return metrics, failures
 
 
-def fault_estimate_figures(result: FlightResult, onset_s: float,
-                           rel: float = 0.1) -> dict[str, Any]:
+def fault_estimate_figures(result: FlightResult, onset_s: float, *, true_mass_kg: float,
+                           believed_mass_kg: float, rel: float = 0.1) -> dict[str, Any]:
     """How fast f_hat_1 reaches the injected f_1, and the lumped thrust-channel estimate.
 
     f_1 and d_z both enter z'' as accelerations and both estimates integrate s_z, so
@@ -150,9 +153,8 @@ def fault_estimate_figures(result: FlightResult, onset_s: float,
     f_true, f_hat = result.fault_true[w, 0], result.fault_hat[w, 0]
     ok = (np.abs(f_true) > 1e-9) & (np.abs(f_hat - f_true) <= rel * np.abs(f_true))
     first = float(t[w][np.argmax(ok)] - onset_s) if np.any(ok) else None
-    m = result.meta.get("mass_kg", 0.53)
-    lumped_true = result.fault_true[w, 0] / m + result.dist_true[w, 2]
-    lumped_hat = result.fault_hat[w, 0] / m + result.dist_hat[w, 0]
+    lumped_true = result.fault_true[w, 0] / true_mass_kg + result.dist_true[w, 2]
+    lumped_hat = result.fault_hat[w, 0] / believed_mass_kg + result.dist_hat[w, 0]
     return {
         "fault_estimate_first_within_10pct_s": first,
         "fault_estimate_rel_error_final": float(abs(f_hat[-1] - f_true[-1]) / abs(f_true[-1]))

@@ -125,17 +125,18 @@ PAPER = FosmcGains(
     psi=_paper_channel(14.0, 0.5, 0.0, 0.0),
 )
 
-#: Tuned on the JSBSim plant (docs/controller.md gives the search and the figures).
+# roll and pitch share their gains (a symmetric vehicle)
+_TUNED_TILT = ChannelGains(c=10.0, k=10.0, lam=5.0, alpha=0.5, beta=0.4, l_fault=0.0,
+                           l_dist=20.0, linear_gain=20.0, boundary_layer=0.05,
+                           switching_limit=20.0, estimate_limit=(0.05, 20.0))
+
+#: Tuned on the JSBSim plant (docs/controller.md gives the gains and the figures).
 TUNED = FosmcGains(
     z=ChannelGains(c=2.0, k=2.0, lam=5.0, alpha=0.5, beta=0.4, l_fault=40.0, l_dist=1.0,
                    linear_gain=4.0, boundary_layer=0.05, switching_limit=10.0,
                    estimate_limit=(5.0, 10.0)),
-    phi=ChannelGains(c=10.0, k=10.0, lam=5.0, alpha=0.5, beta=0.4, l_fault=0.0, l_dist=20.0,
-                     linear_gain=20.0, boundary_layer=0.05, switching_limit=20.0,
-                     estimate_limit=(0.05, 20.0)),
-    theta=ChannelGains(c=10.0, k=10.0, lam=5.0, alpha=0.5, beta=0.4, l_fault=0.0, l_dist=20.0,
-                       linear_gain=20.0, boundary_layer=0.05, switching_limit=20.0,
-                       estimate_limit=(0.05, 20.0)),
+    phi=_TUNED_TILT,
+    theta=_TUNED_TILT,
     psi=ChannelGains(c=4.0, k=4.0, lam=2.0, alpha=0.5, beta=0.4, l_fault=0.0, l_dist=5.0,
                      linear_gain=8.0, boundary_layer=0.05, switching_limit=5.0,
                      estimate_limit=(0.01, 10.0)),

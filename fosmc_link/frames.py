@@ -3,7 +3,8 @@
 The paper's world frame is (x north, y west, z up) and its body frame is
 (x forward, y left, z up): NED and FRD with y and z flipped. Under that flip roll
 keeps its sign and pitch and yaw change sign (docs/frames.md derives it and the
-tests fly a closed-loop step on each axis to check it).
+tests fly a closed-loop step on each axis to check it). The flip is its own inverse,
+so each function below also converts back.
 """
 
 from __future__ import annotations
@@ -21,26 +22,17 @@ def ned_to_paper(v_ned: np.ndarray) -> np.ndarray:
     return np.asarray(v_ned, dtype=float) * _FLIP
 
 
-def paper_to_ned(v_paper: np.ndarray) -> np.ndarray:
-    return np.asarray(v_paper, dtype=float) * _FLIP
-
 
 def frd_to_paper_body(v_frd: np.ndarray) -> np.ndarray:
     """A body vector (rates, moments) from FRD to the paper's (fwd, left, up)."""
     return np.asarray(v_frd, dtype=float) * _FLIP
 
 
-def paper_body_to_frd(v_paper: np.ndarray) -> np.ndarray:
-    return np.asarray(v_paper, dtype=float) * _FLIP
-
 
 def euler_frd_to_paper(euler_frd_rad: np.ndarray) -> np.ndarray:
     """ZYX Euler angles of FRD in NED -> (phi, theta, psi) of the paper: (r, -p, -y)."""
     return np.asarray(euler_frd_rad, dtype=float) * _FLIP
 
-
-def euler_paper_to_frd(euler_paper_rad: np.ndarray) -> np.ndarray:
-    return np.asarray(euler_paper_rad, dtype=float) * _FLIP
 
 
 def euler_rates(euler_rad: np.ndarray, body_rate_rad_s: np.ndarray) -> np.ndarray:

@@ -18,6 +18,7 @@ nothing of control laws or of JSBSim.
 
 from __future__ import annotations
 
+import dataclasses
 import errno
 import hashlib
 import os
@@ -62,15 +63,8 @@ class LinkCounters:
     bad_data: int = 0  # frames that failed the CRC, length or framing checks
     bad_signature: int = 0  # signed link: unsigned or wrongly signed frames
 
-    def as_dict(self) -> dict[str, object]:
-        return {
-            "datagrams_received": self.datagrams_received,
-            "datagrams_sent": self.datagrams_sent,
-            "messages_received": self.messages_received,
-            "messages_sent": self.messages_sent,
-            "bad_data": self.bad_data,
-            "bad_signature": self.bad_signature,
-        }
+    def as_dict(self) -> dict[str, int]:
+        return dataclasses.asdict(self)
 
 
 def open_udp(bind: Address) -> socket.socket:

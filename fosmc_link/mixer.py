@@ -92,9 +92,6 @@ class Mixer:
         """Rotor speeds the commands give on the believed motor (Omega = u * omega_max)."""
         return np.clip(np.asarray(motor_cmd, dtype=float), 0.0, 1.0) * self._omega_max
 
-    def u_from_cmd(self, motor_cmd: np.ndarray) -> np.ndarray:
-        return self.matrix @ self.omega_from_cmd(motor_cmd) ** 2
-
 
 def hover_command(model: QuadModel) -> float:
     return math.sqrt(model.hover_thrust_n / (4 * model.thrust_coeff_n_s2)) / model.omega_max_rad_s

@@ -18,7 +18,7 @@ import json
 import signal
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -76,7 +76,6 @@ class OffboardStats:
     max_position_error_m: float = 0.0
     sum_sq_error: float = 0.0
     exit_reason: str = ""
-    extra: dict[str, Any] = field(default_factory=dict)
 
     def summary(self) -> dict[str, Any]:
         rms = (self.sum_sq_error / self.ticks) ** 0.5 if self.ticks else float("nan")
@@ -84,8 +83,7 @@ class OffboardStats:
                 "real_time_factor": self.t_end_s / self.wall_s if self.wall_s else None,
                 "rms_position_error_m": rms, "max_position_error_m": self.max_position_error_m,
                 "saturated_ticks": self.saturated_ticks, "resent_states": self.resent_states,
-                "nonfinite_states": self.nonfinite_states, "exit": self.exit_reason,
-                **self.extra}
+                "nonfinite_states": self.nonfinite_states, "exit": self.exit_reason}
 
 
 class Offboard:

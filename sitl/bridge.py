@@ -184,7 +184,6 @@ class ControlSample:
     time_usec: int
     motor_cmd: np.ndarray
     armed: bool
-    received_wall_s: float
 
 
 @dataclass
@@ -471,8 +470,7 @@ class Bridge:
                 self.counters.rejected_controls += 1
                 return
             self.controller_addr = addr
-            self.latest = ControlSample(int(m.time_usec), cmd, bool(m.mode & ARMED),
-                                        time.monotonic())
+            self.latest = ControlSample(int(m.time_usec), cmd, bool(m.mode & ARMED))
         else:
             self.counters.unknown_messages += 1
 
