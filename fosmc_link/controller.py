@@ -58,7 +58,7 @@ class Controller(Protocol):
 def check_finite(state: VehicleState, ref: FlatOutput) -> None:
     if not state.is_finite():
         raise NonFiniteStateError(f"non-finite vehicle state at t = {state.t_s}")
-    if not (math.isfinite(float(ref.position_m.sum())) and math.isfinite(ref.yaw_rad)):
+    if not (all(map(math.isfinite, ref.position_m.tolist())) and math.isfinite(ref.yaw_rad)):
         raise NonFiniteStateError(f"non-finite reference at t = {state.t_s}")
 
 
@@ -79,28 +79,30 @@ class FosmcController:
     def reset(self) -> None:
         self.law.reset()
         self.position.reset()
-        self._last_cmd = np.zeros(4)
+        self._rotor_speed_sum = 0.0  # Omega of the last command (gyroscopic terms)
 
     def update(self, state: VehicleState, ref: FlatOutput) -> ControlOutput:
         check_finite(state, ref)
-        att = self.position.update(
-            state.position_m, state.velocity_m_s, ref.position_m, ref.velocity_m_s,
-            ref.acceleration_m_s2, float(ref.acceleration_m_s2[2]),
-            (ref.yaw_rad, ref.yaw_rate_rad_s, ref.yaw_accel_rad_s2),
-        )
-        law_ref = AttitudeReference(
-            z_m=float(ref.position_m[2]), z_rate_m_s=float(ref.velocity_m_s[2]),
-            z_accel_m_s2=float(ref.acceleration_m_s2[2]), euler_rad=att.euler_rad,
-            euler_rate_rad_s=att.euler_rate_rad_s, euler_accel_rad_s2=att.euler_accel_rad_s2,
-        )
-        y = np.array([state.position_m[2], *state.euler_rad])
-        y_rate = np.array([state.velocity_m_s[2], *state.euler_rate_rad_s])
-        om = rotor_speed_sum(self.mixer.omega_from_cmd(self._last_cmd))
-        out = self.law.update(y, y_rate, law_ref, om)
-        mix = self.mixer(out.u)
-        self._last_cmd = mix.motor_cmd
+        # floats from here on (issue 7: numpy on 4-vectors cost more than the arithmetic)
+        pos, vel = state.position_m.tolist(), state.velocity_m_s.tolist()
+        r_pos, r_vel = ref.position_m.tolist(), ref.velocity_m_s.tolist()
+        r_acc = ref.acceleration_m_s2.tolist()
+        att = self.position.update(pos, vel, r_pos, r_vel, r_acc, r_acc[2],
+                                   (float(ref.yaw_rad), float(ref.yaw_rate_rad_s),
+                                    float(ref.yaw_accel_rad_s2)))
+        phi, theta, psi = state.euler_rad.tolist()
+        dphi, dtheta, dpsi = state.euler_rate_rad_s.tolist()
+        u, s, _, _ = self.law.step(
+            [pos[2], phi, theta, psi], [vel[2], dphi, dtheta, dpsi],
+            (r_pos[2], *att.euler_rad), (r_vel[2], *att.euler_rate_rad_s),
+            (r_acc[2], *att.euler_accel_rad_s2), self._rotor_speed_sum)
+        cmd, _, achieved, saturated, _ = self.mixer.allocate(*u)
+        self._rotor_speed_sum = rotor_speed_sum(
+            [min(max(c, 0.0), 1.0) * self.mixer.omega_max_rad_s for c in cmd])
+        law = self.law
         return ControlOutput(
-            t_s=state.t_s, motor_cmd=mix.motor_cmd, u_demand=out.u, u_achieved=mix.u_achieved,
-            saturated=mix.saturated, s=out.s, fault_hat=out.fault_hat, dist_hat=out.dist_hat,
-            attitude_ref_rad=att.euler_rad, tilt_limited=att.tilt_limited,
+            t_s=state.t_s, motor_cmd=np.array(cmd), u_demand=np.array(u),
+            u_achieved=np.array(achieved), saturated=saturated, s=np.array(s),
+            fault_hat=law.fault_hat, dist_hat=law.dist_hat,
+            attitude_ref_rad=np.array(att.euler_rad), tilt_limited=att.tilt_limited,
         )

@@ -209,101 +209,134 @@ def wrap_angle(a: float) -> float:
 
 @dataclass
 class FosmcLaw:
-    """Streaming adaptive FOSMC. Call `update` once per control period `dt_s`."""
+    """Streaming adaptive FOSMC. Call `update` (arrays) or `step` (floats) once per control
+    period `dt_s`.
+
+    The arithmetic is on Python floats, channel by channel: on 4-element vectors numpy
+    spends more time dispatching than computing (a step took 60 us with arrays, issue 7)."""
 
     model: QuadModel
     gains: FosmcGains
     dt_s: float
-    _frac: list = field(init=False, repr=False)
     _groups: list = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.dt_s) and self.dt_s > 0):
             raise ValueError(f"dt_s must be > 0, got {self.dt_s!r}")
         g = [self.gains.channel(n) for n in CHANNELS]
-        self._c_plus_k = np.array([ch.c + ch.k for ch in g])
-        self._lam = np.array([ch.lam for ch in g])
-        self._alpha = np.array([ch.alpha for ch in g])
-        self._lin = np.array([ch.linear_gain for ch in g])
-        layer = np.array([ch.boundary_layer for ch in g])
-        self._has_layer = layer > 0
-        self._any_sign = not bool(np.all(self._has_layer))
-        self._inv_layer = np.where(self._has_layer, 1.0 / np.where(self._has_layer, layer, 1.0),
-                                   0.0)
-        self._sw_lim = np.array([ch.switching_limit for ch in g])
-        self._l_fault = np.array([ch.l_fault for ch in g])
-        self._l_dist = np.array([ch.l_dist for ch in g])
-        self._f_lim = np.array([ch.estimate_limit[0] for ch in g])
-        self._d_lim = np.array([ch.estimate_limit[1] for ch in g])
+        self._c_plus_k = tuple(ch.c + ch.k for ch in g)
+        self._lam = tuple(float(ch.lam) for ch in g)
+        self._alpha = tuple(float(ch.alpha) for ch in g)
+        self._lin = tuple(float(ch.linear_gain) for ch in g)
+        # 0 marks a channel with sign(s), otherwise 1 / boundary layer
+        self._inv_layer = tuple(1.0 / ch.boundary_layer if ch.boundary_layer > 0 else 0.0
+                                for ch in g)
+        self._sw_lim = tuple(float(ch.switching_limit) for ch in g)
+        self._l_fault = tuple(float(ch.l_fault) for ch in g)
+        self._l_dist = tuple(float(ch.l_dist) for ch in g)
+        self._f_lim = tuple(float(ch.estimate_limit[0]) for ch in g)
+        self._d_lim = tuple(float(ch.estimate_limit[1]) for ch in g)
+        ix, iy, iz = self.model.inertia_kg_m2
+        self._fault_rate_scale = (1.0 / ix, 1.0 / iy, 1.0 / iz)
         # one fractional operator per distinct beta, each over its channels
         by_beta: dict[float, list[int]] = {}
         for i, ch in enumerate(g):
             by_beta.setdefault(ch.beta, []).append(i)
         self._groups = [
-            (np.array(idx), fractional_derivative(beta, self.dt_s, len(idx),
-                                                  self.gains.fractional_method))
+            (idx, fractional_derivative(beta, self.dt_s, len(idx),
+                                        self.gains.fractional_method))
             for beta, idx in by_beta.items()
         ]
+        # the usual case, one beta for all four channels: one call, no reindexing
+        self._single_op = self._groups[0][1] if len(self._groups) == 1 else None
         self.reset()
 
     def reset(self) -> None:
-        self.fault_hat = np.zeros(4)
-        self.dist_hat = np.zeros(4)
+        self._fault_hat = [0.0] * 4
+        self._dist_hat = [0.0] * 4
         for _, op in self._groups:
             op.reset()
+
+    @property
+    def fault_hat(self) -> np.ndarray:
+        """f_hat_1 (N), f_hat_2..4 (N*m): a copy."""
+        return np.array(self._fault_hat)
+
+    @property
+    def dist_hat(self) -> np.ndarray:
+        """d_hat_z (m/s^2), d_hat_phi.. (rad/s^2): a copy."""
+        return np.array(self._dist_hat)
 
     def update(self, y: np.ndarray, y_rate: np.ndarray, ref: AttitudeReference,
                rotor_speed_sum_rad_s: float) -> LawOutput:
         """One step. y = (z, phi, theta, psi), y_rate their rates (m, rad, paper frame);
         `rotor_speed_sum_rad_s` is Omega of the gyroscopic terms (from the last command)."""
-        m, g0 = self.model.mass_kg, self.model.gravity_m_s2
-        ix, iy, iz = self.model.inertia_kg_m2
-        kdz = self.model.drag_coeff_n_s_m[2]
-        kax, kay, kaz = self.model.rot_drag_coeff_n_m_s2
-        ir = self.model.gyroscopic_sign * self.model.rotor_inertia_kg_m2
+        e = ref.euler_rad.tolist()
+        de = ref.euler_rate_rad_s.tolist()
+        dde = ref.euler_accel_rad_s2.tolist()
+        u, s, err, switching = self.step(
+            [float(v) for v in y], [float(v) for v in y_rate],
+            (float(ref.z_m), *e), (float(ref.z_rate_m_s), *de), (float(ref.z_accel_m_s2), *dde),
+            float(rotor_speed_sum_rad_s))
+        return LawOutput(u=np.array(u), s=np.array(s), error=np.array(err),
+                         switching=np.array(switching), fault_hat=np.array(self._fault_hat),
+                         dist_hat=np.array(self._dist_hat))
+
+    def step(self, y: list[float], y_rate: list[float], ref: tuple[float, ...],
+             ref_rate: tuple[float, ...], ref_accel: tuple[float, ...],
+             rotor_speed_sum_rad_s: float) -> tuple[list[float], ...]:
+        """`update` on floats: y, y_rate and the reference's value, rate and acceleration are
+        4 floats each in channel order (z, phi, theta, psi). Returns lists (u, s, e1, switching);
+        the estimates after the step are `fault_hat`, `dist_hat`."""
+        model = self.model
+        m, g0 = model.mass_kg, model.gravity_m_s2
+        ix, iy, iz = model.inertia_kg_m2
+        kdz = model.drag_coeff_n_s_m[2]
+        kax, kay, kaz = model.rot_drag_coeff_n_m_s2
+        ir = model.gyroscopic_sign * model.rotor_inertia_kg_m2
         om = rotor_speed_sum_rad_s
-        z, phi, theta, _ = (float(v) for v in y)
-        dz, dphi, dtheta, dpsi = (float(v) for v in y_rate)
-        err = np.array([
-            z - ref.z_m,
-            phi - ref.euler_rad[0],
-            theta - ref.euler_rad[1],
-            wrap_angle(float(y[3]) - ref.euler_rad[2]),
-        ])
-        derr = np.array([
-            dz - ref.z_rate_m_s,
-            dphi - ref.euler_rate_rad_s[0],
-            dtheta - ref.euler_rate_rad_s[1],
-            dpsi - ref.euler_rate_rad_s[2],
-        ])
-        s = derr + self._c_plus_k * err
-        # np.minimum/np.maximum: np.clip costs ~3 us a call on 4-element arrays
-        layered = np.minimum(np.maximum(s * self._inv_layer, -1.0), 1.0)
-        sign_s = np.where(self._has_layer, layered, np.sign(s)) if self._any_sign else layered
-        dsign = np.empty(4)
-        for idx, op in self._groups:
-            dsign[idx] = op.step(sign_s[idx])
-        switching = self._lam * np.abs(s) ** self._alpha * dsign
-        switching = np.minimum(np.maximum(switching, -self._sw_lim), self._sw_lim) + self._lin * s
-        ref_acc = np.array([ref.z_accel_m_s2, *ref.euler_accel_rad_s2])
+        z, phi, theta, psi = y
+        dz, dphi, dtheta, dpsi = y_rate
+        err = [z - ref[0], phi - ref[1], theta - ref[2], wrap_angle(psi - ref[3])]
+        derr = [dz - ref_rate[0], dphi - ref_rate[1], dtheta - ref_rate[2], dpsi - ref_rate[3]]
+        ck = self._c_plus_k
+        s = [d + c * e for d, c, e in zip(derr, ck, err)]
+        sign_s = [min(max(si * il, -1.0), 1.0) if il else
+                  (1.0 if si > 0.0 else -1.0 if si < 0.0 else 0.0)
+                  for si, il in zip(s, self._inv_layer)]
+        op = self._single_op
+        if op is not None:
+            dsign = op.step(sign_s).tolist()
+        else:
+            dsign = [0.0] * 4
+            for idx, op in self._groups:
+                for i, v in zip(idx, op.step([sign_s[i] for i in idx]).tolist()):
+                    dsign[i] = v
+        switching = [min(max(lam * abs(si) ** a * ds, -lim), lim) + lin * si
+                     for lam, si, a, ds, lim, lin in zip(self._lam, s, self._alpha, dsign,
+                                                         self._sw_lim, self._lin)]
+        dh = self._dist_hat
+        fh = self._fault_hat
         # the bracketed terms of Eq. 37-40: acceleration each channel should have
-        common = ref_acc - self._c_plus_k * derr - switching - self.dist_hat
+        common = [ra - c * d - sw - dhi
+                  for ra, c, d, sw, dhi in zip(ref_accel, ck, derr, switching, dh)]
         cc = math.cos(phi) * math.cos(theta)
         cc_safe = math.copysign(max(abs(cc), 0.1), cc) if cc != 0.0 else 0.1
-        u = np.empty(4)
-        u[0] = m / cc_safe * (g0 + kdz * dz / m + common[0]) - self.fault_hat[0]
-        u[1] = ix * (-(iy - iz) / ix * dtheta * dpsi + kax * dphi * abs(dphi) / ix
-                     + ir / ix * om * dtheta + common[1]) - self.fault_hat[1]
-        u[2] = iy * (-(iz - ix) / iy * dphi * dpsi + kay * dtheta * abs(dtheta) / iy
-                     - ir / iy * om * dphi + common[2]) - self.fault_hat[2]
-        u[3] = iz * (-(ix - iy) / iz * dphi * dtheta + kaz * dpsi * abs(dpsi) / iz
-                     + common[3]) - self.fault_hat[3]
+        u = [
+            m / cc_safe * (g0 + kdz * dz / m + common[0]) - fh[0],
+            ix * (-(iy - iz) / ix * dtheta * dpsi + kax * dphi * abs(dphi) / ix
+                  + ir / ix * om * dtheta + common[1]) - fh[1],
+            iy * (-(iz - ix) / iy * dphi * dpsi + kay * dtheta * abs(dtheta) / iy
+                  - ir / iy * om * dphi + common[2]) - fh[2],
+            iz * (-(ix - iy) / iz * dphi * dtheta + kaz * dpsi * abs(dpsi) / iz
+                  + common[3]) - fh[3],
+        ]
         # adaptive laws as rates, explicit Euler over the control period
         h = self.dt_s
-        rate_f = self._l_fault * s * np.array([cc, 1.0 / ix, 1.0 / iy, 1.0 / iz])
-        self.fault_hat = np.minimum(np.maximum(self.fault_hat + h * rate_f, -self._f_lim),
-                                    self._f_lim)
-        self.dist_hat = np.minimum(np.maximum(self.dist_hat + h * self._l_dist * s,
-                                              -self._d_lim), self._d_lim)
-        return LawOutput(u=u, s=s, error=err, switching=switching,
-                         fault_hat=self.fault_hat.copy(), dist_hat=self.dist_hat.copy())
+        scale = (cc, *self._fault_rate_scale)
+        self._fault_hat = [min(max(f + h * (lf * si * sc), -lim), lim)
+                           for f, lf, si, sc, lim in zip(fh, self._l_fault, s, scale,
+                                                         self._f_lim)]
+        self._dist_hat = [min(max(d + h * ld * si, -lim), lim)
+                          for d, ld, si, lim in zip(dh, self._l_dist, s, self._d_lim)]
+        return u, s, err, switching

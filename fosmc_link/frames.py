@@ -88,13 +88,12 @@ class VehicleState:
         )
 
     def is_finite(self) -> bool:
-        return bool(
-            math.isfinite(self.t_s)
-            and np.all(np.isfinite(self.position_m))
-            and np.all(np.isfinite(self.velocity_m_s))
-            and np.all(np.isfinite(self.euler_rad))
-            and np.all(np.isfinite(self.body_rate_rad_s))
-        )
+        isfinite = math.isfinite
+        return (isfinite(self.t_s)
+                and all(map(isfinite, self.position_m.tolist()))
+                and all(map(isfinite, self.velocity_m_s.tolist()))
+                and all(map(isfinite, self.euler_rad.tolist()))
+                and all(map(isfinite, self.body_rate_rad_s.tolist())))
 
 
 def euler_from_quaternion(q_wxyz: np.ndarray) -> np.ndarray:
@@ -112,11 +111,21 @@ def euler_from_quaternion(q_wxyz: np.ndarray) -> np.ndarray:
 
 def vehicle_state_from_truth(time_usec: int, position_ned_m, velocity_ned_m_s,
                              quaternion_wxyz, body_rate_frd_rad_s) -> VehicleState:
-    """The controller's view of a ground-truth sample as MAVLink carries it (NED/FRD)."""
-    return VehicleState.from_ned(
-        time_usec * 1e-6,
-        np.asarray(position_ned_m, dtype=float),
-        np.asarray(velocity_ned_m_s, dtype=float),
-        euler_from_quaternion(np.asarray(quaternion_wxyz, dtype=float)),
-        np.asarray(body_rate_frd_rad_s, dtype=float),
+    """The controller's view of a ground-truth sample as MAVLink carries it (NED/FRD).
+
+    The same as `VehicleState.from_ned` with `euler_from_quaternion`, on floats (the
+    controller's hot path; numpy on 3-vectors costs more than the arithmetic)."""
+    n, e, d = (float(v) for v in position_ned_m)
+    vn, ve, vd = (float(v) for v in velocity_ned_m_s)
+    p, q, r = (float(v) for v in body_rate_frd_rad_s)
+    roll, pitch, yaw = euler_from_quaternion(quaternion_wxyz).tolist()
+    euler = (roll, -pitch, -yaw)  # FRD in NED -> paper (y and z flipped)
+    rates = (p, -q, -r)
+    return VehicleState(
+        t_s=time_usec * 1e-6,
+        position_m=np.array((n, -e, -d)),
+        velocity_m_s=np.array((vn, -ve, -vd)),
+        euler_rad=np.array(euler),
+        euler_rate_rad_s=euler_rates(euler, rates),
+        body_rate_rad_s=np.array(rates),
     )

@@ -7,6 +7,8 @@ nothing of control laws or of JSBSim.
 - Each UDP datagram is parsed on its own: the parser state is cleared before
   every datagram, so a truncated frame cannot swallow the next good one.
 - Several messages sent together go out in one datagram (one system call).
+- The lockstep messages are packed and parsed by `fosmc_link.wire` (struct speed, the
+  same bytes as pymavlink); any other datagram goes through pymavlink's parser.
 - Everything sent and received can go to a .tlog: per message an 8-byte
   big-endian timestamp in microseconds, then the raw frame (mavutil reads it).
 - Signing: with a 32-byte key, outgoing frames are signed, and every incoming
@@ -31,6 +33,8 @@ from pathlib import Path
 from typing import BinaryIO
 
 from pymavlink.dialects.v20 import common as mavlink2
+
+from fosmc_link.wire import Packer, decode_datagram
 
 Address = tuple[str, int]
 MAX_DATAGRAM = 65535
@@ -126,15 +130,28 @@ class MavlinkEndpoint:
         self.spin_s = 0.0  # poll this long before blocking in receive (see receive)
         self._key = signing_key
         self._stream_ts: dict[tuple[int, int, int], int] = {}
+        self._packers: dict[type, Packer] = {}
 
     # -- sending ------------------------------------------------------------------
+    def packer(self, cls: type) -> Packer:
+        """A struct-speed packer of `cls` frames from this endpoint (fosmc_link.wire)."""
+        pk = self._packers.get(cls)
+        if pk is None:
+            pk = self._packers[cls] = Packer(self.mav, cls)
+        return pk
+
     def pack(self, msg: mavlink2.MAVLink_message) -> bytes:
-        return msg.pack(self.mav)
+        frame = msg.pack(self.mav)
+        self.mav.seq = (self.mav.seq + 1) & 0xFF  # as MAVLink.send does
+        return frame
 
     def send(self, msgs: Iterable[mavlink2.MAVLink_message], addr: Address | None = None) -> int:
         """Pack `msgs` into one datagram and send it; returns the bytes sent (0: no peer)."""
+        return self.send_frames([self.pack(m) for m in msgs], addr)
+
+    def send_frames(self, frames: list[bytes], addr: Address | None = None) -> int:
+        """Send packed frames in one datagram; returns the bytes sent (0: no peer)."""
         target = addr or self.remote
-        frames = [m.pack(self.mav) for m in msgs]
         if target is None or not frames:
             return 0
         data = b"".join(frames)
@@ -227,6 +244,13 @@ class MavlinkEndpoint:
             data = self._verified(data)
             if not data:
                 return []
+        fast = decode_datagram(data)
+        if fast is not None:  # the common case: only well-formed hot-path frames
+            self.counters.messages_received += len(fast)
+            if self.tlog is not None:
+                ts = self._ts.pack(self.clock_usec())
+                self.tlog.write(b"".join(ts + m._frame for m in fast))
+            return fast  # type: ignore[return-value]
         mav = self.mav
         # a datagram stands alone: forget whatever a previous one left half-parsed
         mav.buf = bytearray()

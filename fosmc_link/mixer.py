@@ -26,10 +26,10 @@ class MixerOutput:
     yaw_scale: float
 
 
-def _max_scale(base: np.ndarray, delta: np.ndarray, upper: float) -> float:
+def _max_scale(base: list[float], delta: list[float], upper: float) -> float:
     """Largest k in [0, 1] with 0 <= base + k*delta <= upper (base assumed inside)."""
     k = 1.0
-    for b, dv in zip(base.tolist(), delta.tolist(), strict=True):
+    for b, dv in zip(base, delta, strict=True):
         if dv > 0.0 and b + dv > upper:
             k = min(k, (upper - b) / dv)
         elif dv < 0.0 and b + dv < 0.0:
@@ -38,7 +38,10 @@ def _max_scale(base: np.ndarray, delta: np.ndarray, upper: float) -> float:
 
 
 class Mixer:
-    """Inverse of Eq. 1 with prioritised saturation."""
+    """Inverse of Eq. 1 with prioritised saturation.
+
+    `allocate` works on four floats (the controllers' hot path: numpy costs more than the
+    arithmetic on 4-vectors); calling the mixer returns the same as a `MixerOutput`."""
 
     def __init__(self, model: QuadModel) -> None:
         self.model = model
@@ -46,47 +49,57 @@ class Mixer:
         self.inverse = np.linalg.inv(self.matrix)
         self._upper = model.omega_sq_max
         self._omega_max = model.omega_max_rad_s
+        self.omega_max_rad_s = float(model.omega_max_rad_s)
+        self._columns = tuple(tuple(col) for col in self.inverse.T.tolist())  # per U_j
+        self._rows = tuple(tuple(row) for row in self.matrix.tolist())
 
     def omega_sq(self, u: np.ndarray) -> np.ndarray:
         """Unconstrained M^-1 U (may be negative or above the motor limit)."""
         return self.inverse @ np.asarray(u, dtype=float)
 
     def __call__(self, u: np.ndarray) -> MixerOutput:
-        u = np.asarray(u, dtype=float)
-        if u.shape != (4,) or not math.isfinite(float(u.sum())):
+        arr = np.asarray(u, dtype=float)
+        if arr.shape != (4,):
             raise ValueError(f"U must be 4 finite numbers, got {u!r}")
-        inv, upper = self.inverse, self._upper
-        thrust_part = inv[:, 0] * u[0]
-        rp_part = inv[:, 1] * u[1] + inv[:, 2] * u[2]
-        yaw_part = inv[:, 3] * u[3]
-        full = thrust_part + rp_part + yaw_part
+        cmd, omega_sq, achieved, saturated, scales = self.allocate(*arr.tolist())
+        return MixerOutput(motor_cmd=np.array(cmd), omega_sq_rad2_s2=np.array(omega_sq),
+                           u_achieved=np.array(achieved), saturated=saturated,
+                           thrust_scale=scales[0], roll_pitch_scale=scales[1],
+                           yaw_scale=scales[2])
+
+    def allocate(self, u1: float, u2: float, u3: float, u4: float) -> tuple:
+        """U_1 (N), U_2..U_4 (N*m) -> (motor commands, Omega^2, U achieved, saturated,
+        (thrust, roll-pitch, yaw scale)); lists of 4 floats, motors 1..4."""
+        if not math.isfinite(u1 + u2 + u3 + u4):
+            raise ValueError(f"U must be 4 finite numbers, got {[u1, u2, u3, u4]!r}")
+        upper = self._upper
+        c0, c1, c2, c3 = self._columns
+        thrust_part = [a * u1 for a in c0]
+        rp_part = [a * u2 + b * u3 for a, b in zip(c1, c2)]
+        yaw_part = [a * u4 for a in c3]
+        full = [t + r + y for t, r, y in zip(thrust_part, rp_part, yaw_part)]
         thrust_scale = rp_scale = yaw_scale = 1.0
-        if full.min() >= 0.0 and full.max() <= upper:
+        if min(full) >= 0.0 and max(full) <= upper:
             omega_sq = full
             saturated = False
         else:
             saturated = True
             # thrust alone: every motor carries U_z/4b; clip it into [0, upper]
-            per_motor = float(thrust_part[0])
+            per_motor = thrust_part[0]
             if per_motor > upper or per_motor < 0.0:
                 clipped = min(max(per_motor, 0.0), upper)
                 thrust_scale = clipped / per_motor if per_motor != 0.0 else 0.0
-                thrust_part = np.full(4, clipped)
+                thrust_part = [clipped] * 4
             rp_scale = _max_scale(thrust_part, rp_part, upper)
-            base = thrust_part + rp_scale * rp_part
+            base = [t + rp_scale * r for t, r in zip(thrust_part, rp_part)]
             # strict priority: no yaw at all unless roll and pitch were met in full
             yaw_scale = _max_scale(base, yaw_part, upper) if rp_scale >= 1.0 else 0.0
-            omega_sq = np.clip(base + yaw_scale * yaw_part, 0.0, upper)
-        motor_cmd = np.sqrt(omega_sq) / self._omega_max
-        return MixerOutput(
-            motor_cmd=motor_cmd,
-            omega_sq_rad2_s2=omega_sq,
-            u_achieved=self.matrix @ omega_sq,
-            saturated=saturated,
-            thrust_scale=thrust_scale,
-            roll_pitch_scale=rp_scale,
-            yaw_scale=yaw_scale,
-        )
+            omega_sq = [min(max(b + yaw_scale * y, 0.0), upper) for b, y in zip(base, yaw_part)]
+        om_max = self._omega_max
+        motor_cmd = [math.sqrt(w) / om_max for w in omega_sq]
+        achieved = [r0 * omega_sq[0] + r1 * omega_sq[1] + r2 * omega_sq[2] + r3 * omega_sq[3]
+                    for r0, r1, r2, r3 in self._rows]
+        return motor_cmd, omega_sq, achieved, saturated, (thrust_scale, rp_scale, yaw_scale)
 
     def omega_from_cmd(self, motor_cmd: np.ndarray) -> np.ndarray:
         """Rotor speeds the commands give on the believed motor (Omega = u * omega_max)."""

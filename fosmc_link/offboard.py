@@ -15,7 +15,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import signal
+import struct
 import sys
 import time
 from dataclasses import dataclass
@@ -60,9 +62,12 @@ def csv_header(columns: dict[str, int]) -> str:
     return ",".join(names)
 
 
+_FLOAT32_X4 = struct.Struct("<4f")
+
+
 def motor_command_on_the_wire(out: ControlOutput) -> np.ndarray:
     """HIL_ACTUATOR_CONTROLS carries float32: round here so every path sees the same value."""
-    return np.asarray(out.motor_cmd, dtype=np.float32).astype(float)
+    return np.array(_FLOAT32_X4.unpack(_FLOAT32_X4.pack(*out.motor_cmd.tolist())))
 
 
 @dataclass
@@ -111,6 +116,11 @@ class Offboard:
         last_cmd = np.zeros(4)
         armed = True
         bad_run = 0
+        # lockstep makes the next state's time known: its reference is computed while the
+        # bridge steps the physics, off the critical path (issue 7)
+        tick_usec = round(self.controller.dt_s * 1e6)
+        next_usec: int | None = None
+        next_ref: FlatOutput | None = None
         start = time.perf_counter()
         try:
             self.link.wait_for_vehicle(self.peer_timeout_s)
@@ -127,7 +137,8 @@ class Offboard:
                                                  sample.velocity_ned_m_s,
                                                  sample.quaternion_wxyz,
                                                  sample.body_rate_frd_rad_s)
-                ref = self.trajectory.update(state.t_s)
+                ref = next_ref if sample.time_usec == next_usec else \
+                    self.trajectory.update(state.t_s)
                 try:
                     out = self.controller.update(state, ref)
                 except NonFiniteStateError:
@@ -147,11 +158,13 @@ class Offboard:
                 stats.ticks += 1
                 stats.t_end_s = state.t_s
                 stats.saturated_ticks += int(out.saturated)
-                err = float(np.linalg.norm(state.position_m - ref.position_m))
+                err = math.dist(state.position_m.tolist(), ref.position_m.tolist())
                 stats.sum_sq_error += err * err
                 stats.max_position_error_m = max(stats.max_position_error_m, err)
                 if self.log is not None:
                     self.log.write(self._fmt % tuple(controller_row(state, ref, out)))
+                next_usec = sample.time_usec + tick_usec
+                next_ref = self.trajectory.update(next_usec * 1e-6)
             stats.exit_reason = "interrupted"
             return EXIT_INTERRUPTED
         except LinkLost as exc:

@@ -44,47 +44,52 @@ class PositionGains:
 
 
 class CommandFilter:
-    """x'' = w^2 (r - x) - 2 w x', integrated exactly over each step for a held input."""
+    """x'' = w^2 (r - x) - 2 w x', integrated exactly over each step for a held input.
+
+    Floats per channel (lists): the controllers' hot path."""
 
     def __init__(self, omega_rad_s: float, dt_s: float, channels: int) -> None:
         w, h = omega_rad_s, dt_s
         e = math.exp(-w * h)
         # state transition of the critically damped pair, and its input column
-        self._a = np.array([[e * (1 + w * h), e * h], [-w * w * h * e, e * (1 - w * h)]])
-        self._b = np.array([1.0 - e * (1 + w * h), w * w * h * e])
+        self._a = ((e * (1 + w * h), e * h), (-w * w * h * e, e * (1 - w * h)))
+        self._b = (1.0 - e * (1 + w * h), w * w * h * e)
         self._w = w
-        self.x = np.zeros(channels)
-        self.v = np.zeros(channels)
+        self._channels = channels
+        self.x = [0.0] * channels
+        self.v = [0.0] * channels
         self._started = False
 
-    def reset(self, value: np.ndarray | None = None) -> None:
-        self.x = np.zeros_like(self.x) if value is None else np.array(value, dtype=float)
-        self.v = np.zeros_like(self.v)
+    def reset(self, value: list[float] | None = None) -> None:
+        self.x = [0.0] * self._channels if value is None else [float(v) for v in value]
+        self.v = [0.0] * self._channels
         self._started = value is not None
 
-    def update(self, target: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def update(self, target: list[float]) -> tuple[list[float], list[float], list[float]]:
         """Advance one step toward `target`; returns (value, rate, acceleration)."""
         if not self._started:
             self.reset(target)
-        a, b = self._a, self._b
-        x = a[0, 0] * self.x + a[0, 1] * self.v + b[0] * target
-        v = a[1, 0] * self.x + a[1, 1] * self.v + b[1] * target
+        (a00, a01), (a10, a11) = self._a
+        b0, b1 = self._b
+        x = [a00 * xi + a01 * vi + b0 * t for xi, vi, t in zip(self.x, self.v, target)]
+        v = [a10 * xi + a11 * vi + b1 * t for xi, vi, t in zip(self.x, self.v, target)]
         self.x, self.v = x, v
-        acc = self._w**2 * (target - x) - 2 * self._w * v
-        return x.copy(), v.copy(), acc
+        w2, w = self._w**2, self._w
+        acc = [w2 * (t - xi) - 2 * w * vi for t, xi, vi in zip(target, x, v)]
+        return list(x), list(v), acc
 
 
 @dataclass(frozen=True, slots=True)
 class AttitudeCommand:
-    euler_rad: np.ndarray  # phi_r, theta_r (filtered), psi_r
-    euler_rate_rad_s: np.ndarray
-    euler_accel_rad_s2: np.ndarray
-    accel_wanted_m_s2: np.ndarray  # horizontal acceleration asked for (x, y), after limits
+    euler_rad: tuple[float, float, float]  # phi_r, theta_r (filtered), psi_r
+    euler_rate_rad_s: tuple[float, float, float]
+    euler_accel_rad_s2: tuple[float, float, float]
+    accel_wanted_m_s2: tuple[float, float]  # horizontal acceleration asked for, after limits
     tilt_limited: bool
 
 
 class PositionLoop:
-    """x, y tracking through roll and pitch references (paper frame)."""
+    """x, y tracking through roll and pitch references (paper frame), on floats."""
 
     def __init__(self, model: QuadModel, gains: PositionGains, dt_s: float) -> None:
         self.model = model
@@ -93,47 +98,57 @@ class PositionLoop:
         self._filter = CommandFilter(gains.filter_omega_rad_s, dt_s, 2)
         self.reset()
 
+    @property
+    def integral(self) -> np.ndarray:
+        """The x, y error integrals (m*s): a copy."""
+        return np.array(self._integral)
+
     def reset(self) -> None:
-        self.integral = np.zeros(2)
+        self._integral = [0.0, 0.0]
         self._filter.reset()
 
-    def update(self, position_m: np.ndarray, velocity_m_s: np.ndarray,
-               ref_position_m: np.ndarray, ref_velocity_m_s: np.ndarray,
-               ref_accel_m_s2: np.ndarray, z_accel_wanted_m_s2: float,
+    def update(self, position_m: list[float], velocity_m_s: list[float],
+               ref_position_m: list[float], ref_velocity_m_s: list[float],
+               ref_accel_m_s2: list[float], z_accel_wanted_m_s2: float,
                yaw_ref: tuple[float, float, float]) -> AttitudeCommand:
+        """Vectors as sequences of floats (x, y, z; only x and y are used here)."""
         g = self.gains
         m = self.model.mass_kg
         kdx, kdy, _ = self.model.drag_coeff_n_s_m
-        e = ref_position_m[:2] - position_m[:2]
-        de = ref_velocity_m_s[:2] - velocity_m_s[:2]
-        limit = g.integral_limit_m_s2
+        ex, ey = ref_position_m[0] - position_m[0], ref_position_m[1] - position_m[1]
+        dex, dey = ref_velocity_m_s[0] - velocity_m_s[0], ref_velocity_m_s[1] - velocity_m_s[1]
+        ix, iy = self._integral
         if g.ki > 0:
-            inside = np.abs(e) < g.integral_zone_m
-            bound = limit / g.ki
-            self.integral = np.minimum(np.maximum(
-                self.integral + np.where(inside, e, 0.0) * self.dt_s, -bound), bound)
-        acc = (ref_accel_m_s2[:2] + g.kp * e + g.kd * de + g.ki * self.integral
-               + np.array([kdx, kdy]) * velocity_m_s[:2] / m)
+            bound = g.integral_limit_m_s2 / g.ki
+            zone, h = g.integral_zone_m, self.dt_s
+            ix = min(max(ix + (ex if abs(ex) < zone else 0.0) * h, -bound), bound)
+            iy = min(max(iy + (ey if abs(ey) < zone else 0.0) * h, -bound), bound)
+            self._integral = [ix, iy]
+        ax = (ref_accel_m_s2[0] + g.kp * ex + g.kd * dex + g.ki * ix
+              + kdx * velocity_m_s[0] / m)
+        ay = (ref_accel_m_s2[1] + g.kp * ey + g.kd * dey + g.ki * iy
+              + kdy * velocity_m_s[1] / m)
         # specific thrust wanted along world z (Eq. 9, third row), never below 20 % of g
         az = max(z_accel_wanted_m_s2 + self.model.gravity_m_s2, 0.2 * self.model.gravity_m_s2)
-        horizontal = math.hypot(acc[0], acc[1])
+        horizontal = math.hypot(ax, ay)
         max_h = az * math.tan(g.max_tilt_rad)
         tilt_limited = horizontal > max_h
         if tilt_limited:
-            acc = acc * (max_h / horizontal)
+            k = max_h / horizontal
+            ax, ay = ax * k, ay * k
         psi, dpsi, ddpsi = yaw_ref
         cpsi, spsi = math.cos(psi), math.sin(psi)
         # Eq. 9 rotated by -psi: a_fwd = s(theta)c(phi) U/m, a_left = ... s(phi) U/m
-        a_fwd = cpsi * acc[0] + spsi * acc[1]
-        a_side = spsi * acc[0] - cpsi * acc[1]
+        a_fwd = cpsi * ax + spsi * ay
+        a_side = spsi * ax - cpsi * ay
         thrust_acc = math.sqrt(a_fwd**2 + a_side**2 + az**2)
         phi_r = math.asin(max(-1.0, min(1.0, a_side / thrust_acc)))
         theta_r = math.atan2(a_fwd, az)
-        value, rate, accel = self._filter.update(np.array([phi_r, theta_r]))
+        value, rate, accel = self._filter.update([phi_r, theta_r])
         return AttitudeCommand(
-            euler_rad=np.array([value[0], value[1], psi]),
-            euler_rate_rad_s=np.array([rate[0], rate[1], dpsi]),
-            euler_accel_rad_s2=np.array([accel[0], accel[1], ddpsi]),
-            accel_wanted_m_s2=acc,
+            euler_rad=(value[0], value[1], psi),
+            euler_rate_rad_s=(rate[0], rate[1], dpsi),
+            euler_accel_rad_s2=(accel[0], accel[1], ddpsi),
+            accel_wanted_m_s2=(ax, ay),
             tilt_limited=tilt_limited,
         )

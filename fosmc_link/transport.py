@@ -9,6 +9,7 @@ An adapter for a real autopilot would implement the same three calls
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from typing import Protocol
@@ -49,7 +50,7 @@ MAX_RATE_RAD_S = 100.0
 
 def plausible(pos, vel, quat, rates) -> bool:
     values = (*pos, *vel, *quat, *rates)
-    if not all(np.isfinite(values)):
+    if not all(map(math.isfinite, values)):
         return False
     qn = quat[0] ** 2 + quat[1] ** 2 + quat[2] ** 2 + quat[3] ** 2
     return (max(abs(v) for v in pos) <= MAX_POSITION_M
@@ -86,7 +87,8 @@ class HilMavlinkLink:
         self._heartbeat = mav.heartbeat_encode(mavlink2.MAV_TYPE_ONBOARD_CONTROLLER,
                                                mavlink2.MAV_AUTOPILOT_INVALID, 0, 0,
                                                mavlink2.MAV_STATE_ACTIVE)
-        self._controls = [0.0] * 16
+        self._actuators = self.endpoint.packer(mavlink2.MAVLink_hil_actuator_controls_message)
+        self._unused_controls = (0.0,) * 12
 
     def _heartbeat_now(self) -> None:
         self.endpoint.send([self._heartbeat])
@@ -168,11 +170,10 @@ class HilMavlinkLink:
                 self._heartbeat_now()
 
     def send_motors(self, time_usec: int, motor_cmd: np.ndarray, armed: bool) -> None:
-        controls = self._controls
-        controls[0], controls[1], controls[2], controls[3] = (float(v) for v in motor_cmd)
-        msg = self.endpoint.mav.hil_actuator_controls_encode(
-            time_usec, controls, ARMED if armed else 0, LOCKSTEP_FLAG)
-        self.endpoint.send([msg])
+        c0, c1, c2, c3 = (float(v) for v in motor_cmd)
+        frame = self._actuators.frame(time_usec, (c0, c1, c2, c3, *self._unused_controls),
+                                      ARMED if armed else 0, LOCKSTEP_FLAG)
+        self.endpoint.send_frames([frame])
 
     def counters(self) -> dict[str, int]:
         return {**self.endpoint.counters.as_dict(), "wrong_system": self.wrong_system,

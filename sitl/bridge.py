@@ -221,6 +221,14 @@ class Bridge:
         self.impairment = LinkImpairment(cfg.link) if cfg.link.active else None
         self.spin_s = cfg.spin_wait_s if cfg.mode == "lockstep" else 0.0
         self.sim.spin_s = self.spin_s
+        packer = self.sim.packer
+        self._packers = {
+            "hil_state": packer(mavlink2.MAVLink_hil_state_quaternion_message),
+            "position": packer(mavlink2.MAVLink_local_position_ned_message),
+            "attitude": packer(mavlink2.MAVLink_attitude_quaternion_message),
+            "sensor": packer(mavlink2.MAVLink_hil_sensor_message),
+            "gps": packer(mavlink2.MAVLink_hil_gps_message),
+        }
 
     # -- time -----------------------------------------------------------------
     def _sim_usec(self) -> int:
@@ -234,8 +242,9 @@ class Bridge:
         _log(line)
 
     # -- messages to the controller ------------------------------------------------
-    def state_messages(self, s: PlantState) -> list:
-        mav = self.sim.mav
+    def state_messages(self, s: PlantState) -> list[bytes]:
+        """The frames of one state datagram (packed by fosmc_link.wire, struct speed)."""
+        pk = self._packers
         tf = truth_fields(s)
         t_ms = tf.time_usec // 1000
         q = list(tf.quaternion_wxyz)
@@ -247,10 +256,10 @@ class Bridge:
         lat, lon = round(s.latitude_deg * 1e7), round(s.longitude_deg * 1e7)
         alt_mm = round(s.altitude_m * 1000)
         msgs = [
-            mav.hil_state_quaternion_encode(tf.time_usec, q, p, qr, r, lat, lon, alt_mm,
-                                            *vel_cm, air_cm, air_cm, *acc_mg),
-            mav.local_position_ned_encode(t_ms, *tf.position_ned_m, *tf.velocity_ned_m_s),
-            mav.attitude_quaternion_encode(t_ms, *q, p, qr, r),
+            pk["hil_state"].frame(tf.time_usec, q, p, qr, r, lat, lon, alt_mm,
+                                  *vel_cm, air_cm, air_cm, *acc_mg),
+            pk["position"].frame(t_ms, *tf.position_ned_m, *tf.velocity_ned_m_s),
+            pk["attitude"].frame(t_ms, *q, p, qr, r),
         ]
         if self.config.px4_sensors:
             msgs.append(self._hil_sensor(s, tf.time_usec))
@@ -271,7 +280,7 @@ class Bridge:
         pressure_hpa = 1013.25 * (temp_k / 288.15) ** 5.2558
         f0, f1, f2 = s.specific_force_frd_m_s2.tolist()
         g0, g1, g2 = s.body_rate_frd_rad_s.tolist()
-        return self.sim.mav.hil_sensor_encode(
+        return self._packers["sensor"].frame(
             time_usec, f0, f1, f2, g0, g1, g2, mag_x, mag_y, mag_z,
             pressure_hpa, 0.0, alt, temp_k - 273.15, 0x1FFF)
 
@@ -280,8 +289,8 @@ class Bridge:
         ground = math.hypot(v[0], v[1])
         cog = round((math.degrees(math.atan2(v[1], v[0])) % 360) * 100) if ground > 0.1 else 65535
         vn, ve, vd = (max(-32767, min(32767, round(c * 100))) for c in v)
-        return self.sim.mav.hil_gps_encode(time_usec, 3, lat, lon, alt_mm, 50, 80,
-                                           min(65534, round(ground * 100)), vn, ve, vd, cog, 12)
+        return self._packers["gps"].frame(time_usec, 3, lat, lon, alt_mm, 50, 80,
+                                          min(65534, round(ground * 100)), vn, ve, vd, cog, 12)
 
     def send_state(self, s: PlantState) -> None:
         if self.controller_addr is None:
@@ -291,13 +300,13 @@ class Bridge:
             self.impairment.schedule(("out", msgs, self.controller_addr), time.monotonic(),
                                      self.vehicle.t_s)
         else:
-            self.sim.send(msgs, self.controller_addr)
+            self.sim.send_frames(msgs, self.controller_addr)
 
     def _release_impaired(self) -> None:
         assert self.impairment is not None
         for direction, msgs, addr in self.impairment.due(time.monotonic()):
             if direction == "out":
-                self.sim.send(msgs, addr)
+                self.sim.send_frames(msgs, addr)
             else:
                 self.handle_sim(msgs, addr)
 
@@ -464,13 +473,14 @@ class Bridge:
                 _log(f"controller at {addr[0]}:{addr[1]}")
         elif kind == "HIL_ACTUATOR_CONTROLS":
             self.counters.actuator_messages += 1
-            cmd = np.array(m.controls[:4], dtype=float)
-            if len(m.controls) < 4 or not np.all(np.isfinite(cmd)) or np.any(cmd < 0) \
-                    or np.any(cmd > 1):
+            controls = m.controls
+            values = [float(c) for c in controls[:4]]
+            # NaN fails both comparisons, so it is rejected with everything out of [0, 1]
+            if len(values) < 4 or not all(0.0 <= c <= 1.0 for c in values):
                 self.counters.rejected_controls += 1
                 return
             self.controller_addr = addr
-            self.latest = ControlSample(int(m.time_usec), cmd, bool(m.mode & ARMED))
+            self.latest = ControlSample(int(m.time_usec), np.array(values), bool(m.mode & ARMED))
         else:
             self.counters.unknown_messages += 1
 

@@ -170,12 +170,15 @@ class PaperSinusoid:
             raise ValueError(f"channels must not repeat, got {chans}")
         self.channels = chans
         self._mask = np.array([1.0 if c in chans else 0.0 for c in PAPER_CHANNELS])
+        self._sim_unit = self._mask * self._scaling.to_sim
 
     def evaluate(self, t_s: float) -> DisturbanceSample:
         if t_s < self.start_s:
             return _ZERO_SAMPLE
         s = self.amplitude * math.sin(self.omega_rad_s * (t_s - self.start_s) + self.phase_rad)
-        return self._scaling.from_paper(self._mask * s)
+        fm = self._sim_unit * s  # (force NED, moment FRD) per unit of the signal
+        return DisturbanceSample(_read_only(fm[:3]), _read_only(fm[3:]),
+                                 _read_only(self._mask * s))
 
     def __repr__(self) -> str:
         return (f"PaperSinusoid(amplitude={self.amplitude:g}, omega_rad_s={self.omega_rad_s:g}, "

@@ -214,6 +214,7 @@ class FaultInjector:
         self._blw = float(self._mixer_w[1, 3])
         self._dw = float(self._mixer_w[3, 1])
         self._mixer_w_inv = _read_only(np.linalg.inv(m) / w_scale)
+        self._inv_rows = tuple(tuple(row) for row in self._mixer_w_inv.tolist())
         self._slots: list[_Slot] = []
         for f in faults:
             self.add(f)
@@ -307,40 +308,43 @@ class FaultInjector:
         u_cmd = self._virtual(w0, w1, w2, w3)
         active = [s for s in self._slots if s.fault.active(t_s)] if self._slots else None
         if not active:
-            return FaultResult(_read_only(np.array(values)), u_cmd, u_cmd, _ZEROS4, (), False)
-        w = np.array([w0, w1, w2, w3])
-
+            arr = _read_only(np.array(u_cmd))
+            return FaultResult(_read_only(np.array(values)), arr, arr, _ZEROS4, (), False)
+        # floats from here: numpy on 4-vectors costs more than the arithmetic (issue 7)
+        w = [w0, w1, w2, w3]
         clipped = False
         u_slots = [s for s in active if not s.is_motor]
         if u_slots:
-            u = u_cmd.copy()
+            u = list(u_cmd)
             for s in u_slots:
-                u[s.index] = self._fault_value(s, t_s, float(u[s.index]))
-            w = self._mixer_w_inv @ u
-            lo, hi = w.min(), w.max()
+                u[s.index] = self._fault_value(s, t_s, u[s.index])
+            w = [r0 * u[0] + r1 * u[1] + r2 * u[2] + r3 * u[3]
+                 for r0, r1, r2, r3 in self._inv_rows]
+            lo, hi = min(w), max(w)
             if lo < 0.0 or hi > 1.0:
-                np.clip(w, 0.0, 1.0, out=w)
+                w = [min(max(x, 0.0), 1.0) for x in w]
                 clipped = lo < -_ROUNDING or hi > 1.0 + _ROUNDING  # not for M^-1 M round-off
         for s in active:
             if s.is_motor:
                 i = s.index
-                wi = self._fault_value(s, t_s, float(w[i]))
+                wi = self._fault_value(s, t_s, w[i])
                 if wi < 0.0 or wi > 1.0:
                     wi = 0.0 if wi < 0.0 else 1.0
                     clipped = True
                 w[i] = wi
-        u_act = self._virtual(*w.tolist())
-        fault_u = _read_only(u_act - u_cmd)
-        cmd = _read_only(np.sqrt(w))
-        return FaultResult(cmd, u_cmd, u_act, fault_u, tuple(s.label for s in active), clipped)
+        u_act = self._virtual(*w)
+        fault_u = [a - c for a, c in zip(u_act, u_cmd)]
+        cmd = [math.sqrt(x) for x in w]
+        return FaultResult(_read_only(np.array(cmd)), _read_only(np.array(u_cmd)),
+                           _read_only(np.array(u_act)), _read_only(np.array(fault_u)),
+                           tuple(s.label for s in active), clipped)
 
-    def _virtual(self, w0: float, w1: float, w2: float, w3: float) -> np.ndarray:
+    def _virtual(self, w0: float, w1: float, w2: float, w3: float) -> tuple[float, ...]:
         """U = M Omega^2 for w = u^2, in scalars: cheaper than numpy for 4x4, and exact
         (zero moments) for equal commands."""
         bw, blw, dw = self._bw, self._blw, self._dw
-        return _read_only(np.array([
-            bw * (w0 + w1 + w2 + w3), blw * (w3 - w1), blw * (w2 - w0), dw * (w1 + w3 - w0 - w2)
-        ]))
+        return (bw * (w0 + w1 + w2 + w3), blw * (w3 - w1), blw * (w2 - w0),
+                dw * (w1 + w3 - w0 - w2))
 
     @staticmethod
     def _fault_value(slot: _Slot, t_s: float, x: float) -> float:

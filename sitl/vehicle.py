@@ -106,7 +106,8 @@ class SimulatedVehicle:
                 if dist is not self._last_dist:
                     plant.set_disturbance_values(dist.force_ned_n, dist.moment_frd_n_m)
                     self._last_dist = dist
-            plant.step(fault.motor_cmd)
+            # a static fault gives the same command all tick: the plant holds it (step(None))
+            plant.step(fault.motor_cmd if k == 0 or not faults_static else None)
         return first
 
     def close(self) -> None:

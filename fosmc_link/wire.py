@@ -1,0 +1,239 @@
+"""MAVLink 2 frames of fixed-layout messages at `struct` speed, for the lockstep hot path.
+
+pymavlink builds a message object, a header object and several byte arrays for every
+frame it packs or parses: about 9 us to pack and 16 us to parse a HIL message (NOTES 6),
+most of a lockstep tick's budget. This module does the same work with one precompiled
+`struct` per message type, taken from pymavlink's own generated classes (field order,
+array lengths, CRC extra), so the wire format is still pymavlink's; tests check every
+registered type both ways against pymavlink.
+
+- `Packer`: declared-order fields -> one complete frame (header, payload with MAVLink 2's
+  trailing zeros trimmed, CRC, optional signature). It shares the `MAVLink` object's
+  sequence number and signing state, so frames packed here and by pymavlink interleave.
+- `decode_datagram`: a datagram made only of well-formed, registered frames -> light
+  messages with pymavlink's interface (`get_type()`, `get_srcSystem()`, fields by name).
+  Anything else (an unknown type, a bad CRC, junk, a truncated frame) returns None, and
+  the caller hands the whole datagram to pymavlink's robust parser, which handles and
+  counts it exactly as before. Signatures are checked by the caller first
+  (`MavlinkEndpoint._verified`).
+
+Types with character arrays are not registered (their strings need pymavlink's handling).
+"""
+
+from __future__ import annotations
+
+import binascii
+import hashlib
+import struct
+from collections.abc import Sequence
+from operator import itemgetter
+from typing import Any
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+MAGIC_V2 = 0xFD
+HEADER_LEN = 10  # magic, len, incompat, compat, seq, sysid, compid, msgid (3)
+SIGNATURE_LEN = 13
+IFLAG_SIGNED = 0x01
+
+_REVERSED_BITS = bytes(int(f"{i:08b}"[::-1], 2) for i in range(256))
+_HEADER = struct.Struct("<BBBBBBBHB")
+_CRC = struct.Struct("<H")
+_SIGN_HEAD = struct.Struct("<BQ")
+
+
+def x25_crc(data: bytes, extra: int | None = None) -> int:
+    """MAVLink's CRC-16/MCRF4XX of `data` (then the CRC-extra byte), in C.
+
+    MCRF4XX is CCITT's polynomial bit-reflected with init 0xFFFF; binascii.crc_hqx computes
+    the unreflected CCITT CRC, so the bytes go in bit-reversed and the result comes out
+    bit-reversed (tests compare it with pymavlink's x25crc)."""
+    if extra is not None:
+        data = data + bytes((extra,))
+    c = binascii.crc_hqx(data.translate(_REVERSED_BITS), 0xFFFF)
+    return (_REVERSED_BITS[c & 0xFF] << 8) | _REVERSED_BITS[c >> 8]
+
+
+class LightMessage:
+    """A decoded frame with the part of pymavlink's message interface the project reads."""
+
+    __slots__ = ("_fields", "_src_system", "_src_component", "_frame")
+    msgname = ""
+    id = -1
+
+    def get_type(self) -> str:
+        return self.msgname
+
+    def get_msgId(self) -> int:
+        return self.id
+
+    def get_srcSystem(self) -> int:
+        return self._src_system
+
+    def get_srcComponent(self) -> int:
+        return self._src_component
+
+    def get_msgbuf(self) -> bytes:
+        return self._frame
+
+    def get_payload_fields(self) -> tuple:
+        """The payload as unpacked, in wire order (arrays flattened)."""
+        return self._fields
+
+    def __repr__(self) -> str:
+        names = _LAYOUTS[self.id].fieldnames
+        body = ", ".join(f"{n}={getattr(self, n)!r}" for n in names)
+        return f"{self.msgname} {{{body}}}"
+
+
+class _Layout:
+    """Where each declared field of one pymavlink message class sits in its payload."""
+
+    def __init__(self, cls: type) -> None:
+        fmt = cls.unpacker.format
+        if "s" in fmt or "c" in fmt:
+            raise ValueError(f"{cls.msgname} has character fields: not a fixed layout")
+        self.cls = cls
+        self.msg_id: int = cls.id
+        self.crc_extra: int = cls.crc_extra
+        self.struct = struct.Struct(fmt)
+        self.fieldnames: list[str] = list(cls.fieldnames)
+        lengths = list(cls.lengths)  # per wire position
+        # declared field i sits at wire position orders[i], at flat offset `tip`
+        self.slots: list[tuple[int, int]] = []
+        for i in range(len(self.fieldnames)):
+            pos = cls.orders[i]
+            self.slots.append((sum(lengths[:pos]), lengths[pos]))
+        # wire order: for each wire position, which declared field and how long
+        by_wire = sorted(range(len(self.fieldnames)), key=lambda i: cls.orders[i])
+        self.wire = [(i, self.slots[i][1]) for i in by_wire]
+        self.identity = all(i == pos for pos, (i, n) in enumerate(self.wire)) and \
+            all(n == 1 for _, n in self.wire)
+        ns: dict[str, Any] = {"__slots__": (), "msgname": cls.msgname, "id": cls.id}
+        for name, (tip, length) in zip(self.fieldnames, self.slots, strict=True):
+            if length == 1:
+                ns[name] = property(lambda self, g=itemgetter(tip): g(self._fields))
+            else:
+                ns[name] = property(lambda self, a=tip, b=tip + length: list(self._fields[a:b]))
+        self.message_type = type(f"Light{cls.__name__}", (LightMessage,), ns)
+
+    def flatten(self, args: Sequence[Any]) -> tuple:
+        """Declared-order arguments (arrays as sequences; missing trailing ones zero) ->
+        the flat wire-order tuple `struct` packs."""
+        if self.identity and len(args) == len(self.wire):
+            return tuple(args)
+        flat: list[Any] = []
+        n_args = len(args)
+        for i, length in self.wire:
+            if i < n_args:
+                v = args[i]
+            else:
+                v = 0 if length == 1 else [0] * length
+            if length == 1:
+                flat.append(v)
+            else:
+                if len(v) != length:
+                    raise ValueError(f"{self.cls.msgname}.{self.fieldnames[i]} needs "
+                                     f"{length} values, got {len(v)}")
+                flat.extend(v)
+        return tuple(flat)
+
+
+_LAYOUTS: dict[int, _Layout] = {}
+
+
+def layout(cls: type) -> _Layout:
+    lay = _LAYOUTS.get(cls.id)
+    if lay is None:
+        lay = _LAYOUTS[cls.id] = _Layout(cls)
+    return lay
+
+
+class Packer:
+    """Frames of one message type from one `MAVLink` object's identity (system, component,
+    sequence, signing)."""
+
+    def __init__(self, mav: mavlink2.MAVLink, cls: type) -> None:
+        self.mav = mav
+        self.layout = layout(cls)
+        self._pack = self.layout.struct.pack
+        self._id_low = cls.id & 0xFFFF
+        self._id_high = cls.id >> 16
+        self._extra = bytes((self.layout.crc_extra,))
+
+    def frame(self, *args: Any) -> bytes:
+        """One frame of the message with these declared-order field values."""
+        lay = self.layout
+        payload = self._pack(*(args if lay.identity and len(args) == len(lay.wire)
+                               else lay.flatten(args)))
+        return self.frame_from_payload(payload)
+
+    def frame_from_payload(self, payload: bytes) -> bytes:
+        mav = self.mav
+        payload = payload.rstrip(b"\x00") or payload[:1]  # MAVLink 2 trims trailing zeros
+        signing = mav.signing
+        signed = signing.sign_outgoing
+        head = _HEADER.pack(MAGIC_V2, len(payload), IFLAG_SIGNED if signed else 0, 0, mav.seq,
+                            mav.srcSystem, mav.srcComponent, self._id_low, self._id_high)
+        mav.seq = (mav.seq + 1) & 0xFF
+        body = head + payload
+        frame = body + _CRC.pack(x25_crc(body[1:] + self._extra))
+        if signed:
+            frame += _SIGN_HEAD.pack(signing.link_id, signing.timestamp)[:7]
+            frame += hashlib.sha256(signing.secret_key + frame).digest()[:6]
+            signing.timestamp += 1
+        return frame
+
+
+def decode_datagram(data: bytes) -> list[LightMessage] | None:
+    """The messages of a datagram made only of well-formed frames of registered types, or
+    None (the caller then uses pymavlink's parser for the whole datagram)."""
+    out: list[LightMessage] = []
+    i, n = 0, len(data)
+    if not n:
+        return None
+    layouts = _LAYOUTS
+    while i < n:
+        if n - i < HEADER_LEN + 2 or data[i] != MAGIC_V2:
+            return None
+        plen = data[i + 1]
+        flags = data[i + 2]
+        if flags & ~IFLAG_SIGNED:
+            return None
+        end_crc = i + HEADER_LEN + plen
+        total = HEADER_LEN + plen + 2 + (SIGNATURE_LEN if flags & IFLAG_SIGNED else 0)
+        if i + total > n:
+            return None
+        lay = layouts.get(data[i + 7] | (data[i + 8] << 8) | (data[i + 9] << 16))
+        if lay is None:
+            return None
+        if x25_crc(data[i + 1:end_crc], lay.crc_extra) != \
+                (data[end_crc] | (data[end_crc + 1] << 8)):
+            return None
+        payload = data[i + HEADER_LEN:end_crc]
+        size = lay.struct.size
+        if plen < size:
+            payload += bytes(size - plen)
+        elif plen > size:
+            payload = payload[:size]
+        msg = object.__new__(lay.message_type)
+        msg._fields = lay.struct.unpack(payload)
+        msg._src_system = data[i + 5]
+        msg._src_component = data[i + 6]
+        msg._frame = data[i:i + total]
+        out.append(msg)
+        i += total
+    return out
+
+
+#: the lockstep hot path: the bridge's state datagram and the controller's answer
+HOT_PATH_TYPES = (
+    mavlink2.MAVLink_hil_actuator_controls_message,
+    mavlink2.MAVLink_hil_state_quaternion_message,
+    mavlink2.MAVLink_local_position_ned_message,
+    mavlink2.MAVLink_attitude_quaternion_message,
+    mavlink2.MAVLink_hil_sensor_message,
+    mavlink2.MAVLink_hil_gps_message,
+)
+for _cls in HOT_PATH_TYPES:
+    layout(_cls)
