@@ -10,6 +10,7 @@ so each function below also converts back.
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import dataclass
 
 import numpy as np
@@ -42,18 +43,18 @@ def euler_rates(euler_rad: np.ndarray, body_rate_rad_s: np.ndarray) -> np.ndarra
     one ZYX parametrisation onto the other. Singular at |theta| = 90 deg: there the
     cosine is floored at 1e-6 so the result stays finite.
     """
-    phi, theta = float(euler_rad[0]), float(euler_rad[1])
     p, q, r = (float(v) for v in body_rate_rad_s)
+    return np.array(_euler_rates(float(euler_rad[0]), float(euler_rad[1]), p, q, r))
+
+
+def _euler_rates(phi: float, theta: float, p: float, q: float,
+                 r: float) -> tuple[float, float, float]:
     sphi, cphi = math.sin(phi), math.cos(phi)
     cth = math.cos(theta)
     if abs(cth) < 1e-6:
         cth = math.copysign(1e-6, cth)
     tth = math.sin(theta) / cth
-    return np.array([
-        p + (sphi * q + cphi * r) * tth,
-        cphi * q - sphi * r,
-        (sphi * q + cphi * r) / cth,
-    ])
+    return (p + (sphi * q + cphi * r) * tth, cphi * q - sphi * r, (sphi * q + cphi * r) / cth)
 
 
 @dataclass(frozen=True, slots=True)
@@ -96,36 +97,50 @@ class VehicleState:
                 and all(map(isfinite, self.body_rate_rad_s.tolist())))
 
 
-def euler_from_quaternion(q_wxyz: np.ndarray) -> np.ndarray:
-    """ZYX Euler angles (roll, pitch, yaw) of a unit quaternion, w first; same frames."""
-    w, x, y, z = (float(v) for v in q_wxyz)
+def _euler_floats(w: float, x: float, y: float, z: float) -> tuple[float, float, float]:
     norm = math.sqrt(w * w + x * x + y * y + z * z)
     if not norm > 0:
-        raise ValueError(f"quaternion must be non-zero, got {q_wxyz!r}")
+        raise ValueError(f"quaternion must be non-zero, got {(w, x, y, z)!r}")
     w, x, y, z = w / norm, x / norm, y / norm, z / norm
     roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
     pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
     yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return np.array([roll, pitch, yaw])
+    return roll, pitch, yaw
+
+
+def euler_from_quaternion(q_wxyz: np.ndarray) -> np.ndarray:
+    """ZYX Euler angles (roll, pitch, yaw) of a unit quaternion, w first; same frames."""
+    w, x, y, z = (float(v) for v in q_wxyz)
+    return np.array(_euler_floats(w, x, y, z))
+
+
+_F64X3 = struct.Struct("=3d")
+
+
+def _vec3(a: float, b: float, c: float) -> np.ndarray:
+    """A read-only float64 3-vector (bytes-backed: a third of np.array's cost)."""
+    return np.frombuffer(_F64X3.pack(a, b, c))
 
 
 def vehicle_state_from_truth(time_usec: int, position_ned_m, velocity_ned_m_s,
                              quaternion_wxyz, body_rate_frd_rad_s) -> VehicleState:
     """The controller's view of a ground-truth sample as MAVLink carries it (NED/FRD).
 
-    The same as `VehicleState.from_ned` with `euler_from_quaternion`, on floats (the
-    controller's hot path; numpy on 3-vectors costs more than the arithmetic)."""
-    n, e, d = (float(v) for v in position_ned_m)
-    vn, ve, vd = (float(v) for v in velocity_ned_m_s)
-    p, q, r = (float(v) for v in body_rate_frd_rad_s)
-    roll, pitch, yaw = euler_from_quaternion(quaternion_wxyz).tolist()
-    euler = (roll, -pitch, -yaw)  # FRD in NED -> paper (y and z flipped)
-    rates = (p, -q, -r)
+    The same numbers as `VehicleState.from_ned` with `euler_from_quaternion`, on floats
+    (the controller's hot path; numpy on 3-vectors costs more than the arithmetic). The
+    arrays are read-only."""
+    n, e, d = position_ned_m
+    vn, ve, vd = velocity_ned_m_s
+    p, q, r = body_rate_frd_rad_s
+    w, x, y, z = quaternion_wxyz
+    roll, pitch, yaw = _euler_floats(float(w), float(x), float(y), float(z))
+    # FRD in NED -> paper: y and z flipped (pitch and yaw change sign)
+    theta, psi, p, q, r = -pitch, -yaw, float(p), -float(q), -float(r)
     return VehicleState(
         t_s=time_usec * 1e-6,
-        position_m=np.array((n, -e, -d)),
-        velocity_m_s=np.array((vn, -ve, -vd)),
-        euler_rad=np.array(euler),
-        euler_rate_rad_s=euler_rates(euler, rates),
-        body_rate_rad_s=np.array(rates),
+        position_m=_vec3(float(n), -float(e), -float(d)),
+        velocity_m_s=_vec3(float(vn), -float(ve), -float(vd)),
+        euler_rad=_vec3(roll, theta, psi),
+        euler_rate_rad_s=_vec3(*_euler_rates(roll, theta, p, q, r)),
+        body_rate_rad_s=_vec3(p, q, r),
     )

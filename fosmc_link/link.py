@@ -249,7 +249,7 @@ class MavlinkEndpoint:
             self.counters.messages_received += len(fast)
             if self.tlog is not None:
                 ts = self._ts.pack(self.clock_usec())
-                self.tlog.write(b"".join(ts + m._frame for m in fast))
+                self.tlog.write(b"".join(ts + m.get_msgbuf() for m in fast))
             return fast  # type: ignore[return-value]
         mav = self.mav
         # a datagram stands alone: forget whatever a previous one left half-parsed

@@ -52,10 +52,10 @@ def plausible(pos, vel, quat, rates) -> bool:
     values = (*pos, *vel, *quat, *rates)
     if not all(map(math.isfinite, values)):
         return False
-    qn = quat[0] ** 2 + quat[1] ** 2 + quat[2] ** 2 + quat[3] ** 2
-    return (max(abs(v) for v in pos) <= MAX_POSITION_M
-            and max(abs(v) for v in vel) <= MAX_VELOCITY_M_S
-            and max(abs(v) for v in rates) <= MAX_RATE_RAD_S and 0.9 <= qn <= 1.1)
+    w, x, y, z = quat
+    qn = w * w + x * x + y * y + z * z
+    return (max(map(abs, pos)) <= MAX_POSITION_M and max(map(abs, vel)) <= MAX_VELOCITY_M_S
+            and max(map(abs, rates)) <= MAX_RATE_RAD_S and 0.9 <= qn <= 1.1)
 
 
 class HilMavlinkLink:

@@ -54,12 +54,16 @@ def x25_crc(data: bytes, extra: int | None = None) -> int:
     return (_REVERSED_BITS[c & 0xFF] << 8) | _REVERSED_BITS[c >> 8]
 
 
-class LightMessage:
-    """A decoded frame with the part of pymavlink's message interface the project reads."""
+class LightMessage(tuple):
+    """A decoded frame with the part of pymavlink's message interface the project reads.
 
-    __slots__ = ("_fields", "_src_system", "_src_component", "_frame")
+    A tuple (source system, source component, frame bytes, payload fields in wire order...),
+    so each field is read by a C-level itemgetter."""
+
+    __slots__ = ()
     msgname = ""
     id = -1
+    _fieldnames: tuple[str, ...] = ()
 
     def get_type(self) -> str:
         return self.msgname
@@ -68,22 +72,24 @@ class LightMessage:
         return self.id
 
     def get_srcSystem(self) -> int:
-        return self._src_system
+        return self[0]
 
     def get_srcComponent(self) -> int:
-        return self._src_component
+        return self[1]
 
     def get_msgbuf(self) -> bytes:
-        return self._frame
+        return self[2]
 
     def get_payload_fields(self) -> tuple:
         """The payload as unpacked, in wire order (arrays flattened)."""
-        return self._fields
+        return self[_HEAD_ITEMS:]
 
     def __repr__(self) -> str:
-        names = _LAYOUTS[self.id].fieldnames
-        body = ", ".join(f"{n}={getattr(self, n)!r}" for n in names)
+        body = ", ".join(f"{n}={getattr(self, n)!r}" for n in self._fieldnames)
         return f"{self.msgname} {{{body}}}"
+
+
+_HEAD_ITEMS = 3  # system, component, frame: then the payload fields
 
 
 class _Layout:
@@ -109,12 +115,14 @@ class _Layout:
         self.wire = [(i, self.slots[i][1]) for i in by_wire]
         self.identity = all(i == pos for pos, (i, n) in enumerate(self.wire)) and \
             all(n == 1 for _, n in self.wire)
-        ns: dict[str, Any] = {"__slots__": (), "msgname": cls.msgname, "id": cls.id}
+        ns: dict[str, Any] = {"__slots__": (), "msgname": cls.msgname, "id": cls.id,
+                              "_fieldnames": tuple(self.fieldnames)}
         for name, (tip, length) in zip(self.fieldnames, self.slots, strict=True):
+            at = _HEAD_ITEMS + tip
             if length == 1:
-                ns[name] = property(lambda self, g=itemgetter(tip): g(self._fields))
+                ns[name] = property(itemgetter(at))
             else:
-                ns[name] = property(lambda self, a=tip, b=tip + length: list(self._fields[a:b]))
+                ns[name] = property(lambda self, a=at, b=at + length: list(self[a:b]))
         self.message_type = type(f"Light{cls.__name__}", (LightMessage,), ns)
 
     def flatten(self, args: Sequence[Any]) -> tuple:
@@ -216,12 +224,8 @@ def decode_datagram(data: bytes) -> list[LightMessage] | None:
             payload += bytes(size - plen)
         elif plen > size:
             payload = payload[:size]
-        msg = object.__new__(lay.message_type)
-        msg._fields = lay.struct.unpack(payload)
-        msg._src_system = data[i + 5]
-        msg._src_component = data[i + 6]
-        msg._frame = data[i:i + total]
-        out.append(msg)
+        out.append(tuple.__new__(lay.message_type, (data[i + 5], data[i + 6], data[i:i + total],
+                                                    *lay.struct.unpack(payload))))
         i += total
     return out
 

@@ -112,6 +112,7 @@ class _Scaling:
                                  _read_only(fm * self.to_paper))
 
 
+_ZERO_VALUES = (0.0,) * 6
 _ZERO_SAMPLE = DisturbanceSample(_read_only(np.zeros(3)), _read_only(np.zeros(3)),
                                  _read_only(np.zeros(6)))
 
@@ -170,15 +171,26 @@ class PaperSinusoid:
             raise ValueError(f"channels must not repeat, got {chans}")
         self.channels = chans
         self._mask = np.array([1.0 if c in chans else 0.0 for c in PAPER_CHANNELS])
-        self._sim_unit = self._mask * self._scaling.to_sim
+        self._sim_unit = tuple((self._mask * self._scaling.to_sim).tolist())
 
     def evaluate(self, t_s: float) -> DisturbanceSample:
         if t_s < self.start_s:
             return _ZERO_SAMPLE
-        s = self.amplitude * math.sin(self.omega_rad_s * (t_s - self.start_s) + self.phase_rad)
-        fm = self._sim_unit * s  # (force NED, moment FRD) per unit of the signal
+        fm = np.array(self.sim_values(t_s))
+        s = self._signal(t_s)
         return DisturbanceSample(_read_only(fm[:3]), _read_only(fm[3:]),
                                  _read_only(self._mask * s))
+
+    def _signal(self, t_s: float) -> float:
+        return self.amplitude * math.sin(self.omega_rad_s * (t_s - self.start_s) + self.phase_rad)
+
+    def sim_values(self, t_s: float) -> tuple[float, ...]:
+        """Force NED (N) and moment FRD (N*m) at `t_s` as six floats: the same numbers as
+        `evaluate`, without its arrays (called at every physics step)."""
+        if t_s < self.start_s:
+            return _ZERO_VALUES
+        s = self._signal(t_s)
+        return tuple(u * s for u in self._sim_unit)
 
     def __repr__(self) -> str:
         return (f"PaperSinusoid(amplitude={self.amplitude:g}, omega_rad_s={self.omega_rad_s:g}, "

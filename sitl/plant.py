@@ -172,6 +172,7 @@ class JsbsimQuad:
         self._cmd_nodes = [node(f"fcs/motor-cmd-norm[{i}]") for i in range(4)]
         self._force_nodes = [node(f"disturbance/force-{a}-n") for a in ("north", "east", "down")]
         self._moment_nodes = [node(f"disturbance/moment-{a}-n_m") for a in ("roll", "pitch", "yaw")]
+        self._disturbance_nodes = tuple(self._force_nodes + self._moment_nodes)
         read = [
             "simulation/sim-time-sec",
             "position/lat-geod-rad",
@@ -293,6 +294,11 @@ class JsbsimQuad:
         for node, value in zip(self._force_nodes, force_ned_n.tolist(), strict=True):
             node.set_double_value(value)
         for node, value in zip(self._moment_nodes, moment_frd_n_m.tolist(), strict=True):
+            node.set_double_value(value)
+
+    def set_disturbance_floats(self, values: tuple[float, ...]) -> None:
+        """Force NED (N) then moment FRD (N*m) as six checked floats (per physics step)."""
+        for node, value in zip(self._disturbance_nodes, values, strict=True):
             node.set_double_value(value)
 
     def set_wind(self, wind_ned_m_s: np.ndarray) -> None:

@@ -95,19 +95,27 @@ class SimulatedVehicle:
         dist = self.disturbance.evaluate(t0)
         first = TickRecord(t_s=t0, motor_cmd_in=np.asarray(motor_cmd, dtype=float),
                            fault=fault, disturbance_paper_accel=dist.paper_accel)
-        for k in range(n_steps):
-            if k:
-                t = plant.t_s
-                if not faults_static:
-                    fault = self.faults.apply(t, motor_cmd)
-                if not dist_static:
+        if dist is not self._last_dist:
+            plant.set_disturbance_values(dist.force_ned_n, dist.moment_frd_n_m)
+            self._last_dist = dist
+        plant.step(fault.motor_cmd)
+        # disturbances that offer it give their later steps as six floats (no arrays)
+        values_at = None if dist_static else getattr(self.disturbance, "sim_values", None)
+        for _ in range(1, n_steps):
+            t = plant.t_s
+            if not faults_static:
+                fault = self.faults.apply(t, motor_cmd)
+            if not dist_static:
+                if values_at is not None:
+                    plant.set_disturbance_floats(values_at(t))
+                    self._last_dist = None
+                else:
                     dist = self.disturbance.evaluate(t)
-            if k == 0 or not dist_static:
-                if dist is not self._last_dist:
-                    plant.set_disturbance_values(dist.force_ned_n, dist.moment_frd_n_m)
-                    self._last_dist = dist
+                    if dist is not self._last_dist:
+                        plant.set_disturbance_values(dist.force_ned_n, dist.moment_frd_n_m)
+                        self._last_dist = dist
             # a static fault gives the same command all tick: the plant holds it (step(None))
-            plant.step(fault.motor_cmd if k == 0 or not faults_static else None)
+            plant.step(None if faults_static else fault.motor_cmd)
         return first
 
     def close(self) -> None:
