@@ -13,6 +13,7 @@ the last command and counts it; the in-process runner stops the flight).
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -26,13 +27,23 @@ from fosmc_link.position_loop import PositionGains, PositionLoop
 from fosmc_link.trajectories import FlatOutput
 
 
+_F64X4 = struct.Struct("=4d")
+_F64X3 = struct.Struct("=3d")
+
+
+def _frozen4(values: list[float] | tuple[float, ...]) -> np.ndarray:
+    """A read-only float64 array of four floats (bytes-backed: a third of np.array's cost)."""
+    return np.frombuffer(_F64X4.pack(*values))
+
+
 class NonFiniteStateError(ValueError):
     """The controller was given a state or reference containing NaN or inf."""
 
 
 @dataclass(frozen=True, slots=True)
 class ControlOutput:
-    """One control step. U in the paper frame: U_1 (N), U_2..U_4 (N*m)."""
+    """One control step. U in the paper frame: U_1 (N), U_2..U_4 (N*m). Arrays may be
+    read-only."""
 
     t_s: float
     motor_cmd: np.ndarray  # u_1..u_4 in [0, 1]
@@ -101,8 +112,9 @@ class FosmcController:
             [min(max(c, 0.0), 1.0) * self.mixer.omega_max_rad_s for c in cmd])
         law = self.law
         return ControlOutput(
-            t_s=state.t_s, motor_cmd=np.array(cmd), u_demand=np.array(u),
-            u_achieved=np.array(achieved), saturated=saturated, s=np.array(s),
-            fault_hat=law.fault_hat, dist_hat=law.dist_hat,
-            attitude_ref_rad=np.array(att.euler_rad), tilt_limited=att.tilt_limited,
+            t_s=state.t_s, motor_cmd=_frozen4(cmd), u_demand=_frozen4(u),
+            u_achieved=_frozen4(achieved), saturated=saturated, s=_frozen4(s),
+            fault_hat=_frozen4(law.fault_hat_values), dist_hat=_frozen4(law.dist_hat_values),
+            attitude_ref_rad=np.frombuffer(_F64X3.pack(*att.euler_rad)),
+            tilt_limited=att.tilt_limited,
         )

@@ -258,6 +258,16 @@ class FosmcLaw:
             op.reset()
 
     @property
+    def fault_hat_values(self) -> list[float]:
+        """f_hat as floats (the list the law holds: do not modify)."""
+        return self._fault_hat
+
+    @property
+    def dist_hat_values(self) -> list[float]:
+        """d_hat as floats (the list the law holds: do not modify)."""
+        return self._dist_hat
+
+    @property
     def fault_hat(self) -> np.ndarray:
         """f_hat_1 (N), f_hat_2..4 (N*m): a copy."""
         return np.array(self._fault_hat)

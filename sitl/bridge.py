@@ -261,11 +261,18 @@ class Bridge:
             pk["position"].frame(t_ms, *tf.position_ned_m, *tf.velocity_ned_m_s),
             pk["attitude"].frame(t_ms, *q, p, qr, r),
         ]
-        if self.config.px4_sensors:
-            msgs.append(self._hil_sensor(s, tf.time_usec))
-            if s.t_s + 1e-9 >= self._next_gps:
-                self._next_gps += GPS_PERIOD_S
-                msgs.append(self._hil_gps(s, tf.time_usec, lat, lon, alt_mm))
+        return msgs
+
+    def sensor_messages(self, s: PlantState) -> list[bytes]:
+        """HIL_SENSOR every tick and HIL_GPS at 10 Hz (PX4's simulator protocol), or []."""
+        if not self.config.px4_sensors:
+            return []
+        time_usec = round(s.t_s * 1e6)
+        msgs = [self._hil_sensor(s, time_usec)]
+        if s.t_s + 1e-9 >= self._next_gps:
+            self._next_gps += GPS_PERIOD_S
+            msgs.append(self._hil_gps(s, time_usec, round(s.latitude_deg * 1e7),
+                                      round(s.longitude_deg * 1e7), round(s.altitude_m * 1000)))
         return msgs
 
     def _hil_sensor(self, s: PlantState, time_usec: int):
@@ -293,14 +300,18 @@ class Bridge:
                                           min(65534, round(ground * 100)), vn, ve, vd, cog, 12)
 
     def send_state(self, s: PlantState) -> None:
+        """The state datagram, then the sensor datagram: the controller waits only for the
+        first, so the second is computed and sent while it works (issue 7)."""
         if self.controller_addr is None:
             return
-        msgs = self.state_messages(s)
-        if self.impairment is not None:
-            self.impairment.schedule(("out", msgs, self.controller_addr), time.monotonic(),
-                                     self.vehicle.t_s)
-        else:
-            self.sim.send_frames(msgs, self.controller_addr)
+        for msgs in (self.state_messages(s), self.sensor_messages(s)):
+            if not msgs:
+                continue
+            if self.impairment is not None:
+                self.impairment.schedule(("out", msgs, self.controller_addr), time.monotonic(),
+                                         self.vehicle.t_s)
+            else:
+                self.sim.send_frames(msgs, self.controller_addr)
 
     def _release_impaired(self) -> None:
         assert self.impairment is not None

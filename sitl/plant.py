@@ -13,6 +13,7 @@ because JSBSim propagates before it evaluates the forces.
 from __future__ import annotations
 
 import math
+import struct
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -79,9 +80,17 @@ class InitialState:
     on_ground: bool = False
 
 
+_F64X3 = struct.Struct("=3d")
+_F64X4 = struct.Struct("=4d")
+
+
+def _vec(fmt: struct.Struct, *values: float) -> np.ndarray:
+    return np.frombuffer(fmt.pack(*values))
+
+
 @dataclass(frozen=True, slots=True)
 class PlantState:
-    """Ground truth at `t_s`. Arrays are float64 copies."""
+    """Ground truth at `t_s`. Arrays are read-only float64."""
 
     t_s: float
     position_ned_m: np.ndarray
@@ -359,29 +368,28 @@ class JsbsimQuad:
         east = (lon - self._lon0) * self._r_home_m * self._cos_lat0
         down = self.home.altitude_m - h
         yaw = math.remainder(yaw, math.tau)  # JSBSim reports [0, 2 pi)
-        vel = np.array([vn, ve, vd]) * FT_M
+        vn, ve, vd = vn * FT_M, ve * FT_M, vd * FT_M
         cr, sr = math.cos(roll / 2), math.sin(roll / 2)
         cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
         cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-        quat = np.array([
-            cr * cp * cy + sr * sp * sy,
-            sr * cp * cy - cr * sp * sy,
-            cr * sp * cy + sr * cp * sy,
-            cr * cp * sy - sr * sp * cy,
-        ])
+        # read-only, bytes-backed arrays: a third of np.array's cost (the bridge's hot path)
         return PlantState(
             t_s=self._steps * self.dt_s,
-            position_ned_m=np.array([north, east, down]),
-            velocity_ned_m_s=vel,
-            euler_frd_rad=np.array([roll, pitch, yaw]),
-            quaternion_wxyz=quat,
-            body_rate_frd_rad_s=np.array([p, q, r]),
-            specific_force_frd_m_s2=np.array([ax, ay, az]) * FT_M,
-            rotor_omega_rad_s=np.array([o1, o2, o3, o4]),
+            position_ned_m=_vec(_F64X3, north, east, down),
+            velocity_ned_m_s=_vec(_F64X3, vn, ve, vd),
+            euler_frd_rad=_vec(_F64X3, roll, pitch, yaw),
+            quaternion_wxyz=_vec(_F64X4,
+                                 cr * cp * cy + sr * sp * sy,
+                                 sr * cp * cy - cr * sp * sy,
+                                 cr * sp * cy + sr * cp * sy,
+                                 cr * cp * sy - sr * sp * cy),
+            body_rate_frd_rad_s=_vec(_F64X3, p, q, r),
+            specific_force_frd_m_s2=_vec(_F64X3, ax * FT_M, ay * FT_M, az * FT_M),
+            rotor_omega_rad_s=_vec(_F64X4, o1, o2, o3, o4),
             latitude_deg=math.degrees(lat),
             longitude_deg=math.degrees(lon),
             altitude_m=h,
-            air_velocity_ned_m_s=vel - np.array([wn, we, wd]) * FT_M,
+            air_velocity_ned_m_s=_vec(_F64X3, vn - wn * FT_M, ve - we * FT_M, vd - wd * FT_M),
         )
 
     def property(self, name: str) -> float:
