@@ -304,14 +304,17 @@ class Bridge:
         first, so the second is computed and sent while it works (issue 7)."""
         if self.controller_addr is None:
             return
-        for msgs in (self.state_messages(s), self.sensor_messages(s)):
-            if not msgs:
-                continue
-            if self.impairment is not None:
-                self.impairment.schedule(("out", msgs, self.controller_addr), time.monotonic(),
-                                         self.vehicle.t_s)
-            else:
-                self.sim.send_frames(msgs, self.controller_addr)
+        self._send_to_controller(self.state_messages(s))
+        sensors = self.sensor_messages(s)  # only now: the controller is already working
+        if sensors:
+            self._send_to_controller(sensors)
+
+    def _send_to_controller(self, msgs: list[bytes]) -> None:
+        if self.impairment is not None:
+            self.impairment.schedule(("out", msgs, self.controller_addr), time.monotonic(),
+                                     self.vehicle.t_s)
+        else:
+            self.sim.send_frames(msgs, self.controller_addr)
 
     def _release_impaired(self) -> None:
         assert self.impairment is not None
