@@ -2,19 +2,22 @@
 
 Usage: python benchmarks/bench_link.py [--json out.json] [--quick]
 
-(d) Round trip, unsigned and signed (MAVLink 2 signing, a 32-byte key). Process A (this one)
-plays the bridge: per tick it encodes HIL_STATE_QUATERNION + LOCAL_POSITION_NED +
-ATTITUDE_QUATERNION with pymavlink (the fields the bridge fills), sends them in one datagram
-with fosmc_link.link.MavlinkEndpoint and waits for the HIL_ACTUATOR_CONTROLS stamped with that
-tick's time. Process B (multiprocessing, spawn) plays the controller with the project's own
-transport, fosmc_link.transport.HilMavlinkLink: receive_state() parses the datagram into a
-StateSample and send_motors() answers. No control law runs: the figure is the link alone.
-Figure: median microseconds per round trip over >= 5,000 ticks after 500 warm-up ticks (p90
-and p99 beside it). Breakdown, measured in this process: encode + pack of the three state
-messages, MavlinkEndpoint.parse of that datagram, encode + pack of HIL_ACTUATOR_CONTROLS and
-its parse (medians over blocks, fresh frames for every parse so signed frames are never
-replays). The rest of a round trip is two sendto/recvfrom pairs and two process wake-ups.
-No target is set for (d): ratio '-'.
+(d) Round trip, unsigned and signed (MAVLink 2 signing, a 32-byte key), both ends polling
+their sockets for up to 2 ms before blocking as flights do (spin_wait_s), and unsigned with
+plain blocking reads (no polling) to show the cost of waking a process. Process A (this one)
+plays the bridge: per tick it packs HIL_STATE_QUATERNION + LOCAL_POSITION_NED +
+ATTITUDE_QUATERNION with fosmc_link.wire.Packer (as sitl.bridge does; the bridge's HIL_SENSOR
+goes in a second datagram the controller does not wait for, so it is left out here), sends them
+in one datagram with fosmc_link.link.MavlinkEndpoint and waits for the HIL_ACTUATOR_CONTROLS
+stamped with that tick's time. Process B (multiprocessing, spawn) plays the controller with the
+project's own transport, fosmc_link.transport.HilMavlinkLink: receive_state() parses the
+datagram into a StateSample and send_motors() answers. No control law runs: the figure is the
+link alone. Figure: median microseconds per round trip over >= 5,000 ticks after 500 warm-up
+ticks (p90 and p99 beside it). Breakdown, measured in this process: packing the three state
+frames (and, for comparison, pymavlink's encode + pack of the same), MavlinkEndpoint.parse of
+that datagram, packing HIL_ACTUATOR_CONTROLS and its parse (medians over blocks, fresh frames
+for every parse so signed frames are never replays). The rest of a round trip is two
+sendto/recvfrom pairs and two hand-offs between processes. No target is set for (d): ratio '-'.
 
 (e) Closed loop: fosmc_link.flight.fly_mission of "paper-example-2" (40 s, FOSMC tuned,
 lockstep, physics 1 kHz) at control 250 Hz and 500 Hz, two processes over UDP, figures off.
@@ -47,6 +50,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
 from fosmc_link.link import MavlinkEndpoint
+from fosmc_link.wire import Packer
 from fosmc_link.transport import (
     BRIDGE_SYSTEM_ID,
     CONTROLLER_COMPONENT_ID,
@@ -60,14 +64,15 @@ TICK_USEC = 4_000  # 250 Hz
 WARMUP_TICKS = 500
 KEY = bytes(range(32))
 RTF_TARGETS = {250: 25.0, 500: 12.0}
+SPIN_S = 0.002  # what flights use (sitl.config.SimConfig.spin_wait_s, --spin-wait)
 STARTUP_LIMIT_S = 1.5
 MISSION = "paper-example-2"
 
 
 # -- the two ends ---------------------------------------------------------------------
-def responder(bridge: tuple[str, int], key: bytes | None, conn) -> None:
+def responder(bridge: tuple[str, int], key: bytes | None, spin_s: float, conn) -> None:
     """Process B: the controller's transport, answering every state with motors."""
-    link = HilMavlinkLink(bridge, (LOCALHOST, 0), signing_key=key)
+    link = HilMavlinkLink(bridge, (LOCALHOST, 0), signing_key=key, spin_wait_s=spin_s)
     conn.send(link.endpoint.address)
     cmd = np.array([0.51, 0.52, 0.53, 0.54])
     try:
@@ -81,29 +86,48 @@ def responder(bridge: tuple[str, int], key: bytes | None, conn) -> None:
         link.close()
 
 
+Q = [0.9998, 0.012, -0.008, 0.015]
+RATES = (0.01, -0.02, 0.003)
+POS, VEL = (0.01, -0.02, -2.0), (0.05, -0.01, 0.02)
+HSQ_TAIL = (473977420, 85455940, 490000, 5, -1, 2, 5, 5, 3, -1, -1000)
+
+
 def state_messages(mav: mavlink2.MAVLink, time_usec: int) -> list:
-    """What the bridge puts in one datagram for the controller (sitl.bridge.state_messages)."""
+    """The state datagram's messages as pymavlink objects (the comparison in the breakdown)."""
     t_ms = time_usec // 1000
-    q = [0.9998, 0.012, -0.008, 0.015]
-    p, qr, r = 0.01, -0.02, 0.003
-    pos, vel = (0.01, -0.02, -2.0), (0.05, -0.01, 0.02)
     return [
-        mav.hil_state_quaternion_encode(time_usec, q, p, qr, r, 473977420, 85455940, 490000,
-                                        5, -1, 2, 5, 5, 3, -1, -1000),
-        mav.local_position_ned_encode(t_ms, *pos, *vel),
-        mav.attitude_quaternion_encode(t_ms, *q, p, qr, r),
+        mav.hil_state_quaternion_encode(time_usec, Q, *RATES, *HSQ_TAIL),
+        mav.local_position_ned_encode(t_ms, *POS, *VEL),
+        mav.attitude_quaternion_encode(t_ms, *Q, *RATES),
     ]
+
+
+class StatePacker:
+    """The state datagram's frames as the bridge packs them (sitl.bridge.state_messages)."""
+
+    def __init__(self, mav: mavlink2.MAVLink) -> None:
+        self.hsq = Packer(mav, mavlink2.MAVLink_hil_state_quaternion_message)
+        self.lpn = Packer(mav, mavlink2.MAVLink_local_position_ned_message)
+        self.att = Packer(mav, mavlink2.MAVLink_attitude_quaternion_message)
+
+    def frames(self, time_usec: int) -> list[bytes]:
+        t_ms = time_usec // 1000
+        return [self.hsq.frame(time_usec, Q, *RATES, *HSQ_TAIL),
+                self.lpn.frame(t_ms, *POS, *VEL),
+                self.att.frame(t_ms, *Q, *RATES)]
 
 
 class Pair:
     """Process A's endpoint and a responder process B for one variant (unsigned or signed)."""
 
-    def __init__(self, key: bytes | None) -> None:
+    def __init__(self, key: bytes | None, spin_s: float) -> None:
         ctx = mp.get_context("spawn")
         self.ep = MavlinkEndpoint((LOCALHOST, 0), system_id=BRIDGE_SYSTEM_ID,
                                   component_id=BRIDGE_COMPONENT_ID, signing_key=key)
+        self.ep.spin_s = spin_s
+        self.packer = StatePacker(self.ep.mav)
         self.conn, child = ctx.Pipe()
-        self.proc = ctx.Process(target=responder, args=(self.ep.address, key, child),
+        self.proc = ctx.Process(target=responder, args=(self.ep.address, key, spin_s, child),
                                 daemon=True)
         self.proc.start()
         self.peer: tuple[str, int] | None = None
@@ -118,20 +142,20 @@ class Pair:
         self.peer = tuple(self.conn.recv())
 
     def run(self, ticks: int, record: bool) -> None:
-        ep, mav, peer = self.ep, self.ep.mav, self.peer
+        ep, frames, peer = self.ep, self.packer.frames, self.peer
         perf = time.perf_counter
         for _ in range(ticks):
             t_usec = self.k * TICK_USEC
             self.k += 1
             start = perf()
-            ep.send(state_messages(mav, t_usec), peer)
+            ep.send_frames(frames(t_usec), peer)
             while True:
                 msgs, addr = ep.receive(1.0)
                 if addr is None:  # lost datagram (should not happen on localhost): resend
                     self.resends += 1
                     if self.resends > 20:
                         raise RuntimeError("the responder stopped answering")
-                    ep.send(state_messages(mav, t_usec), peer)
+                    ep.send_frames(frames(t_usec), peer)
                     continue
                 if any(m.get_type() == "HIL_ACTUATOR_CONTROLS" and m.time_usec == t_usec
                        for m in msgs):
@@ -160,11 +184,11 @@ class Pair:
                 "a_counters": self.ep.counters.as_dict(), "b_counters": self.peer_counters}
 
 
-def round_trips(variants: dict[str, bytes | None], ticks: int,
+def round_trips(variants: dict[str, tuple[bytes | None, float]], ticks: int,
                 chunk: int = 500) -> dict[str, dict[str, object]]:
-    """Both variants run side by side, alternating chunks of ticks, so a change in the
-    machine's load hits both alike."""
-    pairs = {name: Pair(key) for name, key in variants.items()}
+    """The variants (name -> signing key, polling time) run side by side, alternating chunks
+    of ticks, so a change in the machine's load hits all alike."""
+    pairs = {name: Pair(key, spin) for name, (key, spin) in variants.items()}
     try:
         for pair in pairs.values():
             pair.connect()
@@ -190,17 +214,22 @@ class Codec:
                                    component_id=CONTROLLER_COMPONENT_ID, signing_key=key)
         self.controls = [0.51, 0.52, 0.53, 0.54] + [0.0] * 12
         self.k = 0
+        self.state_packer = StatePacker(self.bridge.mav)
+        self.actuator_packer = Packer(self.ctl.mav, mavlink2.MAVLink_hil_actuator_controls_message)
 
     def pack_state(self) -> bytes:
         self.k += 1
+        return b"".join(self.state_packer.frames(self.k * TICK_USEC))
+
+    def pack_state_pymavlink(self) -> bytes:
+        self.k += 1
         mav = self.bridge.mav
-        return b"".join(m.pack(mav) for m in state_messages(mav, self.k * TICK_USEC))
+        return b"".join(self.bridge.pack(m) for m in state_messages(mav, self.k * TICK_USEC))
 
     def pack_actuator(self) -> bytes:
         self.k += 1
-        return self.ctl.mav.hil_actuator_controls_encode(
-            self.k * TICK_USEC, self.controls, mavlink2.MAV_MODE_FLAG_SAFETY_ARMED,
-            1).pack(self.ctl.mav)
+        return self.actuator_packer.frame(self.k * TICK_USEC, self.controls,
+                                          mavlink2.MAV_MODE_FLAG_SAFETY_ARMED, 1)
 
     def rejected(self) -> int:
         c1, c2 = self.ctl.counters, self.bridge.counters
@@ -232,7 +261,8 @@ def breakdown(variants: dict[str, bytes | None], size: int = 200,
     never replays."""
     codecs = {name: Codec(key) for name, key in variants.items()}
     costs: dict[str, dict[str, list[float]]] = {
-        name: {"state_encode_pack_us": [], "state_parse_us": [], "actuator_encode_pack_us": [],
+        name: {"state_encode_pack_us": [], "state_pymavlink_encode_pack_us": [],
+               "state_parse_us": [], "actuator_encode_pack_us": [],
                "actuator_parse_us": []} for name in variants}
     sizes: dict[str, dict[str, float]] = {}
     try:
@@ -244,6 +274,8 @@ def breakdown(variants: dict[str, bytes | None], size: int = 200,
             for name, c in codecs.items():
                 cost = costs[name]
                 cost["state_encode_pack_us"].append(_calls_us(c.pack_state, size))
+                cost["state_pymavlink_encode_pack_us"].append(
+                    _calls_us(c.pack_state_pymavlink, size))
                 cost["actuator_encode_pack_us"].append(_calls_us(c.pack_actuator, size))
                 frames = [c.pack_state() for _ in range(size)]
                 cost["state_parse_us"].append(_block_us(c.ctl.parse, frames))
@@ -313,7 +345,8 @@ def main() -> None:
     ticks = 5_000 if args.quick else 10_000
     variants = {"unsigned": None, "signed": KEY}
     results: dict[str, object] = {
-        "round_trip": round_trips(variants, ticks),
+        "round_trip": round_trips({"unsigned": (None, SPIN_S), "signed": (KEY, SPIN_S),
+                                   "unsigned, blocking reads": (None, 0.0)}, ticks),
         "breakdown": breakdown(variants, blocks=10 if args.quick else 20),
     }
     results["closed_loop"] = closed_loop(args.quick)
@@ -324,13 +357,17 @@ def main() -> None:
         rows.append((f"(d) round trip, {name} (median)", rt["median_us"], "us", None, ""))
         rows.append((f"    p90 / p99, {name}", rt["p90_us"], "us", None,
                      f"p99 {rt['p99_us']:.0f} us"))
-        rows.append((f"    state encode+pack, {name}", bd["state_encode_pack_us"], "us", None,
-                     f"{bd['state_datagram_bytes']} B"))
+        rows.append((f"    state pack, {name}", bd["state_encode_pack_us"], "us", None,
+                     f"{bd['state_datagram_bytes']} B, fosmc_link.wire"))
+        rows.append((f"    same with pymavlink, {name}", bd["state_pymavlink_encode_pack_us"],
+                     "us", None, "encode + pack"))
         rows.append((f"    state parse, {name}", bd["state_parse_us"], "us", None, ""))
-        rows.append((f"    actuator encode+pack, {name}", bd["actuator_encode_pack_us"], "us",
+        rows.append((f"    actuator pack, {name}", bd["actuator_encode_pack_us"], "us",
                      None, f"{bd['actuator_datagram_bytes']} B"))
         rows.append((f"    actuator parse, {name}", bd["actuator_parse_us"], "us", None, ""))
-    cl = results["closed_loop"]
+    rt = results["round_trip"]["unsigned, blocking reads"]
+    rows.append(("(d) round trip, unsigned, blocking reads", rt["median_us"], "us", None,
+                 "no polling: two process wake-ups"))    cl = results["closed_loop"]
     rows.append(("(e) start-up (0.1 s mission wall)", cl["startup_s"], "s", STARTUP_LIMIT_S,
                  "limit / figure"))
     for hz, target in RTF_TARGETS.items():
@@ -343,7 +380,7 @@ def main() -> None:
 
     print(f"\nMAVLink link, {ticks} round trips per variant; {MISSION} lockstep, physics"
           " 1 kHz (ratio >= 1 meets the target)")
-    print(f"{'measure':<40} {'figure':>9} {'unit':<4} {'limit':>6} {'ratio':>6}  note")
+    print(f"{'measure':<44} {'figure':>9} {'unit':<4} {'limit':>6} {'ratio':>6}  note")
     table = []
     for name, value, unit, limit, note in rows:
         ratio = None
@@ -351,7 +388,7 @@ def main() -> None:
             ratio = limit / value if unit == "s" else value / limit
         lim = "-" if limit is None else f"{limit:g}"
         rat = "-" if ratio is None else f"{ratio:.2f}"
-        print(f"{name:<40} {value:>9.2f} {unit:<4} {lim:>6} {rat:>6}  {note}")
+        print(f"{name:<44} {value:>9.2f} {unit:<4} {lim:>6} {rat:>6}  {note}")
         table.append({"measure": name.strip(), "figure": value, "unit": unit, "limit": limit,
                       "ratio": ratio, "ratio_definition": None if limit is None else
                       ("limit / figure" if unit == "s" else "figure / limit")})

@@ -236,8 +236,14 @@ class FosmcLaw:
         self._l_dist = tuple(float(ch.l_dist) for ch in g)
         self._f_lim = tuple(float(ch.estimate_limit[0]) for ch in g)
         self._d_lim = tuple(float(ch.estimate_limit[1]) for ch in g)
-        ix, iy, iz = self.model.inertia_kg_m2
+        model = self.model
+        ix, iy, iz = model.inertia_kg_m2
         self._fault_rate_scale = (1.0 / ix, 1.0 / iy, 1.0 / iz)
+        ir = model.gyroscopic_sign * model.rotor_inertia_kg_m2
+        # Eq. 37-40's model terms, with the coupling (c) and gyroscopic (g) factors ready
+        self._terms = (model.mass_kg, model.gravity_m_s2, ix, iy, iz, model.drag_coeff_n_s_m[2],
+                       *model.rot_drag_coeff_n_m_s2,
+                       -(iy - iz) / ix, ir / ix, -(iz - ix) / iy, ir / iy, -(ix - iy) / iz)
         # one fractional operator per distinct beta, each over its channels
         by_beta: dict[float, list[int]] = {}
         for i, ch in enumerate(g):
@@ -298,12 +304,7 @@ class FosmcLaw:
         """`update` on floats: y, y_rate and the reference's value, rate and acceleration are
         4 floats each in channel order (z, phi, theta, psi). Returns lists (u, s, e1, switching);
         the estimates after the step are `fault_hat`, `dist_hat`."""
-        model = self.model
-        m, g0 = model.mass_kg, model.gravity_m_s2
-        ix, iy, iz = model.inertia_kg_m2
-        kdz = model.drag_coeff_n_s_m[2]
-        kax, kay, kaz = model.rot_drag_coeff_n_m_s2
-        ir = model.gyroscopic_sign * model.rotor_inertia_kg_m2
+        m, g0, ix, iy, iz, kdz, kax, kay, kaz, cx, gx, cy, gy, cz = self._terms
         om = rotor_speed_sum_rad_s
         z, phi, theta, psi = y
         dz, dphi, dtheta, dpsi = y_rate
@@ -334,11 +335,11 @@ class FosmcLaw:
         cc_safe = math.copysign(max(abs(cc), 0.1), cc) if cc != 0.0 else 0.1
         u = [
             m / cc_safe * (g0 + kdz * dz / m + common[0]) - fh[0],
-            ix * (-(iy - iz) / ix * dtheta * dpsi + kax * dphi * abs(dphi) / ix
-                  + ir / ix * om * dtheta + common[1]) - fh[1],
-            iy * (-(iz - ix) / iy * dphi * dpsi + kay * dtheta * abs(dtheta) / iy
-                  - ir / iy * om * dphi + common[2]) - fh[2],
-            iz * (-(ix - iy) / iz * dphi * dtheta + kaz * dpsi * abs(dpsi) / iz
+            ix * (cx * dtheta * dpsi + kax * dphi * abs(dphi) / ix
+                  + gx * om * dtheta + common[1]) - fh[1],
+            iy * (cy * dphi * dpsi + kay * dtheta * abs(dtheta) / iy
+                  - gy * om * dphi + common[2]) - fh[2],
+            iz * (cz * dphi * dtheta + kaz * dpsi * abs(dpsi) / iz
                   + common[3]) - fh[3],
         ]
         # adaptive laws as rates, explicit Euler over the control period

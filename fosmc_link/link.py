@@ -24,6 +24,7 @@ import dataclasses
 import errno
 import hashlib
 import os
+import select
 import socket
 import struct
 import time
@@ -131,6 +132,8 @@ class MavlinkEndpoint:
         self._key = signing_key
         self._stream_ts: dict[tuple[int, int, int], int] = {}
         self._packers: dict[type, Packer] = {}
+        self._buffer = bytearray(MAX_DATAGRAM)
+        self._view = memoryview(self._buffer)
 
     # -- sending ------------------------------------------------------------------
     def packer(self, cls: type) -> Packer:
@@ -174,38 +177,40 @@ class MavlinkEndpoint:
 
         With `spin_s` > 0 it first polls without blocking for that long: in a lockstep
         ping-pong on a small machine, waking a blocked process costs more than the
-        message itself."""
+        message itself. The socket stays in blocking mode: polls pass MSG_DONTWAIT, waits
+        go through select, so no call switches the socket's mode, and datagrams land in
+        one preallocated buffer."""
         if self.spin_s > 0.0 and (timeout_s is None or timeout_s > 0.0):
-            sock = self.sock
-            sock.setblocking(False)
             end = time.perf_counter() + min(self.spin_s, timeout_s or self.spin_s)
             while True:
-                try:
-                    data, addr = sock.recvfrom(MAX_DATAGRAM)
-                    return self.parse(data), addr
-                except (BlockingIOError, InterruptedError):
-                    if time.perf_counter() >= end:
-                        break
-                except OSError as exc:
-                    if exc.errno in (errno.ECONNREFUSED, errno.EAGAIN):
-                        break
-                    raise LinkError(f"receive on {self.address[0]}:{self.address[1]} "
-                                    f"failed: {exc.strerror}") from None
+                got = self._receive_now()
+                if got is not None:
+                    return got
+                if time.perf_counter() >= end:
+                    break
             if timeout_s is not None:
                 timeout_s = max(0.0, timeout_s - self.spin_s)
-        self.sock.settimeout(timeout_s)
+        if timeout_s is None or timeout_s > 0.0:
+            try:
+                ready, _, _ = select.select([self.sock], [], [], timeout_s)
+            except InterruptedError:
+                ready = []
+            if not ready:
+                return [], None
+        return self._receive_now() or ([], None)
+
+    def _receive_now(self) -> tuple[list[mavlink2.MAVLink_message], Address] | None:
+        """The next datagram's messages if one is waiting, else None (never blocks)."""
         try:
-            data, addr = self.sock.recvfrom(MAX_DATAGRAM)
-        except TimeoutError:
-            return [], None
-        except BlockingIOError:
-            return [], None
+            n, addr = self.sock.recvfrom_into(self._buffer, MAX_DATAGRAM, socket.MSG_DONTWAIT)
+        except (BlockingIOError, InterruptedError):
+            return None
         except OSError as exc:
             if exc.errno in (errno.ECONNREFUSED, errno.EAGAIN):
-                return [], None
+                return None
             raise LinkError(f"receive on {self.address[0]}:{self.address[1]} failed: "
                             f"{exc.strerror}") from None
-        return self.parse(data), addr
+        return self.parse(self._view[:n].tobytes()), addr
 
     def _verified(self, data: bytes) -> bytes:
         """The frames of `data` that carry a valid signature and a fresh timestamp."""

@@ -190,7 +190,8 @@ class PaperSinusoid:
         if t_s < self.start_s:
             return _ZERO_VALUES
         s = self._signal(t_s)
-        return tuple(u * s for u in self._sim_unit)
+        a, b, c, d, e, f = self._sim_unit
+        return (a * s, b * s, c * s, d * s, e * s, f * s)
 
     def __repr__(self) -> str:
         return (f"PaperSinusoid(amplitude={self.amplitude:g}, omega_rad_s={self.omega_rad_s:g}, "

@@ -19,6 +19,9 @@ from fosmc_link.testing import prepare_mission
 pytestmark = pytest.mark.slow
 N_DATAGRAMS = 100_000
 TIME_LIMIT_S = 90.0
+#: long enough that the flight outlasts the fuzzing (about 20 s at 5,000 datagrams/s); the
+#: lockstep flight runs at 10-15x real time under the flood
+FLIGHT_S = 400.0
 
 
 def valid_crc_frame(rng: random.Random, msg_id: int, sysid: int, compid: int) -> bytes:
@@ -34,7 +37,7 @@ def valid_crc_frame(rng: random.Random, msg_id: int, sysid: int, compid: int) ->
 
 
 def test_fuzzing_every_port_neither_crashes_nor_reaches_the_plant(tmp_path):
-    mission = prepare_mission("paper-example-2", duration_s=200.0)
+    mission = prepare_mission("paper-example-2", duration_s=FLIGHT_S)
     sim = mission.sim_config(sim_port=0, gcs_port=0, gcs_target=None)
     for k in ("sim_bind", "gcs_bind", "gcs_target"):
         sim.pop(k)
@@ -117,6 +120,6 @@ def test_fuzzing_every_port_neither_crashes_nor_reaches_the_plant(tmp_path):
     rows = read_bridge_csv(tmp_path / "controller.csv")  # the (float32) state it flew on
     pos = np.array([[float(r[f"position_m[{i}]"]) for i in range(3)] for r in rows])
     clean = fly_in_process(mission)
-    assert len(pos) == len(clean.t_s) == 50000
+    assert len(pos) == len(clean.t_s) == round(FLIGHT_S * 250)
     assert np.max(np.abs(pos - clean.position_m)) == 0.0
     assert math.isfinite(float(rows[-1]["t_s"]))

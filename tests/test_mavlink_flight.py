@@ -171,7 +171,8 @@ def test_bad_datagrams_are_dropped_counted_and_never_reach_the_plant(tmp_path):
     """A lockstep flight bombarded with junk flies exactly as the clean in-process one."""
     import random
 
-    mission = prepare_mission("paper-example-2", duration_s=15.0)
+    # long enough that the bombardment lasts seconds at 15x real time
+    mission = prepare_mission("paper-example-2", duration_s=40.0)
     sim = mission.sim_config(sim_port=0, gcs_port=0, gcs_target=None)
     sim.pop("sim_bind"), sim.pop("gcs_bind"), sim.pop("gcs_target")
     procs = Processes(tmp_path, sim, mission.controller_config())
@@ -216,6 +217,7 @@ def test_bad_datagrams_are_dropped_counted_and_never_reach_the_plant(tmp_path):
     rows = read_bridge_csv(tmp_path / "bridge.csv")
     pos = np.array([[float(r[f"position_ned_m[{i}]"]) for i in range(3)] for r in rows])
     clean = fly_in_process(mission)
-    assert len(pos) == len(clean.t_s) == 3750
+    assert len(pos) == len(clean.t_s) == 10000
     paper = pos * np.array([1, -1, -1])
-    assert np.max(np.abs(paper - clean.position_m)) <= 1e-6  # float32 truth vs float64 log
+    # float64 log against the float32 truth the in-process flight keeps: float32 rounding
+    np.testing.assert_allclose(paper, clean.position_m, rtol=1e-7, atol=1e-9)
