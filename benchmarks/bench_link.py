@@ -367,7 +367,8 @@ def main() -> None:
         rows.append((f"    actuator parse, {name}", bd["actuator_parse_us"], "us", None, ""))
     rt = results["round_trip"]["unsigned, blocking reads"]
     rows.append(("(d) round trip, unsigned, blocking reads", rt["median_us"], "us", None,
-                 "no polling: two process wake-ups"))    cl = results["closed_loop"]
+                 "no polling: two process wake-ups"))
+    cl = results["closed_loop"]
     rows.append(("(e) start-up (0.1 s mission wall)", cl["startup_s"], "s", STARTUP_LIMIT_S,
                  "limit / figure"))
     for hz, target in RTF_TARGETS.items():
