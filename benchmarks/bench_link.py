@@ -25,10 +25,10 @@ meta["wall_time_s"] runs from spawning both processes until both have exited, so
 their start-up (interpreter, imports, JSBSim load) and shutdown. Start-up estimate = wall time
 of the same mission with duration_s = 0.1 (25 or 50 ticks, a few ms of flying). Real-time
 factor = 40 s / (wall - start-up), targets 25x at 250 Hz and 12x at 500 Hz; the start-up target
-is <= 1.5 s. flight.py polls the processes every 0.1 s, so each wall time is up to 0.1 s long;
-this cancels on average in the difference. Also shown: 40 s / wall (start-up included) and the
+is <= 1.5 s. Also shown: 40 s / wall (start-up included) and the
 controller process's own figure (t_end / its wall time from the first wait for the bridge).
-Flights: median of 2 per rate (1 shorter flight with --quick).
+Flights: three rounds of (start-up flight, 250 Hz, 500 Hz), interleaved; each figure is the
+median of its three, the fastest run beside it (1 shorter flight each with --quick).
 
 Ratios: rates and factors figure / limit, times limit / figure, so ratio >= 1 always means the
 target is met. The load average is printed at the start and at the end.
@@ -315,20 +315,31 @@ def fly(duration_s: float | None, control_hz: int) -> dict[str, object]:
 
 
 def closed_loop(quick: bool) -> dict[str, object]:
+    """Start-up flights and full flights at each rate, interleaved round by round, so a change
+    in the machine's speed (this VM's varies by tens of percent over minutes) hits all alike.
+    The figure is the median; the fastest run is shown beside it."""
     duration = 5.0 if quick else None
-    repeats = 1 if quick else 2
-    startup_runs = [fly(0.1, 250) for _ in range(1 if quick else 3)]
+    repeats = 1 if quick else 3
+    startup_runs: list[dict[str, object]] = []
+    runs: dict[int, list[dict[str, object]]] = {hz: [] for hz in RTF_TARGETS}
+    for k in range(repeats):
+        startup_runs.append(fly(0.1, 250))
+        for hz in RTF_TARGETS:
+            runs[hz].append(fly(duration, hz))
+        print(f"  round {k + 1}/{repeats}: start-up {startup_runs[-1]['wall_time_s']:.2f} s, "
+              + ", ".join(f"{hz} Hz wall {runs[hz][-1]['wall_time_s']:.2f} s" for hz in runs),
+              flush=True)
     startup = statistics.median(r["wall_time_s"] for r in startup_runs)
     out: dict[str, object] = {"startup_runs": startup_runs, "startup_s": startup, "rates": {}}
-    for hz in RTF_TARGETS:
-        runs = [fly(duration, hz) for _ in range(repeats)]
-        wall = statistics.median(r["wall_time_s"] for r in runs)
-        sim_s = runs[0]["duration_s"]
+    for hz, rr in runs.items():
+        walls = [r["wall_time_s"] for r in rr]
+        wall = statistics.median(walls)
+        sim_s = rr[0]["duration_s"]
         out["rates"][hz] = {
-            "runs": runs, "sim_duration_s": sim_s, "wall_time_s": wall,
+            "runs": rr, "sim_duration_s": sim_s, "wall_time_s": wall,
             "rtf_net": sim_s / max(wall - startup, 1e-9), "rtf_with_startup": sim_s / wall,
-            "controller_rtf": statistics.median(r["controller_rtf"] or 0.0 for r in runs)}
-        print(f"  flew {hz} Hz x{repeats}: wall {wall:.2f} s", flush=True)
+            "rtf_net_fastest": sim_s / max(min(walls) - startup, 1e-9),
+            "controller_rtf": statistics.median(r["controller_rtf"] or 0.0 for r in rr)}
     return out
 
 
@@ -376,6 +387,7 @@ def main() -> None:
         rows.append((f"(e) RTF {hz} Hz, 40 s/(wall-start-up)" if not args.quick else
                      f"(e) RTF {hz} Hz, {r['sim_duration_s']:g} s/(wall-start-up)",
                      r["rtf_net"], "x", target, f"wall {r['wall_time_s']:.2f} s"))
+        rows.append((f"    fastest of {len(r['runs'])}", r["rtf_net_fastest"], "x", None, ""))
         rows.append((f"    RTF {hz} Hz incl. start-up", r["rtf_with_startup"], "x", None, ""))
         rows.append((f"    RTF {hz} Hz, controller's own", r["controller_rtf"], "x", None, ""))
 

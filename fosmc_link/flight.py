@@ -269,7 +269,12 @@ def fly_over_mavlink(mission: Mission, out_dir: Path, *, gcs_target: int | None 
                 raise FlightError(f"flight did not finish within {limit:g} s of wall time")
             if progress is not None:
                 progress(_progress_of(out_dir / "controller.csv", mission.duration_s))
-            time.sleep(0.1)
+            running = [p for p in procs if p.poll() is None]
+            if running:  # returns as soon as it exits: the wall time is not rounded up
+                try:
+                    running[-1].wait(timeout=0.1)
+                except subprocess.TimeoutExpired:
+                    pass
     except KeyboardInterrupt:
         _stop(procs)
         raise

@@ -1,0 +1,173 @@
+"""Where a lockstep tick's time goes: the bridge's and the controller's critical paths, traced.
+
+Usage: python benchmarks/tick_breakdown.py [--json out.json] [--control-hz 250]
+
+Flies paper-example-2 (40 s, lockstep, physics 1 kHz) as `fosmc-link run` does, two processes
+over UDP, but each process is started through a small bootstrap that wraps a few functions
+with perf_counter stamps (one list append per stamp, a few microseconds per tick in all):
+
+* bridge: MavlinkEndpoint.parse (the actuator datagram), Bridge.handle_sim,
+  SimulatedVehicle.advance (faults, disturbance, JSBSim steps), SimulatedVehicle.state,
+  Bridge.state_messages (the state frames), MavlinkEndpoint.send_frames (sendto + tlog);
+* controller: MavlinkEndpoint.parse (the state datagram), vehicle_state_from_truth,
+  FosmcController.update, HilMavlinkLink.send_motors.
+
+A tick's critical path is the bridge from the actuator datagram's parse to the state
+datagram's sendto, then the controller from the state datagram's parse to its sendto; what
+each process does after its send (logging, the sensor datagram, the next reference) overlaps
+the other's work. Figures: medians over the ticks after the first 1,000; the period is the
+median of 500-tick block means (the fastest block beside it), from the controller's sends.
+The same functions measured alone in one process (bench_controller.py, bench_plant.py) run
+faster than inside the ping-pong: compare them with these. Nothing here is pass/fail.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+# Installed in each child before it runs: wraps functions, dumps the stamps at exit.
+BOOTSTRAP = r'''
+import atexit, json, sys, time
+pc = time.perf_counter
+rec = []
+def wrap(obj, name, tag):
+    f = getattr(obj, name)
+    def w(*a, **k):
+        rec.append((tag + "0", pc()))
+        r = f(*a, **k)
+        rec.append((tag + "1", pc()))
+        return r
+    setattr(obj, name, w)
+from fosmc_link import link
+wrap(link.MavlinkEndpoint, "parse", "parse")
+wrap(link.MavlinkEndpoint, "send_frames", "send")
+out, role = sys.argv[1], sys.argv[2]
+if role == "bridge":
+    from sitl import bridge, vehicle
+    wrap(bridge.Bridge, "handle_sim", "handle")
+    wrap(vehicle.SimulatedVehicle, "advance", "advance")
+    wrap(vehicle.SimulatedVehicle, "state", "state")
+    wrap(bridge.Bridge, "state_messages", "frames")
+    from sitl.bridge import main
+else:
+    from fosmc_link import controller, offboard, transport
+    wrap(offboard, "vehicle_state_from_truth", "vstate")
+    wrap(controller.FosmcController, "update", "control")
+    wrap(transport.HilMavlinkLink, "send_motors", "motors")
+    from fosmc_link.cli import main
+atexit.register(lambda: json.dump(rec, open(out, "w")))
+sys.exit(main(sys.argv[3:]))
+'''
+
+BRIDGE_STEPS = [("parse", "actuator datagram parse"), ("handle", "handle_sim (checks)"),
+                ("advance", "advance (faults, disturbance, JSBSim)"), ("state", "state()"),
+                ("frames", "state frames (pack)"), ("send", "sendto state datagram + tlog")]
+CONTROLLER_STEPS = [("parse", "state datagram parse"), ("vstate", "VehicleState (Eq. 5)"),
+                    ("control", "FosmcController.update"),
+                    ("motors", "send_motors (pack + sendto)")]
+
+
+def _ticks(rec: list, first: str, last: str) -> list[dict[str, float]]:
+    """Per tick: the stamps from the last `first`0 before a `last`1 (earlier ones, such as the
+    controller's parse of the sensor datagram, are overwritten)."""
+    ticks, cur = [], {}
+    for tag, t in rec:
+        if tag == first + "0":
+            cur = {tag: t}
+        elif cur:
+            cur.setdefault(tag, t)
+            if tag == last + "1":
+                ticks.append(cur)
+                cur = {}
+    return ticks[1000:-10]
+
+
+def _median_us(ticks, a: str, b: str) -> float:
+    vals = [x[b] - x[a] for x in ticks if a in x and b in x]
+    return statistics.median(vals) * 1e6 if vals else float("nan")
+
+
+def breakdown(ticks, steps) -> list[tuple[str, float]]:
+    rows = [(label, _median_us(ticks, tag + "0", tag + "1")) for tag, label in steps]
+    rows.append(("critical path, first stamp to last",
+                 _median_us(ticks, steps[0][0] + "0", steps[-1][0] + "1")))
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--json", type=Path)
+    parser.add_argument("--control-hz", type=int, default=250)
+    args = parser.parse_args()
+    from fosmc_link.testing import prepare_mission
+
+    load = os.getloadavg()
+    print(f"load average (1, 5, 15 min): {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} on "
+          f"{os.cpu_count()} CPUs")
+    base = prepare_mission("paper-example-2")
+    mission = prepare_mission("paper-example-2", sim={**base.sim, "control_hz": args.control_hz})
+    with tempfile.TemporaryDirectory(prefix="tick-breakdown-") as tmp:
+        d = Path(tmp)
+        (d / "sim.json").write_text(json.dumps(mission.sim_config(sim_port=0, gcs_port=0,
+                                                                  gcs_target=None)))
+        (d / "controller.json").write_text(json.dumps(mission.controller_config()))
+        boot = d / "boot.py"
+        boot.write_text(BOOTSTRAP)
+        py = sys.executable
+        bridge = subprocess.Popen(
+            [py, str(boot), str(d / "bridge.json"), "bridge", "--config", str(d / "sim.json"),
+             "--csv", str(d / "bridge.csv"), "--tlog", str(d / "flight.tlog"),
+             "--ports-file", str(d / "ports.json")], stderr=subprocess.DEVNULL)
+        deadline = time.monotonic() + 30
+        while not (d / "ports.json").exists() or not (d / "ports.json").read_text():
+            if time.monotonic() > deadline or bridge.poll() is not None:
+                raise SystemExit("the bridge did not start")
+            time.sleep(0.02)
+        port = json.loads((d / "ports.json").read_text())["sim"]
+        ctl = subprocess.run(
+            [py, str(boot), str(d / "controller.json.out"), "controller", "control",
+             "--config", str(d / "controller.json"), "--bridge", f"127.0.0.1:{port}",
+             "--log", str(d / "controller.csv")], stderr=subprocess.DEVNULL, timeout=600)
+        bridge.wait(60)
+        if ctl.returncode or bridge.returncode:
+            raise SystemExit(f"exit codes: bridge {bridge.returncode}, controller "
+                             f"{ctl.returncode}")
+        b_rec = json.loads((d / "bridge.json").read_text())
+        c_rec = json.loads((d / "controller.json.out").read_text())
+    b_ticks = _ticks(b_rec, "parse", "send")
+    c_ticks = _ticks(c_rec, "parse", "motors")
+    sends = [x["motors1"] for x in c_ticks]
+    blocks = [(sends[i + 500] - sends[i]) / 500 * 1e6 for i in range(0, len(sends) - 500, 500)]
+    period, fastest = statistics.median(blocks), min(blocks)
+    b_rows, c_rows = breakdown(b_ticks, BRIDGE_STEPS), breakdown(c_ticks, CONTROLLER_STEPS)
+    tick_s = 1.0 / args.control_hz
+    print(f"\npaper-example-2, lockstep, physics 1 kHz, control {args.control_hz} Hz: "
+          f"median microseconds per tick over {len(c_ticks)} ticks")
+    for title, rows in (("bridge", b_rows), ("controller", c_rows)):
+        print(f"  {title}")
+        for label, us in rows:
+            print(f"    {label:<40} {us:8.1f} us")
+    rest = period - b_rows[-1][1] - c_rows[-1][1]
+    print(f"  tick period (median of 500-tick blocks)   {period:8.1f} us  "
+          f"(fastest block {fastest:.1f} us)")
+    print(f"  hand-offs and the rest                     {rest:8.1f} us")
+    print(f"  real-time factor at this period          {tick_s / (period * 1e-6):8.1f} x  "
+          f"(fastest block {tick_s / (fastest * 1e-6):.1f} x)")
+    if args.json is not None:
+        args.json.write_text(json.dumps({
+            "benchmark": "tick_breakdown", "loadavg": load, "control_hz": args.control_hz,
+            "bridge_us": dict(b_rows), "controller_us": dict(c_rows), "period_us": period,
+            "fastest_block_us": fastest}, indent=2) + "\n")
+        print(f"wrote {args.json}")
+
+
+if __name__ == "__main__":
+    main()
