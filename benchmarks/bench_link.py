@@ -30,6 +30,9 @@ controller process's own figure (t_end / its wall time from the first wait for t
 Flights: three rounds of (start-up flight, 250 Hz, 500 Hz), interleaved; each figure is the
 median of its three, the fastest run beside it (1 shorter flight each with --quick).
 
+(f) Peak memory: the largest ru_maxrss of the processes this script started (a bridge, a
+controller or a responder).
+
 Ratios: rates and factors figure / limit, times limit / figure, so ratio >= 1 always means the
 target is met. The load average is printed at the start and at the end.
 """
@@ -41,6 +44,7 @@ import json
 import multiprocessing as mp
 import os
 import platform
+import resource
 import statistics
 import tempfile
 import time
@@ -361,6 +365,9 @@ def main() -> None:
         "breakdown": breakdown(variants, blocks=10 if args.quick else 20),
     }
     results["closed_loop"] = closed_loop(args.quick)
+    # ru_maxrss of the children: the largest peak of any process this script started
+    # (bridges, controllers, responders), in KiB on Linux
+    results["peak_child_rss_mib"] = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
 
     rows: list[tuple[str, float, str, float | None, str]] = []
     for name in ("unsigned", "signed"):
@@ -405,6 +412,8 @@ def main() -> None:
         table.append({"measure": name.strip(), "figure": value, "unit": unit, "limit": limit,
                       "ratio": ratio, "ratio_definition": None if limit is None else
                       ("limit / figure" if unit == "s" else "figure / limit")})
+    rows.append(("(f) peak RSS of a flight process", results["peak_child_rss_mib"], "MiB", None,
+                 "largest child: bridge, controller or responder"))
     end_load = os.getloadavg()
     print(f"load average at the end: {end_load[0]:.2f} {end_load[1]:.2f} {end_load[2]:.2f}")
 
