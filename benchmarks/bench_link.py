@@ -398,6 +398,8 @@ def main() -> None:
         rows.append((f"    RTF {hz} Hz incl. start-up", r["rtf_with_startup"], "x", None, ""))
         rows.append((f"    RTF {hz} Hz, controller's own", r["controller_rtf"], "x", None, ""))
 
+    rows.append(("(f) peak RSS of a flight process", results["peak_child_rss_mib"], "MiB", None,
+                 "largest child: bridge, controller or responder"))
     print(f"\nMAVLink link, {ticks} round trips per variant; {MISSION} lockstep, physics"
           " 1 kHz (ratio >= 1 meets the target)")
     print(f"{'measure':<44} {'figure':>9} {'unit':<4} {'limit':>6} {'ratio':>6}  note")
@@ -412,8 +414,6 @@ def main() -> None:
         table.append({"measure": name.strip(), "figure": value, "unit": unit, "limit": limit,
                       "ratio": ratio, "ratio_definition": None if limit is None else
                       ("limit / figure" if unit == "s" else "figure / limit")})
-    rows.append(("(f) peak RSS of a flight process", results["peak_child_rss_mib"], "MiB", None,
-                 "largest child: bridge, controller or responder"))
     end_load = os.getloadavg()
     print(f"load average at the end: {end_load[0]:.2f} {end_load[1]:.2f} {end_load[2]:.2f}")
 
