@@ -87,7 +87,9 @@ class HilMavlinkLink:
         self._heartbeat = mav.heartbeat_encode(mavlink2.MAV_TYPE_ONBOARD_CONTROLLER,
                                                mavlink2.MAV_AUTOPILOT_INVALID, 0, 0,
                                                mavlink2.MAV_STATE_ACTIVE)
-        self._actuators = self.endpoint.packer(mavlink2.MAVLink_hil_actuator_controls_message)
+        self._actuators = self.endpoint.packer(
+            mavlink2.MAVLink_hil_actuator_controls_message).require_wire_order(
+            ("time_usec", "flags", *(f"controls[{i}]" for i in range(16)), "mode"))
         self._unused_controls = (0.0,) * 12
 
     def _heartbeat_now(self) -> None:
@@ -170,9 +172,10 @@ class HilMavlinkLink:
                 self._heartbeat_now()
 
     def send_motors(self, time_usec: int, motor_cmd: np.ndarray, armed: bool) -> None:
-        c0, c1, c2, c3 = (float(v) for v in motor_cmd)
-        frame = self._actuators.frame(time_usec, (c0, c1, c2, c3, *self._unused_controls),
-                                      ARMED if armed else 0, LOCKSTEP_FLAG)
+        c0, c1, c2, c3 = motor_cmd.tolist() if isinstance(motor_cmd, np.ndarray) else motor_cmd
+        frame = self._actuators.frame_wire(time_usec, LOCKSTEP_FLAG, float(c0), float(c1),
+                                           float(c2), float(c3), *self._unused_controls,
+                                           ARMED if armed else 0)
         self.endpoint.send_frames([frame])
 
     def counters(self) -> dict[str, int]:

@@ -168,6 +168,13 @@ class Packer:
         self._id_low = cls.id & 0xFFFF
         self._id_high = cls.id >> 16
         self._extra = bytes((self.layout.crc_extra,))
+        lay = self.layout
+        names: list[str] = []
+        for i, length in lay.wire:
+            name = lay.fieldnames[i]
+            names += [name] if length == 1 else [f"{name}[{k}]" for k in range(length)]
+        self._wire_names = tuple(names)
+        self._pad = (0,) * len(names)  # the zeros that fill omitted trailing values
 
     def frame(self, *args: Any) -> bytes:
         """One frame of the message with these declared-order field values."""
@@ -175,6 +182,25 @@ class Packer:
         payload = self._pack(*(args if lay.identity and len(args) == len(lay.wire)
                                else lay.flatten(args)))
         return self.frame_from_payload(payload)
+
+    def frame_wire(self, *flat: Any) -> bytes:
+        """`frame` for values already flat and in wire order (pymavlink's
+        `ordered_fieldnames`, arrays expanded, trailing extensions optional): the hot path's
+        packing without the reordering. `wire_names` lists that order."""
+        return self.frame_from_payload(self._pack(*flat, *self._pad[len(flat):]))
+
+    @property
+    def wire_names(self) -> tuple[str, ...]:
+        """The wire order of the flat values `frame_wire` takes (arrays as name[i])."""
+        return self._wire_names
+
+    def require_wire_order(self, names: tuple[str, ...]) -> Packer:
+        """Check that `frame_wire`'s first values are `names` (a caller's assumption about
+        the layout, checked once at start-up); returns self. ValueError otherwise."""
+        if self._wire_names[:len(names)] != tuple(names):
+            raise ValueError(f"{self.layout.cls.msgname}: wire order is {self._wire_names}, "
+                             f"not {tuple(names)}")
+        return self
 
     def frame_from_payload(self, payload: bytes) -> bytes:
         mav = self.mav

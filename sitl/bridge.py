@@ -222,10 +222,16 @@ class Bridge:
         self.spin_s = cfg.spin_wait_s if cfg.mode == "lockstep" else 0.0
         self.sim.spin_s = self.spin_s
         packer = self.sim.packer
+        # the state frames are packed flat in wire order (Packer.frame_wire), checked here
         self._packers = {
-            "hil_state": packer(mavlink2.MAVLink_hil_state_quaternion_message),
-            "position": packer(mavlink2.MAVLink_local_position_ned_message),
-            "attitude": packer(mavlink2.MAVLink_attitude_quaternion_message),
+            "hil_state": packer(mavlink2.MAVLink_hil_state_quaternion_message).require_wire_order(
+                ("time_usec", *(f"attitude_quaternion[{i}]" for i in range(4)), "rollspeed",
+                 "pitchspeed", "yawspeed", "lat", "lon", "alt", "vx", "vy", "vz",
+                 "ind_airspeed", "true_airspeed", "xacc", "yacc", "zacc")),
+            "position": packer(mavlink2.MAVLink_local_position_ned_message).require_wire_order(
+                ("time_boot_ms", "x", "y", "z", "vx", "vy", "vz")),
+            "attitude": packer(mavlink2.MAVLink_attitude_quaternion_message).require_wire_order(
+                ("time_boot_ms", "q1", "q2", "q3", "q4", "rollspeed", "pitchspeed", "yawspeed")),
             "sensor": packer(mavlink2.MAVLink_hil_sensor_message),
             "gps": packer(mavlink2.MAVLink_hil_gps_message),
         }
@@ -247,7 +253,7 @@ class Bridge:
         pk = self._packers
         tf = truth_fields(s)
         t_ms = tf.time_usec // 1000
-        q = list(tf.quaternion_wxyz)
+        q = tf.quaternion_wxyz
         p, qr, r = tf.body_rate_frd_rad_s
         vel_cm = [_int16(c * 100.0) for c in s.velocity_ned_m_s.tolist()]
         acc_mg = [_int16(c / 9.80665 * 1000.0) for c in s.specific_force_frd_m_s2.tolist()]
@@ -256,10 +262,10 @@ class Bridge:
         lat, lon = round(s.latitude_deg * 1e7), round(s.longitude_deg * 1e7)
         alt_mm = round(s.altitude_m * 1000)
         msgs = [
-            pk["hil_state"].frame(tf.time_usec, q, p, qr, r, lat, lon, alt_mm,
-                                  *vel_cm, air_cm, air_cm, *acc_mg),
-            pk["position"].frame(t_ms, *tf.position_ned_m, *tf.velocity_ned_m_s),
-            pk["attitude"].frame(t_ms, *q, p, qr, r),
+            pk["hil_state"].frame_wire(tf.time_usec, *q, p, qr, r, lat, lon, alt_mm,
+                                       *vel_cm, air_cm, air_cm, *acc_mg),
+            pk["position"].frame_wire(t_ms, *tf.position_ned_m, *tf.velocity_ned_m_s),
+            pk["attitude"].frame_wire(t_ms, *q, p, qr, r),
         ]
         return msgs
 

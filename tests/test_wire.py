@@ -152,3 +152,32 @@ def test_endpoint_falls_back_to_pymavlink_and_counts_as_before():
 def test_character_fields_are_refused():
     with pytest.raises(ValueError, match="character fields"):
         wire.layout(mavlink2.MAVLink_statustext_message)
+
+
+@pytest.mark.parametrize("cls", wire.HOT_PATH_TYPES, ids=lambda c: c.msgname)
+def test_frame_wire_takes_pymavlinks_wire_order_flat(cls):
+    rng = random.Random(cls.id + 1)
+    ours_mav, ref_mav = mav(False), mav(False)
+    packer = wire.Packer(ours_mav, cls)
+    for _ in range(50):
+        fields = random_fields(cls, rng)
+        by_name = dict(zip(cls.fieldnames, fields, strict=True))
+        flat = []
+        for name in cls.ordered_fieldnames:  # pymavlink's wire order, arrays expanded
+            v = by_name[name]
+            flat += v if isinstance(v, list) else [v]
+        ref = cls(*fields).pack(ref_mav)
+        ref_mav.seq = (ref_mav.seq + 1) & 0xFF
+        assert packer.frame_wire(*flat) == ref
+
+
+def test_wire_order_assumptions_are_checked():
+    packer = wire.Packer(mav(False), mavlink2.MAVLink_hil_actuator_controls_message)
+    assert packer.require_wire_order(("time_usec", "flags", "controls[0]")) is packer
+    with pytest.raises(ValueError, match="wire order is"):
+        packer.require_wire_order(("time_usec", "controls[0]"))
+    # omitted trailing values are zeros, as pymavlink's extension defaults
+    att = wire.Packer(mav(False), mavlink2.MAVLink_attitude_quaternion_message)
+    ref = mavlink2.MAVLink_attitude_quaternion_message(7, 1.0, 0.0, 0.0, 0.0, 0.1, 0.2,
+                                                       0.3).pack(mav(False))
+    assert att.frame_wire(7, 1.0, 0.0, 0.0, 0.0, 0.1, 0.2, 0.3) == ref
