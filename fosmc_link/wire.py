@@ -10,6 +10,8 @@ registered type both ways against pymavlink.
 - `Packer`: declared-order fields -> one complete frame (header, payload with MAVLink 2's
   trailing zeros trimmed, CRC, optional signature). It shares the `MAVLink` object's
   sequence number and signing state, so frames packed here and by pymavlink interleave.
+  `frame_wire` takes the values already flat in wire order (the hot path; a caller checks
+  its assumption once with `require_wire_order`).
 - `decode_datagram`: a datagram made only of well-formed, registered frames -> light
   messages with pymavlink's interface (`get_type()`, `get_srcSystem()`, fields by name).
   Anything else (an unknown type, a bad CRC, junk, a truncated frame) returns None, and
