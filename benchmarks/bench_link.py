@@ -30,8 +30,8 @@ controller process's own figure (t_end / its wall time from the first wait for t
 Flights: three rounds of (start-up flight, 250 Hz, 500 Hz), interleaved; each figure is the
 median of its three, the fastest run beside it (1 shorter flight each with --quick).
 
-(f) Peak memory: the largest ru_maxrss of the processes this script started (a bridge, a
-controller or a responder).
+(f) Peak memory: each flight process reports its own peak resident memory (VmHWM) in its
+summary; the figure is the largest over the flights, for the bridge and for the controller.
 
 Ratios: rates and factors figure / limit, times limit / figure, so ratio >= 1 always means the
 target is met. The load average is printed at the start and at the end.
@@ -44,7 +44,6 @@ import json
 import multiprocessing as mp
 import os
 import platform
-import resource
 import statistics
 import tempfile
 import time
@@ -313,6 +312,8 @@ def fly(duration_s: float | None, control_hz: int) -> dict[str, object]:
     meta = result.flight.meta
     return {"duration_s": mission.duration_s, "control_hz": control_hz,
             "wall_time_s": meta["wall_time_s"], "real_time_factor": meta["real_time_factor"],
+            "bridge_peak_rss_mib": meta.get("bridge", {}).get("peak_rss_mib"),
+            "controller_peak_rss_mib": meta.get("controller_process", {}).get("peak_rss_mib"),
             "controller_rtf": meta.get("controller_process", {}).get("real_time_factor"),
             "ticks": meta.get("controller_process", {}).get("ticks"),
             "passed": result.passed}
@@ -365,9 +366,10 @@ def main() -> None:
         "breakdown": breakdown(variants, blocks=10 if args.quick else 20),
     }
     results["closed_loop"] = closed_loop(args.quick)
-    # ru_maxrss of the children: the largest peak of any process this script started
-    # (bridges, controllers, responders), in KiB on Linux
-    results["peak_child_rss_mib"] = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+    flights = [r for rate in results["closed_loop"]["rates"].values() for r in rate["runs"]]
+    for who in ("bridge", "controller"):
+        peaks = [r[f"{who}_peak_rss_mib"] for r in flights if r[f"{who}_peak_rss_mib"]]
+        results[f"{who}_peak_rss_mib"] = max(peaks) if peaks else float("nan")
 
     rows: list[tuple[str, float, str, float | None, str]] = []
     for name in ("unsigned", "signed"):
@@ -398,8 +400,9 @@ def main() -> None:
         rows.append((f"    RTF {hz} Hz incl. start-up", r["rtf_with_startup"], "x", None, ""))
         rows.append((f"    RTF {hz} Hz, controller's own", r["controller_rtf"], "x", None, ""))
 
-    rows.append(("(f) peak RSS of a flight process", results["peak_child_rss_mib"], "MiB", None,
-                 "largest child: bridge, controller or responder"))
+    rows.append(("(f) peak RSS, bridge / controller process", results["bridge_peak_rss_mib"],
+                 "MiB", None, f"controller {results['controller_peak_rss_mib']:.1f} MiB "
+                 "(VmHWM, largest of the flights)"))
     print(f"\nMAVLink link, {ticks} round trips per variant; {MISSION} lockstep, physics"
           " 1 kHz (ratio >= 1 meets the target)")
     print(f"{'measure':<44} {'figure':>9} {'unit':<4} {'limit':>6} {'ratio':>6}  note")

@@ -289,6 +289,18 @@ class MavlinkEndpoint:
         self.sock.close()
 
 
+def peak_rss_mib() -> float | None:
+    """This process's peak resident memory (VmHWM, Linux), MiB; None where unknown. Not
+    ru_maxrss: after a vfork and exec that reports the parent's peak."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
 def read_signing_key(path: str | None, env: str = "FOSMC_MAVLINK_KEY") -> bytes | None:
     """A 32-byte key from a file (hex or raw) or from the environment, never the command line."""
     text: str | bytes | None = None

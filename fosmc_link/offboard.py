@@ -29,7 +29,7 @@ import numpy as np
 from fosmc_link.controller import Controller, ControlOutput, NonFiniteStateError
 from fosmc_link.factory import SpecError, build_controller, build_trajectory
 from fosmc_link.frames import VehicleState, vehicle_state_from_truth
-from fosmc_link.link import LinkError, read_signing_key
+from fosmc_link.link import LinkError, peak_rss_mib, read_signing_key
 from fosmc_link.trajectories import FlatOutput, Trajectory
 from fosmc_link.transport import HilMavlinkLink, LinkLost, VehicleLink
 
@@ -229,6 +229,7 @@ def control_main(args: argparse.Namespace) -> int:
     summary["controller"] = controller.name
     summary["link"] = link.counters()
     summary["bind"] = list(link.endpoint.address)
+    summary["peak_rss_mib"] = peak_rss_mib()
     _say(f"{summary['exit']}: {summary['ticks']} ticks, t = {summary['t_end_s']:.3f} s, "
          f"RMS error {summary['rms_position_error_m']:.4f} m, "
          f"max {summary['max_position_error_m']:.4f} m")

@@ -37,7 +37,7 @@ from typing import Any, BinaryIO, TextIO
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fosmc_link.link import LinkError, MavlinkEndpoint, read_signing_key
+from fosmc_link.link import LinkError, MavlinkEndpoint, peak_rss_mib, read_signing_key
 from sitl.config import (
     BRIDGE_COMPONENT_ID,
     BRIDGE_SYSTEM_ID,
@@ -675,6 +675,7 @@ class Bridge:
             "plant_clamped_commands": self.vehicle.plant.counters.clamped_commands,
             "link_impairment": None if self.impairment is None else self.impairment.counters,
             "events": self.events,
+            "peak_rss_mib": peak_rss_mib(),
         }
 
     def close(self) -> None:
