@@ -137,8 +137,15 @@ def alive(pid: int) -> bool:
     return stat.exists() and stat.read_text().rsplit(")", 1)[1].split()[0] != "Z"
 
 
-def start_run(tmp_path: Path, mission: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "fosmc_link.cli", "run", mission, "--out",
+def start_run(tmp_path: Path, mission: str, duration_s: float = 400.0) -> subprocess.Popen:
+    """`fosmc-link run` of a shipped mission made `duration_s` long: long enough that it is
+    still flying when the test interrupts it, however fast lockstep runs."""
+    text = (Path(__file__).parents[1] / "missions" / f"{mission}.toml").read_text()
+    lines = [f"duration_s = {duration_s}" if line.startswith("duration_s") else line
+             for line in text.splitlines()]
+    path = tmp_path / f"{mission}.toml"
+    path.write_text("\n".join(lines) + "\n")
+    return subprocess.Popen([sys.executable, "-m", "fosmc_link.cli", "run", str(path), "--out",
                              str(tmp_path / "run"), "--no-figures", "--quiet"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 

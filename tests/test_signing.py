@@ -76,7 +76,8 @@ def test_no_key_option_on_the_command_line():
 
 @pytest.mark.slow
 def test_signed_flight_survives_forgeries_and_rejects_the_unsigned(tmp_path):
-    mission = prepare_mission("paper-example-2", duration_s=12.0)
+    # long enough that the forgeries go on for seconds at 15-20x real time
+    mission = prepare_mission("paper-example-2", duration_s=40.0)
     sim = mission.sim_config(sim_port=0, gcs_port=0, gcs_target=None)
     for k in ("sim_bind", "gcs_bind", "gcs_target"):
         sim.pop(k)
@@ -105,7 +106,9 @@ def test_signed_flight_survives_forgeries_and_rejects_the_unsigned(tmp_path):
     pos = np.array([[float(r[f"position_ned_m[{i}]"]) for i in range(3)] for r in rows])
     clean = fly_in_process(mission)
     assert len(pos) == len(clean.t_s)
-    assert np.max(np.abs(pos * np.array([1, -1, -1]) - clean.position_m)) <= 1e-6
+    # float64 log against the float32 truth the in-process flight keeps (z reaches 80 m)
+    np.testing.assert_allclose(pos * np.array([1, -1, -1]), clean.position_m, rtol=1e-7,
+                               atol=1e-9)
     # an unsigned controller gets nowhere: the bridge never accepts it, both give up
     (tmp_path / "unsigned").mkdir()
     sim["peer_timeout_s"] = 3.0
