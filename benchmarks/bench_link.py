@@ -53,13 +53,13 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
 from fosmc_link.link import MavlinkEndpoint
-from fosmc_link.wire import Packer
 from fosmc_link.transport import (
     BRIDGE_SYSTEM_ID,
     CONTROLLER_COMPONENT_ID,
     CONTROLLER_SYSTEM_ID,
     HilMavlinkLink,
 )
+from fosmc_link.wire import Packer
 
 BRIDGE_COMPONENT_ID = 1  # sitl.config.BRIDGE_COMPONENT_ID
 LOCALHOST = "127.0.0.1"

@@ -19,13 +19,12 @@ from typing import Protocol
 
 import numpy as np
 
-from fosmc_link.fosmc import AttitudeReference, FosmcGains, FosmcLaw
+from fosmc_link.fosmc import FosmcGains, FosmcLaw
 from fosmc_link.frames import VehicleState
 from fosmc_link.mixer import Mixer
 from fosmc_link.model import QuadModel, rotor_speed_sum
 from fosmc_link.position_loop import PositionGains, PositionLoop
 from fosmc_link.trajectories import FlatOutput
-
 
 _F64X4 = struct.Struct("=4d")
 _F64X3 = struct.Struct("=3d")

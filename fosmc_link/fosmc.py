@@ -311,26 +311,26 @@ class FosmcLaw:
         err = [z - ref[0], phi - ref[1], theta - ref[2], wrap_angle(psi - ref[3])]
         derr = [dz - ref_rate[0], dphi - ref_rate[1], dtheta - ref_rate[2], dpsi - ref_rate[3]]
         ck = self._c_plus_k
-        s = [d + c * e for d, c, e in zip(derr, ck, err)]
+        s = [d + c * e for d, c, e in zip(derr, ck, err, strict=True)]
         sign_s = [min(max(si * il, -1.0), 1.0) if il else
                   (1.0 if si > 0.0 else -1.0 if si < 0.0 else 0.0)
-                  for si, il in zip(s, self._inv_layer)]
+                  for si, il in zip(s, self._inv_layer, strict=True)]
         op = self._single_op
         if op is not None:
             dsign = op.step(sign_s).tolist()
         else:
             dsign = [0.0] * 4
             for idx, op in self._groups:
-                for i, v in zip(idx, op.step([sign_s[i] for i in idx]).tolist()):
+                for i, v in zip(idx, op.step([sign_s[i] for i in idx]).tolist(), strict=True):
                     dsign[i] = v
         switching = [min(max(lam * abs(si) ** a * ds, -lim), lim) + lin * si
                      for lam, si, a, ds, lim, lin in zip(self._lam, s, self._alpha, dsign,
-                                                         self._sw_lim, self._lin)]
+                                                         self._sw_lim, self._lin, strict=True)]
         dh = self._dist_hat
         fh = self._fault_hat
         # the bracketed terms of Eq. 37-40: acceleration each channel should have
         common = [ra - c * d - sw - dhi
-                  for ra, c, d, sw, dhi in zip(ref_accel, ck, derr, switching, dh)]
+                  for ra, c, d, sw, dhi in zip(ref_accel, ck, derr, switching, dh, strict=True)]
         cc = math.cos(phi) * math.cos(theta)
         cc_safe = math.copysign(max(abs(cc), 0.1), cc) if cc != 0.0 else 0.1
         u = [
@@ -347,7 +347,7 @@ class FosmcLaw:
         scale = (cc, *self._fault_rate_scale)
         self._fault_hat = [min(max(f + h * (lf * si * sc), -lim), lim)
                            for f, lf, si, sc, lim in zip(fh, self._l_fault, s, scale,
-                                                         self._f_lim)]
+                                                         self._f_lim, strict=True)]
         self._dist_hat = [min(max(d + h * ld * si, -lim), lim)
-                          for d, ld, si, lim in zip(dh, self._l_dist, s, self._d_lim)]
+                          for d, ld, si, lim in zip(dh, self._l_dist, s, self._d_lim, strict=True)]
         return u, s, err, switching

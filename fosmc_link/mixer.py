@@ -75,9 +75,9 @@ class Mixer:
         upper = self._upper
         c0, c1, c2, c3 = self._columns
         thrust_part = [a * u1 for a in c0]
-        rp_part = [a * u2 + b * u3 for a, b in zip(c1, c2)]
+        rp_part = [a * u2 + b * u3 for a, b in zip(c1, c2, strict=True)]
         yaw_part = [a * u4 for a in c3]
-        full = [t + r + y for t, r, y in zip(thrust_part, rp_part, yaw_part)]
+        full = [t + r + y for t, r, y in zip(thrust_part, rp_part, yaw_part, strict=True)]
         thrust_scale = rp_scale = yaw_scale = 1.0
         if min(full) >= 0.0 and max(full) <= upper:
             omega_sq = full
@@ -91,10 +91,11 @@ class Mixer:
                 thrust_scale = clipped / per_motor if per_motor != 0.0 else 0.0
                 thrust_part = [clipped] * 4
             rp_scale = _max_scale(thrust_part, rp_part, upper)
-            base = [t + rp_scale * r for t, r in zip(thrust_part, rp_part)]
+            base = [t + rp_scale * r for t, r in zip(thrust_part, rp_part, strict=True)]
             # strict priority: no yaw at all unless roll and pitch were met in full
             yaw_scale = _max_scale(base, yaw_part, upper) if rp_scale >= 1.0 else 0.0
-            omega_sq = [min(max(b + yaw_scale * y, 0.0), upper) for b, y in zip(base, yaw_part)]
+            omega_sq = [min(max(b + yaw_scale * y, 0.0), upper)
+                        for b, y in zip(base, yaw_part, strict=True)]
         om_max = self._omega_max
         motor_cmd = [math.sqrt(w) / om_max for w in omega_sq]
         achieved = [r0 * omega_sq[0] + r1 * omega_sq[1] + r2 * omega_sq[2] + r3 * omega_sq[3]

@@ -71,11 +71,11 @@ class CommandFilter:
             self.reset(target)
         (a00, a01), (a10, a11) = self._a
         b0, b1 = self._b
-        x = [a00 * xi + a01 * vi + b0 * t for xi, vi, t in zip(self.x, self.v, target)]
-        v = [a10 * xi + a11 * vi + b1 * t for xi, vi, t in zip(self.x, self.v, target)]
+        x = [a00 * xi + a01 * vi + b0 * t for xi, vi, t in zip(self.x, self.v, target, strict=True)]
+        v = [a10 * xi + a11 * vi + b1 * t for xi, vi, t in zip(self.x, self.v, target, strict=True)]
         self.x, self.v = x, v
         w2, w = self._w**2, self._w
-        acc = [w2 * (t - xi) - 2 * w * vi for t, xi, vi in zip(target, x, v)]
+        acc = [w2 * (t - xi) - 2 * w * vi for t, xi, vi in zip(target, x, v, strict=True)]
         return list(x), list(v), acc
 
 

@@ -343,7 +343,7 @@ class FaultInjector:
                     clipped = True
                 w[i] = wi
         u_act = self._virtual(*w)
-        fault_u = [a - c for a, c in zip(u_act, u_cmd)]
+        fault_u = [a - c for a, c in zip(u_act, u_cmd, strict=True)]
         cmd = [math.sqrt(x) for x in w]
         return FaultResult(_frozen4(cmd), _frozen4(u_cmd), _frozen4(u_act), _frozen4(fault_u),
                            tuple(s.label for s in active), clipped)
