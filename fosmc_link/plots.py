@@ -493,6 +493,17 @@ def _colours(n: int) -> list[str]:
     return [base[i % len(base)] for i in range(n)]
 
 
+def _finish_comparison(fig: Figure, axes: np.ndarray, onset_axes, pairs, handles: list,
+                       what: str, path: Path) -> Path:
+    """What every time-series comparison figure ends with: fault onsets, the shared time
+    axis, one legend, the title, the file."""
+    h_on = _mark_onsets(onset_axes, _onsets(p[0] for p in pairs))
+    _finish_time_axes(fig, axes, _cmp_time_span(pairs))
+    _fig_legend(fig, [*handles, h_on], ncol=min(len(handles) + 1, 5))
+    fig.suptitle(_comparison_title([p[0] for p in pairs], what))
+    return _save(fig, path)
+
+
 def _cmp_time_span(pairs) -> np.ndarray:
     lo = min(float(np.nanmin(t)) for _, _, t in pairs)
     hi = max(float(np.nanmax(t)) for _, _, t in pairs)
@@ -518,11 +529,8 @@ def _cmp_position(pairs, out_dir: Path) -> Path:
         handles.append(h)
     for i, ax in enumerate(axes[:, 0]):
         ax.set_ylabel(_POS_LABELS[i])
-    h_on = _mark_onsets(axes[:, 0], _onsets(p[0] for p in pairs))
-    _finish_time_axes(fig, axes, _cmp_time_span(pairs))
-    _fig_legend(fig, [*handles, h_on], ncol=min(len(handles) + 1, 5))
-    fig.suptitle(_comparison_title([p[0] for p in pairs], "Position tracking"))
-    return _save(fig, out_dir / "compare_position.png")
+    return _finish_comparison(fig, axes, axes[:, 0], pairs, handles, "Position tracking",
+                              out_dir / "compare_position.png")
 
 
 def _cmp_attitude(pairs, out_dir: Path) -> Path:
@@ -539,11 +547,8 @@ def _cmp_attitude(pairs, out_dir: Path) -> Path:
         handles.append(h)
     for i, ax in enumerate(axes[:, 0]):
         ax.set_ylabel(f"{_ANGLE_NAMES[i]} (deg)")
-    h_on = _mark_onsets(axes[:, 0], _onsets(p[0] for p in pairs))
-    _finish_time_axes(fig, axes, _cmp_time_span(pairs))
-    _fig_legend(fig, [*handles, h_on], ncol=min(len(handles) + 1, 5))
-    fig.suptitle(_comparison_title([p[0] for p in pairs], "Attitude"))
-    return _save(fig, out_dir / "compare_attitude.png")
+    return _finish_comparison(fig, axes, axes[:, 0], pairs, handles, "Attitude",
+                              out_dir / "compare_attitude.png")
 
 
 def _cmp_trajectory(pairs, out_dir: Path) -> Path:
@@ -582,11 +587,8 @@ def _cmp_error(pairs, out_dir: Path) -> Path:
     if handles:
         ax.set_yscale("log")
     ax.set_ylabel(r"$\|p - p_r\|$ (m)")
-    h_on = _mark_onsets([ax], _onsets(p[0] for p in pairs))
-    _finish_time_axes(fig, axes, _cmp_time_span(pairs))
-    _fig_legend(fig, [*handles, h_on], ncol=min(len(handles) + 1, 5))
-    fig.suptitle(_comparison_title([p[0] for p in pairs], "Position error norm"))
-    return _save(fig, out_dir / "compare_position_error.png")
+    return _finish_comparison(fig, axes, [ax], pairs, handles, "Position error norm",
+                              out_dir / "compare_position_error.png")
 
 
 def _cmp_inputs(pairs, out_dir: Path) -> Path:
@@ -601,8 +603,5 @@ def _cmp_inputs(pairs, out_dir: Path) -> Path:
         handles.append(h)
     for i, ax in enumerate(axes[:, 0]):
         ax.set_ylabel(_U_LABELS[i])
-    h_on = _mark_onsets(axes[:, 0], _onsets(p[0] for p in pairs))
-    _finish_time_axes(fig, axes, _cmp_time_span(pairs))
-    _fig_legend(fig, [*handles, h_on], ncol=min(len(handles) + 1, 5))
-    fig.suptitle(_comparison_title([p[0] for p in pairs], "Control inputs (achieved)"))
-    return _save(fig, out_dir / "compare_control_inputs.png")
+    return _finish_comparison(fig, axes, axes[:, 0], pairs, handles, "Control inputs (achieved)",
+                              out_dir / "compare_control_inputs.png")
