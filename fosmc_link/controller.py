@@ -13,26 +13,17 @@ the last command and counts it; the in-process runner stops the flight).
 from __future__ import annotations
 
 import math
-import struct
 from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
 
 from fosmc_link.fosmc import FosmcGains, FosmcLaw
-from fosmc_link.frames import VehicleState
+from fosmc_link.frames import VehicleState, read_only_vector
 from fosmc_link.mixer import Mixer
 from fosmc_link.model import QuadModel, rotor_speed_sum
 from fosmc_link.position_loop import PositionGains, PositionLoop
 from fosmc_link.trajectories import FlatOutput
-
-_F64X4 = struct.Struct("=4d")
-_F64X3 = struct.Struct("=3d")
-
-
-def _frozen4(values: list[float] | tuple[float, ...]) -> np.ndarray:
-    """A read-only float64 array of four floats (bytes-backed: a third of np.array's cost)."""
-    return np.frombuffer(_F64X4.pack(*values))
 
 
 class NonFiniteStateError(ValueError):
@@ -107,13 +98,11 @@ class FosmcController:
             (r_pos[2], *att.euler_rad), (r_vel[2], *att.euler_rate_rad_s),
             (r_acc[2], *att.euler_accel_rad_s2), self._rotor_speed_sum)
         cmd, _, achieved, saturated, _ = self.mixer.allocate(*u)
-        self._rotor_speed_sum = rotor_speed_sum(
-            [min(max(c, 0.0), 1.0) * self.mixer.omega_max_rad_s for c in cmd])
-        law = self.law
+        self._rotor_speed_sum = rotor_speed_sum(self.mixer.omega_from_cmd(cmd))
+        law, vec = self.law, read_only_vector
         return ControlOutput(
-            t_s=state.t_s, motor_cmd=_frozen4(cmd), u_demand=_frozen4(u),
-            u_achieved=_frozen4(achieved), saturated=saturated, s=_frozen4(s),
-            fault_hat=_frozen4(law.fault_hat_values), dist_hat=_frozen4(law.dist_hat_values),
-            attitude_ref_rad=np.frombuffer(_F64X3.pack(*att.euler_rad)),
+            t_s=state.t_s, motor_cmd=vec(*cmd), u_demand=vec(*u), u_achieved=vec(*achieved),
+            saturated=saturated, s=vec(*s), fault_hat=vec(*law.fault_hat_values),
+            dist_hat=vec(*law.dist_hat_values), attitude_ref_rad=vec(*att.euler_rad),
             tilt_limited=att.tilt_limited,
         )

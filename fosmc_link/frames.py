@@ -114,12 +114,13 @@ def euler_from_quaternion(q_wxyz: np.ndarray) -> np.ndarray:
     return np.array(_euler_floats(w, x, y, z))
 
 
-_F64X3 = struct.Struct("=3d")
+_FLOAT64_STRUCTS = {n: struct.Struct(f"={n}d") for n in range(1, 7)}
 
 
-def _vec3(a: float, b: float, c: float) -> np.ndarray:
-    """A read-only float64 3-vector (bytes-backed: a third of np.array's cost)."""
-    return np.frombuffer(_F64X3.pack(a, b, c))
+def read_only_vector(*values: float) -> np.ndarray:
+    """A read-only float64 vector of up to six values, backed by bytes: a third of the cost
+    of np.array plus clearing the writeable flag (the hot paths build many)."""
+    return np.frombuffer(_FLOAT64_STRUCTS[len(values)].pack(*values))
 
 
 def vehicle_state_from_truth(time_usec: int, position_ned_m, velocity_ned_m_s,
@@ -138,9 +139,9 @@ def vehicle_state_from_truth(time_usec: int, position_ned_m, velocity_ned_m_s,
     theta, psi, p, q, r = -pitch, -yaw, float(p), -float(q), -float(r)
     return VehicleState(
         t_s=time_usec * 1e-6,
-        position_m=_vec3(float(n), -float(e), -float(d)),
-        velocity_m_s=_vec3(float(vn), -float(ve), -float(vd)),
-        euler_rad=_vec3(roll, theta, psi),
-        euler_rate_rad_s=_vec3(*_euler_rates(roll, theta, p, q, r)),
-        body_rate_rad_s=_vec3(p, q, r),
+        position_m=read_only_vector(float(n), -float(e), -float(d)),
+        velocity_m_s=read_only_vector(float(vn), -float(ve), -float(vd)),
+        euler_rad=read_only_vector(roll, theta, psi),
+        euler_rate_rad_s=read_only_vector(*_euler_rates(roll, theta, p, q, r)),
+        body_rate_rad_s=read_only_vector(p, q, r),
     )

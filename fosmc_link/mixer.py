@@ -48,8 +48,7 @@ class Mixer:
         self.matrix = mixer_matrix(model)
         self.inverse = np.linalg.inv(self.matrix)
         self._upper = model.omega_sq_max
-        self._omega_max = model.omega_max_rad_s
-        self.omega_max_rad_s = float(model.omega_max_rad_s)
+        self._omega_max = float(model.omega_max_rad_s)
         self._columns = tuple(tuple(col) for col in self.inverse.T.tolist())  # per U_j
         self._rows = tuple(tuple(row) for row in self.matrix.tolist())
 
@@ -102,9 +101,11 @@ class Mixer:
                     for r0, r1, r2, r3 in self._rows]
         return motor_cmd, omega_sq, achieved, saturated, (thrust_scale, rp_scale, yaw_scale)
 
-    def omega_from_cmd(self, motor_cmd: np.ndarray) -> np.ndarray:
-        """Rotor speeds the commands give on the believed motor (Omega = u * omega_max)."""
-        return np.clip(np.asarray(motor_cmd, dtype=float), 0.0, 1.0) * self._omega_max
+    def omega_from_cmd(self, motor_cmd) -> list[float]:  # noqa: ANN001 - 4 numbers
+        """Rotor speeds (rad/s) the commands give on the believed motor (Omega = u * omega_max,
+        u clamped to [0, 1])."""
+        om = self._omega_max
+        return [min(max(float(c), 0.0), 1.0) * om for c in motor_cmd]
 
 
 def hover_command(model: QuadModel) -> float:

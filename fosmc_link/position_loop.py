@@ -73,10 +73,10 @@ class CommandFilter:
         b0, b1 = self._b
         x = [a00 * xi + a01 * vi + b0 * t for xi, vi, t in zip(self.x, self.v, target, strict=True)]
         v = [a10 * xi + a11 * vi + b1 * t for xi, vi, t in zip(self.x, self.v, target, strict=True)]
-        self.x, self.v = x, v
+        self.x, self.v = x, v  # new lists every step: returning them shares nothing mutable
         w2, w = self._w**2, self._w
         acc = [w2 * (t - xi) - 2 * w * vi for t, xi, vi in zip(target, x, v, strict=True)]
-        return list(x), list(v), acc
+        return x, v, acc
 
 
 @dataclass(frozen=True, slots=True)

@@ -82,10 +82,6 @@ class LightMessage(tuple):
     def get_msgbuf(self) -> bytes:
         return self[2]
 
-    def get_payload_fields(self) -> tuple:
-        """The payload as unpacked, in wire order (arrays flattened)."""
-        return self[_HEAD_ITEMS:]
-
     def __repr__(self) -> str:
         body = ", ".join(f"{n}={getattr(self, n)!r}" for n in self._fieldnames)
         return f"{self.msgname} {{{body}}}"

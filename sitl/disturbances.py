@@ -176,21 +176,23 @@ class PaperSinusoid:
     def evaluate(self, t_s: float) -> DisturbanceSample:
         if t_s < self.start_s:
             return _ZERO_SAMPLE
-        fm = np.array(self.sim_values(t_s))
         s = self._signal(t_s)
+        fm = np.array(self._scaled(s))
         return DisturbanceSample(_read_only(fm[:3]), _read_only(fm[3:]),
                                  _read_only(self._mask * s))
-
-    def _signal(self, t_s: float) -> float:
-        return self.amplitude * math.sin(self.omega_rad_s * (t_s - self.start_s) + self.phase_rad)
 
     def sim_values(self, t_s: float) -> tuple[float, ...]:
         """Force NED (N) and moment FRD (N*m) at `t_s` as six floats: the same numbers as
         `evaluate`, without its arrays (called at every physics step)."""
         if t_s < self.start_s:
             return _ZERO_VALUES
-        s = self._signal(t_s)
-        a, b, c, d, e, f = self._sim_unit
+        return self._scaled(self._signal(t_s))
+
+    def _signal(self, t_s: float) -> float:
+        return self.amplitude * math.sin(self.omega_rad_s * (t_s - self.start_s) + self.phase_rad)
+
+    def _scaled(self, s: float) -> tuple[float, ...]:
+        a, b, c, d, e, f = self._sim_unit  # (force NED, moment FRD) per unit of the signal
         return (a * s, b * s, c * s, d * s, e * s, f * s)
 
     def __repr__(self) -> str:

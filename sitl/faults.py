@@ -45,13 +45,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import struct
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from sitl.aircraft import AircraftParams
+from sitl.plant import read_only_vector
 
 FAULT_KINDS = ("bias", "drift", "loss_of_effectiveness", "off", "stuck")
 FAULT_TARGETS = ("motor1", "motor2", "motor3", "motor4", "U1", "U2", "U3", "U4")
@@ -160,15 +160,6 @@ class Fault:
 def _read_only(a: np.ndarray) -> np.ndarray:
     a.flags.writeable = False
     return a
-
-
-_F64X4 = struct.Struct("=4d")
-
-
-def _frozen4(values) -> np.ndarray:  # noqa: ANN001 - four floats
-    """A read-only float64 array of four values (backed by bytes: a third of the cost of
-    np.array plus clearing the writeable flag)."""
-    return np.frombuffer(_F64X4.pack(*values))
 
 
 @dataclass(frozen=True, slots=True)
@@ -318,8 +309,8 @@ class FaultInjector:
         u_cmd = self._virtual(w0, w1, w2, w3)
         active = [s for s in self._slots if s.fault.active(t_s)] if self._slots else None
         if not active:
-            arr = _frozen4(u_cmd)
-            return FaultResult(_frozen4(values), arr, arr, _ZEROS4, (), False)
+            arr = read_only_vector(*u_cmd)
+            return FaultResult(read_only_vector(*values), arr, arr, _ZEROS4, (), False)
         # floats from here: numpy on 4-vectors costs more than the arithmetic (issue 7)
         w = [w0, w1, w2, w3]
         clipped = False
@@ -345,7 +336,8 @@ class FaultInjector:
         u_act = self._virtual(*w)
         fault_u = [a - c for a, c in zip(u_act, u_cmd, strict=True)]
         cmd = [math.sqrt(x) for x in w]
-        return FaultResult(_frozen4(cmd), _frozen4(u_cmd), _frozen4(u_act), _frozen4(fault_u),
+        vec = read_only_vector
+        return FaultResult(vec(*cmd), vec(*u_cmd), vec(*u_act), vec(*fault_u),
                            tuple(s.label for s in active), clipped)
 
     def _virtual(self, w0: float, w1: float, w2: float, w3: float) -> tuple[float, ...]:

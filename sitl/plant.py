@@ -80,12 +80,13 @@ class InitialState:
     on_ground: bool = False
 
 
-_F64X3 = struct.Struct("=3d")
-_F64X4 = struct.Struct("=4d")
+_FLOAT64_STRUCTS = {n: struct.Struct(f"={n}d") for n in range(1, 7)}
 
 
-def _vec(fmt: struct.Struct, *values: float) -> np.ndarray:
-    return np.frombuffer(fmt.pack(*values))
+def read_only_vector(*values: float) -> np.ndarray:
+    """A read-only float64 vector of up to six values, backed by bytes: a third of the cost
+    of np.array plus clearing the writeable flag (the hot paths build many)."""
+    return np.frombuffer(_FLOAT64_STRUCTS[len(values)].pack(*values))
 
 
 @dataclass(frozen=True, slots=True)
@@ -375,21 +376,21 @@ class JsbsimQuad:
         # read-only, bytes-backed arrays: a third of np.array's cost (the bridge's hot path)
         return PlantState(
             t_s=self._steps * self.dt_s,
-            position_ned_m=_vec(_F64X3, north, east, down),
-            velocity_ned_m_s=_vec(_F64X3, vn, ve, vd),
-            euler_frd_rad=_vec(_F64X3, roll, pitch, yaw),
-            quaternion_wxyz=_vec(_F64X4,
+            position_ned_m=read_only_vector(north, east, down),
+            velocity_ned_m_s=read_only_vector(vn, ve, vd),
+            euler_frd_rad=read_only_vector(roll, pitch, yaw),
+            quaternion_wxyz=read_only_vector(
                                  cr * cp * cy + sr * sp * sy,
                                  sr * cp * cy - cr * sp * sy,
                                  cr * sp * cy + sr * cp * sy,
                                  cr * cp * sy - sr * sp * cy),
-            body_rate_frd_rad_s=_vec(_F64X3, p, q, r),
-            specific_force_frd_m_s2=_vec(_F64X3, ax * FT_M, ay * FT_M, az * FT_M),
-            rotor_omega_rad_s=_vec(_F64X4, o1, o2, o3, o4),
+            body_rate_frd_rad_s=read_only_vector(p, q, r),
+            specific_force_frd_m_s2=read_only_vector(ax * FT_M, ay * FT_M, az * FT_M),
+            rotor_omega_rad_s=read_only_vector(o1, o2, o3, o4),
             latitude_deg=math.degrees(lat),
             longitude_deg=math.degrees(lon),
             altitude_m=h,
-            air_velocity_ned_m_s=_vec(_F64X3, vn - wn * FT_M, ve - we * FT_M, vd - wd * FT_M),
+            air_velocity_ned_m_s=read_only_vector(vn - wn * FT_M, ve - we * FT_M, vd - wd * FT_M),
         )
 
     def property(self, name: str) -> float:
