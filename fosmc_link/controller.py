@@ -99,10 +99,12 @@ class FosmcController:
             (r_acc[2], *att.euler_accel_rad_s2), self._rotor_speed_sum)
         cmd, _, achieved, saturated, _ = self.mixer.allocate(*u)
         self._rotor_speed_sum = rotor_speed_sum(self.mixer.omega_from_cmd(cmd))
-        law, vec = self.law, read_only_vector
+        law = self.law
+        # one read-only buffer, seven views: a third of the cost of seven arrays (issue 7)
+        a = read_only_vector(*cmd, *u, *achieved, *s, *law.fault_hat_values,
+                             *law.dist_hat_values, *att.euler_rad)
         return ControlOutput(
-            t_s=state.t_s, motor_cmd=vec(*cmd), u_demand=vec(*u), u_achieved=vec(*achieved),
-            saturated=saturated, s=vec(*s), fault_hat=vec(*law.fault_hat_values),
-            dist_hat=vec(*law.dist_hat_values), attitude_ref_rad=vec(*att.euler_rad),
-            tilt_limited=att.tilt_limited,
+            t_s=state.t_s, motor_cmd=a[0:4], u_demand=a[4:8], u_achieved=a[8:12],
+            saturated=saturated, s=a[12:16], fault_hat=a[16:20], dist_hat=a[20:24],
+            attitude_ref_rad=a[24:27], tilt_limited=att.tilt_limited,
         )

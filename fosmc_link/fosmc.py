@@ -312,9 +312,10 @@ class FosmcLaw:
         derr = [dz - ref_rate[0], dphi - ref_rate[1], dtheta - ref_rate[2], dpsi - ref_rate[3]]
         ck = self._c_plus_k
         s = [d + c * e for d, c, e in zip(derr, ck, err, strict=True)]
-        sign_s = [min(max(si * il, -1.0), 1.0) if il else
+        # clamps as conditional expressions: min(max()) costs 7x as much in CPython (issue 7)
+        sign_s = [(-1.0 if x < -1.0 else 1.0 if x > 1.0 else x) if il else
                   (1.0 if si > 0.0 else -1.0 if si < 0.0 else 0.0)
-                  for si, il in zip(s, self._inv_layer, strict=True)]
+                  for si, il in zip(s, self._inv_layer, strict=True) for x in (si * il,)]
         op = self._single_op
         if op is not None:
             dsign = op.step(sign_s).tolist()
@@ -323,9 +324,10 @@ class FosmcLaw:
             for idx, op in self._groups:
                 for i, v in zip(idx, op.step([sign_s[i] for i in idx]).tolist(), strict=True):
                     dsign[i] = v
-        switching = [min(max(lam * abs(si) ** a * ds, -lim), lim) + lin * si
+        switching = [(-lim if x < -lim else lim if x > lim else x) + lin * si
                      for lam, si, a, ds, lim, lin in zip(self._lam, s, self._alpha, dsign,
-                                                         self._sw_lim, self._lin, strict=True)]
+                                                         self._sw_lim, self._lin, strict=True)
+                     for x in (lam * abs(si) ** a * ds,)]
         dh = self._dist_hat
         fh = self._fault_hat
         # the bracketed terms of Eq. 37-40: acceleration each channel should have
@@ -345,9 +347,11 @@ class FosmcLaw:
         # adaptive laws as rates, explicit Euler over the control period
         h = self.dt_s
         scale = (cc, *self._fault_rate_scale)
-        self._fault_hat = [min(max(f + h * (lf * si * sc), -lim), lim)
+        self._fault_hat = [-lim if x < -lim else lim if x > lim else x
                            for f, lf, si, sc, lim in zip(fh, self._l_fault, s, scale,
-                                                         self._f_lim, strict=True)]
-        self._dist_hat = [min(max(d + h * ld * si, -lim), lim)
-                          for d, ld, si, lim in zip(dh, self._l_dist, s, self._d_lim, strict=True)]
+                                                         self._f_lim, strict=True)
+                           for x in (f + h * (lf * si * sc),)]
+        self._dist_hat = [-lim if x < -lim else lim if x > lim else x
+                          for d, ld, si, lim in zip(dh, self._l_dist, s, self._d_lim, strict=True)
+                          for x in (d + h * ld * si,)]
         return u, s, err, switching

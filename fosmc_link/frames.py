@@ -103,7 +103,8 @@ def _euler_floats(w: float, x: float, y: float, z: float) -> tuple[float, float,
         raise ValueError(f"quaternion must be non-zero, got {(w, x, y, z)!r}")
     w, x, y, z = w / norm, x / norm, y / norm, z / norm
     roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+    sp = 2 * (w * y - z * x)
+    pitch = math.asin(-1.0 if sp < -1.0 else 1.0 if sp > 1.0 else sp)
     yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
     return roll, pitch, yaw
 
@@ -114,12 +115,27 @@ def euler_from_quaternion(q_wxyz: np.ndarray) -> np.ndarray:
     return np.array(_euler_floats(w, x, y, z))
 
 
-_FLOAT64_STRUCTS = {n: struct.Struct(f"={n}d") for n in range(1, 7)}
+def rotate_frd_to_ned(q_wxyz, v_frd) -> tuple[float, float, float]:
+    """A body vector (FRD) in NED, rotated by the attitude quaternion (FRD -> NED, w first,
+    normalised here)."""
+    w, x, y, z = (float(c) for c in q_wxyz)
+    norm = math.sqrt(w * w + x * x + y * y + z * z)
+    if not norm > 0:
+        raise ValueError(f"quaternion must be non-zero, got {(w, x, y, z)!r}")
+    w, x, y, z = w / norm, x / norm, y / norm, z / norm
+    a, b, c = (float(v) for v in v_frd)
+    return ((1 - 2 * (y * y + z * z)) * a + 2 * (x * y - w * z) * b + 2 * (x * z + w * y) * c,
+            2 * (x * y + w * z) * a + (1 - 2 * (x * x + z * z)) * b + 2 * (y * z - w * x) * c,
+            2 * (x * z - w * y) * a + 2 * (y * z + w * x) * b + (1 - 2 * (x * x + y * y)) * c)
+
+
+_FLOAT64_STRUCTS = {n: struct.Struct(f"={n}d") for n in range(1, 28)}
 
 
 def read_only_vector(*values: float) -> np.ndarray:
-    """A read-only float64 vector of up to six values, backed by bytes: a third of the cost
-    of np.array plus clearing the writeable flag (the hot paths build many)."""
+    """A read-only float64 vector of up to 27 values, backed by bytes: a third of the cost
+    of np.array plus clearing the writeable flag (the hot paths build many; slices of one
+    are read-only views, cheaper still than separate vectors)."""
     return np.frombuffer(_FLOAT64_STRUCTS[len(values)].pack(*values))
 
 
@@ -137,11 +153,7 @@ def vehicle_state_from_truth(time_usec: int, position_ned_m, velocity_ned_m_s,
     roll, pitch, yaw = _euler_floats(float(w), float(x), float(y), float(z))
     # FRD in NED -> paper: y and z flipped (pitch and yaw change sign)
     theta, psi, p, q, r = -pitch, -yaw, float(p), -float(q), -float(r)
-    return VehicleState(
-        t_s=time_usec * 1e-6,
-        position_m=read_only_vector(float(n), -float(e), -float(d)),
-        velocity_m_s=read_only_vector(float(vn), -float(ve), -float(vd)),
-        euler_rad=read_only_vector(roll, theta, psi),
-        euler_rate_rad_s=read_only_vector(*_euler_rates(roll, theta, p, q, r)),
-        body_rate_rad_s=read_only_vector(p, q, r),
-    )
+    a = read_only_vector(float(n), -float(e), -float(d), float(vn), -float(ve), -float(vd),
+                         roll, theta, psi, *_euler_rates(roll, theta, p, q, r), p, q, r)
+    return VehicleState(t_s=time_usec * 1e-6, position_m=a[0:3], velocity_m_s=a[3:6],
+                        euler_rad=a[6:9], euler_rate_rad_s=a[9:12], body_rate_rad_s=a[12:15])

@@ -93,8 +93,9 @@ class Mixer:
             base = [t + rp_scale * r for t, r in zip(thrust_part, rp_part, strict=True)]
             # strict priority: no yaw at all unless roll and pitch were met in full
             yaw_scale = _max_scale(base, yaw_part, upper) if rp_scale >= 1.0 else 0.0
-            omega_sq = [min(max(b + yaw_scale * y, 0.0), upper)
-                        for b, y in zip(base, yaw_part, strict=True)]
+            # clamps as conditional expressions: a seventh of min(max())'s cost (issue 7)
+            omega_sq = [0.0 if x < 0.0 else upper if x > upper else x
+                        for b, y in zip(base, yaw_part, strict=True) for x in (b + yaw_scale * y,)]
         om_max = self._omega_max
         motor_cmd = [math.sqrt(w) / om_max for w in omega_sq]
         achieved = [r0 * omega_sq[0] + r1 * omega_sq[1] + r2 * omega_sq[2] + r3 * omega_sq[3]
@@ -105,7 +106,8 @@ class Mixer:
         """Rotor speeds (rad/s) the commands give on the believed motor (Omega = u * omega_max,
         u clamped to [0, 1])."""
         om = self._omega_max
-        return [min(max(float(c), 0.0), 1.0) * om for c in motor_cmd]
+        return [(0.0 if c < 0.0 else 1.0 if c > 1.0 else c) * om
+                for c in map(float, motor_cmd)]
 
 
 def hover_command(model: QuadModel) -> float:

@@ -121,15 +121,20 @@ class PositionLoop:
         if g.ki > 0:
             bound = g.integral_limit_m_s2 / g.ki
             zone, h = g.integral_zone_m, self.dt_s
-            ix = min(max(ix + (ex if abs(ex) < zone else 0.0) * h, -bound), bound)
-            iy = min(max(iy + (ey if abs(ey) < zone else 0.0) * h, -bound), bound)
+            # clamps as conditional expressions: a seventh of min(max())'s cost (issue 7)
+            ix += (ex if abs(ex) < zone else 0.0) * h
+            iy += (ey if abs(ey) < zone else 0.0) * h
+            ix = -bound if ix < -bound else bound if ix > bound else ix
+            iy = -bound if iy < -bound else bound if iy > bound else iy
             self._integral = [ix, iy]
         ax = (ref_accel_m_s2[0] + g.kp * ex + g.kd * dex + g.ki * ix
               + kdx * velocity_m_s[0] / m)
         ay = (ref_accel_m_s2[1] + g.kp * ey + g.kd * dey + g.ki * iy
               + kdy * velocity_m_s[1] / m)
         # specific thrust wanted along world z (Eq. 9, third row), never below 20 % of g
-        az = max(z_accel_wanted_m_s2 + self.model.gravity_m_s2, 0.2 * self.model.gravity_m_s2)
+        az = z_accel_wanted_m_s2 + self.model.gravity_m_s2
+        floor = 0.2 * self.model.gravity_m_s2
+        az = floor if floor > az else az  # max(az, floor), NaN kept
         horizontal = math.hypot(ax, ay)
         max_h = az * math.tan(g.max_tilt_rad)
         tilt_limited = horizontal > max_h
@@ -142,7 +147,8 @@ class PositionLoop:
         a_fwd = cpsi * ax + spsi * ay
         a_side = spsi * ax - cpsi * ay
         thrust_acc = math.sqrt(a_fwd**2 + a_side**2 + az**2)
-        phi_r = math.asin(max(-1.0, min(1.0, a_side / thrust_acc)))
+        sin_phi = a_side / thrust_acc
+        phi_r = math.asin(-1.0 if sin_phi < -1.0 else 1.0 if sin_phi > 1.0 else sin_phi)
         theta_r = math.atan2(a_fwd, az)
         value, rate, accel = self._filter.update([phi_r, theta_r])
         return AttitudeCommand(
