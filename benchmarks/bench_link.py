@@ -5,16 +5,16 @@ Usage: python benchmarks/bench_link.py [--json out.json] [--quick]
 (d) Round trip, unsigned and signed (MAVLink 2 signing, a 32-byte key), both ends polling
 their sockets for up to 2 ms before blocking as flights do (spin_wait_s), and unsigned with
 plain blocking reads (no polling) to show the cost of waking a process. Process A (this one)
-plays the bridge: per tick it packs HIL_STATE_QUATERNION + LOCAL_POSITION_NED +
-ATTITUDE_QUATERNION with fosmc_link.wire.Packer (as sitl.bridge does; the bridge's HIL_SENSOR
-goes in a second datagram the controller does not wait for, so it is left out here), sends them
-in one datagram with fosmc_link.link.MavlinkEndpoint and waits for the HIL_ACTUATOR_CONTROLS
-stamped with that tick's time. Process B (multiprocessing, spawn) plays the controller with the
-project's own transport, fosmc_link.transport.HilMavlinkLink: receive_state() parses the
-datagram into a StateSample and send_motors() answers. No control law runs: the figure is the
-link alone. Figure: median microseconds per round trip over >= 5,000 ticks after 500 warm-up
-ticks (p90 and p99 beside it). Breakdown, measured in this process: packing the three state
-frames (and, for comparison, pymavlink's encode + pack of the same), MavlinkEndpoint.parse of
+plays the bridge: per tick it packs the state datagram's ODOMETRY with fosmc_link.wire.Packer
+(as sitl.bridge does; the bridge's HIL_STATE_QUATERNION and HIL_SENSOR go in a second datagram
+the controller does not wait for, so they are left out here), sends it in one datagram with
+fosmc_link.link.MavlinkEndpoint and waits for the HIL_ACTUATOR_CONTROLS stamped with that
+tick's time. Process B (multiprocessing, spawn) plays the controller with the project's own
+transport, fosmc_link.transport.HilMavlinkLink: receive_state() parses the datagram into a
+StateSample and send_motors() answers. No control law runs: the figure is the link alone.
+Figure: median microseconds per round trip over >= 5,000 ticks after 500 warm-up
+ticks (p90 and p99 beside it). Breakdown, measured in this process: packing the state
+frame (and, for comparison, pymavlink's encode + pack of the same), MavlinkEndpoint.parse of
 that datagram, packing HIL_ACTUATOR_CONTROLS and its parse (medians over blocks, fresh frames
 for every parse so signed frames are never replays). The rest of a round trip is two
 sendto/recvfrom pairs and two hand-offs between processes. No target is set for (d): ratio '-'.
@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import multiprocessing as mp
 import os
 import platform
@@ -60,6 +61,7 @@ from fosmc_link.transport import (
     HilMavlinkLink,
 )
 from fosmc_link.wire import Packer
+from sitl.bridge import ODOMETRY_TAIL
 
 BRIDGE_COMPONENT_ID = 1  # sitl.config.BRIDGE_COMPONENT_ID
 LOCALHOST = "127.0.0.1"
@@ -92,32 +94,27 @@ def responder(bridge: tuple[str, int], key: bytes | None, spin_s: float, conn) -
 Q = [0.9998, 0.012, -0.008, 0.015]
 RATES = (0.01, -0.02, 0.003)
 POS, VEL = (0.01, -0.02, -2.0), (0.05, -0.01, 0.02)
-HSQ_TAIL = (473977420, 85455940, 490000, 5, -1, 2, 5, 5, 3, -1, -1000)
+TRUTH = (*POS, *Q, *VEL, *RATES)  # ODOMETRY's wire order, as sitl.plant.JsbsimQuad.truth
+COVARIANCE_UNKNOWN = [math.nan] + [0.0] * 20
 
 
 def state_messages(mav: mavlink2.MAVLink, time_usec: int) -> list:
-    """The state datagram's messages as pymavlink objects (the comparison in the breakdown)."""
-    t_ms = time_usec // 1000
-    return [
-        mav.hil_state_quaternion_encode(time_usec, Q, *RATES, *HSQ_TAIL),
-        mav.local_position_ned_encode(t_ms, *POS, *VEL),
-        mav.attitude_quaternion_encode(t_ms, *Q, *RATES),
-    ]
+    """The state datagram's message as a pymavlink object (the comparison in the breakdown)."""
+    return [mav.odometry_encode(time_usec, mavlink2.MAV_FRAME_LOCAL_NED,
+                                mavlink2.MAV_FRAME_LOCAL_NED, *POS, Q, *VEL, *RATES,
+                                COVARIANCE_UNKNOWN, COVARIANCE_UNKNOWN, 0,
+                                mavlink2.MAV_ESTIMATOR_TYPE_UNKNOWN, 100)]
 
 
 class StatePacker:
-    """The state datagram's frames as the bridge packs them (sitl.bridge.state_messages)."""
+    """The state datagram's frame as the bridge packs it (sitl.bridge.Bridge.state_frame)."""
 
     def __init__(self, mav: mavlink2.MAVLink) -> None:
-        self.hsq = Packer(mav, mavlink2.MAVLink_hil_state_quaternion_message)
-        self.lpn = Packer(mav, mavlink2.MAVLink_local_position_ned_message)
-        self.att = Packer(mav, mavlink2.MAVLink_attitude_quaternion_message)
+        self.odometry = Packer(mav, mavlink2.MAVLink_odometry_message).with_fixed_tail(
+            ODOMETRY_TAIL)
 
     def frames(self, time_usec: int) -> list[bytes]:
-        t_ms = time_usec // 1000
-        return [self.hsq.frame(time_usec, Q, *RATES, *HSQ_TAIL),
-                self.lpn.frame(t_ms, *POS, *VEL),
-                self.att.frame(t_ms, *Q, *RATES)]
+        return [self.odometry(time_usec, *TRUTH)]
 
 
 class Pair:

@@ -7,18 +7,20 @@ over UDP, but each process is started through a small bootstrap that wraps a few
 with perf_counter stamps (one list append per stamp, a few microseconds per tick in all):
 
 * bridge: MavlinkEndpoint.parse (the actuator datagram), Bridge.handle_sim,
-  SimulatedVehicle.advance (faults, disturbance, JSBSim steps), SimulatedVehicle.state,
-  Bridge.state_messages (the state frames), MavlinkEndpoint.send_frames (sendto + tlog);
+  SimulatedVehicle.run_tick (faults, disturbance, JSBSim steps), JsbsimQuad.truth (the 13
+  values the controller needs), Bridge.state_frame (ODOMETRY), MavlinkEndpoint.send_frames
+  (sendto + tlog);
 * controller: MavlinkEndpoint.parse (the state datagram), vehicle_state_from_truth,
   FosmcController.update, HilMavlinkLink.send_motors.
 
-A tick's critical path is the bridge from the actuator datagram's parse to the state
-datagram's sendto, then the controller from the state datagram's parse to its sendto; what
-each process does after its send (logging, the sensor datagram, the next reference) overlaps
-the other's work. Figures: medians over the ticks after the first 1,000; the period is the
-median of 500-tick block means (the fastest block beside it), from the controller's sends.
-The same functions measured alone in one process (bench_controller.py, bench_plant.py) run
-faster than inside the ping-pong: compare them with these. Nothing here is pass/fail.
+A tick's critical path is the bridge from the actuator datagram's parse to the state datagram's
+sendto, then the controller from the state datagram's parse to its sendto; what each process
+does after its send (the full state, the tick's record, logging, the ground-truth datagram, the
+next reference) overlaps the other's work. Figures: medians over the ticks after the first
+1,000; the period is the median of 500-tick block means (the fastest block beside it), from the
+controller's sends. The same functions measured alone in one process (bench_controller.py,
+bench_plant.py) run faster than inside the ping-pong: compare them with these. Nothing here is
+pass/fail.
 """
 
 from __future__ import annotations
@@ -51,11 +53,11 @@ wrap(link.MavlinkEndpoint, "parse", "parse")
 wrap(link.MavlinkEndpoint, "send_frames", "send")
 out, role = sys.argv[1], sys.argv[2]
 if role == "bridge":
-    from sitl import bridge, vehicle
+    from sitl import bridge, plant, vehicle
     wrap(bridge.Bridge, "handle_sim", "handle")
-    wrap(vehicle.SimulatedVehicle, "advance", "advance")
-    wrap(vehicle.SimulatedVehicle, "state", "state")
-    wrap(bridge.Bridge, "state_messages", "frames")
+    wrap(vehicle.SimulatedVehicle, "run_tick", "advance")
+    wrap(plant.JsbsimQuad, "truth", "truth")
+    wrap(bridge.Bridge, "state_frame", "frames")
     from sitl.bridge import main
 else:
     from fosmc_link import controller, offboard, transport
@@ -68,8 +70,9 @@ sys.exit(main(sys.argv[3:]))
 '''
 
 BRIDGE_STEPS = [("parse", "actuator datagram parse"), ("handle", "handle_sim (checks)"),
-                ("advance", "advance (faults, disturbance, JSBSim)"), ("state", "state()"),
-                ("frames", "state frames (pack)"), ("send", "sendto state datagram + tlog")]
+                ("advance", "run_tick (faults, disturbance, JSBSim)"),
+                ("truth", "truth() (13 values)"), ("frames", "state frame (ODOMETRY pack)"),
+                ("send", "sendto state datagram + tlog")]
 CONTROLLER_STEPS = [("parse", "state datagram parse"), ("vstate", "VehicleState (Eq. 5)"),
                     ("control", "FosmcController.update"),
                     ("motors", "send_motors (pack + sendto)")]

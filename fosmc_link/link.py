@@ -45,8 +45,8 @@ RECEIVE_BUFFER_BYTES = 1 << 22
 @dataclass(frozen=True, slots=True)
 class StateSample:
     """Ground truth at `time_usec` (sim time), NED/FRD, as it travels on the wire: the
-    float32 fields of LOCAL_POSITION_NED and ATTITUDE_QUATERNION. The bridge makes it,
-    the controller's transport reads it back: one definition for both ends."""
+    float32 fields of ODOMETRY (velocity in NED). The bridge sends it, the controller's
+    transport reads it back, the in-process runner builds it with `truth_fields`."""
 
     time_usec: int
     position_ned_m: tuple[float, float, float]

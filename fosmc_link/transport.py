@@ -17,6 +17,7 @@ from typing import Protocol
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
+from fosmc_link.frames import rotate_frd_to_ned
 from fosmc_link.link import Address, MavlinkEndpoint, StateSample
 
 CONTROLLER_SYSTEM_ID = 1
@@ -77,7 +78,7 @@ class HilMavlinkLink:
         self.finished = False
         self.final_text = ""
         self.wrong_system = 0
-        self.incomplete = 0
+        self.unsupported_frames = 0  # ODOMETRY in frames we do not read (docs/mavlink.md)
         self.rejected_states = 0  # implausible values or an unexpected time
         self.max_gap_usec = max_gap_usec
         self._accepted_usec: int | None = None
@@ -99,31 +100,32 @@ class HilMavlinkLink:
         msgs, addr = self.endpoint.receive(timeout_s)
         if addr is None:
             return None
-        pos = vel = quat = rates = None
-        t_usec = None
+        odometry = None
         for m in msgs:
             if m.get_srcSystem() != BRIDGE_SYSTEM_ID:
                 self.wrong_system += 1
                 continue
             kind = m.get_type()
-            if kind == "HIL_STATE_QUATERNION":
-                t_usec = int(m.time_usec)
-            elif kind == "LOCAL_POSITION_NED":
-                pos, vel = (m.x, m.y, m.z), (m.vx, m.vy, m.vz)
-            elif kind == "ATTITUDE_QUATERNION":
-                quat = (m.q1, m.q2, m.q3, m.q4)
-                rates = (m.rollspeed, m.pitchspeed, m.yawspeed)
+            if kind == "ODOMETRY":
+                odometry = m
             elif kind == "STATUSTEXT" and "flight complete" in str(m.text):
                 self.finished = True
                 self.final_text = str(m.text)
-        if t_usec is None:
+        if odometry is None:
             return None
-        if pos is None or quat is None:
-            self.incomplete += 1
+        m = odometry
+        if m.frame_id != mavlink2.MAV_FRAME_LOCAL_NED or m.child_frame_id not in (
+                mavlink2.MAV_FRAME_LOCAL_NED, mavlink2.MAV_FRAME_BODY_FRD):
+            self.unsupported_frames += 1
             return None
+        t_usec = m.time_usec
+        pos, quat = (m.x, m.y, m.z), tuple(m.q)
+        vel, rates = (m.vx, m.vy, m.vz), (m.rollspeed, m.pitchspeed, m.yawspeed)
         if not plausible(pos, vel, quat, rates):
             self.rejected_states += 1
             return None
+        if m.child_frame_id == mavlink2.MAV_FRAME_BODY_FRD:  # PX4's choice: rotate into NED
+            vel = rotate_frd_to_ned(quat, vel)
         last = self._accepted_usec
         if last is not None and not last <= t_usec <= last + self.max_gap_usec:
             self.rejected_states += 1
@@ -137,7 +139,7 @@ class HilMavlinkLink:
         start = time.monotonic()
         here = self.endpoint.address
         print(f"fosmc-link: waiting for the bridge at udp {self.bridge[0]}:{self.bridge[1]} "
-              f"(HIL_STATE_QUATERNION), from udp {here[0]}:{here[1]}", file=sys.stderr,
+              f"(ODOMETRY), from udp {here[0]}:{here[1]}", file=sys.stderr,
               flush=True)
         while True:
             self._heartbeat_now()
@@ -180,7 +182,8 @@ class HilMavlinkLink:
 
     def counters(self) -> dict[str, int]:
         return {**self.endpoint.counters.as_dict(), "wrong_system": self.wrong_system,
-                "incomplete_states": self.incomplete, "rejected_states": self.rejected_states}
+                "unsupported_frames": self.unsupported_frames,
+                "rejected_states": self.rejected_states}
 
     def close(self) -> None:
         self.endpoint.close()

@@ -26,8 +26,9 @@ from __future__ import annotations
 
 import binascii
 import hashlib
+import re
 import struct
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from operator import itemgetter
 from typing import Any
 
@@ -187,6 +188,23 @@ class Packer:
         packing without the reordering. `wire_names` lists that order."""
         return self.frame_from_payload(self._pack(*flat, *self._pad[len(flat):]))
 
+    def with_fixed_tail(self, tail: Sequence[Any]) -> Callable[..., bytes]:
+        """`frame_wire` for a message whose last values in wire order never change (ODOMETRY's
+        covariances and frame ids): the tail is packed once here, and the function returned
+        packs only the leading values (a third of the packing cost for ODOMETRY)."""
+        codes = _value_codes(self.layout.struct.format)
+        n_lead = len(codes) - len(tail)
+        if n_lead < 0:
+            raise ValueError(f"{self.layout.cls.msgname} has {len(codes)} values, "
+                             f"not {len(tail)}")
+        head = struct.Struct("<" + "".join(codes[:n_lead]))
+        tail_bytes = self._pack(*(0,) * n_lead, *tail)[head.size:]
+        pack, finish = head.pack, self.frame_from_payload
+
+        def frame(*lead: Any) -> bytes:
+            return finish(pack(*lead) + tail_bytes)
+        return frame
+
     @property
     def wire_names(self) -> tuple[str, ...]:
         """The wire order of the flat values `frame_wire` takes (arrays as name[i])."""
@@ -215,6 +233,15 @@ class Packer:
             frame += hashlib.sha256(signing.secret_key + frame).digest()[:6]
             signing.timestamp += 1
         return frame
+
+
+def _value_codes(fmt: str) -> list[str]:
+    """One struct code per value of a little-endian, character-free format ('<B4f' ->
+    ['B', 'f', 'f', 'f', 'f'])."""
+    if not fmt.startswith("<"):
+        raise ValueError(f"expected a little-endian format, got {fmt!r}")
+    return [code for count, code in re.findall(r"(\d*)([a-zA-Z?])", fmt[1:])
+            for _ in range(int(count or 1))]
 
 
 def decode_datagram(data: bytes) -> list[LightMessage] | None:
@@ -257,9 +284,8 @@ def decode_datagram(data: bytes) -> list[LightMessage] | None:
 #: the lockstep hot path: the bridge's state datagram and the controller's answer
 HOT_PATH_TYPES = (
     mavlink2.MAVLink_hil_actuator_controls_message,
+    mavlink2.MAVLink_odometry_message,
     mavlink2.MAVLink_hil_state_quaternion_message,
-    mavlink2.MAVLink_local_position_ned_message,
-    mavlink2.MAVLink_attitude_quaternion_message,
     mavlink2.MAVLink_hil_sensor_message,
     mavlink2.MAVLink_hil_gps_message,
 )

@@ -4,9 +4,10 @@ It speaks PX4's simulator protocol to the offboard controller on one socket and
 ground-station telemetry on another (docs/mavlink.md lists every message, port
 and rate):
 
-- to the controller, every control tick: HIL_STATE_QUATERNION (ground truth),
-  LOCAL_POSITION_NED and ATTITUDE_QUATERNION (the same truth in float32, which
-  the controller uses), HIL_SENSOR; HIL_GPS at 10 Hz;
+- to the controller, every control tick, in two datagrams: first ODOMETRY (the
+  ground truth in float32, which the controller uses), then HIL_STATE_QUATERNION
+  (the same truth as PX4's simulator protocol rounds it) and HIL_SENSOR; HIL_GPS at
+  10 Hz;
 - from the controller: HIL_ACTUATOR_CONTROLS, motors in controls[0..3] in [0, 1],
   mode bit 128 = armed; motors stay at 0 until armed;
 - to ground stations: HEARTBEAT, SYS_STATUS, ATTITUDE, LOCAL_POSITION_NED,
@@ -49,7 +50,7 @@ from sitl.config import (
 from sitl.faults import Fault, FaultError
 from sitl.impairment import LinkImpairment
 from sitl.plant import PlantState
-from sitl.vehicle import SimulatedVehicle, truth_fields
+from sitl.vehicle import SimulatedVehicle
 
 ARMED = mavlink2.MAV_MODE_FLAG_SAFETY_ARMED  # 128
 FAILURE_UNIT_MOTOR = 101  # FAILURE_UNIT_SYSTEM_MOTOR
@@ -64,6 +65,11 @@ GCS_PERIODS_S = {  # ground-station message periods, in simulation time
 }
 GPS_PERIOD_S = 0.1
 EARTH_FIELD_NED_GAUSS = (0.21, 0.01, 0.43)  # roughly Zurich's field
+#: ODOMETRY after its 13 values: covariances unknown (NaN first), pose and velocity both
+#: in MAV_FRAME_LOCAL_NED, reset counter 0, estimator unknown, quality 100 (ground truth)
+ODOMETRY_TAIL = ((math.nan, *(0.0,) * 20) * 2
+                 + (mavlink2.MAV_FRAME_LOCAL_NED, mavlink2.MAV_FRAME_LOCAL_NED, 0,
+                    mavlink2.MAV_ESTIMATOR_TYPE_UNKNOWN, 100))
 
 
 def _int16(x: float) -> int:
@@ -179,10 +185,10 @@ class BridgeLog:
         self.rows += 1
 
 
-@dataclass
+@dataclass(frozen=True, slots=True)
 class ControlSample:
     time_usec: int
-    motor_cmd: np.ndarray
+    motor_cmd: tuple[float, float, float, float]  # checked: finite, in [0, 1]
     armed: bool
 
 
@@ -224,17 +230,20 @@ class Bridge:
         packer = self.sim.packer
         # the state frames are packed flat in wire order (Packer.frame_wire), checked here
         self._packers = {
+            "odometry": packer(mavlink2.MAVLink_odometry_message).require_wire_order(
+                ("time_usec", "x", "y", "z", *(f"q[{i}]" for i in range(4)), "vx", "vy", "vz",
+                 "rollspeed", "pitchspeed", "yawspeed",
+                 *(f"pose_covariance[{i}]" for i in range(21)),
+                 *(f"velocity_covariance[{i}]" for i in range(21)),
+                 "frame_id", "child_frame_id", "reset_counter", "estimator_type", "quality")),
             "hil_state": packer(mavlink2.MAVLink_hil_state_quaternion_message).require_wire_order(
                 ("time_usec", *(f"attitude_quaternion[{i}]" for i in range(4)), "rollspeed",
                  "pitchspeed", "yawspeed", "lat", "lon", "alt", "vx", "vy", "vz",
                  "ind_airspeed", "true_airspeed", "xacc", "yacc", "zacc")),
-            "position": packer(mavlink2.MAVLink_local_position_ned_message).require_wire_order(
-                ("time_boot_ms", "x", "y", "z", "vx", "vy", "vz")),
-            "attitude": packer(mavlink2.MAVLink_attitude_quaternion_message).require_wire_order(
-                ("time_boot_ms", "q1", "q2", "q3", "q4", "rollspeed", "pitchspeed", "yawspeed")),
             "sensor": packer(mavlink2.MAVLink_hil_sensor_message),
             "gps": packer(mavlink2.MAVLink_hil_gps_message),
         }
+        self._odometry = self._packers["odometry"].with_fixed_tail(ODOMETRY_TAIL)
 
     # -- time -----------------------------------------------------------------
     def _sim_usec(self) -> int:
@@ -248,37 +257,31 @@ class Bridge:
         _log(line)
 
     # -- messages to the controller ------------------------------------------------
-    def state_messages(self, s: PlantState) -> list[bytes]:
-        """The frames of one state datagram (packed by fosmc_link.wire, struct speed)."""
-        pk = self._packers
-        tf = truth_fields(s)
-        t_ms = tf.time_usec // 1000
-        q = tf.quaternion_wxyz
-        p, qr, r = tf.body_rate_frd_rad_s
+    def state_frame(self, time_usec: int, truth: tuple[float, ...]) -> bytes:
+        """The state datagram: one ODOMETRY carrying `truth` (`JsbsimQuad.truth`'s 13 floats,
+        which are ODOMETRY's wire order) in float32, packed by fosmc_link.wire."""
+        return self._odometry(time_usec, *truth)
+
+    def ground_truth_messages(self, s: PlantState) -> list[bytes]:
+        """The second datagram: HIL_STATE_QUATERNION every tick; HIL_SENSOR every tick and
+        HIL_GPS at 10 Hz when PX4's sensors are on (`px4_sensors`)."""
+        time_usec = round(s.t_s * 1e6)
+        q0, q1, q2, q3 = s.quaternion_wxyz.tolist()
+        p, q, r = s.body_rate_frd_rad_s.tolist()
         vel_cm = [_int16(c * 100.0) for c in s.velocity_ned_m_s.tolist()]
         acc_mg = [_int16(c / 9.80665 * 1000.0) for c in s.specific_force_frd_m_s2.tolist()]
         ax, ay, az = s.air_velocity_ned_m_s.tolist()
         air_cm = min(65535, round(math.sqrt(ax * ax + ay * ay + az * az) * 100))
         lat, lon = round(s.latitude_deg * 1e7), round(s.longitude_deg * 1e7)
         alt_mm = round(s.altitude_m * 1000)
-        msgs = [
-            pk["hil_state"].frame_wire(tf.time_usec, *q, p, qr, r, lat, lon, alt_mm,
-                                       *vel_cm, air_cm, air_cm, *acc_mg),
-            pk["position"].frame_wire(t_ms, *tf.position_ned_m, *tf.velocity_ned_m_s),
-            pk["attitude"].frame_wire(t_ms, *q, p, qr, r),
-        ]
-        return msgs
-
-    def sensor_messages(self, s: PlantState) -> list[bytes]:
-        """HIL_SENSOR every tick and HIL_GPS at 10 Hz (PX4's simulator protocol), or []."""
-        if not self.config.px4_sensors:
-            return []
-        time_usec = round(s.t_s * 1e6)
-        msgs = [self._hil_sensor(s, time_usec)]
-        if s.t_s + 1e-9 >= self._next_gps:
-            self._next_gps += GPS_PERIOD_S
-            msgs.append(self._hil_gps(s, time_usec, round(s.latitude_deg * 1e7),
-                                      round(s.longitude_deg * 1e7), round(s.altitude_m * 1000)))
+        msgs = [self._packers["hil_state"].frame_wire(time_usec, q0, q1, q2, q3, p, q, r, lat,
+                                                      lon, alt_mm, *vel_cm, air_cm, air_cm,
+                                                      *acc_mg)]
+        if self.config.px4_sensors:
+            msgs.append(self._hil_sensor(s, time_usec))
+            if s.t_s + 1e-9 >= self._next_gps:
+                self._next_gps += GPS_PERIOD_S
+                msgs.append(self._hil_gps(s, time_usec, lat, lon, alt_mm))
         return msgs
 
     def _hil_sensor(self, s: PlantState, time_usec: int):
@@ -306,14 +309,21 @@ class Bridge:
                                           min(65534, round(ground * 100)), vn, ve, vd, cog, 12)
 
     def send_state(self, s: PlantState) -> None:
-        """The state datagram, then the sensor datagram: the controller waits only for the
-        first, so the second is computed and sent while it works (issue 7)."""
-        if self.controller_addr is None:
-            return
-        self._send_to_controller(self.state_messages(s))
-        sensors = self.sensor_messages(s)  # only now: the controller is already working
-        if sensors:
-            self._send_to_controller(sensors)
+        """Both datagrams of the state `s` (the first tick, resends, real time)."""
+        truth = (*s.position_ned_m.tolist(), *s.quaternion_wxyz.tolist(),
+                 *s.velocity_ned_m_s.tolist(), *s.body_rate_frd_rad_s.tolist())
+        self.send_truth(round(s.t_s * 1e6), truth)
+        self.send_ground_truth(s)
+
+    def send_truth(self, time_usec: int, truth: tuple[float, ...]) -> None:
+        """The state datagram (ODOMETRY), the one the controller waits for."""
+        if self.controller_addr is not None:
+            self._send_to_controller([self.state_frame(time_usec, truth)])
+
+    def send_ground_truth(self, s: PlantState) -> None:
+        """The second datagram: sent while the controller already works on the first."""
+        if self.controller_addr is not None:
+            self._send_to_controller(self.ground_truth_messages(s))
 
     def _send_to_controller(self, msgs: list[bytes]) -> None:
         if self.impairment is not None:
@@ -493,14 +503,14 @@ class Bridge:
                 _log(f"controller at {addr[0]}:{addr[1]}")
         elif kind == "HIL_ACTUATOR_CONTROLS":
             self.counters.actuator_messages += 1
-            controls = m.controls
-            values = [float(c) for c in controls[:4]]
+            c0, c1, c2, c3 = values = tuple(map(float, m.controls[:4]))
             # NaN fails both comparisons, so it is rejected with everything out of [0, 1]
-            if len(values) < 4 or not all(0.0 <= c <= 1.0 for c in values):
+            if not (0.0 <= c0 <= 1.0 and 0.0 <= c1 <= 1.0 and 0.0 <= c2 <= 1.0
+                    and 0.0 <= c3 <= 1.0):
                 self.counters.rejected_controls += 1
                 return
             self.controller_addr = addr
-            self.latest = ControlSample(int(m.time_usec), np.array(values), bool(m.mode & ARMED))
+            self.latest = ControlSample(int(m.time_usec), values, bool(m.mode & ARMED))
         else:
             self.counters.unknown_messages += 1
 
@@ -559,19 +569,23 @@ class Bridge:
             self.poll(0.1)
         return self.controller_addr is not None
 
-    def _command_now(self) -> tuple[np.ndarray, bool]:
+    def _command_now(self) -> tuple[tuple[float, ...], bool]:
         if self.latest is None or not self.latest.armed or self.failsafe:
-            return np.zeros(4), False
+            return (0.0, 0.0, 0.0, 0.0), False
         return self.latest.motor_cmd, True
 
     def _step(self, state: PlantState, send_next: bool = False) -> PlantState:
         """Advance one tick; with `send_next` the next state goes out before this tick is
         logged, so the logging overlaps the controller's work (lockstep)."""
         cmd, armed = self._command_now()
-        tick = self.vehicle.advance(cmd, self.config.steps_per_tick)
-        new_state = self.vehicle.state()
+        vehicle = self.vehicle
+        vehicle.run_tick(cmd, self.config.steps_per_tick)
+        if send_next:  # the controller waits for these 13 floats only: send them first
+            self.send_truth(self._sim_usec(), vehicle.plant.truth())
+        tick = vehicle.tick_record()
+        new_state = vehicle.state()
         if send_next:
-            self.send_state(new_state)
+            self.send_ground_truth(new_state)
         self.log.write(state, cmd, tick, armed, self.failsafe, self._pending_event)
         self._pending_event = ""
         self.send_gcs(state, tick.fault.motor_cmd)

@@ -282,7 +282,11 @@ class FaultInjector:
     # -- hot path -----------------------------------------------------------
     def apply(self, t_s: float, motor_cmd: object) -> FaultResult:
         """The command the actuators deliver at `t_s` for the commanded `motor_cmd`."""
-        # Pure-Python checks: for four values they are cheaper than numpy's.
+        return self.result(self.apply_floats(t_s, self.checked(motor_cmd)))
+
+    def checked(self, motor_cmd: object) -> list[float]:
+        """`motor_cmd` as four floats in [0, 1] (clamped); FaultError if it is not four finite
+        numbers. Pure-Python checks: for four values they are cheaper than numpy's."""
         if isinstance(motor_cmd, np.ndarray):
             if motor_cmd.shape != (4,):
                 raise FaultError(f"motor_cmd must have shape (4,), got {motor_cmd.shape}")
@@ -301,17 +305,20 @@ class FaultInjector:
                 if not math.isfinite(v):
                     raise FaultError(f"motor_cmd must be finite, got {values}")
                 values[i] = 0.0 if v < 0.0 else 1.0
+        return values
+
+    def apply_floats(self, t_s: float, values: list[float]) -> tuple:
+        """`apply` on a `checked` command, in floats and without arrays (the bridge's critical
+        path): (motor command after faults, U commanded, U actual, active slots, clipped).
+        `result` turns it into the FaultResult, once the physics has what it needs."""
         if type(t_s) is not float and not _is_real(t_s) or not math.isfinite(t_s):
             raise FaultError(f"t_s must be a finite number, got {t_s!r}")
-
         v0, v1, v2, v3 = values
         w0, w1, w2, w3 = v0 * v0, v1 * v1, v2 * v2, v3 * v3
         u_cmd = self._virtual(w0, w1, w2, w3)
         active = [s for s in self._slots if s.fault.active(t_s)] if self._slots else None
         if not active:
-            arr = read_only_vector(*u_cmd)
-            return FaultResult(read_only_vector(*values), arr, arr, _ZEROS4, (), False)
-        # floats from here: numpy on 4-vectors costs more than the arithmetic (issue 7)
+            return values, u_cmd, u_cmd, (), False
         w = [w0, w1, w2, w3]
         clipped = False
         u_slots = [s for s in active if not s.is_motor]
@@ -333,10 +340,18 @@ class FaultInjector:
                     wi = 0.0 if wi < 0.0 else 1.0
                     clipped = True
                 w[i] = wi
-        u_act = self._virtual(*w)
-        fault_u = [a - c for a, c in zip(u_act, u_cmd, strict=True)]
         cmd = [math.sqrt(x) for x in w]
+        return cmd, u_cmd, self._virtual(*w), tuple(active), clipped
+
+    @staticmethod
+    def result(floats: tuple) -> FaultResult:
+        """The FaultResult of an `apply_floats` result (read-only arrays, fault labels)."""
+        cmd, u_cmd, u_act, active, clipped = floats
         vec = read_only_vector
+        if not active:
+            arr = vec(*u_cmd)
+            return FaultResult(vec(*cmd), arr, arr, _ZEROS4, (), False)
+        fault_u = [a - c for a, c in zip(u_act, u_cmd, strict=True)]
         return FaultResult(vec(*cmd), vec(*u_cmd), vec(*u_act), vec(*fault_u),
                            tuple(s.label for s in active), clipped)
 

@@ -183,8 +183,7 @@ class JsbsimQuad:
         self._force_nodes = [node(f"disturbance/force-{a}-n") for a in ("north", "east", "down")]
         self._moment_nodes = [node(f"disturbance/moment-{a}-n_m") for a in ("roll", "pitch", "yaw")]
         self._disturbance_nodes = tuple(self._force_nodes + self._moment_nodes)
-        read = [
-            "simulation/sim-time-sec",
+        truth = [
             "position/lat-geod-rad",
             "position/long-gc-rad",
             "position/h-sl-meters",
@@ -197,6 +196,8 @@ class JsbsimQuad:
             "velocities/p-rad_sec",
             "velocities/q-rad_sec",
             "velocities/r-rad_sec",
+        ]
+        extra = [
             "accelerations/a-pilot-x-ft_sec2",
             "accelerations/a-pilot-y-ft_sec2",
             "accelerations/a-pilot-z-ft_sec2",
@@ -204,7 +205,8 @@ class JsbsimQuad:
             "atmosphere/total-wind-east-fps",
             "atmosphere/total-wind-down-fps",
         ] + [f"propulsion/rotor[{i}]/omega-rad_s" for i in range(4)]
-        self._read_nodes = [node(p) for p in read]
+        self._truth_nodes = [node(p) for p in truth]
+        self._extra_nodes = [node(p) for p in extra]
         for name in (*_IC_PROPERTIES, *_ENVIRONMENT_PROPERTIES):
             node(name)  # JSBSim creates a misspelt property silently: fail here instead
         self._last_cmd: list[float] = [0.0] * 4
@@ -362,28 +364,41 @@ class JsbsimQuad:
     def motor_cmd(self) -> np.ndarray:
         return np.array(self._last_cmd)
 
-    def state(self) -> PlantState:
-        (_, lat, lon, h, vn, ve, vd, roll, pitch, yaw, p, q, r, ax, ay, az, wn, we, wd,
-         o1, o2, o3, o4) = (n.get_double_value() for n in self._read_nodes)
-        north = (lat - self._lat0) * self._r_home_m
-        east = (lon - self._lon0) * self._r_home_m * self._cos_lat0
-        down = self.home.altitude_m - h
+    def _kinematics(self) -> tuple[float, ...]:
+        """Position NED, quaternion, velocity NED, body rates (ODOMETRY's wire order), then
+        roll, pitch, yaw, latitude, longitude (rad) and altitude (m): one formula for
+        `truth` and `state`, so both give the same numbers."""
+        lat, lon, h, vn, ve, vd, roll, pitch, yaw, p, q, r = (
+            n.get_double_value() for n in self._truth_nodes)
         yaw = math.remainder(yaw, math.tau)  # JSBSim reports [0, 2 pi)
-        vn, ve, vd = vn * FT_M, ve * FT_M, vd * FT_M
         cr, sr = math.cos(roll / 2), math.sin(roll / 2)
         cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
         cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-        # read-only, bytes-backed arrays: a third of np.array's cost (the bridge's hot path)
+        return ((lat - self._lat0) * self._r_home_m,
+                (lon - self._lon0) * self._r_home_m * self._cos_lat0,
+                self.home.altitude_m - h,
+                cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+                cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy,
+                vn * FT_M, ve * FT_M, vd * FT_M, p, q, r, roll, pitch, yaw, lat, lon, h)
+
+    def truth(self) -> tuple[float, ...]:
+        """The 13 floats of the controller's state message, in ODOMETRY's wire order:
+        position NED (m), quaternion w-x-y-z (FRD -> NED), velocity NED (m/s), body rates
+        FRD (rad/s). The same numbers as `state()`, without its arrays and its other
+        readings: the bridge's critical path (issue 7)."""
+        return self._kinematics()[:13]
+
+    def state(self) -> PlantState:
+        (north, east, down, qw, qx, qy, qz, vn, ve, vd, p, q, r, roll, pitch, yaw, lat, lon,
+         h) = self._kinematics()
+        ax, ay, az, wn, we, wd, o1, o2, o3, o4 = (n.get_double_value() for n in self._extra_nodes)
+        # read-only, bytes-backed arrays: a third of np.array's cost
         return PlantState(
             t_s=self._steps * self.dt_s,
             position_ned_m=read_only_vector(north, east, down),
             velocity_ned_m_s=read_only_vector(vn, ve, vd),
             euler_frd_rad=read_only_vector(roll, pitch, yaw),
-            quaternion_wxyz=read_only_vector(
-                                 cr * cp * cy + sr * sp * sy,
-                                 sr * cp * cy - cr * sp * sy,
-                                 cr * sp * cy + sr * cp * sy,
-                                 cr * cp * sy - sr * sp * cy),
+            quaternion_wxyz=read_only_vector(qw, qx, qy, qz),
             body_rate_frd_rad_s=read_only_vector(p, q, r),
             specific_force_frd_m_s2=read_only_vector(ax * FT_M, ay * FT_M, az * FT_M),
             rotor_omega_rad_s=read_only_vector(o1, o2, o3, o4),

@@ -5,9 +5,8 @@ The SITL bridge and the in-process runner both advance the vehicle through
 see the same physics step for step (and can be compared to 1e-9 m).
 
 `truth_fields` is what the bridge puts on the wire for the controller: the
-ground-truth state rounded to float32, as LOCAL_POSITION_NED and
-ATTITUDE_QUATERNION carry it. The in-process runner hands the controller the
-same rounded values.
+ground-truth state rounded to float32, as ODOMETRY carries it. The in-process
+runner hands the controller the same rounded values.
 """
 
 from __future__ import annotations
@@ -28,7 +27,7 @@ _FLOAT32_X13 = struct.Struct("<13f")
 
 
 def truth_fields(state: PlantState) -> StateSample:
-    """Round to float32 exactly as packing the MAVLink fields does (IEEE round to nearest)."""
+    """Round to float32 exactly as packing ODOMETRY's fields does (IEEE round to nearest)."""
     v = _FLOAT32_X13.unpack(_FLOAT32_X13.pack(
         *state.position_ned_m.tolist(), *state.velocity_ned_m_s.tolist(),
         *state.quaternion_wxyz.tolist(), *state.body_rate_frd_rad_s.tolist()))
@@ -80,43 +79,53 @@ class SimulatedVehicle:
         return self.plant.state()
 
     def advance(self, motor_cmd: np.ndarray, n_steps: int) -> TickRecord:
-        """Hold `motor_cmd` (before faults) for `n_steps` physics steps.
+        """Hold `motor_cmd` (before faults) for `n_steps` physics steps; the tick's record."""
+        self.run_tick(motor_cmd, n_steps)
+        return self.tick_record()
+
+    def run_tick(self, motor_cmd: object, n_steps: int) -> None:
+        """The physics of `advance` alone: `tick_record` gives its record afterwards, so the
+        bridge can send the new state first (issue 7).
 
         Faults and the disturbance are evaluated at every physics step, except when
         they cannot change within the tick (then the first step's values are reused:
         the same numbers, computed once)."""
-        plant = self.plant
+        plant, faults, disturbance = self.plant, self.faults, self.disturbance
         t0 = plant.t_s
         t1 = t0 + n_steps * plant.dt_s
-        faults_static = self.faults.static_between(t0, t1)
-        static = getattr(self.disturbance, "static_between", None)
+        faults_static = faults.static_between(t0, t1)
+        static = getattr(disturbance, "static_between", None)
         dist_static = static is not None and static(t0, t1)
-        fault = self.faults.apply(t0, motor_cmd)
-        dist = self.disturbance.evaluate(t0)
-        first = TickRecord(t_s=t0, motor_cmd_in=np.asarray(motor_cmd, dtype=float),
-                           fault=fault, disturbance_paper_accel=dist.paper_accel)
-        if dist is not self._last_dist:
-            plant.set_disturbance_values(dist.force_ned_n, dist.moment_frd_n_m)
-            self._last_dist = dist
-        plant.step(fault.motor_cmd)
-        # disturbances that offer it give their later steps as six floats (no arrays)
-        values_at = None if dist_static else getattr(self.disturbance, "sim_values", None)
-        for _ in range(1, n_steps):
-            t = plant.t_s
-            if not faults_static:
-                fault = self.faults.apply(t, motor_cmd)
-            if not dist_static:
+        # disturbances that offer it give their steps as six floats (no arrays)
+        values_at = getattr(disturbance, "sim_values", None)
+        values = faults.checked(motor_cmd)
+        fault = faults.apply_floats(t0, values)
+        self._tick = (t0, motor_cmd, fault)
+        for k in range(n_steps):
+            if k:
+                t = plant.t_s
+                if not faults_static:
+                    fault = faults.apply_floats(t, values)
+            else:
+                t = t0
+            if k == 0 or not dist_static:
                 if values_at is not None:
                     plant.set_disturbance_floats(values_at(t))
                     self._last_dist = None
                 else:
-                    dist = self.disturbance.evaluate(t)
+                    dist = disturbance.evaluate(t)
                     if dist is not self._last_dist:
                         plant.set_disturbance_values(dist.force_ned_n, dist.moment_frd_n_m)
                         self._last_dist = dist
             # a static fault gives the same command all tick: the plant holds it (step(None))
-            plant.step(None if faults_static else fault.motor_cmd)
-        return first
+            plant.step(fault[0] if k == 0 or not faults_static else None)
+
+    def tick_record(self) -> TickRecord:
+        """The record of the last `run_tick` (values at its first physics step)."""
+        t0, motor_cmd, fault = self._tick
+        return TickRecord(t_s=t0, motor_cmd_in=np.asarray(motor_cmd, dtype=float),
+                          fault=self.faults.result(fault),
+                          disturbance_paper_accel=self.disturbance.evaluate(t0).paper_accel)
 
     def close(self) -> None:
         self.plant.close()

@@ -76,7 +76,7 @@ def test_fuzzing_every_port_neither_crashes_nor_reaches_the_plant(tmp_path):
                 data = valid_crc_frame(rng, rng.choice(ids), rng.randint(0, 255),
                                        rng.randint(0, 255))
             elif kind == 3:  # the right ids, valid CRC, random payload of the messages used
-                msg_id = rng.choice([93, 115, 32, 31, 23, 76])
+                msg_id = rng.choice([93, 115, 331, 23, 76])
                 data = valid_crc_frame(rng, msg_id, 1, 191 if port != ctl_port else 1)
             else:  # huge or NaN fields in well-formed messages from the expected ids
                 bad = rng.choice([nan, inf, -inf, 1e38, -1e30, 2.0, -1.0])
@@ -85,11 +85,12 @@ def test_fuzzing_every_port_neither_crashes_nor_reaches_the_plant(tmp_path):
                         rng.getrandbits(40), [bad] + [0.5] * 15, 128, 1))
                 elif port == ctl_port:
                     mav = as_bridge.mav
-                    data = b"".join(m.pack(mav) for m in (
-                        mav.hil_state_quaternion_encode(rng.getrandbits(40), [1, 0, 0, 0], 0,
-                                                        0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0),
-                        mav.local_position_ned_encode(0, bad, 0, -2, 0, 0, 0),
-                        mav.attitude_quaternion_encode(0, 1, 0, 0, 0, bad, 0, 0)))
+                    fields = [0.0, 0.0, -2.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+                    fields[rng.randrange(13)] = bad
+                    x, y, z, q0, q1, q2, q3, vx, vy, vz, p, q, r = fields
+                    data = mav.odometry_encode(rng.getrandbits(40), 1, 1, x, y, z,
+                                               [q0, q1, q2, q3], vx, vy, vz, p, q, r,
+                                               [math.nan] * 21, [math.nan] * 21).pack(mav)
                 else:
                     mav = as_gcs.mav
                     data = (mav.param_set_encode(1, 1, b"FLT_M1_RHO", bad, 9).pack(mav)

@@ -53,7 +53,7 @@ def test_tlog_replays_the_whole_flight(tmp_path):
     assert ticks == 1000
     assert counts["HIL_ACTUATOR_CONTROLS"] == ticks
     assert counts["HIL_STATE_QUATERNION"] == ticks
-    assert counts["LOCAL_POSITION_NED"] >= ticks
+    assert counts["ODOMETRY"] == ticks  # the state datagram, one per tick
     assert counts["HIL_GPS"] == pytest.approx(40, abs=1)  # 10 Hz for 4 s
     # the tlog's controls are the commands the controller logged
     assert first_fault_cmd == pytest.approx(r.flight.motor_cmd[0].tolist(), abs=1e-7)

@@ -41,6 +41,16 @@ def random_fields(cls, rng: random.Random, zero_chance: float = 0.3) -> list:
     return out
 
 
+def wire_flat(cls, fields: list) -> list:
+    """Declared-order fields -> pymavlink's wire order (ordered_fieldnames), arrays expanded."""
+    by_name = dict(zip(cls.fieldnames, fields, strict=True))
+    flat = []
+    for name in cls.ordered_fieldnames:
+        v = by_name[name]
+        flat += v if isinstance(v, list) else [v]
+    return flat
+
+
 def mav(signed: bool, seq: int = 7) -> mavlink2.MAVLink:
     m = mavlink2.MAVLink(None, 1, 191)
     m.seq = seq
@@ -161,11 +171,7 @@ def test_frame_wire_takes_pymavlinks_wire_order_flat(cls):
     packer = wire.Packer(ours_mav, cls)
     for _ in range(50):
         fields = random_fields(cls, rng)
-        by_name = dict(zip(cls.fieldnames, fields, strict=True))
-        flat = []
-        for name in cls.ordered_fieldnames:  # pymavlink's wire order, arrays expanded
-            v = by_name[name]
-            flat += v if isinstance(v, list) else [v]
+        flat = wire_flat(cls, fields)
         ref = cls(*fields).pack(ref_mav)
         ref_mav.seq = (ref_mav.seq + 1) & 0xFF
         assert packer.frame_wire(*flat) == ref
@@ -181,3 +187,17 @@ def test_wire_order_assumptions_are_checked():
     ref = mavlink2.MAVLink_attitude_quaternion_message(7, 1.0, 0.0, 0.0, 0.0, 0.1, 0.2,
                                                        0.3).pack(mav(False))
     assert att.frame_wire(7, 1.0, 0.0, 0.0, 0.0, 0.1, 0.2, 0.3) == ref
+
+
+@pytest.mark.parametrize("cls", wire.HOT_PATH_TYPES, ids=lambda c: c.msgname)
+def test_a_fixed_tail_packs_the_same_frames(cls):
+    rng = random.Random(cls.id + 2)
+    full, short = wire.Packer(mav(False), cls), wire.Packer(mav(False), cls)
+    n_values = len(full.wire_names)
+    for n_tail in (0, 1, n_values // 2, n_values):
+        flat = wire_flat(cls, random_fields(cls, rng))
+        tail = flat[n_values - n_tail:]
+        frame = short.with_fixed_tail(tail)
+        assert frame(*flat[:n_values - n_tail]) == full.frame_wire(*flat)
+    with pytest.raises(ValueError, match="values"):
+        full.with_fixed_tail([0] * (n_values + 1))

@@ -1,0 +1,94 @@
+"""The controller's end of the HIL link reads ODOMETRY, over real UDP on 127.0.0.1."""
+
+import math
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import common as mavlink2
+from scipy.spatial.transform import Rotation
+
+from fosmc_link.frames import rotate_frd_to_ned
+from fosmc_link.link import MavlinkEndpoint
+from fosmc_link.transport import HilMavlinkLink
+from sitl.bridge import ODOMETRY_TAIL
+from sitl.plant import JsbsimQuad
+
+NED, FRD = mavlink2.MAV_FRAME_LOCAL_NED, mavlink2.MAV_FRAME_BODY_FRD
+YAW_90 = (math.cos(math.pi / 4), 0.0, 0.0, math.sin(math.pi / 4))  # FRD -> NED, w first
+
+
+@pytest.fixture
+def pair():
+    bridge = MavlinkEndpoint(("127.0.0.1", 0), system_id=1, component_id=1)
+    link = HilMavlinkLink(bridge.address)
+    yield bridge, link
+    link.close()
+    bridge.close()
+
+
+def odometry(bridge, t_usec, pos, q, vel, rates, frame=NED, child=NED):
+    return bridge.mav.odometry_encode(t_usec, frame, child, *pos, list(q), *vel, *rates,
+                                      [math.nan] * 21, [math.nan] * 21).pack(bridge.mav)
+
+
+def send(bridge, link, *frames):
+    bridge.sock.sendto(b"".join(frames), link.endpoint.address)
+
+
+def test_a_state_arrives_as_its_float32_fields(pair):
+    bridge, link = pair
+    pos, vel, rates = (1.1, -2.2, -3.3), (0.1, 0.2, -0.3), (0.01, -0.02, 0.03)
+    send(bridge, link, odometry(bridge, 4000, pos, YAW_90, vel, rates))
+    s = link.receive_state(2.0)
+    f32 = lambda v: tuple(np.float32(v).astype(float).tolist())  # noqa: E731
+    assert s.time_usec == 4000
+    assert s.position_ned_m == f32(pos) and s.velocity_ned_m_s == f32(vel)
+    assert s.quaternion_wxyz == f32(YAW_90) and s.body_rate_frd_rad_s == f32(rates)
+
+
+def test_a_body_frame_velocity_is_rotated_into_ned(pair):
+    """PX4 streams ODOMETRY with the velocity in FRD: yawed 90 deg, forward is east."""
+    bridge, link = pair
+    send(bridge, link, odometry(bridge, 4000, (0, 0, -2), YAW_90, (1.0, 0.0, 0.0),
+                                (0, 0, 0), child=FRD))
+    s = link.receive_state(2.0)
+    assert s.velocity_ned_m_s == pytest.approx((0.0, 1.0, 0.0), abs=1e-7)
+
+
+def test_frames_it_cannot_read_are_counted_not_believed(pair):
+    bridge, link = pair
+    bad = odometry(bridge, 4000, (5, 5, 5), YAW_90, (0, 0, 0), (0, 0, 0),
+                   frame=mavlink2.MAV_FRAME_BODY_NED)
+    hsq = bridge.mav.hil_state_quaternion_encode(4000, [1, 0, 0, 0], 0, 0, 0, 0, 0, 0, 0, 0,
+                                                 0, 0, 0, 0, 0, 0).pack(bridge.mav)
+    good = odometry(bridge, 8000, (0, 0, -2), (1, 0, 0, 0), (0, 0, 0), (0, 0, 0))
+    send(bridge, link, bad)
+    send(bridge, link, hsq)  # ground truth for PX4 alone is not the controller's state
+    send(bridge, link, good)
+    s = link.receive_state(2.0)
+    assert s.time_usec == 8000
+    assert link.counters()["unsupported_frames"] == 1
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_rotate_frd_to_ned_agrees_with_scipy(seed):
+    rng = np.random.default_rng(seed)
+    q = rng.normal(size=4) * 3.0  # not normalised: the function normalises
+    v = rng.normal(size=3)
+    expected = Rotation.from_quat([q[1], q[2], q[3], q[0]]).apply(v)  # scalar last
+    assert rotate_frd_to_ned(q, v) == pytest.approx(expected.tolist(), abs=1e-12)
+    with pytest.raises(ValueError, match="non-zero"):
+        rotate_frd_to_ned((0, 0, 0, 0), v)
+
+
+def test_the_bridge_sends_the_plant_truth_as_odometry():
+    """`JsbsimQuad.truth` is `state()`'s numbers in ODOMETRY's wire order, and the tail
+    says NED for both pose and velocity."""
+    with JsbsimQuad() as plant:
+        for _ in range(50):
+            plant.step([0.6, 0.5, 0.55, 0.5])
+        s = plant.state()
+        assert plant.truth() == (*s.position_ned_m.tolist(), *s.quaternion_wxyz.tolist(),
+                                 *s.velocity_ned_m_s.tolist(), *s.body_rate_frd_rad_s.tolist())
+    # after the 13 values: 2 x 21 covariances (unknown: NaN first), then the two frames
+    assert ODOMETRY_TAIL[42:44] == (NED, NED) and math.isnan(ODOMETRY_TAIL[0])
