@@ -73,7 +73,8 @@ ODOMETRY_TAIL = ((math.nan, *(0.0,) * 20) * 2
 
 
 def _int16(x: float) -> int:
-    return max(-32767, min(32767, round(x)))
+    i = round(x)  # conditionals: a quarter of max(min()) in CPython (issue 7)
+    return -32767 if i < -32767 else 32767 if i > 32767 else i
 
 
 def _log(msg: str) -> None:

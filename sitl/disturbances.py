@@ -32,6 +32,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from sitl.aircraft import AircraftParams
+from sitl.plant import read_only_vector
 
 PAPER_CHANNELS = ("x", "y", "z", "phi", "theta", "psi")
 DISTURBANCE_KINDS = ("none", "sinusoid", "constant", "gust")
@@ -171,15 +172,16 @@ class PaperSinusoid:
             raise ValueError(f"channels must not repeat, got {chans}")
         self.channels = chans
         self._mask = np.array([1.0 if c in chans else 0.0 for c in PAPER_CHANNELS])
+        self._mask_values = tuple(self._mask.tolist())
         self._sim_unit = tuple((self._mask * self._scaling.to_sim).tolist())
 
     def evaluate(self, t_s: float) -> DisturbanceSample:
         if t_s < self.start_s:
             return _ZERO_SAMPLE
         s = self._signal(t_s)
-        fm = np.array(self._scaled(s))
-        return DisturbanceSample(_read_only(fm[:3]), _read_only(fm[3:]),
-                                 _read_only(self._mask * s))
+        # views of one read-only buffer (the bridge builds one sample per tick)
+        a = read_only_vector(*self._scaled(s), *(m * s for m in self._mask_values))
+        return DisturbanceSample(a[0:3], a[3:6], a[6:12])
 
     def sim_values(self, t_s: float) -> tuple[float, ...]:
         """Force NED (N) and moment FRD (N*m) at `t_s` as six floats: the same numbers as

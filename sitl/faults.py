@@ -347,12 +347,12 @@ class FaultInjector:
     def result(floats: tuple) -> FaultResult:
         """The FaultResult of an `apply_floats` result (read-only arrays, fault labels)."""
         cmd, u_cmd, u_act, active, clipped = floats
-        vec = read_only_vector
         if not active:
-            arr = vec(*u_cmd)
-            return FaultResult(vec(*cmd), arr, arr, _ZEROS4, (), False)
-        fault_u = [a - c for a, c in zip(u_act, u_cmd, strict=True)]
-        return FaultResult(vec(*cmd), vec(*u_cmd), vec(*u_act), vec(*fault_u),
+            a = read_only_vector(*cmd, *u_cmd)
+            return FaultResult(a[0:4], a[4:8], a[4:8], _ZEROS4, (), False)
+        fault_u = [x - c for x, c in zip(u_act, u_cmd, strict=True)]
+        a = read_only_vector(*cmd, *u_cmd, *u_act, *fault_u)  # one buffer, four views
+        return FaultResult(a[0:4], a[4:8], a[8:12], a[12:16],
                            tuple(s.label for s in active), clipped)
 
     def _virtual(self, w0: float, w1: float, w2: float, w3: float) -> tuple[float, ...]:

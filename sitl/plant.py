@@ -80,12 +80,13 @@ class InitialState:
     on_ground: bool = False
 
 
-_FLOAT64_STRUCTS = {n: struct.Struct(f"={n}d") for n in range(1, 7)}
+_FLOAT64_STRUCTS = {n: struct.Struct(f"={n}d") for n in range(1, 27)}
 
 
 def read_only_vector(*values: float) -> np.ndarray:
-    """A read-only float64 vector of up to six values, backed by bytes: a third of the cost
-    of np.array plus clearing the writeable flag (the hot paths build many)."""
+    """A read-only float64 vector of up to 26 values, backed by bytes: a third of the cost
+    of np.array plus clearing the writeable flag (the hot paths build many; slices of one
+    are read-only views, cheaper still than separate vectors)."""
     return np.frombuffer(_FLOAT64_STRUCTS[len(values)].pack(*values))
 
 
@@ -392,20 +393,16 @@ class JsbsimQuad:
         (north, east, down, qw, qx, qy, qz, vn, ve, vd, p, q, r, roll, pitch, yaw, lat, lon,
          h) = self._kinematics()
         ax, ay, az, wn, we, wd, o1, o2, o3, o4 = (n.get_double_value() for n in self._extra_nodes)
-        # read-only, bytes-backed arrays: a third of np.array's cost
+        # views of one read-only, bytes-backed buffer: a fifth of eight np.array calls
+        a = read_only_vector(north, east, down, vn, ve, vd, roll, pitch, yaw, qw, qx, qy, qz,
+                             p, q, r, ax * FT_M, ay * FT_M, az * FT_M, o1, o2, o3, o4,
+                             vn - wn * FT_M, ve - we * FT_M, vd - wd * FT_M)
         return PlantState(
-            t_s=self._steps * self.dt_s,
-            position_ned_m=read_only_vector(north, east, down),
-            velocity_ned_m_s=read_only_vector(vn, ve, vd),
-            euler_frd_rad=read_only_vector(roll, pitch, yaw),
-            quaternion_wxyz=read_only_vector(qw, qx, qy, qz),
-            body_rate_frd_rad_s=read_only_vector(p, q, r),
-            specific_force_frd_m_s2=read_only_vector(ax * FT_M, ay * FT_M, az * FT_M),
-            rotor_omega_rad_s=read_only_vector(o1, o2, o3, o4),
-            latitude_deg=math.degrees(lat),
-            longitude_deg=math.degrees(lon),
-            altitude_m=h,
-            air_velocity_ned_m_s=read_only_vector(vn - wn * FT_M, ve - we * FT_M, vd - wd * FT_M),
+            t_s=self._steps * self.dt_s, position_ned_m=a[0:3], velocity_ned_m_s=a[3:6],
+            euler_frd_rad=a[6:9], quaternion_wxyz=a[9:13], body_rate_frd_rad_s=a[13:16],
+            specific_force_frd_m_s2=a[16:19], rotor_omega_rad_s=a[19:23],
+            latitude_deg=math.degrees(lat), longitude_deg=math.degrees(lon), altitude_m=h,
+            air_velocity_ned_m_s=a[23:26],
         )
 
     def property(self, name: str) -> float:
