@@ -48,6 +48,11 @@ class ControlOutput:
 
 
 class Controller(Protocol):
+    """What the runner and the offboard process drive. A controller may also offer
+    `command(state, ref)` (the motor commands as 4 floats, after the same step `update`
+    takes) and `last_output()` (that step's ControlOutput): the offboard process then
+    sends the motors before the record is built (FosmcController does)."""
+
     name: str
     dt_s: float
 
@@ -59,8 +64,12 @@ class Controller(Protocol):
 def check_finite(state: VehicleState, ref: FlatOutput) -> None:
     if not state.is_finite():
         raise NonFiniteStateError(f"non-finite vehicle state at t = {state.t_s}")
-    if not (all(map(math.isfinite, ref.position_m.tolist())) and math.isfinite(ref.yaw_rad)):
-        raise NonFiniteStateError(f"non-finite reference at t = {state.t_s}")
+    require_finite_reference(state.t_s, ref.position_m.tolist(), float(ref.yaw_rad))
+
+
+def require_finite_reference(t_s: float, position_m: list[float], yaw_rad: float) -> None:
+    if not (all(map(math.isfinite, position_m)) and math.isfinite(yaw_rad)):
+        raise NonFiniteStateError(f"non-finite reference at t = {t_s}")
 
 
 class FosmcController:
@@ -83,15 +92,27 @@ class FosmcController:
         self._rotor_speed_sum = 0.0  # Omega of the last command (gyroscopic terms)
 
     def update(self, state: VehicleState, ref: FlatOutput) -> ControlOutput:
-        check_finite(state, ref)
+        self.command(state, ref)
+        return self.last_output()
+
+    def command(self, state: VehicleState, ref: FlatOutput) -> list[float]:
+        """`update` up to the motor commands (u_1..u_4 as floats): the offboard process sends
+        them first and asks `last_output` for the step's full record afterwards (issue 7)."""
+        isfinite = math.isfinite
         # floats from here on (issue 7: numpy on 4-vectors cost more than the arithmetic)
         pos, vel = state.position_m.tolist(), state.velocity_m_s.tolist()
+        phi, theta, psi = euler = state.euler_rad.tolist()
         r_pos, r_vel = ref.position_m.tolist(), ref.velocity_m_s.tolist()
+        r_yaw = float(ref.yaw_rad)
+        # check_finite on the lists the step reads anyway (VehicleState.is_finite's fields)
+        if not (isfinite(state.t_s) and all(map(isfinite, pos + vel + euler))
+                and all(map(isfinite, state.body_rate_rad_s.tolist()))):
+            raise NonFiniteStateError(f"non-finite vehicle state at t = {state.t_s}")
+        require_finite_reference(state.t_s, r_pos, r_yaw)
         r_acc = ref.acceleration_m_s2.tolist()
         att = self.position.update(pos, vel, r_pos, r_vel, r_acc, r_acc[2],
-                                   (float(ref.yaw_rad), float(ref.yaw_rate_rad_s),
+                                   (r_yaw, float(ref.yaw_rate_rad_s),
                                     float(ref.yaw_accel_rad_s2)))
-        phi, theta, psi = state.euler_rad.tolist()
         dphi, dtheta, dpsi = state.euler_rate_rad_s.tolist()
         u, s, _, _ = self.law.step(
             [pos[2], phi, theta, psi], [vel[2], dphi, dtheta, dpsi],
@@ -99,12 +120,18 @@ class FosmcController:
             (r_acc[2], *att.euler_accel_rad_s2), self._rotor_speed_sum)
         cmd, _, achieved, saturated, _ = self.mixer.allocate(*u)
         self._rotor_speed_sum = rotor_speed_sum(self.mixer.omega_from_cmd(cmd))
+        self._last = (state.t_s, cmd, u, achieved, saturated, s, att)
+        return cmd
+
+    def last_output(self) -> ControlOutput:
+        """The ControlOutput of the last `command` (the same record `update` returns)."""
+        t_s, cmd, u, achieved, saturated, s, att = self._last
         law = self.law
         # one read-only buffer, seven views: a third of the cost of seven arrays (issue 7)
         a = read_only_vector(*cmd, *u, *achieved, *s, *law.fault_hat_values,
                              *law.dist_hat_values, *att.euler_rad)
         return ControlOutput(
-            t_s=state.t_s, motor_cmd=a[0:4], u_demand=a[4:8], u_achieved=a[8:12],
+            t_s=t_s, motor_cmd=a[0:4], u_demand=a[4:8], u_achieved=a[8:12],
             saturated=saturated, s=a[12:16], fault_hat=a[16:20], dist_hat=a[20:24],
             attitude_ref_rad=a[24:27], tilt_limited=att.tilt_limited,
         )

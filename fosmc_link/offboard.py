@@ -65,9 +65,14 @@ def csv_header(columns: dict[str, int]) -> str:
 _FLOAT32_X4 = struct.Struct("<4f")
 
 
+def float32_command(motor_cmd) -> tuple[float, float, float, float]:  # noqa: ANN001
+    """Four motor commands rounded as HIL_ACTUATOR_CONTROLS's float32 fields round them."""
+    return _FLOAT32_X4.unpack(_FLOAT32_X4.pack(*motor_cmd))  # type: ignore[return-value]
+
+
 def motor_command_on_the_wire(out: ControlOutput) -> np.ndarray:
     """HIL_ACTUATOR_CONTROLS carries float32: round here so every path sees the same value."""
-    return np.array(_FLOAT32_X4.unpack(_FLOAT32_X4.pack(*out.motor_cmd.tolist())))
+    return np.array(float32_command(out.motor_cmd.tolist()))
 
 
 @dataclass
@@ -121,6 +126,10 @@ class Offboard:
         tick_usec = round(self.controller.dt_s * 1e6)
         next_usec: int | None = None
         next_ref: FlatOutput | None = None
+        # a controller that can give its motor commands before its full record (FOSMC)
+        command = getattr(self.controller, "command", None)
+        if command is not None and not hasattr(self.controller, "last_output"):
+            command = None
         start = time.perf_counter()
         try:
             self.link.wait_for_vehicle(self.peer_timeout_s)
@@ -140,7 +149,14 @@ class Offboard:
                 ref = next_ref if sample.time_usec == next_usec else \
                     self.trajectory.update(state.t_s)
                 try:
-                    out = self.controller.update(state, ref)
+                    if command is not None:  # motors first, the step's record after the send
+                        wire_cmd = float32_command(command(state, ref))
+                        self.link.send_motors(sample.time_usec, wire_cmd, armed)
+                        out = self.controller.last_output()  # type: ignore[attr-defined]
+                    else:
+                        out = self.controller.update(state, ref)
+                        wire_cmd = float32_command(out.motor_cmd.tolist())
+                        self.link.send_motors(sample.time_usec, wire_cmd, armed)
                 except NonFiniteStateError:
                     stats.nonfinite_states += 1
                     bad_run += 1
@@ -152,8 +168,7 @@ class Offboard:
                     last_usec = sample.time_usec
                     continue
                 bad_run = 0
-                last_cmd = motor_command_on_the_wire(out)
-                self.link.send_motors(sample.time_usec, last_cmd, armed)
+                last_cmd = np.array(wire_cmd)  # what the wire carried
                 last_usec = sample.time_usec
                 stats.ticks += 1
                 stats.t_end_s = state.t_s

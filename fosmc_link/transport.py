@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+from collections.abc import Sequence
 from typing import Protocol
 
 import numpy as np
@@ -38,7 +39,8 @@ class VehicleLink(Protocol):
 
     def receive_state(self, timeout_s: float) -> StateSample | None: ...
 
-    def send_motors(self, time_usec: int, motor_cmd: np.ndarray, armed: bool) -> None: ...
+    def send_motors(self, time_usec: int, motor_cmd: Sequence[float] | np.ndarray,
+                    armed: bool) -> None: ...
 
     def close(self) -> None: ...
 
@@ -173,7 +175,8 @@ class HilMavlinkLink:
                 next_hb += 1.0
                 self._heartbeat_now()
 
-    def send_motors(self, time_usec: int, motor_cmd: np.ndarray, armed: bool) -> None:
+    def send_motors(self, time_usec: int, motor_cmd: Sequence[float] | np.ndarray,
+                    armed: bool) -> None:
         c0, c1, c2, c3 = motor_cmd.tolist() if isinstance(motor_cmd, np.ndarray) else motor_cmd
         frame = self._actuators.frame_wire(time_usec, LOCKSTEP_FLAG, float(c0), float(c1),
                                            float(c2), float(c3), *self._unused_controls,

@@ -129,3 +129,27 @@ def test_nan_in_a_mission_is_refused(change):
     base = {"name": "m", "duration_s": 5.0, "trajectory": {"kind": "hover"}}
     with pytest.raises(MissionError):
         mission_from_dict({**base, **change}, "missions/nan.toml")
+
+
+def test_command_then_last_output_is_update():
+    """The offboard fast path (motors first, record after) is the same step as update()."""
+    a = FosmcController(MODEL, preset("tuned"), 0.004)
+    b = FosmcController(MODEL, preset("tuned"), 0.004)
+    ref = Hover((0.3, -0.2, 2.0)).update(0.0)
+    rng = np.random.default_rng(3)
+    for k in range(50):
+        s = VehicleState.from_ned(k * 0.004, rng.normal(0, 0.1, 3) + (0, 0, -2),
+                                  rng.normal(0, 0.1, 3), rng.normal(0, 0.05, 3),
+                                  rng.normal(0, 0.1, 3))
+        out = a.update(s, ref)
+        cmd = b.command(s, ref)
+        rec = b.last_output()
+        assert cmd == out.motor_cmd.tolist()
+        for name in ("motor_cmd", "u_demand", "u_achieved", "s", "fault_hat", "dist_hat",
+                     "attitude_ref_rad"):
+            np.testing.assert_array_equal(getattr(rec, name), getattr(out, name))
+        assert (rec.saturated, rec.tilt_limited, rec.t_s) == \
+            (out.saturated, out.tilt_limited, out.t_s)
+    with pytest.raises(NonFiniteStateError):
+        b.command(VehicleState.from_ned(1.0, (0, 0, math.nan), (0, 0, 0), (0, 0, 0),
+                                        (0, 0, 0)), ref)
