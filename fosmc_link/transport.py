@@ -9,7 +9,6 @@ An adapter for a real autopilot would implement the same three calls
 
 from __future__ import annotations
 
-import math
 import sys
 import time
 from collections.abc import Sequence
@@ -52,13 +51,17 @@ MAX_RATE_RAD_S = 100.0
 
 
 def plausible(pos, vel, quat, rates) -> bool:
-    values = (*pos, *vel, *quat, *rates)
-    if not all(map(math.isfinite, values)):
-        return False
-    w, x, y, z = quat
-    qn = w * w + x * x + y * y + z * z
-    return (max(map(abs, pos)) <= MAX_POSITION_M and max(map(abs, vel)) <= MAX_VELOCITY_M_S
-            and max(map(abs, rates)) <= MAX_RATE_RAD_S and 0.9 <= qn <= 1.1)
+    """Finite, within the bounds above, and a quaternion of norm 0.9..1.1. One chain of
+    comparisons (NaN and inf fail them all): a quarter of the cost of map/max (issue 7)."""
+    x, y, z = pos
+    vx, vy, vz = vel
+    w, a, b, c = quat
+    p, q, r = rates
+    mp, mv, mr = MAX_POSITION_M, MAX_VELOCITY_M_S, MAX_RATE_RAD_S
+    return (-mp <= x <= mp and -mp <= y <= mp and -mp <= z <= mp
+            and -mv <= vx <= mv and -mv <= vy <= mv and -mv <= vz <= mv
+            and -mr <= p <= mr and -mr <= q <= mr and -mr <= r <= mr
+            and 0.9 <= w * w + a * a + b * b + c * c <= 1.1)
 
 
 class HilMavlinkLink:
@@ -93,7 +96,9 @@ class HilMavlinkLink:
         self._actuators = self.endpoint.packer(
             mavlink2.MAVLink_hil_actuator_controls_message).require_wire_order(
             ("time_usec", "flags", *(f"controls[{i}]" for i in range(16)), "mode"))
-        self._unused_controls = (0.0,) * 12
+        # controls[4..15] unused and the mode byte: packed once per armed state
+        self._actuator_frames = {armed: self._actuators.with_fixed_tail(
+            (0.0,) * 12 + (ARMED if armed else 0,)) for armed in (False, True)}
 
     def _heartbeat_now(self) -> None:
         self.endpoint.send([self._heartbeat])
@@ -178,9 +183,7 @@ class HilMavlinkLink:
     def send_motors(self, time_usec: int, motor_cmd: Sequence[float] | np.ndarray,
                     armed: bool) -> None:
         c0, c1, c2, c3 = motor_cmd.tolist() if isinstance(motor_cmd, np.ndarray) else motor_cmd
-        frame = self._actuators.frame_wire(time_usec, LOCKSTEP_FLAG, float(c0), float(c1),
-                                           float(c2), float(c3), *self._unused_controls,
-                                           ARMED if armed else 0)
+        frame = self._actuator_frames[bool(armed)](time_usec, LOCKSTEP_FLAG, c0, c1, c2, c3)
         self.endpoint.send_frames([frame])
 
     def counters(self) -> dict[str, int]:

@@ -261,6 +261,7 @@ class JsbsimQuad:
         if not fdm.run_ic():
             raise RuntimeError("JSBSim run_ic failed")
         self._steps = 0
+        self._kinematics_cache: tuple[int, tuple[float, ...]] = (-1, ())
         return self.state()
 
     # -- inputs ---------------------------------------------------------------
@@ -311,8 +312,14 @@ class JsbsimQuad:
 
     def set_disturbance_floats(self, values: tuple[float, ...]) -> None:
         """Force NED (N) then moment FRD (N*m) as six checked floats (per physics step)."""
-        for node, value in zip(self._disturbance_nodes, values, strict=True):
-            node.set_double_value(value)
+        fn, fe, fd, mr, mp, my = values
+        n0, n1, n2, n3, n4, n5 = self._disturbance_nodes
+        n0.set_double_value(fn)
+        n1.set_double_value(fe)
+        n2.set_double_value(fd)
+        n3.set_double_value(mr)
+        n4.set_double_value(mp)
+        n5.set_double_value(my)
 
     def set_wind(self, wind_ned_m_s: np.ndarray) -> None:
         """Steady wind (the air's velocity over ground, NED, m/s)."""
@@ -368,19 +375,25 @@ class JsbsimQuad:
     def _kinematics(self) -> tuple[float, ...]:
         """Position NED, quaternion, velocity NED, body rates (ODOMETRY's wire order), then
         roll, pitch, yaw, latitude, longitude (rad) and altitude (m): one formula for
-        `truth` and `state`, so both give the same numbers."""
+        `truth` and `state`, so both give the same numbers. Computed once per step (the
+        bridge asks for `truth` and then `state` of the same step)."""
+        cached = self._kinematics_cache
+        if cached[0] == self._steps:  # nothing has moved since the last call
+            return cached[1]
         lat, lon, h, vn, ve, vd, roll, pitch, yaw, p, q, r = (
             n.get_double_value() for n in self._truth_nodes)
         yaw = math.remainder(yaw, math.tau)  # JSBSim reports [0, 2 pi)
         cr, sr = math.cos(roll / 2), math.sin(roll / 2)
         cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
         cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-        return ((lat - self._lat0) * self._r_home_m,
-                (lon - self._lon0) * self._r_home_m * self._cos_lat0,
-                self.home.altitude_m - h,
-                cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
-                cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy,
-                vn * FT_M, ve * FT_M, vd * FT_M, p, q, r, roll, pitch, yaw, lat, lon, h)
+        kin = ((lat - self._lat0) * self._r_home_m,
+               (lon - self._lon0) * self._r_home_m * self._cos_lat0,
+               self.home.altitude_m - h,
+               cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+               cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy,
+               vn * FT_M, ve * FT_M, vd * FT_M, p, q, r, roll, pitch, yaw, lat, lon, h)
+        self._kinematics_cache = (self._steps, kin)
+        return kin
 
     def truth(self) -> tuple[float, ...]:
         """The 13 floats of the controller's state message, in ODOMETRY's wire order:

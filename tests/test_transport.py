@@ -9,7 +9,7 @@ from scipy.spatial.transform import Rotation
 
 from fosmc_link.frames import rotate_frd_to_ned
 from fosmc_link.link import MavlinkEndpoint
-from fosmc_link.transport import HilMavlinkLink
+from fosmc_link.transport import HilMavlinkLink, plausible
 from sitl.bridge import ODOMETRY_TAIL
 from sitl.plant import JsbsimQuad
 
@@ -92,3 +92,28 @@ def test_the_bridge_sends_the_plant_truth_as_odometry():
                                  *s.velocity_ned_m_s.tolist(), *s.body_rate_frd_rad_s.tolist())
     # after the 13 values: 2 x 21 covariances (unknown: NaN first), then the two frames
     assert ODOMETRY_TAIL[42:44] == (NED, NED) and math.isnan(ODOMETRY_TAIL[0])
+
+
+@pytest.mark.parametrize("index", range(13))
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf, 1e7])
+def test_one_bad_value_makes_a_state_implausible(index, bad):
+    good = [0.1, -0.2, -2.0, 0.1, 0.2, -0.3, 1.0, 0.0, 0.0, 0.0, 0.01, 0.02, 0.03]
+    assert plausible(good[0:3], good[3:6], good[6:10], good[10:13])
+    v = list(good)
+    v[index] = bad
+    assert not plausible(v[0:3], v[3:6], v[6:10], v[10:13])
+
+
+def test_truth_follows_every_step_and_reset():
+    """truth() and state() share one reading per step: never a stale one."""
+    with JsbsimQuad() as plant:
+        start = plant.truth()
+        for _ in range(3):
+            before = plant.truth()
+            plant.step([0.7, 0.7, 0.7, 0.7])
+            assert plant.truth() != before
+            assert plant.state().velocity_ned_m_s.tolist() == list(plant.truth()[7:10])
+        moved = plant.truth()
+        plant.reset()  # JSBSim's re-initialisation leaves ~1e-10 m of round-off, not a move
+        assert plant.truth() == pytest.approx(start, abs=1e-9)
+        assert plant.truth() != pytest.approx(moved, abs=1e-6)
