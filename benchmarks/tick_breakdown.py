@@ -11,7 +11,8 @@ with perf_counter stamps (one list append per stamp, a few microseconds per tick
   values the controller needs), Bridge.state_frame (ODOMETRY), MavlinkEndpoint.send_frames
   (sendto + tlog);
 * controller: MavlinkEndpoint.parse (the state datagram), vehicle_state_from_truth,
-  FosmcController.update, HilMavlinkLink.send_motors.
+  FosmcController.command (the control step up to the motor commands; the offboard process
+  builds the step's ControlOutput after the send), HilMavlinkLink.send_motors.
 
 A tick's critical path is the bridge from the actuator datagram's parse to the state datagram's
 sendto, then the controller from the state datagram's parse to its sendto; what each process
@@ -62,7 +63,7 @@ if role == "bridge":
 else:
     from fosmc_link import controller, offboard, transport
     wrap(offboard, "vehicle_state_from_truth", "vstate")
-    wrap(controller.FosmcController, "update", "control")
+    wrap(controller.FosmcController, "command", "control")
     wrap(transport.HilMavlinkLink, "send_motors", "motors")
     from fosmc_link.cli import main
 atexit.register(lambda: json.dump(rec, open(out, "w")))
@@ -74,7 +75,7 @@ BRIDGE_STEPS = [("parse", "actuator datagram parse"), ("handle", "handle_sim (ch
                 ("truth", "truth() (13 values)"), ("frames", "state frame (ODOMETRY pack)"),
                 ("send", "sendto state datagram + tlog")]
 CONTROLLER_STEPS = [("parse", "state datagram parse"), ("vstate", "VehicleState (Eq. 5)"),
-                    ("control", "FosmcController.update"),
+                    ("control", "FosmcController.command (the step)"),
                     ("motors", "send_motors (pack + sendto)")]
 
 

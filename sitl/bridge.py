@@ -64,6 +64,7 @@ GCS_PERIODS_S = {  # ground-station message periods, in simulation time
     "GLOBAL_POSITION_INT": 0.1, "ACTUATOR_OUTPUT_STATUS": 0.1,
 }
 GPS_PERIOD_S = 0.1
+GCS_LOOK_S = 0.002  # wall time between looks at the ground-station socket while spinning
 EARTH_FIELD_NED_GAUSS = (0.21, 0.01, 0.43)  # roughly Zurich's field
 #: ODOMETRY after its 13 values: covariances unknown (NaN first), pose and velocity both
 #: in MAV_FRAME_LOCAL_NED, reset counter 0, estimator unknown, quality 100 (ground truth)
@@ -227,6 +228,7 @@ class Bridge:
         self._tick_usec = 1_000_000 // cfg.control_hz
         self.impairment = LinkImpairment(cfg.link) if cfg.link.active else None
         self.spin_s = cfg.spin_wait_s if cfg.mode == "lockstep" else 0.0
+        self._next_gcs_look = 0.0
         self.sim.spin_s = self.spin_s
         packer = self.sim.packer
         # the state frames are packed flat in wire order (Packer.frame_wire), checked here
@@ -526,10 +528,15 @@ class Bridge:
         if self.spin_s > 0.0 and imp is None:
             # lockstep on a small machine: polling the controller socket for a moment is
             # cheaper than being woken from select (see MavlinkEndpoint.receive); the
-            # ground-station socket gets a look every time, so it is never starved
-            msgs, addr = self.gcs.receive(0.0)
-            if addr is not None:
-                self.handle_gcs(msgs, addr)
+            # ground-station socket gets a look every time it had traffic, else after
+            # GCS_LOOK_S of wall time (a look is a system call: 2 us a tick when idle)
+            now = time.monotonic()
+            if now >= self._next_gcs_look:
+                msgs, addr = self.gcs.receive(0.0)
+                if addr is not None:
+                    self.handle_gcs(msgs, addr)
+                else:
+                    self._next_gcs_look = now + GCS_LOOK_S
             msgs, addr = self.sim.receive(min(timeout_s, self.spin_s))
             if addr is not None:
                 self.handle_sim(msgs, addr)

@@ -359,6 +359,14 @@ class JsbsimQuad:
         self._fdm.run()
         self._steps += 1
 
+    def step_checked(self, motor_cmd: list[float]) -> None:
+        """`step` for four floats already checked to be in [0, 1] (what the fault path of
+        `sitl.vehicle` gives): the same step without the checks."""
+        self._last_cmd = motor_cmd
+        if self._lag_alpha is None:
+            self._write(motor_cmd)
+        self.step(None)
+
     @property
     def t_s(self) -> float:
         """Simulation time as steps * dt (JSBSim's own sum of dt drifts by 1e-13 s)."""

@@ -117,8 +117,12 @@ class SimulatedVehicle:
                     if dist is not self._last_dist:
                         plant.set_disturbance_values(dist.force_ned_n, dist.moment_frd_n_m)
                         self._last_dist = dist
-            # a static fault gives the same command all tick: the plant holds it (step(None))
-            plant.step(fault[0] if k == 0 or not faults_static else None)
+            # a static fault gives the same command all tick: the plant holds it (step(None));
+            # the fault path gives checked floats in [0, 1] (FaultInjector.checked)
+            if k == 0 or not faults_static:
+                plant.step_checked(fault[0])
+            else:
+                plant.step(None)
 
     def tick_record(self) -> TickRecord:
         """The record of the last `run_tick` (values at its first physics step)."""

@@ -20,8 +20,8 @@ pytestmark = pytest.mark.slow
 N_DATAGRAMS = 100_000
 TIME_LIMIT_S = 90.0
 #: long enough that the flight outlasts the fuzzing (about 20 s at 5,000 datagrams/s); the
-#: lockstep flight runs at 10-15x real time under the flood
-FLIGHT_S = 400.0
+#: lockstep flight has run at up to 21x real time under the flood (400 s did not last)
+FLIGHT_S = 1000.0
 
 
 def valid_crc_frame(rng: random.Random, msg_id: int, sysid: int, compid: int) -> bytes:
