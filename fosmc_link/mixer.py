@@ -72,14 +72,19 @@ class Mixer:
         if not math.isfinite(u1 + u2 + u3 + u4):
             raise ValueError(f"U must be 4 finite numbers, got {[u1, u2, u3, u4]!r}")
         upper = self._upper
-        c0, c1, c2, c3 = self._columns
-        thrust_part = [a * u1 for a in c0]
-        rp_part = [a * u2 + b * u3 for a, b in zip(c1, c2, strict=True)]
-        yaw_part = [a * u4 for a in c3]
-        full = [t + r + y for t, r, y in zip(thrust_part, rp_part, yaw_part, strict=True)]
+        # four motors written out: a third of the cost of zips and comprehensions (issue 7)
+        (a0, a1, a2, a3), (b0, b1, b2, b3), (d0, d1, d2, d3), (e0, e1, e2, e3) = self._columns
+        thrust_part = [a0 * u1, a1 * u1, a2 * u1, a3 * u1]
+        rp_part = [b0 * u2 + d0 * u3, b1 * u2 + d1 * u3, b2 * u2 + d2 * u3, b3 * u2 + d3 * u3]
+        yaw_part = [e0 * u4, e1 * u4, e2 * u4, e3 * u4]
+        f0 = thrust_part[0] + rp_part[0] + yaw_part[0]
+        f1 = thrust_part[1] + rp_part[1] + yaw_part[1]
+        f2 = thrust_part[2] + rp_part[2] + yaw_part[2]
+        f3 = thrust_part[3] + rp_part[3] + yaw_part[3]
         thrust_scale = rp_scale = yaw_scale = 1.0
-        if min(full) >= 0.0 and max(full) <= upper:
-            omega_sq = full
+        if (0.0 <= f0 <= upper and 0.0 <= f1 <= upper and 0.0 <= f2 <= upper
+                and 0.0 <= f3 <= upper):
+            omega_sq = [f0, f1, f2, f3]
             saturated = False
         else:
             saturated = True
@@ -96,10 +101,16 @@ class Mixer:
             # clamps as conditional expressions: a seventh of min(max())'s cost (issue 7)
             omega_sq = [0.0 if x < 0.0 else upper if x > upper else x
                         for b, y in zip(base, yaw_part, strict=True) for x in (b + yaw_scale * y,)]
+        w0, w1, w2, w3 = omega_sq
         om_max = self._omega_max
-        motor_cmd = [math.sqrt(w) / om_max for w in omega_sq]
-        achieved = [r0 * omega_sq[0] + r1 * omega_sq[1] + r2 * omega_sq[2] + r3 * omega_sq[3]
-                    for r0, r1, r2, r3 in self._rows]
+        sqrt = math.sqrt
+        motor_cmd = [sqrt(w0) / om_max, sqrt(w1) / om_max, sqrt(w2) / om_max, sqrt(w3) / om_max]
+        (r00, r01, r02, r03), (r10, r11, r12, r13), (r20, r21, r22, r23), \
+            (r30, r31, r32, r33) = self._rows
+        achieved = [r00 * w0 + r01 * w1 + r02 * w2 + r03 * w3,
+                    r10 * w0 + r11 * w1 + r12 * w2 + r13 * w3,
+                    r20 * w0 + r21 * w1 + r22 * w2 + r23 * w3,
+                    r30 * w0 + r31 * w1 + r32 * w2 + r33 * w3]
         return motor_cmd, omega_sq, achieved, saturated, (thrust_scale, rp_scale, yaw_scale)
 
     def omega_from_cmd(self, motor_cmd) -> list[float]:  # noqa: ANN001 - 4 numbers

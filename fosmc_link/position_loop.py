@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -79,8 +80,10 @@ class CommandFilter:
         return x, v, acc
 
 
-@dataclass(frozen=True, slots=True)
-class AttitudeCommand:
+class AttitudeCommand(NamedTuple):
+    """The position loop's answer. A NamedTuple: immutable like a frozen dataclass, at a
+    third of its construction cost (built every control step)."""
+
     euler_rad: tuple[float, float, float]  # phi_r, theta_r (filtered), psi_r
     euler_rate_rad_s: tuple[float, float, float]
     euler_accel_rad_s2: tuple[float, float, float]
