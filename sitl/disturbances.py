@@ -26,8 +26,7 @@ from __future__ import annotations
 import inspect
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
-from typing import Any, Protocol, runtime_checkable
+from typing import Any, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -45,9 +44,9 @@ def _read_only(a: np.ndarray) -> np.ndarray:
     return a
 
 
-@dataclass(frozen=True, slots=True)
-class DisturbanceSample:
-    """One evaluation of a disturbance. Arrays are read-only."""
+class DisturbanceSample(NamedTuple):
+    """One evaluation of a disturbance. Arrays are read-only. A NamedTuple: immutable, and
+    a third of a frozen dataclass's construction cost."""
 
     force_ned_n: np.ndarray  # (3,) at the CG, NED
     moment_frd_n_m: np.ndarray  # (3,) FRD body axes

@@ -47,6 +47,7 @@ import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -162,9 +163,9 @@ def _read_only(a: np.ndarray) -> np.ndarray:
     return a
 
 
-@dataclass(frozen=True, slots=True)
-class FaultResult:
-    """What `FaultInjector.apply` delivers. Arrays are read-only."""
+class FaultResult(NamedTuple):
+    """What `FaultInjector.apply` delivers. Arrays are read-only. A NamedTuple: immutable,
+    and a third of a frozen dataclass's construction cost (one per tick on the bridge)."""
 
     motor_cmd: np.ndarray  # after faults, each in [0, 1]
     u_commanded: np.ndarray  # M Omega^2 of the incoming command (4,)

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import struct
 from collections.abc import Sequence
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -35,9 +35,9 @@ def truth_fields(state: PlantState) -> StateSample:
                        v[10:13])  # type: ignore[arg-type]
 
 
-@dataclass(frozen=True, slots=True)
-class TickRecord:
-    """What happened over one control period (values at its first physics step)."""
+class TickRecord(NamedTuple):
+    """What happened over one control period (values at its first physics step). A
+    NamedTuple: immutable, and a third of a frozen dataclass's construction cost."""
 
     t_s: float
     motor_cmd_in: np.ndarray
