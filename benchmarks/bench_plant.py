@@ -9,7 +9,9 @@ What is measured (one JsbsimQuad at 1 kHz, 100 m above the terrain, default vehi
 * wrapper: `plant.step(cmd)` with a new 4-value Python list every call (hover command plus a
   small sinusoid per motor), which is what the bridge does at every physics step; also the
   same with a (4,) numpy array, the type the fault injector hands over;
-* `plant.state()`: microseconds per call (the bridge calls it once per control tick);
+* `plant.state()`: microseconds per call after a step (the bridge calls it once per control
+  tick; a second call in the same step reuses the reading): blocks of step(None) + state()
+  minus blocks of step(None) alone;
 * peak memory of this process (resource.getrusage ru_maxrss) at the end.
 
 Each figure is the median over repeats of a timed block (after one warm-up block); the
@@ -88,11 +90,20 @@ def bench(block: int, repeats: int) -> dict[str, object]:
     calls = 2_000
     state = plant.state
 
-    def states() -> None:
+    # state() reads JSBSim once per step (a second call in the same step reuses that
+    # reading), so each call follows a step, and the steps alone are timed and subtracted
+    def steps_states() -> None:
         for _ in range(calls):
+            step(None)
             state()
 
-    state_t = timed_blocks(plant, states, repeats)
+    def steps_only() -> None:
+        for _ in range(calls):
+            step(None)
+
+    both_t = timed_blocks(plant, steps_states, repeats)
+    steps_t = timed_blocks(plant, steps_only, repeats)
+    state_t = [max(0.0, a - b) for a, b in zip(sorted(both_t), sorted(steps_t), strict=True)]
     plant.step(cmds[0])
     s = plant.state()
     assert np.all(np.isfinite(s.position_ned_m)), "plant state is not finite"
