@@ -13,8 +13,7 @@ the last command and counts it; the in-process runner stops the flight).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 import numpy as np
 
@@ -30,10 +29,10 @@ class NonFiniteStateError(ValueError):
     """The controller was given a state or reference containing NaN or inf."""
 
 
-@dataclass(frozen=True, slots=True)
-class ControlOutput:
+class ControlOutput(NamedTuple):
     """One control step. U in the paper frame: U_1 (N), U_2..U_4 (N*m). Arrays may be
-    read-only."""
+    read-only. A NamedTuple: immutable, and a third of a frozen dataclass's construction
+    cost (one per control tick)."""
 
     t_s: float
     motor_cmd: np.ndarray  # u_1..u_4 in [0, 1]

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 import struct
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -57,9 +57,9 @@ def _euler_rates(phi: float, theta: float, p: float, q: float,
     return (p + (sphi * q + cphi * r) * tth, cphi * q - sphi * r, (sphi * q + cphi * r) / cth)
 
 
-@dataclass(frozen=True, slots=True)
-class VehicleState:
-    """What the controller sees, in the paper's frame (x north, y west, z up)."""
+class VehicleState(NamedTuple):
+    """What the controller sees, in the paper's frame (x north, y west, z up). A NamedTuple:
+    immutable, and a third of a frozen dataclass's construction cost (one per tick)."""
 
     t_s: float
     position_m: np.ndarray

@@ -31,7 +31,7 @@ import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import BinaryIO
+from typing import BinaryIO, NamedTuple
 
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -42,11 +42,11 @@ MAX_DATAGRAM = 65535
 RECEIVE_BUFFER_BYTES = 1 << 22
 
 
-@dataclass(frozen=True, slots=True)
-class StateSample:
+class StateSample(NamedTuple):
     """Ground truth at `time_usec` (sim time), NED/FRD, as it travels on the wire: the
     float32 fields of ODOMETRY (velocity in NED). The bridge sends it, the controller's
-    transport reads it back, the in-process runner builds it with `truth_fields`."""
+    transport reads it back, the in-process runner builds it with `truth_fields`. A
+    NamedTuple: immutable, and a third of a frozen dataclass's construction cost."""
 
     time_usec: int
     position_ned_m: tuple[float, float, float]

@@ -15,8 +15,9 @@ from __future__ import annotations
 import math
 import struct
 import tempfile
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import jsbsim
 import numpy as np
@@ -90,9 +91,12 @@ def read_only_vector(*values: float) -> np.ndarray:
     return np.frombuffer(_FLOAT64_STRUCTS[len(values)].pack(*values))
 
 
-@dataclass(frozen=True, slots=True)
-class PlantState:
-    """Ground truth at `t_s`. Arrays are read-only float64."""
+_STILL_AIR = np.frombuffer(bytes(24))  # read-only zeros
+
+
+class PlantState(NamedTuple):
+    """Ground truth at `t_s`. Arrays are read-only float64. A NamedTuple: immutable, and a
+    third of a frozen dataclass's construction cost (the bridge builds one per tick)."""
 
     t_s: float
     position_ned_m: np.ndarray
@@ -105,7 +109,7 @@ class PlantState:
     latitude_deg: float
     longitude_deg: float
     altitude_m: float
-    air_velocity_ned_m_s: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    air_velocity_ned_m_s: np.ndarray = _STILL_AIR
 
 
 @dataclass(slots=True)
