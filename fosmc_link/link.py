@@ -118,6 +118,10 @@ class MavlinkEndpoint:
         self.tlog = tlog
         self.clock_usec = clock_usec or (lambda: int(time.time() * 1e6))
         self._ts = struct.Struct(">Q")
+        #: hold the tlog records of received frames until this endpoint next sends (written
+        #: then, after the sendto): the bridge answers a lockstep reply before logging it
+        self.defer_received_log = False
+        self._held_log: list[bytes] = []
         if signing_key is not None:
             if len(signing_key) != 32:
                 raise LinkError("a MAVLink 2 signing key must be 32 bytes")
@@ -165,9 +169,23 @@ class MavlinkEndpoint:
         self.counters.datagrams_sent += 1
         self.counters.messages_sent += len(frames)
         if self.tlog is not None:
+            if self._held_log:
+                self.flush_log()
             ts = self._ts.pack(self.clock_usec())
             self.tlog.write(b"".join(ts + f for f in frames))
         return len(data)
+
+    def flush_log(self) -> None:
+        """Write the held tlog records of received frames (see defer_received_log)."""
+        if self._held_log and self.tlog is not None:
+            self.tlog.write(b"".join(self._held_log))
+        self._held_log.clear()
+
+    def _log_received(self, record: bytes) -> None:
+        if self.defer_received_log:
+            self._held_log.append(record)
+        else:
+            self.tlog.write(record)  # type: ignore[union-attr]
 
     # -- receiving ----------------------------------------------------------------
     def receive(
@@ -254,7 +272,7 @@ class MavlinkEndpoint:
             self.counters.messages_received += len(fast)
             if self.tlog is not None:
                 ts = self._ts.pack(self.clock_usec())
-                self.tlog.write(b"".join(ts + m.get_msgbuf() for m in fast))
+                self._log_received(b"".join(ts + m.get_msgbuf() for m in fast))
             return fast  # type: ignore[return-value]
         mav = self.mav
         # a datagram stands alone: forget whatever a previous one left half-parsed
@@ -279,13 +297,14 @@ class MavlinkEndpoint:
         self.counters.messages_received += len(good)
         if self.tlog is not None and good:
             ts = self._ts.pack(self.clock_usec())
-            self.tlog.write(b"".join(ts + bytes(m.get_msgbuf()) for m in good))
+            self._log_received(b"".join(ts + bytes(m.get_msgbuf()) for m in good))
         return good
 
     def fileno(self) -> int:
         return self.sock.fileno()
 
     def close(self) -> None:
+        self.flush_log()
         self.sock.close()
 
 

@@ -33,7 +33,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, BinaryIO, TextIO
+from typing import Any, BinaryIO, NamedTuple, TextIO
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
@@ -187,8 +187,9 @@ class BridgeLog:
         self.rows += 1
 
 
-@dataclass(frozen=True, slots=True)
-class ControlSample:
+class ControlSample(NamedTuple):
+    """The controller's last accepted command (a NamedTuple: immutable, cheap to build)."""
+
     time_usec: int
     motor_cmd: tuple[float, float, float, float]  # checked: finite, in [0, 1]
     armed: bool
@@ -230,6 +231,8 @@ class Bridge:
         self.spin_s = cfg.spin_wait_s if cfg.mode == "lockstep" else 0.0
         self._next_gcs_look = 0.0
         self.sim.spin_s = self.spin_s
+        # the actuator frame reaches the tlog after the state datagram it is answered with
+        self.sim.defer_received_log = True
         packer = self.sim.packer
         # the state frames are packed flat in wire order (Packer.frame_wire), checked here
         self._packers = {
@@ -682,6 +685,7 @@ class Bridge:
         try:
             return self.run_lockstep() if self.config.mode == "lockstep" else self.run_realtime()
         finally:
+            self.sim.flush_log()
             if self.csv is not None:
                 self.csv.flush()
             if self.tlog is not None:

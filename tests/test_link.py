@@ -1,11 +1,14 @@
 """fosmc_link.link helpers that are not about frames (those are in test_wire.py)."""
 
+import io
 import sys
+import tempfile
 
 import numpy as np
 import pytest
+from pymavlink import mavutil
 
-from fosmc_link.link import peak_rss_mib
+from fosmc_link.link import MavlinkEndpoint, peak_rss_mib
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc/self/status")
@@ -16,3 +19,40 @@ def test_peak_rss_follows_this_process_memory():
     after = peak_rss_mib()
     assert after >= before and after >= 60.0
     del block
+
+
+def test_a_deferred_receive_is_logged_before_the_next_send():
+    """The bridge writes an actuator frame's tlog record after answering it, in order."""
+    tlog = io.BytesIO()
+    clock = [1000]
+    a = MavlinkEndpoint(("127.0.0.1", 0), system_id=1, component_id=1, tlog=tlog,
+                        clock_usec=lambda: clock[0])
+    b = MavlinkEndpoint(("127.0.0.1", 0), system_id=1, component_id=191)
+    a.defer_received_log = True
+    heartbeat = [b.mav.heartbeat_encode(18, 8, 0, 0, 4)]
+    try:
+        b.send(heartbeat, a.address)
+        msgs, addr = a.receive(2.0)
+        assert [m.get_type() for m in msgs] == ["HEARTBEAT"]
+        assert tlog.getvalue() == b""  # held
+        clock[0] = 5000
+        a.send([a.mav.system_time_encode(0, 0)], addr)
+        stamps = [m._timestamp for m in tlog_messages(tlog.getvalue())]
+        assert stamps == [1000e-6, 5000e-6]  # the receive, then the send
+        b.send(heartbeat, a.address)
+        a.receive(2.0)
+        a.close()  # what is still held is written at close
+        assert len(tlog_messages(tlog.getvalue())) == 3
+    finally:
+        b.close()
+
+
+def tlog_messages(data: bytes) -> list:
+    with tempfile.NamedTemporaryFile(suffix=".tlog") as fh:
+        fh.write(data)
+        fh.flush()
+        log = mavutil.mavlink_connection(fh.name)
+        out = []
+        while (m := log.recv_match()) is not None:
+            out.append(m)
+        return out
