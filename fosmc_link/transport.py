@@ -131,7 +131,7 @@ class HilMavlinkLink:
         if not plausible(pos, vel, quat, rates):
             self.rejected_states += 1
             return None
-        if m.child_frame_id == mavlink2.MAV_FRAME_BODY_FRD:  # PX4's choice: rotate into NED
+        if m.child_frame_id == mavlink2.MAV_FRAME_BODY_FRD:  # as older PX4 sends it: into NED
             vel = rotate_frd_to_ned(quat, vel)
         last = self._accepted_usec
         if last is not None and not last <= t_usec <= last + self.max_gap_usec:
