@@ -12,13 +12,12 @@ the last command and counts it; the in-process runner stops the flight).
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple, Protocol
 
 import numpy as np
 
 from fosmc_link.fosmc import FosmcGains, FosmcLaw
-from fosmc_link.frames import VehicleState, read_only_vector
+from fosmc_link.frames import VehicleState, all_finite, read_only_vector
 from fosmc_link.mixer import Mixer
 from fosmc_link.model import QuadModel, rotor_speed_sum
 from fosmc_link.position_loop import PositionGains, PositionLoop
@@ -61,13 +60,16 @@ class Controller(Protocol):
 
 
 def check_finite(state: VehicleState, ref: FlatOutput) -> None:
-    if not state.is_finite():
-        raise NonFiniteStateError(f"non-finite vehicle state at t = {state.t_s}")
-    require_finite_reference(state.t_s, ref.position_m.tolist(), float(ref.yaw_rad))
+    """NonFiniteStateError unless `state` and `ref` are finite."""
+    require_finite(state.t_s, state.is_finite(), ref.position_m.tolist(), float(ref.yaw_rad))
 
 
-def require_finite_reference(t_s: float, position_m: list[float], yaw_rad: float) -> None:
-    if not (all(map(math.isfinite, position_m)) and math.isfinite(yaw_rad)):
+def require_finite(t_s: float, state_finite: bool, ref_position_m: list[float],
+                   ref_yaw_rad: float) -> None:
+    """`check_finite` for a caller that has tested the state and listed the reference."""
+    if not state_finite:
+        raise NonFiniteStateError(f"non-finite vehicle state at t = {t_s}")
+    if not all_finite(ref_yaw_rad, *ref_position_m):
         raise NonFiniteStateError(f"non-finite reference at t = {t_s}")
 
 
@@ -97,17 +99,14 @@ class FosmcController:
     def command(self, state: VehicleState, ref: FlatOutput) -> list[float]:
         """`update` up to the motor commands (u_1..u_4 as floats): the offboard process sends
         them first and asks `last_output` for the step's full record afterwards (issue 7)."""
-        isfinite = math.isfinite
         # floats from here on (issue 7: numpy on 4-vectors cost more than the arithmetic)
         pos, vel = state.position_m.tolist(), state.velocity_m_s.tolist()
         phi, theta, psi = euler = state.euler_rad.tolist()
         r_pos, r_vel = ref.position_m.tolist(), ref.velocity_m_s.tolist()
         r_yaw = float(ref.yaw_rad)
-        # check_finite on the lists the step reads anyway (VehicleState.is_finite's fields)
-        if not (isfinite(state.t_s) and all(map(isfinite, pos + vel + euler))
-                and all(map(isfinite, state.body_rate_rad_s.tolist()))):
-            raise NonFiniteStateError(f"non-finite vehicle state at t = {state.t_s}")
-        require_finite_reference(state.t_s, r_pos, r_yaw)
+        # VehicleState.is_finite's test on the lists the step reads anyway
+        require_finite(state.t_s, all_finite(state.t_s, *pos, *vel, *euler,
+                                             *state.body_rate_rad_s.tolist()), r_pos, r_yaw)
         r_acc = ref.acceleration_m_s2.tolist()
         att = self.position.update(pos, vel, r_pos, r_vel, r_acc, r_acc[2],
                                    (r_yaw, float(ref.yaw_rate_rad_s),

@@ -89,12 +89,14 @@ class VehicleState(NamedTuple):
         )
 
     def is_finite(self) -> bool:
-        isfinite = math.isfinite
-        return (isfinite(self.t_s)
-                and all(map(isfinite, self.position_m.tolist()))
-                and all(map(isfinite, self.velocity_m_s.tolist()))
-                and all(map(isfinite, self.euler_rad.tolist()))
-                and all(map(isfinite, self.body_rate_rad_s.tolist())))
+        """Time, position, velocity, attitude and body rates all finite (Eq. 5's rates follow
+        from them)."""
+        return all_finite(self.t_s, *self.position_m.tolist(), *self.velocity_m_s.tolist(),
+                          *self.euler_rad.tolist(), *self.body_rate_rad_s.tolist())
+
+
+def all_finite(*values: float) -> bool:
+    return all(map(math.isfinite, values))
 
 
 def _euler_floats(w: float, x: float, y: float, z: float) -> tuple[float, float, float]:

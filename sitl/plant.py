@@ -185,9 +185,9 @@ class JsbsimQuad:
             return n
 
         self._cmd_nodes = [node(f"fcs/motor-cmd-norm[{i}]") for i in range(4)]
-        self._force_nodes = [node(f"disturbance/force-{a}-n") for a in ("north", "east", "down")]
-        self._moment_nodes = [node(f"disturbance/moment-{a}-n_m") for a in ("roll", "pitch", "yaw")]
-        self._disturbance_nodes = tuple(self._force_nodes + self._moment_nodes)
+        self._disturbance_nodes = tuple(
+            [node(f"disturbance/force-{a}-n") for a in ("north", "east", "down")]
+            + [node(f"disturbance/moment-{a}-n_m") for a in ("roll", "pitch", "yaw")])
         truth = [
             "position/lat-geod-rad",
             "position/long-gc-rad",
@@ -283,6 +283,10 @@ class JsbsimQuad:
                 clamped = True
         if clamped:
             self.counters.clamped_commands += 1
+        self._hold(values)
+
+    def _hold(self, values: list[float]) -> None:
+        """Make checked `values` the command (through the motor lag, if any)."""
         self._last_cmd = values
         if self._lag_alpha is None:
             self._write(values)
@@ -302,17 +306,11 @@ class JsbsimQuad:
             raise PlantInputError("disturbance force and moment must have 3 values each")
         if not (np.all(np.isfinite(f)) and np.all(np.isfinite(m))):
             raise PlantInputError(f"disturbance must be finite, got {f.tolist()} {m.tolist()}")
-        for node, value in zip(self._force_nodes, f.tolist(), strict=True):
-            node.set_double_value(value)
-        for node, value in zip(self._moment_nodes, m.tolist(), strict=True):
-            node.set_double_value(value)
+        self.set_disturbance_values(f, m)
 
     def set_disturbance_values(self, force_ned_n: np.ndarray, moment_frd_n_m: np.ndarray) -> None:
         """`set_disturbance` for values already checked (the per-step hot path)."""
-        for node, value in zip(self._force_nodes, force_ned_n.tolist(), strict=True):
-            node.set_double_value(value)
-        for node, value in zip(self._moment_nodes, moment_frd_n_m.tolist(), strict=True):
-            node.set_double_value(value)
+        self.set_disturbance_floats((*force_ned_n.tolist(), *moment_frd_n_m.tolist()))
 
     def set_disturbance_floats(self, values: tuple[float, ...]) -> None:
         """Force NED (N) then moment FRD (N*m) as six checked floats (per physics step)."""
@@ -366,9 +364,7 @@ class JsbsimQuad:
     def step_checked(self, motor_cmd: list[float]) -> None:
         """`step` for four floats already checked to be in [0, 1] (what the fault path of
         `sitl.vehicle` gives): the same step without the checks."""
-        self._last_cmd = motor_cmd
-        if self._lag_alpha is None:
-            self._write(motor_cmd)
+        self._hold(motor_cmd)
         self.step(None)
 
     @property
