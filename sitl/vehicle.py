@@ -99,27 +99,23 @@ class SimulatedVehicle:
         # disturbances that offer it give their steps as six floats (no arrays)
         values_at = getattr(disturbance, "sim_values", None)
         values = faults.checked(motor_cmd)
-        fault = faults.apply_floats(t0, values)
-        self._tick = (t0, motor_cmd, fault)
         for k in range(n_steps):
-            if k:
-                t = plant.t_s
-                if not faults_static:
-                    fault = faults.apply_floats(t, values)
-            else:
-                t = t0
+            t = plant.t_s
+            # a static fault gives the same command all tick: the plant holds it (step(None))
+            new_fault = k == 0 or not faults_static
+            if new_fault:
+                fault = faults.apply_floats(t, values)
+                if k == 0:
+                    self._tick = (t0, motor_cmd, fault)
             if k == 0 or not dist_static:
                 if values_at is not None:
                     plant.set_disturbance_floats(values_at(t))
-                    self._last_dist = None
                 else:
                     dist = disturbance.evaluate(t)
                     if dist is not self._last_dist:
                         plant.set_disturbance_values(dist.force_ned_n, dist.moment_frd_n_m)
                         self._last_dist = dist
-            # a static fault gives the same command all tick: the plant holds it (step(None));
-            # the fault path gives checked floats in [0, 1] (FaultInjector.checked)
-            if k == 0 or not faults_static:
+            if new_fault:  # the fault path gives checked floats in [0, 1]
                 plant.step_checked(fault[0])
             else:
                 plant.step(None)
