@@ -118,7 +118,7 @@ class Offboard:
         stats = self.stats
         self.controller.reset()
         last_usec: int | None = None
-        last_cmd = np.zeros(4)
+        last_cmd: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
         armed = True
         bad_run = 0
         # lockstep makes the next state's time known: its reference is computed while the
@@ -168,7 +168,7 @@ class Offboard:
                     last_usec = sample.time_usec
                     continue
                 bad_run = 0
-                last_cmd = np.array(wire_cmd)  # what the wire carried
+                last_cmd = wire_cmd  # what the wire carried
                 last_usec = sample.time_usec
                 stats.ticks += 1
                 stats.t_end_s = state.t_s
