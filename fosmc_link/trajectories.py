@@ -35,6 +35,8 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from fosmc_link.frames import all_finite, read_only_vector
+
 __all__ = [
     "TRAJECTORY_KINDS",
     "Circle",
@@ -104,13 +106,6 @@ def _as_vec3(value: object, name: str) -> Vec3:
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must contain only finite numbers, got {value!r}")
     return (float(arr[0]), float(arr[1]), float(arr[2]))
-
-
-def _ro_vec(x: float, y: float, z: float) -> np.ndarray:
-    """Fresh read-only float64 (3,) array (fast path used inside ``update``)."""
-    arr = np.array((x, y, z), dtype=np.float64)
-    arr.flags.writeable = False
-    return arr
 
 
 def _check_time(t_s: float) -> float:
@@ -193,6 +188,37 @@ class FlatOutput:
     __hash__ = None  # type: ignore[assignment]
 
 
+def _flat(px: float, py: float, pz: float, vx: float, vy: float, vz: float,
+          ax: float, ay: float, az: float, jx: float, jy: float, jz: float,
+          sx: float, sy: float, sz: float,
+          yaw: float, yaw_rate: float, yaw_accel: float) -> FlatOutput:
+    """A FlatOutput from the 18 floats a trajectory computes (issue 7: update() runs every
+    control tick, and FlatOutput's checking constructor cost about 11 us of its 15).
+
+    The five vectors are read-only views of one buffer (`read_only_vector`); the values are
+    tested finite in one pass, and a non-finite one goes through the checking constructor,
+    which raises its usual ValueError."""
+    if not all_finite(px, py, pz, vx, vy, vz, ax, ay, az, jx, jy, jz, sx, sy, sz,
+                      yaw, yaw_rate, yaw_accel):
+        return FlatOutput((px, py, pz), (vx, vy, vz), (ax, ay, az), (jx, jy, jz),
+                          (sx, sy, sz), yaw, yaw_rate, yaw_accel)
+    b = read_only_vector(px, py, pz, vx, vy, vz, ax, ay, az, jx, jy, jz, sx, sy, sz)
+    out = _new_flat(FlatOutput)
+    _set(out, "position_m", b[0:3])
+    _set(out, "velocity_m_s", b[3:6])
+    _set(out, "acceleration_m_s2", b[6:9])
+    _set(out, "jerk_m_s3", b[9:12])
+    _set(out, "snap_m_s4", b[12:15])
+    _set(out, "yaw_rad", float(yaw))
+    _set(out, "yaw_rate_rad_s", float(yaw_rate))
+    _set(out, "yaw_accel_rad_s2", float(yaw_accel))
+    return out
+
+
+_new_flat = object.__new__
+_set = object.__setattr__
+
+
 @runtime_checkable
 class Trajectory(Protocol):
     """A pure reference trajectory in the paper world frame (x north, y west, z up)."""
@@ -208,8 +234,8 @@ class Trajectory(Protocol):
 
 
 def _rest_output(position: Vec3, yaw: float) -> FlatOutput:
-    zero = _ro_vec(0.0, 0.0, 0.0)
-    return FlatOutput(_ro_vec(*position), zero, zero, zero, zero, yaw, 0.0, 0.0)
+    x, y, z = position
+    return _flat(x, y, z, *(0.0,) * 12, yaw, 0.0, 0.0)
 
 
 # ---------------------------------------------------------------------------
@@ -357,15 +383,13 @@ class PaperHelix:
         e0, e1, e2, e3, e4 = _phasor_derivatives(th0, th1, th2, 0.0, 0.0)
         r = self.radius_m
         c = self.climb_rate_m_s
-        return FlatOutput(
-            _ro_vec(r * e0.real, r * e0.imag, c * t),
-            _ro_vec(r * e1.real, r * e1.imag, c),
-            _ro_vec(r * e2.real, r * e2.imag, 0.0),
-            _ro_vec(r * e3.real, r * e3.imag, 0.0),
-            _ro_vec(r * e4.real, r * e4.imag, 0.0),
-            self.yaw_rad,
-            0.0,
-            0.0,
+        return _flat(
+            r * e0.real, r * e0.imag, c * t,
+            r * e1.real, r * e1.imag, c,
+            r * e2.real, r * e2.imag, 0.0,
+            r * e3.real, r * e3.imag, 0.0,
+            r * e4.real, r * e4.imag, 0.0,
+            self.yaw_rad, 0.0, 0.0,
         )
 
 
@@ -411,15 +435,13 @@ class Circle:
         e0, e1, e2, e3, e4 = _phasor_derivatives(*_ramped_phase(t, self._omega, self.ramp_s))
         r = self.radius_m
         cx, cy, cz = self.center_m
-        return FlatOutput(
-            _ro_vec(cx + r * e0.real, cy + r * e0.imag, cz),
-            _ro_vec(r * e1.real, r * e1.imag, 0.0),
-            _ro_vec(r * e2.real, r * e2.imag, 0.0),
-            _ro_vec(r * e3.real, r * e3.imag, 0.0),
-            _ro_vec(r * e4.real, r * e4.imag, 0.0),
-            self.yaw_rad,
-            0.0,
-            0.0,
+        return _flat(
+            cx + r * e0.real, cy + r * e0.imag, cz,
+            r * e1.real, r * e1.imag, 0.0,
+            r * e2.real, r * e2.imag, 0.0,
+            r * e3.real, r * e3.imag, 0.0,
+            r * e4.real, r * e4.imag, 0.0,
+            self.yaw_rad, 0.0, 0.0,
         )
 
 
@@ -469,15 +491,13 @@ class FigureEight:
         ax = self.amplitude_x_m
         ay = self.amplitude_y_m
         cx, cy, cz = self.center_m
-        return FlatOutput(
-            _ro_vec(cx + ax * p[0].imag, cy + ay * q[0].imag, cz),
-            _ro_vec(ax * p[1].imag, ay * q[1].imag, 0.0),
-            _ro_vec(ax * p[2].imag, ay * q[2].imag, 0.0),
-            _ro_vec(ax * p[3].imag, ay * q[3].imag, 0.0),
-            _ro_vec(ax * p[4].imag, ay * q[4].imag, 0.0),
-            self.yaw_rad,
-            0.0,
-            0.0,
+        return _flat(
+            cx + ax * p[0].imag, cy + ay * q[0].imag, cz,
+            ax * p[1].imag, ay * q[1].imag, 0.0,
+            ax * p[2].imag, ay * q[2].imag, 0.0,
+            ax * p[3].imag, ay * q[3].imag, 0.0,
+            ax * p[4].imag, ay * q[4].imag, 0.0,
+            self.yaw_rad, 0.0, 0.0,
         )
 
 
@@ -682,15 +702,13 @@ class Waypoints:
         d4 = s4 / (T * T * T * T)
         y0 = self._yaws[k]
         dyaw = self._yaws[k + 1] - y0
-        return FlatOutput(
-            _ro_vec(p0[0] + dx * s, p0[1] + dy * s, p0[2] + dz * s),
-            _ro_vec(dx * d1, dy * d1, dz * d1),
-            _ro_vec(dx * d2, dy * d2, dz * d2),
-            _ro_vec(dx * d3, dy * d3, dz * d3),
-            _ro_vec(dx * d4, dy * d4, dz * d4),
-            y0 + dyaw * s,
-            dyaw * d1,
-            dyaw * d2,
+        return _flat(
+            p0[0] + dx * s, p0[1] + dy * s, p0[2] + dz * s,
+            dx * d1, dy * d1, dz * d1,
+            dx * d2, dy * d2, dz * d2,
+            dx * d3, dy * d3, dz * d3,
+            dx * d4, dy * d4, dz * d4,
+            y0 + dyaw * s, dyaw * d1, dyaw * d2,
         )
 
 

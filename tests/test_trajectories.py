@@ -36,6 +36,10 @@ def _waypoints(hold_s: float = 0.5) -> Waypoints:
     return Waypoints(WAYPOINT_POINTS, speed_m_s=1.5, hold_s=hold_s, yaw_rad=WAYPOINT_YAWS)
 
 
+_VECTORS = ("position_m", "velocity_m_s", "acceleration_m_s2", "jerk_m_s3", "snap_m_s4")
+_SCALARS = ("yaw_rad", "yaw_rate_rad_s", "yaw_accel_rad_s2")
+
+
 def _chains(out: FlatOutput) -> tuple[list[np.ndarray], list[float]]:
     vec = [
         out.position_m,
@@ -470,6 +474,31 @@ def test_flat_output_copies_writeable_input_and_validates() -> None:
     with pytest.raises(ValueError, match="yaw_rate_rad_s must be a finite"):
         FlatOutput(pos, zero, zero, zero, zero, 0, math.inf, 0)
 
+
+
+@pytest.mark.parametrize("traj", ALL_TRAJECTORIES, ids=lambda tr: type(tr).__name__)
+def test_fast_constructor_equals_the_checking_one(traj: Trajectory) -> None:
+    """update() builds its FlatOutput without the checking constructor (issue 7): the same
+    fields, values and types as FlatOutput(...) gives for the same numbers."""
+    for t in (0.0, 1.7, 12.3):
+        out = traj.update(t)
+        checked = FlatOutput(*(np.array(getattr(out, n)) for n in _VECTORS),
+                             out.yaw_rad, out.yaw_rate_rad_s, out.yaw_accel_rad_s2)
+        assert out == checked
+        assert all(type(getattr(out, n)) is float for n in _SCALARS)
+
+
+def test_fast_constructor_rejects_non_finite_values() -> None:
+    from fosmc_link.trajectories import _flat
+
+    good = [0.5] * 18
+    assert _flat(*good).yaw_accel_rad_s2 == 0.5
+    for i, name in ((2, "position_m"), (13, "snap_m_s4"), (16, "yaw_rate_rad_s")):
+        for bad in (math.nan, math.inf):
+            values = list(good)
+            values[i] = bad
+            with pytest.raises(ValueError, match=f"{name} must"):
+                _flat(*values)
 
 # ---------------------------------------------------------------------------
 # Factory
