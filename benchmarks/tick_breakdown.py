@@ -10,9 +10,9 @@ with perf_counter stamps (one list append per stamp, a few microseconds per tick
   SimulatedVehicle.run_tick (faults, disturbance, JSBSim steps), JsbsimQuad.truth (the 13
   values the controller needs), Bridge.state_frame (ODOMETRY), MavlinkEndpoint.send_frames
   (sendto + tlog);
-* controller: MavlinkEndpoint.parse (the state datagram), vehicle_state_from_truth,
-  FosmcController.command (the control step up to the motor commands; the offboard process
-  builds the step's ControlOutput after the send), HilMavlinkLink.send_motors.
+* controller: MavlinkEndpoint.parse (the state datagram), state_values_from_truth,
+  FosmcController.command_values (the control step up to the motor commands; the offboard
+  process builds the step's records after the send), HilMavlinkLink.send_motors.
 
 A tick's critical path is the bridge from the actuator datagram's parse to the state datagram's
 sendto, then the controller from the state datagram's parse to its sendto; what each process
@@ -62,8 +62,8 @@ if role == "bridge":
     from sitl.bridge import main
 else:
     from fosmc_link import controller, offboard, transport
-    wrap(offboard, "vehicle_state_from_truth", "vstate")
-    wrap(controller.FosmcController, "command", "control")
+    wrap(offboard, "state_values_from_truth", "vstate")
+    wrap(controller.FosmcController, "command_values", "control")
     wrap(transport.HilMavlinkLink, "send_motors", "motors")
     from fosmc_link.cli import main
 atexit.register(lambda: json.dump(rec, open(out, "w")))
@@ -74,8 +74,8 @@ BRIDGE_STEPS = [("parse", "actuator datagram parse"), ("handle", "handle_sim (ch
                 ("advance", "run_tick (faults, disturbance, JSBSim)"),
                 ("truth", "truth() (13 values)"), ("frames", "state frame (ODOMETRY pack)"),
                 ("send", "sendto state datagram + tlog")]
-CONTROLLER_STEPS = [("parse", "state datagram parse"), ("vstate", "VehicleState (Eq. 5)"),
-                    ("control", "FosmcController.command (the step)"),
+CONTROLLER_STEPS = [("parse", "state datagram parse"), ("vstate", "state floats (Eq. 5)"),
+                    ("control", "command_values (the step)"),
                     ("motors", "send_motors (pack + sendto)")]
 
 

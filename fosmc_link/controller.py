@@ -17,7 +17,7 @@ from typing import NamedTuple, Protocol
 import numpy as np
 
 from fosmc_link.fosmc import FosmcGains, FosmcLaw
-from fosmc_link.frames import VehicleState, all_finite, read_only_vector
+from fosmc_link.frames import VehicleState, all_finite, read_only_vector, state_values
 from fosmc_link.mixer import Mixer
 from fosmc_link.model import QuadModel, rotor_speed_sum
 from fosmc_link.position_loop import PositionGains, PositionLoop
@@ -99,26 +99,32 @@ class FosmcController:
     def command(self, state: VehicleState, ref: FlatOutput) -> list[float]:
         """`update` up to the motor commands (u_1..u_4 as floats): the offboard process sends
         them first and asks `last_output` for the step's full record afterwards (issue 7)."""
+        return self.command_values(state_values(state), ref)
+
+    def command_values(self, state: tuple[float, ...], ref: FlatOutput) -> list[float]:
+        """`command` on the state's 16 floats in VehicleState's field order (`state_values`,
+        `state_values_from_truth`): the offboard process builds the VehicleState record
+        after the send (issue 7)."""
         # floats from here on (issue 7: numpy on 4-vectors cost more than the arithmetic)
-        pos, vel = state.position_m.tolist(), state.velocity_m_s.tolist()
-        phi, theta, psi = euler = state.euler_rad.tolist()
+        (t_s, x, y, z, vx, vy, vz, phi, theta, psi, dphi, dtheta, dpsi,
+         p, q, r) = state
+        pos, vel = [x, y, z], [vx, vy, vz]
         r_pos, r_vel = ref.position_m.tolist(), ref.velocity_m_s.tolist()
         r_yaw = float(ref.yaw_rad)
-        # VehicleState.is_finite's test on the lists the step reads anyway
-        require_finite(state.t_s, all_finite(state.t_s, *pos, *vel, *euler,
-                                             *state.body_rate_rad_s.tolist()), r_pos, r_yaw)
+        # VehicleState.is_finite's test on the floats the step reads anyway
+        require_finite(t_s, all_finite(t_s, x, y, z, vx, vy, vz, phi, theta, psi, p, q, r),
+                       r_pos, r_yaw)
         r_acc = ref.acceleration_m_s2.tolist()
         att = self.position.update(pos, vel, r_pos, r_vel, r_acc, r_acc[2],
                                    (r_yaw, float(ref.yaw_rate_rad_s),
                                     float(ref.yaw_accel_rad_s2)))
-        dphi, dtheta, dpsi = state.euler_rate_rad_s.tolist()
         u, s, _, _ = self.law.step(
             [pos[2], phi, theta, psi], [vel[2], dphi, dtheta, dpsi],
             (r_pos[2], *att.euler_rad), (r_vel[2], *att.euler_rate_rad_s),
             (r_acc[2], *att.euler_accel_rad_s2), self._rotor_speed_sum)
         cmd, _, achieved, saturated, _ = self.mixer.allocate(*u)
         self._rotor_speed_sum = rotor_speed_sum(self.mixer.omega_from_cmd(cmd))
-        self._last = (state.t_s, cmd, u, achieved, saturated, s, att)
+        self._last = (t_s, cmd, u, achieved, saturated, s, att)
         return cmd
 
     def last_output(self) -> ControlOutput:

@@ -141,13 +141,14 @@ def read_only_vector(*values: float) -> np.ndarray:
     return np.frombuffer(_FLOAT64_STRUCTS[len(values)].pack(*values))
 
 
-def vehicle_state_from_truth(time_usec: int, position_ned_m, velocity_ned_m_s,
-                             quaternion_wxyz, body_rate_frd_rad_s) -> VehicleState:
-    """The controller's view of a ground-truth sample as MAVLink carries it (NED/FRD).
+def state_values_from_truth(time_usec: int, position_ned_m, velocity_ned_m_s,
+                            quaternion_wxyz, body_rate_frd_rad_s) -> tuple[float, ...]:
+    """The controller's view of a ground-truth sample as MAVLink carries it (NED/FRD), as the
+    16 floats of `VehicleState` in field order (time, then five 3-vectors, paper frame).
 
-    The same numbers as `VehicleState.from_ned` with `euler_from_quaternion`, on floats
-    (the controller's hot path; numpy on 3-vectors costs more than the arithmetic). The
-    arrays are read-only."""
+    The same numbers as `VehicleState.from_ned` with `euler_from_quaternion`, on floats: the
+    offboard process hands them to the control step before it builds the record (issue 7;
+    numpy on 3-vectors costs more than the arithmetic)."""
     n, e, d = position_ned_m
     vn, ve, vd = velocity_ned_m_s
     p, q, r = body_rate_frd_rad_s
@@ -155,7 +156,29 @@ def vehicle_state_from_truth(time_usec: int, position_ned_m, velocity_ned_m_s,
     roll, pitch, yaw = _euler_floats(float(w), float(x), float(y), float(z))
     # FRD in NED -> paper: y and z flipped (pitch and yaw change sign)
     theta, psi, p, q, r = -pitch, -yaw, float(p), -float(q), -float(r)
-    a = read_only_vector(float(n), -float(e), -float(d), float(vn), -float(ve), -float(vd),
-                         roll, theta, psi, *_euler_rates(roll, theta, p, q, r), p, q, r)
-    return VehicleState(t_s=time_usec * 1e-6, position_m=a[0:3], velocity_m_s=a[3:6],
+    return (time_usec * 1e-6, float(n), -float(e), -float(d), float(vn), -float(ve),
+            -float(vd), roll, theta, psi, *_euler_rates(roll, theta, p, q, r), p, q, r)
+
+
+def vehicle_state_from_values(values: tuple[float, ...]) -> VehicleState:
+    """The VehicleState of `state_values_from_truth`'s 16 floats (read-only arrays)."""
+    a = read_only_vector(*values[1:])
+    return VehicleState(t_s=values[0], position_m=a[0:3], velocity_m_s=a[3:6],
                         euler_rad=a[6:9], euler_rate_rad_s=a[9:12], body_rate_rad_s=a[12:15])
+
+
+def state_values(state: VehicleState) -> tuple[float, ...]:
+    """A VehicleState's 16 floats in field order (the inverse of vehicle_state_from_values)."""
+    return (float(state.t_s), *state.position_m.tolist(), *state.velocity_m_s.tolist(),
+            *state.euler_rad.tolist(), *state.euler_rate_rad_s.tolist(),
+            *state.body_rate_rad_s.tolist())
+
+
+def vehicle_state_from_truth(time_usec: int, position_ned_m, velocity_ned_m_s,
+                             quaternion_wxyz, body_rate_frd_rad_s) -> VehicleState:
+    """The controller's view of a ground-truth sample as MAVLink carries it (NED/FRD).
+
+    The same numbers as `VehicleState.from_ned` with `euler_from_quaternion`, on floats (the
+    controller's hot path). The arrays are read-only."""
+    return vehicle_state_from_values(state_values_from_truth(
+        time_usec, position_ned_m, velocity_ned_m_s, quaternion_wxyz, body_rate_frd_rad_s))

@@ -28,7 +28,7 @@ import numpy as np
 
 from fosmc_link.controller import Controller, ControlOutput, NonFiniteStateError
 from fosmc_link.factory import SpecError, build_controller, build_trajectory
-from fosmc_link.frames import VehicleState, vehicle_state_from_truth
+from fosmc_link.frames import VehicleState, state_values_from_truth, vehicle_state_from_values
 from fosmc_link.link import LinkError, peak_rss_mib, read_signing_key
 from fosmc_link.trajectories import FlatOutput, Trajectory
 from fosmc_link.transport import HilMavlinkLink, LinkLost, VehicleLink
@@ -127,7 +127,7 @@ class Offboard:
         next_usec: int | None = None
         next_ref: FlatOutput | None = None
         # a controller that can give its motor commands before its full record (FOSMC)
-        command = getattr(self.controller, "command", None)
+        command = getattr(self.controller, "command_values", None)
         if command is not None and not hasattr(self.controller, "last_output"):
             command = None
         start = time.perf_counter()
@@ -142,18 +142,20 @@ class Offboard:
                     stats.resent_states += 1
                     self.link.send_motors(sample.time_usec, last_cmd, armed)
                     continue
-                state = vehicle_state_from_truth(sample.time_usec, sample.position_ned_m,
+                values = state_values_from_truth(sample.time_usec, sample.position_ned_m,
                                                  sample.velocity_ned_m_s,
                                                  sample.quaternion_wxyz,
                                                  sample.body_rate_frd_rad_s)
                 ref = next_ref if sample.time_usec == next_usec else \
-                    self.trajectory.update(state.t_s)
+                    self.trajectory.update(values[0])
                 try:
-                    if command is not None:  # motors first, the step's record after the send
-                        wire_cmd = float32_command(command(state, ref))
+                    if command is not None:  # motors first, the records after the send
+                        wire_cmd = float32_command(command(values, ref))
                         self.link.send_motors(sample.time_usec, wire_cmd, armed)
+                        state = vehicle_state_from_values(values)
                         out = self.controller.last_output()  # type: ignore[attr-defined]
                     else:
+                        state = vehicle_state_from_values(values)
                         out = self.controller.update(state, ref)
                         wire_cmd = float32_command(out.motor_cmd.tolist())
                         self.link.send_motors(sample.time_usec, wire_cmd, armed)

@@ -8,7 +8,13 @@ import pytest
 from fosmc_link.controller import FosmcController, NonFiniteStateError
 from fosmc_link.flight import fly_in_process
 from fosmc_link.fosmc import preset
-from fosmc_link.frames import VehicleState
+from fosmc_link.frames import (
+    VehicleState,
+    euler_from_quaternion,
+    state_values,
+    state_values_from_truth,
+    vehicle_state_from_values,
+)
 from fosmc_link.mission import MissionError, mission_from_dict
 from fosmc_link.model import QuadModel
 from fosmc_link.offboard import EXIT_NONFINITE, EXIT_OK, MAX_NONFINITE, Offboard
@@ -153,3 +159,30 @@ def test_command_then_last_output_is_update():
     with pytest.raises(NonFiniteStateError):
         b.command(VehicleState.from_ned(1.0, (0, 0, math.nan), (0, 0, 0), (0, 0, 0),
                                         (0, 0, 0)), ref)
+
+
+def test_state_floats_are_the_vehicle_state():
+    """The offboard process steps the controller on state_values_from_truth's 16 floats and
+    builds the VehicleState after the send: the same numbers as VehicleState.from_ned, and
+    the same motor commands as command() on that record."""
+    a = FosmcController(MODEL, preset("tuned"), 0.004)
+    b = FosmcController(MODEL, preset("tuned"), 0.004)
+    ref = Hover((0.3, -0.2, 2.0)).update(0.0)
+    rng = np.random.default_rng(5)
+    for k in range(50):
+        q = rng.normal(0, 0.1, 4) + (1, 0, 0, 0)
+        q /= np.linalg.norm(q)
+        pos, vel, rates = rng.normal(0, 0.1, 3) + (0, 0, -2), rng.normal(0, 0.1, 3), \
+            rng.normal(0, 0.1, 3)
+        values = state_values_from_truth(4000 * k, pos.tolist(), vel.tolist(), q.tolist(),
+                                         rates.tolist())
+        assert len(values) == 16 and all(type(v) is float for v in values)
+        state = vehicle_state_from_values(values)
+        expected = VehicleState.from_ned(k * 0.004, pos, vel, euler_from_quaternion(q), rates)
+        for name in VehicleState._fields:
+            np.testing.assert_allclose(getattr(state, name), getattr(expected, name),
+                                       rtol=1e-12, atol=1e-15)
+        assert state_values(state) == values
+        assert b.command_values(values, ref) == a.command(state, ref)
+    with pytest.raises(NonFiniteStateError):
+        b.command_values((1.0, 0.0, 0.0, math.inf) + (0.0,) * 12, ref)
