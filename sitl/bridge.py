@@ -600,6 +600,8 @@ class Bridge:
         self.log.write(state, cmd, tick, armed, self.failsafe, self._pending_event)
         self._pending_event = ""
         self.send_gcs(state, tick.fault.motor_cmd)
+        if send_next:  # the next tick's disturbance, while the controller works
+            vehicle.prepare_tick(self.config.steps_per_tick)
         return new_state
 
     def run_lockstep(self) -> int:

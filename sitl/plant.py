@@ -372,6 +372,11 @@ class JsbsimQuad:
         """Simulation time as steps * dt (JSBSim's own sum of dt drifts by 1e-13 s)."""
         return self._steps * self.dt_s
 
+    @property
+    def steps(self) -> int:
+        """Physics steps taken since the last reset (t_s = steps * dt_s)."""
+        return self._steps
+
     def set_random_seed(self, seed: int) -> None:
         """Seed JSBSim's turbulence generator (same seed, same gusts)."""
         self._fdm["atmosphere/randomseed"] = int(seed)

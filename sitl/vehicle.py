@@ -70,6 +70,7 @@ class SimulatedVehicle:
         kind, speed, severity = turbulence
         self.plant.set_turbulence(kind, speed, severity)
         self._last_dist: object = None  # the disturbance sample last written to the plant
+        self._prepared: tuple[int, int, list[tuple[float, ...]]] | None = None  # prepare_tick
 
     @property
     def t_s(self) -> float:
@@ -96,8 +97,12 @@ class SimulatedVehicle:
         faults_static = faults.static_between(t0, t1)
         static = getattr(disturbance, "static_between", None)
         dist_static = static is not None and static(t0, t1)
-        # disturbances that offer it give their steps as six floats (no arrays)
+        # disturbances that offer it give their steps as six floats (no arrays), computed
+        # ahead by prepare_tick when it was called for this tick
         values_at = getattr(disturbance, "sim_values", None)
+        prepared, self._prepared = self._prepared, None
+        ahead = prepared[2] if prepared is not None and prepared[:2] == (plant.steps, n_steps) \
+            else None
         values = faults.checked(motor_cmd)
         for k in range(n_steps):
             t = plant.t_s
@@ -108,7 +113,9 @@ class SimulatedVehicle:
                 if k == 0:
                     self._tick = (t0, motor_cmd, fault)
             if k == 0 or not dist_static:
-                if values_at is not None:
+                if ahead is not None:
+                    plant.set_disturbance_floats(ahead[k])
+                elif values_at is not None:
                     plant.set_disturbance_floats(values_at(t))
                 else:
                     dist = disturbance.evaluate(t)
@@ -119,6 +126,18 @@ class SimulatedVehicle:
                 plant.step_checked(fault[0])
             else:
                 plant.step(None)
+
+    def prepare_tick(self, n_steps: int) -> None:
+        """Evaluate the disturbance for the next `run_tick` of `n_steps` now: the bridge calls
+        this after its send, while the controller works, which takes the evaluations off the
+        critical path (issue 7). The values are those run_tick would compute, at the same
+        times; a run_tick that starts elsewhere ignores them."""
+        values_at = getattr(self.disturbance, "sim_values", None)
+        if values_at is None:
+            self._prepared = None
+            return
+        first, dt = self.plant.steps, self.plant.dt_s
+        self._prepared = (first, n_steps, [values_at((first + k) * dt) for k in range(n_steps)])
 
     def tick_record(self) -> TickRecord:
         """The record of the last `run_tick` (values at its first physics step)."""

@@ -142,3 +142,41 @@ def test_roll_moment_on_the_plant_matches_d_phi():
             rates.append(plant.state().body_rate_frd_rad_s[0])  # paper roll = FRD roll
     slope = (rates[-1] - rates[5]) / (94 * 0.001)
     assert slope == pytest.approx(d_phi, rel=0.01)
+
+
+
+def _fly_ticks(prepare, disturbance=True) -> np.ndarray:  # noqa: ANN001
+    """60 ticks of 4 physics steps on a fixed command; the final state as one vector."""
+    from sitl.vehicle import SimulatedVehicle
+
+    v = SimulatedVehicle(P, disturbance=PaperSinusoid(P, amplitude=2.0, omega_rad_s=3.0)
+                         if disturbance else None,
+                         initial=InitialState(position_ned_m=(0.0, 0.0, -2.0)),
+                         terrain_below_home_m=100.0)
+    try:
+        for k in range(60):
+            prepare(v, k)
+            v.run_tick([0.5, 0.52, 0.5, 0.48], 4)
+        s = v.state()
+        return np.concatenate([s.position_ned_m, s.velocity_ned_m_s, s.quaternion_wxyz,
+                               s.body_rate_frd_rad_s])
+    finally:
+        v.close()
+
+
+def test_prepared_tick_flies_the_same_numbers():
+    """The bridge evaluates the next tick's disturbance ahead (SimulatedVehicle.prepare_tick,
+    issue 7): the flight is bit-identical to evaluating it inside run_tick, and values
+    prepared for another tick are not used."""
+    inline = _fly_ticks(lambda v, k: None)
+    np.testing.assert_array_equal(_fly_ticks(lambda v, k: v.prepare_tick(4)), inline)
+    # prepared for three steps, run for four: ignored, so still the same flight
+    np.testing.assert_array_equal(_fly_ticks(lambda v, k: v.prepare_tick(3)), inline)
+
+    def stale(v, k):  # noqa: ANN001, ANN202 -- prepared one tick behind, with wrong values
+        v.prepare_tick(4)
+        v._prepared = (v._prepared[0] - 4, 4, [(9.0,) * 6] * 4)
+
+    np.testing.assert_array_equal(_fly_ticks(stale), inline)
+    # the disturbance does act, so the comparisons above can fail
+    assert not np.array_equal(inline, _fly_ticks(lambda v, k: None, disturbance=False))
