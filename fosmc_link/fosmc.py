@@ -207,6 +207,14 @@ def wrap_angle(a: float) -> float:
     return math.remainder(a, math.tau)
 
 
+def _unit_clamp(x: float) -> float:
+    return -1.0 if x < -1.0 else 1.0 if x > 1.0 else x
+
+
+def _sign(x: float) -> float:
+    return 1.0 if x > 0.0 else -1.0 if x < 0.0 else 0.0
+
+
 @dataclass
 class FosmcLaw:
     """Streaming adaptive FOSMC. Call `update` (arrays) or `step` (floats) once per control
@@ -308,50 +316,76 @@ class FosmcLaw:
         om = rotor_speed_sum_rad_s
         z, phi, theta, psi = y
         dz, dphi, dtheta, dpsi = y_rate
-        err = [z - ref[0], phi - ref[1], theta - ref[2], wrap_angle(psi - ref[3])]
-        derr = [dz - ref_rate[0], dphi - ref_rate[1], dtheta - ref_rate[2], dpsi - ref_rate[3]]
-        ck = self._c_plus_k
-        s = [d + c * e for d, c, e in zip(derr, ck, err, strict=True)]
-        # clamps as conditional expressions: min(max()) costs 7x as much in CPython (issue 7)
-        sign_s = [(-1.0 if x < -1.0 else 1.0 if x > 1.0 else x) if il else
-                  (1.0 if si > 0.0 else -1.0 if si < 0.0 else 0.0)
-                  for si, il in zip(s, self._inv_layer, strict=True) for x in (si * il,)]
+        # the four channels (z, phi, theta, psi) written out: a third of the cost of zips
+        # and comprehensions in CPython (issue 7); the arithmetic is term for term the same
+        e0, e1, e2 = z - ref[0], phi - ref[1], theta - ref[2]
+        e3 = wrap_angle(psi - ref[3])
+        d0, d1, d2, d3 = (dz - ref_rate[0], dphi - ref_rate[1], dtheta - ref_rate[2],
+                          dpsi - ref_rate[3])
+        c0, c1, c2, c3 = self._c_plus_k
+        s0, s1, s2, s3 = d0 + c0 * e0, d1 + c1 * e1, d2 + c2 * e2, d3 + c3 * e3
+        # sign(s), or s / boundary layer clamped to [-1, 1] (clamps as conditional
+        # expressions: min(max()) costs 7x as much)
+        il0, il1, il2, il3 = self._inv_layer
+        sign_s = [_unit_clamp(s0 * il0) if il0 else _sign(s0),
+                  _unit_clamp(s1 * il1) if il1 else _sign(s1),
+                  _unit_clamp(s2 * il2) if il2 else _sign(s2),
+                  _unit_clamp(s3 * il3) if il3 else _sign(s3)]
         op = self._single_op
         if op is not None:
-            dsign = op.step(sign_s).tolist()
+            ds0, ds1, ds2, ds3 = op.step_floats(sign_s)
         else:
             dsign = [0.0] * 4
             for idx, op in self._groups:
-                for i, v in zip(idx, op.step([sign_s[i] for i in idx]).tolist(), strict=True):
+                for i, v in zip(idx, op.step_floats([sign_s[i] for i in idx]), strict=True):
                     dsign[i] = v
-        switching = [(-lim if x < -lim else lim if x > lim else x) + lin * si
-                     for lam, si, a, ds, lim, lin in zip(self._lam, s, self._alpha, dsign,
-                                                         self._sw_lim, self._lin, strict=True)
-                     for x in (lam * abs(si) ** a * ds,)]
-        dh = self._dist_hat
-        fh = self._fault_hat
+            ds0, ds1, ds2, ds3 = dsign
+        # lambda |s|^alpha D^beta sign(s), limited, plus the linear reaching term
+        lam0, lam1, lam2, lam3 = self._lam
+        a0, a1, a2, a3 = self._alpha
+        l0, l1, l2, l3 = self._sw_lim
+        k0, k1, k2, k3 = self._lin
+        x0, x1 = lam0 * abs(s0) ** a0 * ds0, lam1 * abs(s1) ** a1 * ds1
+        x2, x3 = lam2 * abs(s2) ** a2 * ds2, lam3 * abs(s3) ** a3 * ds3
+        switching = [(-l0 if x0 < -l0 else l0 if x0 > l0 else x0) + k0 * s0,
+                     (-l1 if x1 < -l1 else l1 if x1 > l1 else x1) + k1 * s1,
+                     (-l2 if x2 < -l2 else l2 if x2 > l2 else x2) + k2 * s2,
+                     (-l3 if x3 < -l3 else l3 if x3 > l3 else x3) + k3 * s3]
+        dh0, dh1, dh2, dh3 = self._dist_hat
+        fh0, fh1, fh2, fh3 = self._fault_hat
         # the bracketed terms of Eq. 37-40: acceleration each channel should have
-        common = [ra - c * d - sw - dhi
-                  for ra, c, d, sw, dhi in zip(ref_accel, ck, derr, switching, dh, strict=True)]
+        common0 = ref_accel[0] - c0 * d0 - switching[0] - dh0
+        common1 = ref_accel[1] - c1 * d1 - switching[1] - dh1
+        common2 = ref_accel[2] - c2 * d2 - switching[2] - dh2
+        common3 = ref_accel[3] - c3 * d3 - switching[3] - dh3
         cc = math.cos(phi) * math.cos(theta)
         cc_safe = math.copysign(max(abs(cc), 0.1), cc) if cc != 0.0 else 0.1
         u = [
-            m / cc_safe * (g0 + kdz * dz / m + common[0]) - fh[0],
+            m / cc_safe * (g0 + kdz * dz / m + common0) - fh0,
             ix * (cx * dtheta * dpsi + kax * dphi * abs(dphi) / ix
-                  + gx * om * dtheta + common[1]) - fh[1],
+                  + gx * om * dtheta + common1) - fh1,
             iy * (cy * dphi * dpsi + kay * dtheta * abs(dtheta) / iy
-                  - gy * om * dphi + common[2]) - fh[2],
+                  - gy * om * dphi + common2) - fh2,
             iz * (cz * dphi * dtheta + kaz * dpsi * abs(dpsi) / iz
-                  + common[3]) - fh[3],
+                  + common3) - fh3,
         ]
         # adaptive laws as rates, explicit Euler over the control period
         h = self.dt_s
-        scale = (cc, *self._fault_rate_scale)
-        self._fault_hat = [-lim if x < -lim else lim if x > lim else x
-                           for f, lf, si, sc, lim in zip(fh, self._l_fault, s, scale,
-                                                         self._f_lim, strict=True)
-                           for x in (f + h * (lf * si * sc),)]
-        self._dist_hat = [-lim if x < -lim else lim if x > lim else x
-                          for d, ld, si, lim in zip(dh, self._l_dist, s, self._d_lim, strict=True)
-                          for x in (d + h * ld * si,)]
-        return u, s, err, switching
+        sx, sy, sz = self._fault_rate_scale
+        lf0, lf1, lf2, lf3 = self._l_fault
+        fl0, fl1, fl2, fl3 = self._f_lim
+        f0, f1 = fh0 + h * (lf0 * s0 * cc), fh1 + h * (lf1 * s1 * sx)
+        f2, f3 = fh2 + h * (lf2 * s2 * sy), fh3 + h * (lf3 * s3 * sz)
+        self._fault_hat = [-fl0 if f0 < -fl0 else fl0 if f0 > fl0 else f0,
+                           -fl1 if f1 < -fl1 else fl1 if f1 > fl1 else f1,
+                           -fl2 if f2 < -fl2 else fl2 if f2 > fl2 else f2,
+                           -fl3 if f3 < -fl3 else fl3 if f3 > fl3 else f3]
+        ld0, ld1, ld2, ld3 = self._l_dist
+        dl0, dl1, dl2, dl3 = self._d_lim
+        g0_, g1_ = dh0 + h * ld0 * s0, dh1 + h * ld1 * s1
+        g2_, g3_ = dh2 + h * ld2 * s2, dh3 + h * ld3 * s3
+        self._dist_hat = [-dl0 if g0_ < -dl0 else dl0 if g0_ > dl0 else g0_,
+                          -dl1 if g1_ < -dl1 else dl1 if g1_ > dl1 else g1_,
+                          -dl2 if g2_ < -dl2 else dl2 if g2_ > dl2 else g2_,
+                          -dl3 if g3_ < -dl3 else dl3 if g3_ > dl3 else g3_]
+        return u, [s0, s1, s2, s3], [e0, e1, e2, e3], switching

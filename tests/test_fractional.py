@@ -317,6 +317,27 @@ def test_bad_values_raise_without_touching_state(cls: type) -> None:
     assert single.step(np.array([1.0])).shape == (1,)
 
 
+@pytest.mark.parametrize("cls", [FullMemoryGL, SoeGL])
+@pytest.mark.parametrize("beta", [0.0, 0.5, 0.9])
+def test_step_floats_equals_step(cls: type, beta: float) -> None:
+    """The control law's float path gives step()'s numbers exactly, across SoeGL's block
+    absorptions (1,000 steps), and rejects bad input without changing the state."""
+    a, b = cls(beta, 4e-3, channels=4), cls(beta, 4e-3, channels=4)
+    rng = np.random.default_rng(7)
+    for _ in range(1000):
+        v = rng.uniform(-1.0, 1.0, 4).tolist()
+        out = b.step_floats(v)
+        assert type(out) is list and all(type(x) is float for x in out)
+        assert out == a.step(np.array(v)).tolist()
+    for bad in ([1.0, 2.0, 3.0], [0.0, math.nan, 0.0, 0.0], [math.inf, 0.0, 0.0, 0.0],
+                [0.0, 0.0, 0.0, "x"], None):
+        with pytest.raises(ValueError, match="4 finite floats"):
+            b.step_floats(bad)  # type: ignore[arg-type]
+    assert b.n_steps == a.n_steps == 1000
+    v = [0.25, -0.5, 0.75, 1.0]
+    assert b.step_floats(v) == a.step(np.array(v)).tolist()
+
+
 def test_soe_run_rejects_bad_batches_without_touching_state() -> None:
     operator = SoeGL(0.3, 1e-3, channels=2)
     values = np.ones((50, 2))
