@@ -79,6 +79,20 @@ class CommandFilter:
         acc = [w2 * (t - xi) - 2 * w * vi for t, xi, vi in zip(target, x, v, strict=True)]
         return x, v, acc
 
+    def update2(self, t0: float, t1: float) -> tuple[float, ...]:
+        """`update` for a two-channel filter, written out (the position loop's hot path):
+        the same numbers, as (x0, x1, v0, v1, a0, a1)."""
+        if not self._started:
+            self.reset([t0, t1])
+        (a00, a01), (a10, a11) = self._a
+        b0, b1 = self._b
+        (p0, p1), (q0, q1) = self.x, self.v
+        x0, x1 = a00 * p0 + a01 * q0 + b0 * t0, a00 * p1 + a01 * q1 + b0 * t1
+        v0, v1 = a10 * p0 + a11 * q0 + b1 * t0, a10 * p1 + a11 * q1 + b1 * t1
+        self.x, self.v = [x0, x1], [v0, v1]
+        w2, w = self._w**2, self._w
+        return x0, x1, v0, v1, w2 * (t0 - x0) - 2 * w * v0, w2 * (t1 - x1) - 2 * w * v1
+
 
 class AttitudeCommand(NamedTuple):
     """The position loop's answer. A NamedTuple: immutable like a frozen dataclass, at a
@@ -95,11 +109,25 @@ class PositionLoop:
     """x, y tracking through roll and pitch references (paper frame), on floats."""
 
     def __init__(self, model: QuadModel, gains: PositionGains, dt_s: float) -> None:
-        self.model = model
-        self.gains = gains
+        self._model = model
+        self._gains = gains
         self.dt_s = dt_s
         self._filter = CommandFilter(gains.filter_omega_rad_s, dt_s, 2)
+        # the gains and model terms each step reads, looked up once (both are frozen)
+        kdx, kdy, _ = model.drag_coeff_n_s_m
+        self._terms = (gains.kp, gains.kd, gains.ki, model.mass_kg, kdx, kdy,
+                       model.gravity_m_s2, 0.2 * model.gravity_m_s2,
+                       math.tan(gains.max_tilt_rad))
         self.reset()
+
+    @property
+    def model(self) -> QuadModel:
+        return self._model
+
+    @property
+    def gains(self) -> PositionGains:
+        """Read at construction (the step uses terms computed from them then)."""
+        return self._gains
 
     @property
     def integral(self) -> np.ndarray:
@@ -115,14 +143,13 @@ class PositionLoop:
                ref_accel_m_s2: list[float], z_accel_wanted_m_s2: float,
                yaw_ref: tuple[float, float, float]) -> AttitudeCommand:
         """Vectors as sequences of floats (x, y, z; only x and y are used here)."""
-        g = self.gains
-        m = self.model.mass_kg
-        kdx, kdy, _ = self.model.drag_coeff_n_s_m
+        kp, kd, ki, m, kdx, kdy, gravity, floor, tan_max_tilt = self._terms
         ex, ey = ref_position_m[0] - position_m[0], ref_position_m[1] - position_m[1]
         dex, dey = ref_velocity_m_s[0] - velocity_m_s[0], ref_velocity_m_s[1] - velocity_m_s[1]
         ix, iy = self._integral
-        if g.ki > 0:
-            bound = g.integral_limit_m_s2 / g.ki
+        if ki > 0:
+            g = self.gains
+            bound = g.integral_limit_m_s2 / ki
             zone, h = g.integral_zone_m, self.dt_s
             # clamps as conditional expressions: a seventh of min(max())'s cost (issue 7)
             ix += (ex if abs(ex) < zone else 0.0) * h
@@ -130,16 +157,15 @@ class PositionLoop:
             ix = -bound if ix < -bound else bound if ix > bound else ix
             iy = -bound if iy < -bound else bound if iy > bound else iy
             self._integral = [ix, iy]
-        ax = (ref_accel_m_s2[0] + g.kp * ex + g.kd * dex + g.ki * ix
+        ax = (ref_accel_m_s2[0] + kp * ex + kd * dex + ki * ix
               + kdx * velocity_m_s[0] / m)
-        ay = (ref_accel_m_s2[1] + g.kp * ey + g.kd * dey + g.ki * iy
+        ay = (ref_accel_m_s2[1] + kp * ey + kd * dey + ki * iy
               + kdy * velocity_m_s[1] / m)
         # specific thrust wanted along world z (Eq. 9, third row), never below 20 % of g
-        az = z_accel_wanted_m_s2 + self.model.gravity_m_s2
-        floor = 0.2 * self.model.gravity_m_s2
+        az = z_accel_wanted_m_s2 + gravity
         az = floor if floor > az else az  # max(az, floor), NaN kept
         horizontal = math.hypot(ax, ay)
-        max_h = az * math.tan(g.max_tilt_rad)
+        max_h = az * tan_max_tilt
         tilt_limited = horizontal > max_h
         if tilt_limited:
             k = max_h / horizontal
@@ -153,11 +179,12 @@ class PositionLoop:
         sin_phi = a_side / thrust_acc
         phi_r = math.asin(-1.0 if sin_phi < -1.0 else 1.0 if sin_phi > 1.0 else sin_phi)
         theta_r = math.atan2(a_fwd, az)
-        value, rate, accel = self._filter.update([phi_r, theta_r])
+        phi_f, theta_f, dphi_f, dtheta_f, ddphi_f, ddtheta_f = self._filter.update2(phi_r,
+                                                                                   theta_r)
         return AttitudeCommand(
-            euler_rad=(value[0], value[1], psi),
-            euler_rate_rad_s=(rate[0], rate[1], dpsi),
-            euler_accel_rad_s2=(accel[0], accel[1], ddpsi),
+            euler_rad=(phi_f, theta_f, psi),
+            euler_rate_rad_s=(dphi_f, dtheta_f, dpsi),
+            euler_accel_rad_s2=(ddphi_f, ddtheta_f, ddpsi),
             accel_wanted_m_s2=(ax, ay),
             tilt_limited=tilt_limited,
         )
