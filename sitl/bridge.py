@@ -31,11 +31,11 @@ import select
 import signal
 import sys
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO, NamedTuple, TextIO
 
-import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
 from fosmc_link.link import LinkError, MavlinkEndpoint, peak_rss_mib, read_signing_key
@@ -49,7 +49,7 @@ from sitl.config import (
 )
 from sitl.faults import Fault, FaultError
 from sitl.impairment import LinkImpairment
-from sitl.plant import PlantState
+from sitl.plant import PlantState, plant_state_from_values, plant_state_values
 from sitl.vehicle import SimulatedVehicle
 
 ARMED = mavlink2.MAV_MODE_FLAG_SAFETY_ARMED  # 128
@@ -173,17 +173,18 @@ class BridgeLog:
         if fh is not None:
             fh.write(",".join(self.COLUMNS) + "\n")
 
-    def write(self, state: PlantState, cmd_in: np.ndarray, tick: Any, armed: bool,
-              failsafe: bool, event: str) -> None:
+    def write(self, state: tuple[float, ...], cmd_in: Sequence[float], tick: tuple,
+              armed: bool, failsafe: bool, event: str) -> None:
+        """One row: the state at the tick's start (JsbsimQuad.state_values), the command
+        held over the tick and what faults made of it (SimulatedVehicle.tick_values)."""
         if self.fh is None:
             return
-        f = tick.fault
+        t, n, e, d, vn, ve, vd, roll, pitch, yaw, _, _, _, _, p, q, r = state[:17]
+        applied, fault_u, dist, clipped, active = tick
         self.fh.write(self._fmt % (
-            state.t_s, *state.position_ned_m.tolist(), *state.velocity_ned_m_s.tolist(),
-            *state.euler_frd_rad.tolist(), *state.body_rate_frd_rad_s.tolist(),
-            *np.asarray(cmd_in, dtype=float).tolist(), *f.motor_cmd.tolist(),
-            *f.fault_u.tolist(), *tick.disturbance_paper_accel.tolist(), float(f.clipped),
-            float(armed), float(failsafe), ";".join(f.active), event))
+            t, n, e, d, vn, ve, vd, roll, pitch, yaw, p, q, r, *map(float, cmd_in), *applied,
+            *fault_u, *dist, float(clipped), float(armed), float(failsafe), ";".join(active),
+            event))
         self.rows += 1
 
 
@@ -269,67 +270,70 @@ class Bridge:
         return self._odometry(time_usec, *truth)
 
     def ground_truth_messages(self, s: PlantState) -> list[bytes]:
-        """The second datagram: HIL_STATE_QUATERNION every tick; HIL_SENSOR every tick and
-        HIL_GPS at 10 Hz when PX4's sensors are on (`px4_sensors`)."""
-        time_usec = round(s.t_s * 1e6)
-        q0, q1, q2, q3 = s.quaternion_wxyz.tolist()
-        p, q, r = s.body_rate_frd_rad_s.tolist()
-        vel_cm = [_int16(c * 100.0) for c in s.velocity_ned_m_s.tolist()]
-        acc_mg = [_int16(c / 9.80665 * 1000.0) for c in s.specific_force_frd_m_s2.tolist()]
-        ax, ay, az = s.air_velocity_ned_m_s.tolist()
+        """The second datagram of the state `s` (see ground_truth_frames)."""
+        return self.ground_truth_frames(plant_state_values(s))
+
+    def ground_truth_frames(self, v: tuple[float, ...]) -> list[bytes]:
+        """The second datagram, from `JsbsimQuad.state_values`' 30 floats: HIL_STATE_QUATERNION
+        every tick; HIL_SENSOR every tick and HIL_GPS at 10 Hz when PX4's sensors are on
+        (`px4_sensors`)."""
+        (t_s, _, _, _, vn, ve, vd, _, _, _, q0, q1, q2, q3, p, q, r, f0, f1, f2, _, _, _, _,
+         lat_deg, lon_deg, alt, ax, ay, az) = v
+        time_usec = round(t_s * 1e6)
+        vel_cm = [_int16(c * 100.0) for c in (vn, ve, vd)]
+        acc_mg = [_int16(c / 9.80665 * 1000.0) for c in (f0, f1, f2)]
         air_cm = min(65535, round(math.sqrt(ax * ax + ay * ay + az * az) * 100))
-        lat, lon = round(s.latitude_deg * 1e7), round(s.longitude_deg * 1e7)
-        alt_mm = round(s.altitude_m * 1000)
+        lat, lon = round(lat_deg * 1e7), round(lon_deg * 1e7)
+        alt_mm = round(alt * 1000)
         msgs = [self._packers["hil_state"].frame_wire(time_usec, q0, q1, q2, q3, p, q, r, lat,
                                                       lon, alt_mm, *vel_cm, air_cm, air_cm,
                                                       *acc_mg)]
         if self.config.px4_sensors:
-            msgs.append(self._hil_sensor(s, time_usec))
-            if s.t_s + 1e-9 >= self._next_gps:
+            msgs.append(self._hil_sensor(v, time_usec))
+            if t_s + 1e-9 >= self._next_gps:
                 self._next_gps += GPS_PERIOD_S
-                msgs.append(self._hil_gps(s, time_usec, lat, lon, alt_mm))
+                msgs.append(self._hil_gps(v, time_usec, lat, lon, alt_mm))
         return msgs
 
-    def _hil_sensor(self, s: PlantState, time_usec: int):
-        w, x, y, z = s.quaternion_wxyz.tolist()
+    def _hil_sensor(self, v: tuple[float, ...], time_usec: int):
+        w, x, y, z = v[10:14]
         bn, be, bd = EARTH_FIELD_NED_GAUSS
         # the Earth's field rotated from NED into FRD (transpose of body-to-NED)
         mag_x = (1 - 2 * (y * y + z * z)) * bn + 2 * (x * y + w * z) * be + 2 * (x * z - w * y) * bd
         mag_y = 2 * (x * y - w * z) * bn + (1 - 2 * (x * x + z * z)) * be + 2 * (y * z + w * x) * bd
         mag_z = 2 * (x * z + w * y) * bn + 2 * (y * z - w * x) * be + (1 - 2 * (x * x + y * y)) * bd
-        alt = s.altitude_m
+        alt = v[26]
         temp_k = 288.15 - 0.0065 * alt
         pressure_hpa = 1013.25 * (temp_k / 288.15) ** 5.2558
-        f0, f1, f2 = s.specific_force_frd_m_s2.tolist()
-        g0, g1, g2 = s.body_rate_frd_rad_s.tolist()
+        g0, g1, g2, f0, f1, f2 = v[14:20]
         return self._packers["sensor"].frame(
             time_usec, f0, f1, f2, g0, g1, g2, mag_x, mag_y, mag_z,
             pressure_hpa, 0.0, alt, temp_k - 273.15, 0x1FFF)
 
-    def _hil_gps(self, s: PlantState, time_usec: int, lat: int, lon: int, alt_mm: int):
-        v = s.velocity_ned_m_s
-        ground = math.hypot(v[0], v[1])
-        cog = round((math.degrees(math.atan2(v[1], v[0])) % 360) * 100) if ground > 0.1 else 65535
-        vn, ve, vd = (max(-32767, min(32767, round(c * 100))) for c in v)
+    def _hil_gps(self, v: tuple[float, ...], time_usec: int, lat: int, lon: int, alt_mm: int):
+        vel = v[4:7]
+        ground = math.hypot(vel[0], vel[1])
+        cog = round((math.degrees(math.atan2(vel[1], vel[0])) % 360) * 100) \
+            if ground > 0.1 else 65535
+        vn, ve, vd = (max(-32767, min(32767, round(c * 100))) for c in vel)
         return self._packers["gps"].frame(time_usec, 3, lat, lon, alt_mm, 50, 80,
                                           min(65534, round(ground * 100)), vn, ve, vd, cog, 12)
 
-    def send_state(self, s: PlantState) -> None:
-        """Both datagrams of the state `s` (the first tick, resends, real time)."""
-        truth = (*s.position_ned_m.tolist(), *s.quaternion_wxyz.tolist(),
-                 *s.velocity_ned_m_s.tolist(), *s.body_rate_frd_rad_s.tolist())
-        self.send_truth(round(s.t_s * 1e6), truth)
-        self.send_ground_truth(s)
+    def send_state(self, v: tuple[float, ...]) -> None:
+        """Both datagrams of the state `v` (`JsbsimQuad.state_values`: the first tick,
+        resends, real time)."""
+        self.send_truth(round(v[0] * 1e6), (*v[1:4], *v[10:14], *v[4:7], *v[14:17]))
+        self.send_ground_truth(v)
 
     def send_truth(self, time_usec: int, truth: tuple[float, ...]) -> None:
         """The state datagram (ODOMETRY), the one the controller waits for."""
         if self.controller_addr is not None:
             self._send_to_controller([self.state_frame(time_usec, truth)])
 
-    def send_ground_truth(self, s: PlantState) -> None:
+    def send_ground_truth(self, v: tuple[float, ...]) -> None:
         """The second datagram: sent while the controller already works on the first."""
         if self.controller_addr is not None:
-            self._send_to_controller(self.ground_truth_messages(s))
+            self._send_to_controller(self.ground_truth_frames(v))
 
     def _send_to_controller(self, msgs: list[bytes]) -> None:
         if self.impairment is not None:
@@ -347,13 +351,17 @@ class Bridge:
                 self.handle_sim(msgs, addr)
 
     # -- ground station ------------------------------------------------------------
-    def send_gcs(self, s: PlantState, motors_out: np.ndarray) -> None:
+    def send_gcs(self, v: tuple[float, ...], motors_out: Sequence[float]) -> None:
+        """Ground-station telemetry that is due at the state `v` (state_values' floats)."""
         if not self.gcs_peers:
             return
-        t = s.t_s
+        t = v[0]
+        due = [k for k, nxt in self._next_gcs.items() if t + 1e-9 >= nxt]
+        if not due:
+            return
+        s = plant_state_from_values(v)
         mav = self.gcs.mav
         msgs = []
-        due = [k for k, nxt in self._next_gcs.items() if t + 1e-9 >= nxt]
         for k in due:
             self._next_gcs[k] += GCS_PERIODS_S[k]
             t_ms = round(t * 1000)
@@ -576,7 +584,7 @@ class Bridge:
             if now >= next_hb:  # let ground stations see the vehicle while we wait
                 next_hb = now + 1.0
                 self._next_gcs["HEARTBEAT"] = 0.0
-                self.send_gcs(self.vehicle.state(), np.zeros(4))
+                self.send_gcs(self.vehicle.plant.state_values(), (0.0,) * 4)
             self.poll(0.1)
         return self.controller_addr is not None
 
@@ -585,21 +593,24 @@ class Bridge:
             return (0.0, 0.0, 0.0, 0.0), False
         return self.latest.motor_cmd, True
 
-    def _step(self, state: PlantState, send_next: bool = False) -> PlantState:
-        """Advance one tick; with `send_next` the next state goes out before this tick is
-        logged, so the logging overlaps the controller's work (lockstep)."""
+    def _step(self, state: tuple[float, ...], send_next: bool = False) -> tuple[float, ...]:
+        """Advance one tick from the state `state` (state_values' floats) and return the new
+        one; with `send_next` the new state goes out before this tick is logged, so the
+        logging overlaps the controller's work (lockstep)."""
         cmd, armed = self._command_now()
         vehicle = self.vehicle
         vehicle.run_tick(cmd, self.config.steps_per_tick)
         if send_next:  # the controller waits for these 13 floats only: send them first
             self.send_truth(self._sim_usec(), vehicle.plant.truth())
-        tick = vehicle.tick_record()
-        new_state = vehicle.state()
+        # the rest on floats: the arrays of PlantState and TickRecord cost more than their
+        # use here (issue 7)
+        new_state = vehicle.plant.state_values()
         if send_next:
             self.send_ground_truth(new_state)
+        tick = vehicle.tick_values()
         self.log.write(state, cmd, tick, armed, self.failsafe, self._pending_event)
         self._pending_event = ""
-        self.send_gcs(state, tick.fault.motor_cmd)
+        self.send_gcs(state, tick[0])
         if send_next:  # the next tick's disturbance, while the controller works
             vehicle.prepare_tick(self.config.steps_per_tick)
         return new_state
@@ -609,7 +620,7 @@ class Bridge:
         if not self.wait_for_controller():
             _log(f"no controller after {cfg.peer_timeout_s:g} s: giving up")
             return EXIT_PEER_LOST
-        state = self.vehicle.state()
+        state = self.vehicle.plant.state_values()
         k = 0
         self.send_state(state)
         while (cfg.n_ticks is None or k < cfg.n_ticks) and not self._stop:
@@ -643,7 +654,7 @@ class Bridge:
     def run_realtime(self) -> int:
         cfg = self.config
         self.wait_for_controller()  # in real time we fly on (motors off) without one
-        state = self.vehicle.state()
+        state = self.vehicle.plant.state_values()
         tick_s = 1.0 / cfg.control_hz / cfg.speed_factor
         start = time.monotonic()
         last_cmd_wall = start
@@ -675,8 +686,8 @@ class Bridge:
         self._finish(state)
         return EXIT_OK
 
-    def _finish(self, state: PlantState) -> None:
-        text = f"flight complete t={state.t_s:.3f}"
+    def _finish(self, state: tuple[float, ...]) -> None:
+        text = f"flight complete t={state[0]:.3f}"
         if self.controller_addr is not None:
             self.sim.send([self.sim.mav.statustext_encode(mavlink2.MAV_SEVERITY_NOTICE,
                                                           text.encode())], self.controller_addr)

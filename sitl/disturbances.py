@@ -182,6 +182,13 @@ class PaperSinusoid:
         a = read_only_vector(*self._scaled(s), *(m * s for m in self._mask_values))
         return DisturbanceSample(a[0:3], a[3:6], a[6:12])
 
+    def paper_values(self, t_s: float) -> tuple[float, ...]:
+        """`evaluate(t_s).paper_accel` as six floats (the bridge's log, every tick)."""
+        if t_s < self.start_s:
+            return _ZERO_VALUES
+        s = self._signal(t_s)
+        return tuple(m * s for m in self._mask_values)
+
     def sim_values(self, t_s: float) -> tuple[float, ...]:
         """Force NED (N) and moment FRD (N*m) at `t_s` as six floats: the same numbers as
         `evaluate`, without its arrays (called at every physics step)."""

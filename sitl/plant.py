@@ -112,6 +112,26 @@ class PlantState(NamedTuple):
     air_velocity_ned_m_s: np.ndarray = _STILL_AIR
 
 
+def plant_state_from_values(v: tuple[float, ...]) -> PlantState:
+    """The PlantState of `JsbsimQuad.state_values`' 30 floats (read-only array views of one
+    bytes-backed buffer: a fifth of the cost of eight np.array calls)."""
+    a = read_only_vector(*v[1:24], *v[27:30])
+    return PlantState(
+        t_s=v[0], position_ned_m=a[0:3], velocity_ned_m_s=a[3:6], euler_frd_rad=a[6:9],
+        quaternion_wxyz=a[9:13], body_rate_frd_rad_s=a[13:16],
+        specific_force_frd_m_s2=a[16:19], rotor_omega_rad_s=a[19:23], latitude_deg=v[24],
+        longitude_deg=v[25], altitude_m=v[26], air_velocity_ned_m_s=a[23:26])
+
+
+def plant_state_values(s: PlantState) -> tuple[float, ...]:
+    """A PlantState as `JsbsimQuad.state_values` gives it (the inverse of the above)."""
+    return (float(s.t_s), *s.position_ned_m.tolist(), *s.velocity_ned_m_s.tolist(),
+            *s.euler_frd_rad.tolist(), *s.quaternion_wxyz.tolist(),
+            *s.body_rate_frd_rad_s.tolist(), *s.specific_force_frd_m_s2.tolist(),
+            *s.rotor_omega_rad_s.tolist(), float(s.latitude_deg), float(s.longitude_deg),
+            float(s.altitude_m), *np.asarray(s.air_velocity_ned_m_s, dtype=float).tolist())
+
+
 @dataclass(slots=True)
 class InputCounters:
     """Commands the plant clamped to [0, 1] (it never uses a value outside)."""
@@ -415,21 +435,21 @@ class JsbsimQuad:
         readings: the bridge's critical path (issue 7)."""
         return self._kinematics()[:13]
 
-    def state(self) -> PlantState:
+    def state_values(self) -> tuple[float, ...]:
+        """`state()` as 30 floats: PlantState's fields in order, each array spread out
+        (t_s, position 3, velocity 3, euler 3, quaternion 4, body rates 3, specific force 3,
+        rotor speeds 4, latitude_deg, longitude_deg, altitude_m, air velocity 3). The bridge
+        logs and sends these every tick without building the arrays (issue 7)."""
         (north, east, down, qw, qx, qy, qz, vn, ve, vd, p, q, r, roll, pitch, yaw, lat, lon,
          h) = self._kinematics()
         ax, ay, az, wn, we, wd, o1, o2, o3, o4 = (n.get_double_value() for n in self._extra_nodes)
-        # views of one read-only, bytes-backed buffer: a fifth of eight np.array calls
-        a = read_only_vector(north, east, down, vn, ve, vd, roll, pitch, yaw, qw, qx, qy, qz,
-                             p, q, r, ax * FT_M, ay * FT_M, az * FT_M, o1, o2, o3, o4,
-                             vn - wn * FT_M, ve - we * FT_M, vd - wd * FT_M)
-        return PlantState(
-            t_s=self._steps * self.dt_s, position_ned_m=a[0:3], velocity_ned_m_s=a[3:6],
-            euler_frd_rad=a[6:9], quaternion_wxyz=a[9:13], body_rate_frd_rad_s=a[13:16],
-            specific_force_frd_m_s2=a[16:19], rotor_omega_rad_s=a[19:23],
-            latitude_deg=math.degrees(lat), longitude_deg=math.degrees(lon), altitude_m=h,
-            air_velocity_ned_m_s=a[23:26],
-        )
+        return (self._steps * self.dt_s, north, east, down, vn, ve, vd, roll, pitch, yaw,
+                qw, qx, qy, qz, p, q, r, ax * FT_M, ay * FT_M, az * FT_M, o1, o2, o3, o4,
+                math.degrees(lat), math.degrees(lon), h,
+                vn - wn * FT_M, ve - we * FT_M, vd - wd * FT_M)
+
+    def state(self) -> PlantState:
+        return plant_state_from_values(self.state_values())
 
     def property(self, name: str) -> float:
         """Read any JSBSim property (slow path, for tests and diagnostics)."""
