@@ -247,7 +247,10 @@ class Bridge:
                 ("time_usec", *(f"attitude_quaternion[{i}]" for i in range(4)), "rollspeed",
                  "pitchspeed", "yawspeed", "lat", "lon", "alt", "vx", "vy", "vz",
                  "ind_airspeed", "true_airspeed", "xacc", "yacc", "zacc")),
-            "sensor": packer(mavlink2.MAVLink_hil_sensor_message),
+            "sensor": packer(mavlink2.MAVLink_hil_sensor_message).require_wire_order(
+                ("time_usec", "xacc", "yacc", "zacc", "xgyro", "ygyro", "zgyro", "xmag", "ymag",
+                 "zmag", "abs_pressure", "diff_pressure", "pressure_alt", "temperature",
+                 "fields_updated")),
             "gps": packer(mavlink2.MAVLink_hil_gps_message),
         }
         self._odometry = self._packers["odometry"].with_fixed_tail(ODOMETRY_TAIL)
@@ -306,7 +309,7 @@ class Bridge:
         temp_k = 288.15 - 0.0065 * alt
         pressure_hpa = 1013.25 * (temp_k / 288.15) ** 5.2558
         g0, g1, g2, f0, f1, f2 = v[14:20]
-        return self._packers["sensor"].frame(
+        return self._packers["sensor"].frame_wire(
             time_usec, f0, f1, f2, g0, g1, g2, mag_x, mag_y, mag_z,
             pressure_hpa, 0.0, alt, temp_k - 273.15, 0x1FFF)
 

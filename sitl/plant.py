@@ -381,6 +381,31 @@ class JsbsimQuad:
         self._fdm.run()
         self._steps += 1
 
+    def run_disturbed(self, motor_cmd: list[float],
+                      disturbance: list[tuple[float, ...]]) -> None:
+        """One step per entry of `disturbance` (six floats each, as set_disturbance_floats
+        takes them, set before its step), holding `motor_cmd` (four floats already checked
+        to be in [0, 1]): `step_checked` then `step(None)`s, in one call. The bridge's tick
+        (issue 7): the same physics, without a method call and its lookups per step."""
+        self._hold(motor_cmd)
+        n0, n1, n2, n3, n4, n5 = self._disturbance_nodes
+        run = self._fdm.run
+        lag = self._lag_alpha
+        for fn, fe, fd, mr, mp, my in disturbance:
+            n0.set_double_value(fn)
+            n1.set_double_value(fe)
+            n2.set_double_value(fd)
+            n3.set_double_value(mr)
+            n4.set_double_value(mp)
+            n5.set_double_value(my)
+            if lag is not None:
+                lagged = self._lagged
+                for i, target in enumerate(self._last_cmd):
+                    lagged[i] += lag * (target - lagged[i])
+                self._write(lagged)
+            run()
+            self._steps += 1
+
     def step_checked(self, motor_cmd: list[float]) -> None:
         """`step` for four floats already checked to be in [0, 1] (what the fault path of
         `sitl.vehicle` gives): the same step without the checks."""

@@ -107,6 +107,11 @@ class SimulatedVehicle:
         ahead = prepared[2] if prepared is not None and prepared[:2] == (plant.steps, n_steps) \
             else None
         values = faults.checked(motor_cmd)
+        if ahead is not None and faults_static:  # the bridge's usual tick: one plant call
+            fault = faults.apply_floats(t0, values)
+            self._tick = (t0, motor_cmd, fault)
+            plant.run_disturbed(fault[0], ahead)
+            return
         for k in range(n_steps):
             t = plant.t_s
             # a static fault gives the same command all tick: the plant holds it (step(None))

@@ -145,11 +145,12 @@ def test_roll_moment_on_the_plant_matches_d_phi():
 
 
 
-def _fly_ticks(prepare, disturbance=True) -> np.ndarray:  # noqa: ANN001
+def _fly_ticks(prepare, disturbance=True, params=P, faults=()) -> np.ndarray:  # noqa: ANN001
     """60 ticks of 4 physics steps on a fixed command; the final state as one vector."""
     from sitl.vehicle import SimulatedVehicle
 
-    v = SimulatedVehicle(P, disturbance=PaperSinusoid(P, amplitude=2.0, omega_rad_s=3.0)
+    v = SimulatedVehicle(params, faults=faults,
+                         disturbance=PaperSinusoid(params, amplitude=2.0, omega_rad_s=3.0)
                          if disturbance else None,
                          initial=InitialState(position_ned_m=(0.0, 0.0, -2.0)),
                          terrain_below_home_m=100.0)
@@ -180,3 +181,27 @@ def test_prepared_tick_flies_the_same_numbers():
     np.testing.assert_array_equal(_fly_ticks(stale), inline)
     # the disturbance does act, so the comparisons above can fail
     assert not np.array_equal(inline, _fly_ticks(lambda v, k: None, disturbance=False))
+
+
+@pytest.mark.parametrize("case", ["motor lag", "static fault", "fault starting mid-tick",
+                                  "drifting fault"])
+def test_prepared_tick_with_lag_and_faults(case: str) -> None:
+    """The prepared tick runs the plant in one call (JsbsimQuad.run_disturbed) when the
+    faults cannot change within it, and step by step otherwise: both give the numbers of
+    the unprepared tick, with a motor lag and with faults that start inside a tick or
+    drift."""
+    from sitl.faults import Fault
+
+    params, faults = P, ()
+    if case == "motor lag":
+        params = P.with_overrides({"motor_time_constant_s": 0.02})
+    elif case == "static fault":
+        faults = (Fault("motor2", "loss_of_effectiveness", 0.0, rho=0.6),)
+    elif case == "fault starting mid-tick":
+        faults = (Fault("U1", "loss_of_effectiveness", 0.1014, rho=0.7),)
+    else:
+        faults = (Fault("motor3", "drift", 0.05, rate=0.5),)
+    inline = _fly_ticks(lambda v, k: None, params=params, faults=faults)
+    ahead = _fly_ticks(lambda v, k: v.prepare_tick(4), params=params, faults=faults)
+    np.testing.assert_array_equal(ahead, inline)
+    assert not np.array_equal(inline, _fly_ticks(lambda v, k: None))  # the case matters
