@@ -17,11 +17,15 @@ with perf_counter stamps (one list append per stamp, a few microseconds per tick
 A tick's critical path is the bridge from the actuator datagram's parse to the state datagram's
 sendto, then the controller from the state datagram's parse to its sendto; what each process
 does after its send (the full state, the tick's record, logging, the ground-truth datagram, the
-next reference) overlaps the other's work. Figures: medians over the ticks after the first
-1,000; the period is the median of 500-tick block means (the fastest block beside it), from the
-controller's sends. The same functions measured alone in one process (bench_controller.py,
-bench_plant.py) run faster than inside the ping-pong: compare them with these. Nothing here is
-pass/fail.
+next reference) overlaps the other's work, and is timed too. When that work outlasts the
+other process's critical path, the next datagram waits for it: the last lines say, for each
+direction, how often the receiver was still busy when the datagram left and by how much on
+average (both processes stamp with CLOCK_MONOTONIC, so their stamps compare). That tells which
+process bounds the period: the two critical paths in sequence, or one process's whole tick.
+Figures: medians over the ticks after the first 1,000; the period is the median of 500-tick
+block means (the fastest block beside it), from the controller's sends. The same functions
+measured alone in one process (bench_controller.py, bench_plant.py) run faster than inside the
+ping-pong: compare them with these. Nothing here is pass/fail.
 """
 
 from __future__ import annotations
@@ -50,8 +54,19 @@ def wrap(obj, name, tag):
         return r
     setattr(obj, name, w)
 from fosmc_link import link
-wrap(link.MavlinkEndpoint, "parse", "parse")
+_parse = link.MavlinkEndpoint.parse
+def parse(self, data):  # tagged by what it held: the lockstep frame, or anything else
+    t0 = pc()
+    r = _parse(self, data)
+    t1 = pc()
+    name = type(r[0]).__name__.upper() if r else ""
+    tag = "parse" if ("ODOMETRY" in name or "ACTUATOR" in name) else "other"
+    rec.append((tag + "0", t0))
+    rec.append((tag + "1", t1))
+    return r
+link.MavlinkEndpoint.parse = parse
 wrap(link.MavlinkEndpoint, "send_frames", "send")
+wrap(link.MavlinkEndpoint, "receive", "recv")
 out, role = sys.argv[1], sys.argv[2]
 if role == "bridge":
     from sitl import bridge, plant, vehicle
@@ -59,12 +74,23 @@ if role == "bridge":
     wrap(vehicle.SimulatedVehicle, "run_tick", "advance")
     wrap(plant.JsbsimQuad, "truth", "truth")
     wrap(bridge.Bridge, "state_frame", "frames")
+    wrap(plant.JsbsimQuad, "state_values", "xstate")
+    wrap(bridge.Bridge, "send_ground_truth", "xgt")
+    wrap(vehicle.SimulatedVehicle, "tick_values", "xtick")
+    wrap(bridge.BridgeLog, "write", "xlog")
+    wrap(bridge.Bridge, "send_gcs", "xgcs")
+    wrap(vehicle.SimulatedVehicle, "prepare_tick", "xprep")
     from sitl.bridge import main
 else:
     from fosmc_link import controller, offboard, transport
     wrap(offboard, "state_values_from_truth", "vstate")
     wrap(controller.FosmcController, "command_values", "control")
     wrap(transport.HilMavlinkLink, "send_motors", "motors")
+    wrap(offboard, "vehicle_state_from_values", "xstate")
+    wrap(controller.FosmcController, "last_output", "xout")
+    wrap(offboard, "controller_row", "xrow")
+    from fosmc_link import trajectories
+    wrap(trajectories.PaperHelix, "update", "xref")
     from fosmc_link.cli import main
 atexit.register(lambda: json.dump(rec, open(out, "w")))
 sys.exit(main(sys.argv[3:]))
@@ -74,6 +100,12 @@ BRIDGE_STEPS = [("parse", "actuator datagram parse"), ("handle", "handle_sim (ch
                 ("advance", "run_tick (faults, disturbance, JSBSim)"),
                 ("truth", "truth() (13 values)"), ("frames", "state frame (ODOMETRY pack)"),
                 ("send", "sendto state datagram + tlog")]
+BRIDGE_AFTER = [("xstate", "state_values (30 floats)"),
+                ("xgt", "ground-truth datagram (pack + sendto)"),
+                ("xtick", "tick_values (the tick's record)"), ("xlog", "CSV row"),
+                ("xgcs", "ground-station check"), ("xprep", "next tick's disturbance")]
+CONTROLLER_AFTER = [("xstate", "VehicleState"), ("xout", "last_output (ControlOutput)"),
+                    ("xrow", "CSV row's values"), ("xref", "next reference")]
 CONTROLLER_STEPS = [("parse", "state datagram parse"), ("vstate", "state floats (Eq. 5)"),
                     ("control", "command_values (the step)"),
                     ("motors", "send_motors (pack + sendto)")]
@@ -97,6 +129,54 @@ def _ticks(rec: list, first: str, last: str) -> list[dict[str, float]]:
 def _median_us(ticks, a: str, b: str) -> float:
     vals = [x[b] - x[a] for x in ticks if a in x and b in x]
     return statistics.median(vals) * 1e6 if vals else float("nan")
+
+
+def call_medians(rec: list, steps) -> list[tuple[str, float]]:
+    """Median duration of each traced call (the work after a send: not tied to one tick)."""
+    open_: dict[str, float] = {}
+    spans: dict[str, list[float]] = {}
+    for tag, t in rec:
+        name, edge = tag[:-1], tag[-1]
+        if edge == "0":
+            open_[name] = t
+        elif name in open_:
+            spans.setdefault(name, []).append(t - open_.pop(name))
+    return [(label, statistics.median(spans[tag][1000:]) * 1e6 if len(spans.get(tag, ())) > 1000
+             else float("nan")) for tag, label in steps]
+
+
+def lateness(b_rec: list, c_rec: list) -> dict[str, tuple[float, float, float]]:
+    """For each hand-off, from the sender's send of its lockstep datagram to the receiver's
+    parse of it: (median µs, share of ticks in which the receiver was still busy with its
+    own work when the datagram left, mean µs it was late). Both processes stamp with
+    CLOCK_MONOTONIC (perf_counter), so their stamps compare."""
+    events = sorted([(t, "B", tag) for tag, t in b_rec] + [(t, "C", tag) for tag, t in c_rec])
+    other = {"B": "C", "C": "B"}
+    armed = {"B": False, "C": False}
+    sent: dict[str, float] = {}
+    ready: dict[str, float] = {}
+    out: dict[str, list[tuple[float, float]]] = {"bridge -> controller": [],
+                                                  "controller -> bridge": []}
+    names = {"B": "bridge", "C": "controller"}
+    for t, who, tag in events:
+        if tag == "parse0":
+            if who in sent:
+                t_sent = sent.pop(who)
+                late = max(0.0, ready.get(who, t_sent) - t_sent)
+                out[f"{names[other[who]]} -> {names[who]}"].append((t - t_sent, late))
+            armed[who] = True
+        elif tag == "recv0":
+            ready[who] = t
+        elif tag == "send0" and armed[who]:  # the first send after the lockstep parse
+            sent[other[who]] = t
+            armed[who] = False
+    result = {}
+    for k, v in out.items():
+        v = v[1000:]
+        result[k] = (statistics.median([x for x, _ in v]) * 1e6,
+                     sum(1 for _, y in v if y > 0) / len(v),
+                     statistics.mean([y for _, y in v]) * 1e6)
+    return result
 
 
 def breakdown(ticks, steps) -> list[tuple[str, float]]:
@@ -165,10 +245,21 @@ def main() -> None:
     print(f"  hand-offs and the rest                     {rest:8.1f} us")
     print(f"  real-time factor at this period          {tick_s / (period * 1e-6):8.1f} x  "
           f"(fastest block {tick_s / (fastest * 1e-6):.1f} x)")
+    b_after, c_after = call_medians(b_rec, BRIDGE_AFTER), call_medians(c_rec, CONTROLLER_AFTER)
+    print("  after the send (overlaps the other process; too long and the next datagram waits)")
+    for title, rows in (("bridge", b_after), ("controller", c_after)):
+        print(f"    {title}: " + ", ".join(f"{label} {us:.1f}" for label, us in rows) + " us")
+    late = lateness(b_rec, c_rec)
+    for k, (med, share, mean_late) in late.items():
+        print(f"  {k}: send to parse {med:6.1f} us median; the receiver was still busy in "
+              f"{share:.0%} of ticks, {mean_late:.1f} us late on average")
     if args.json is not None:
         args.json.write_text(json.dumps({
             "benchmark": "tick_breakdown", "loadavg": load, "control_hz": args.control_hz,
             "bridge_us": dict(b_rows), "controller_us": dict(c_rows), "period_us": period,
+            "bridge_after_send_us": dict(b_after), "controller_after_send_us": dict(c_after),
+            "handoffs": {k: {"median_us": m, "receiver_busy_share": sh, "mean_late_us": ml}
+                         for k, (m, sh, ml) in late.items()},
             "fastest_block_us": fastest}, indent=2) + "\n")
         print(f"wrote {args.json}")
 

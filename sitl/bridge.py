@@ -49,7 +49,7 @@ from sitl.config import (
 )
 from sitl.faults import Fault, FaultError
 from sitl.impairment import LinkImpairment
-from sitl.plant import PlantState, plant_state_from_values, plant_state_values
+from sitl.plant import plant_state_from_values
 from sitl.vehicle import SimulatedVehicle
 
 ARMED = mavlink2.MAV_MODE_FLAG_SAFETY_ARMED  # 128
@@ -271,10 +271,6 @@ class Bridge:
         """The state datagram: one ODOMETRY carrying `truth` (`JsbsimQuad.truth`'s 13 floats,
         which are ODOMETRY's wire order) in float32, packed by fosmc_link.wire."""
         return self._odometry(time_usec, *truth)
-
-    def ground_truth_messages(self, s: PlantState) -> list[bytes]:
-        """The second datagram of the state `s` (see ground_truth_frames)."""
-        return self.ground_truth_frames(plant_state_values(s))
 
     def ground_truth_frames(self, v: tuple[float, ...]) -> list[bytes]:
         """The second datagram, from `JsbsimQuad.state_values`' 30 floats: HIL_STATE_QUATERNION

@@ -163,6 +163,9 @@ def _read_only(a: np.ndarray) -> np.ndarray:
     return a
 
 
+_ZERO_VALUES4 = (0.0, 0.0, 0.0, 0.0)
+
+
 class FaultResult(NamedTuple):
     """What `FaultInjector.apply` delivers. Arrays are read-only. A NamedTuple: immutable,
     and a third of a frozen dataclass's construction cost (one per tick on the bridge)."""
@@ -351,10 +354,19 @@ class FaultInjector:
         if not active:
             a = read_only_vector(*cmd, *u_cmd)
             return FaultResult(a[0:4], a[4:8], a[4:8], _ZEROS4, (), False)
-        fault_u = [x - c for x, c in zip(u_act, u_cmd, strict=True)]
+        _, fault_u, _, labels = FaultInjector.result_values(floats)
         a = read_only_vector(*cmd, *u_cmd, *u_act, *fault_u)  # one buffer, four views
-        return FaultResult(a[0:4], a[4:8], a[8:12], a[12:16],
-                           tuple(s.label for s in active), clipped)
+        return FaultResult(a[0:4], a[4:8], a[8:12], a[12:16], labels, clipped)
+
+    @staticmethod
+    def result_values(floats: tuple) -> tuple:
+        """What the bridge's log takes of an `apply_floats` result, in floats: (motor command
+        after faults, fault_u, clipped, active labels), as `result` gives them."""
+        cmd, u_cmd, u_act, active, clipped = floats
+        if not active:
+            return cmd, _ZERO_VALUES4, False, ()
+        return (cmd, [x - c for x, c in zip(u_act, u_cmd, strict=True)], clipped,
+                tuple(s.label for s in active))
 
     def _virtual(self, w0: float, w1: float, w2: float, w3: float) -> tuple[float, ...]:
         """U = M Omega^2 for w = u^2, in scalars: cheaper than numpy for 4x4, and exact

@@ -123,15 +123,6 @@ def plant_state_from_values(v: tuple[float, ...]) -> PlantState:
         longitude_deg=v[25], altitude_m=v[26], air_velocity_ned_m_s=a[23:26])
 
 
-def plant_state_values(s: PlantState) -> tuple[float, ...]:
-    """A PlantState as `JsbsimQuad.state_values` gives it (the inverse of the above)."""
-    return (float(s.t_s), *s.position_ned_m.tolist(), *s.velocity_ned_m_s.tolist(),
-            *s.euler_frd_rad.tolist(), *s.quaternion_wxyz.tolist(),
-            *s.body_rate_frd_rad_s.tolist(), *s.specific_force_frd_m_s2.tolist(),
-            *s.rotor_omega_rad_s.tolist(), float(s.latitude_deg), float(s.longitude_deg),
-            float(s.altitude_m), *np.asarray(s.air_velocity_ned_m_s, dtype=float).tolist())
-
-
 @dataclass(slots=True)
 class InputCounters:
     """Commands the plant clamped to [0, 1] (it never uses a value outside)."""

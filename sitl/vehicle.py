@@ -35,9 +35,6 @@ def truth_fields(state: PlantState) -> StateSample:
                        v[10:13])  # type: ignore[arg-type]
 
 
-_ZEROS4 = (0.0, 0.0, 0.0, 0.0)
-
-
 class TickRecord(NamedTuple):
     """What happened over one control period (values at its first physics step). A
     NamedTuple: immutable, and a third of a frozen dataclass's construction cost."""
@@ -151,12 +148,12 @@ class SimulatedVehicle:
         """The last `run_tick` for the bridge's log, in floats: (motor command after faults,
         f_1..f_4 of Eq. 9-10, the disturbance's paper_accel, clipped, active fault labels).
         The same numbers as `tick_record`'s arrays, without them (issue 7)."""
-        t0, _, (cmd, u_cmd, u_act, active, clipped) = self._tick
-        fault_u = [x - c for x, c in zip(u_act, u_cmd, strict=True)] if active else _ZEROS4
+        t0, _, fault = self._tick
+        cmd, fault_u, clipped, labels = self.faults.result_values(fault)
         paper = getattr(self.disturbance, "paper_values", None)
         dist = paper(t0) if paper is not None else \
             self.disturbance.evaluate(t0).paper_accel.tolist()
-        return cmd, fault_u, dist, clipped, tuple(s.label for s in active) if active else ()
+        return cmd, fault_u, dist, clipped, labels
 
     def tick_record(self) -> TickRecord:
         """The record of the last `run_tick` (values at its first physics step)."""

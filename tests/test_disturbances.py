@@ -205,3 +205,36 @@ def test_prepared_tick_with_lag_and_faults(case: str) -> None:
     ahead = _fly_ticks(lambda v, k: v.prepare_tick(4), params=params, faults=faults)
     np.testing.assert_array_equal(ahead, inline)
     assert not np.array_equal(inline, _fly_ticks(lambda v, k: None))  # the case matters
+
+
+@pytest.mark.parametrize("case", ["no fault", "loss of U1", "clipping bias", "gust"])
+def test_tick_values_are_the_tick_records_numbers(case: str) -> None:
+    """The bridge logs SimulatedVehicle.tick_values (floats) where the in-process runner
+    records tick_record (arrays): the same numbers, labels and flags."""
+    from sitl.disturbances import Gust
+    from sitl.faults import Fault
+    from sitl.vehicle import SimulatedVehicle
+
+    faults = {"loss of U1": (Fault("U1", "loss_of_effectiveness", 0.02, rho=0.7),),
+              "clipping bias": (Fault("motor1", "bias", 0.0, bias=0.8),)}.get(case, ())
+    dist = Gust(P, peak_force_n=2.0, start_s=0.01, duration_s=0.05) if case == "gust" \
+        else PaperSinusoid(P, amplitude=2.0, omega_rad_s=3.0)
+    v = SimulatedVehicle(P, faults=faults, disturbance=dist,
+                         initial=InitialState(position_ned_m=(0.0, 0.0, -2.0)),
+                         terrain_below_home_m=100.0)
+    seen_active = seen_clipped = False
+    try:
+        for _ in range(25):
+            v.run_tick([0.5, 0.52, 0.5, 0.48], 4)
+            cmd, fault_u, paper, clipped, labels = v.tick_values()
+            rec = v.tick_record()
+            assert list(cmd) == rec.fault.motor_cmd.tolist()
+            assert list(fault_u) == rec.fault.fault_u.tolist()
+            assert list(paper) == rec.disturbance_paper_accel.tolist()
+            assert (clipped, labels) == (rec.fault.clipped, rec.fault.active)
+            seen_active |= bool(labels)
+            seen_clipped |= clipped
+    finally:
+        v.close()
+    assert seen_active == (case in ("loss of U1", "clipping bias"))
+    assert seen_clipped == (case == "clipping bias")

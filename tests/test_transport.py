@@ -11,7 +11,7 @@ from fosmc_link.frames import rotate_frd_to_ned
 from fosmc_link.link import MavlinkEndpoint
 from fosmc_link.transport import HilMavlinkLink, plausible
 from sitl.bridge import ODOMETRY_TAIL
-from sitl.plant import JsbsimQuad
+from sitl.plant import JsbsimQuad, PlantState
 
 NED, FRD = mavlink2.MAV_FRAME_LOCAL_NED, mavlink2.MAV_FRAME_BODY_FRD
 YAW_90 = (math.cos(math.pi / 4), 0.0, 0.0, math.sin(math.pi / 4))  # FRD -> NED, w first
@@ -117,3 +117,22 @@ def test_truth_follows_every_step_and_reset():
         plant.reset()  # JSBSim's re-initialisation leaves ~1e-10 m of round-off, not a move
         assert plant.truth() == pytest.approx(start, abs=1e-9)
         assert plant.truth() != pytest.approx(moved, abs=1e-6)
+
+
+def test_state_values_are_plant_states_fields_in_order():
+    """The bridge logs and sends JsbsimQuad.state_values' 30 floats: PlantState's fields in
+    order with each array spread out, the same numbers as state(), and truth()'s 13."""
+    with JsbsimQuad() as plant:
+        for _ in range(3):
+            plant.step([0.7, 0.72, 0.7, 0.68])
+            values = plant.state_values()
+            state = plant.state()
+            flat: list[float] = []
+            for name in PlantState._fields:
+                x = getattr(state, name)
+                flat += x.tolist() if isinstance(x, np.ndarray) else [x]
+            assert len(values) == 30 and all(type(v) is float for v in values)
+            assert list(values) == flat
+            n, e, d, qw, qx, qy, qz, vn, ve, vd, p, q, r = plant.truth()
+            assert (n, e, d) == values[1:4] and (vn, ve, vd) == values[4:7]
+            assert (qw, qx, qy, qz) == values[10:14] and (p, q, r) == values[14:17]
