@@ -49,10 +49,15 @@ from sitl.config import (
 )
 from sitl.faults import Fault, FaultError
 from sitl.impairment import LinkImpairment
-from sitl.plant import plant_state_from_values
+from sitl.plant import STATE_VALUES, plant_state_from_values
 from sitl.vehicle import SimulatedVehicle
 
 ARMED = mavlink2.MAV_MODE_FLAG_SAFETY_ARMED  # 128
+# where the fields the bridge reads sit in JsbsimQuad.state_values' floats
+_POSITION, _VELOCITY = STATE_VALUES["position_ned_m"], STATE_VALUES["velocity_ned_m_s"]
+_QUATERNION, _ALTITUDE = STATE_VALUES["quaternion_wxyz"], STATE_VALUES["altitude_m"]
+_RATES, _FORCE = STATE_VALUES["body_rate_frd_rad_s"], STATE_VALUES["specific_force_frd_m_s2"]
+_LOGGED = slice(0, _RATES.stop)  # t_s, position, velocity, euler, quaternion, body rates
 FAILURE_UNIT_MOTOR = 101  # FAILURE_UNIT_SYSTEM_MOTOR
 MAV_CMD_INJECT_FAILURE = 420
 #: FAILURE_TYPE -> how the bridge realises it on a motor (docs/mavlink.md)
@@ -179,7 +184,7 @@ class BridgeLog:
         held over the tick and what faults made of it (SimulatedVehicle.tick_values)."""
         if self.fh is None:
             return
-        t, n, e, d, vn, ve, vd, roll, pitch, yaw, _, _, _, _, p, q, r = state[:17]
+        t, n, e, d, vn, ve, vd, roll, pitch, yaw, _, _, _, _, p, q, r = state[_LOGGED]
         applied, fault_u, dist, clipped, active = tick
         self.fh.write(self._fmt % (
             t, n, e, d, vn, ve, vd, roll, pitch, yaw, p, q, r, *map(float, cmd_in), *applied,
@@ -295,22 +300,23 @@ class Bridge:
         return msgs
 
     def _hil_sensor(self, v: tuple[float, ...], time_usec: int):
-        w, x, y, z = v[10:14]
+        w, x, y, z = v[_QUATERNION]
         bn, be, bd = EARTH_FIELD_NED_GAUSS
         # the Earth's field rotated from NED into FRD (transpose of body-to-NED)
         mag_x = (1 - 2 * (y * y + z * z)) * bn + 2 * (x * y + w * z) * be + 2 * (x * z - w * y) * bd
         mag_y = 2 * (x * y - w * z) * bn + (1 - 2 * (x * x + z * z)) * be + 2 * (y * z + w * x) * bd
         mag_z = 2 * (x * z + w * y) * bn + 2 * (y * z - w * x) * be + (1 - 2 * (x * x + y * y)) * bd
-        alt = v[26]
+        alt = v[_ALTITUDE]
         temp_k = 288.15 - 0.0065 * alt
         pressure_hpa = 1013.25 * (temp_k / 288.15) ** 5.2558
-        g0, g1, g2, f0, f1, f2 = v[14:20]
+        g0, g1, g2 = v[_RATES]
+        f0, f1, f2 = v[_FORCE]
         return self._packers["sensor"].frame_wire(
             time_usec, f0, f1, f2, g0, g1, g2, mag_x, mag_y, mag_z,
             pressure_hpa, 0.0, alt, temp_k - 273.15, 0x1FFF)
 
     def _hil_gps(self, v: tuple[float, ...], time_usec: int, lat: int, lon: int, alt_mm: int):
-        vel = v[4:7]
+        vel = v[_VELOCITY]
         ground = math.hypot(vel[0], vel[1])
         cog = round((math.degrees(math.atan2(vel[1], vel[0])) % 360) * 100) \
             if ground > 0.1 else 65535
@@ -321,7 +327,9 @@ class Bridge:
     def send_state(self, v: tuple[float, ...]) -> None:
         """Both datagrams of the state `v` (`JsbsimQuad.state_values`: the first tick,
         resends, real time)."""
-        self.send_truth(round(v[0] * 1e6), (*v[1:4], *v[10:14], *v[4:7], *v[14:17]))
+        # ODOMETRY's order (JsbsimQuad.truth): position, quaternion, velocity, body rates
+        self.send_truth(round(v[0] * 1e6), (*v[_POSITION], *v[_QUATERNION], *v[_VELOCITY],
+                                            *v[_RATES]))
         self.send_ground_truth(v)
 
     def send_truth(self, time_usec: int, truth: tuple[float, ...]) -> None:

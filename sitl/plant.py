@@ -17,7 +17,7 @@ import struct
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jsbsim
 import numpy as np
@@ -110,6 +110,24 @@ class PlantState(NamedTuple):
     longitude_deg: float
     altitude_m: float
     air_velocity_ned_m_s: np.ndarray = _STILL_AIR
+
+
+def _state_values_layout() -> dict[str, Any]:
+    sizes = {"position_ned_m": 3, "velocity_ned_m_s": 3, "euler_frd_rad": 3,
+             "quaternion_wxyz": 4, "body_rate_frd_rad_s": 3, "specific_force_frd_m_s2": 3,
+             "rotor_omega_rad_s": 4, "air_velocity_ned_m_s": 3}
+    layout: dict[str, Any] = {}
+    i = 0
+    for name in PlantState._fields:
+        n = sizes.get(name, 1)
+        layout[name] = i if n == 1 else slice(i, i + n)
+        i += n
+    return layout
+
+
+#: where each PlantState field sits in `JsbsimQuad.state_values` (an index, or a slice for
+#: the arrays): PlantState's fields in order, each array spread out, 30 floats in all
+STATE_VALUES = _state_values_layout()
 
 
 def plant_state_from_values(v: tuple[float, ...]) -> PlantState:

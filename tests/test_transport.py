@@ -11,7 +11,7 @@ from fosmc_link.frames import rotate_frd_to_ned
 from fosmc_link.link import MavlinkEndpoint
 from fosmc_link.transport import HilMavlinkLink, plausible
 from sitl.bridge import ODOMETRY_TAIL
-from sitl.plant import JsbsimQuad, PlantState
+from sitl.plant import STATE_VALUES, JsbsimQuad, PlantState
 
 NED, FRD = mavlink2.MAV_FRAME_LOCAL_NED, mavlink2.MAV_FRAME_BODY_FRD
 YAW_90 = (math.cos(math.pi / 4), 0.0, 0.0, math.sin(math.pi / 4))  # FRD -> NED, w first
@@ -133,6 +133,11 @@ def test_state_values_are_plant_states_fields_in_order():
                 flat += x.tolist() if isinstance(x, np.ndarray) else [x]
             assert len(values) == 30 and all(type(v) is float for v in values)
             assert list(values) == flat
+            for name, where in STATE_VALUES.items():  # the layout the bridge indexes by
+                x = getattr(state, name)
+                got = values[where]
+                assert (list(got) if isinstance(where, slice) else [got]) == \
+                    (x.tolist() if isinstance(x, np.ndarray) else [x])
             n, e, d, qw, qx, qy, qz, vn, ve, vd, p, q, r = plant.truth()
             assert (n, e, d) == values[1:4] and (vn, ve, vd) == values[4:7]
             assert (qw, qx, qy, qz) == values[10:14] and (p, q, r) == values[14:17]
