@@ -578,13 +578,7 @@ class SoeGL(_StreamingGL):
         self._n += 1
         if self._identity:
             return sample.copy()
-        if self._count == self._capacity:
-            self._absorb()
-        count = self._count
-        np.subtract(sample, self._last, out=self._buffer_rows[count])
-        self._last[:] = sample
-        self._count = count + 1
-        return self._output_rows[count + 1].dot(self._memory)
+        return self._output_rows[self._push(sample) + 1].dot(self._memory)
 
     def step_floats(self, values: list[float]) -> list[float]:
         """`step` for `channels` floats, as floats: the same numbers without the array
@@ -594,14 +588,19 @@ class SoeGL(_StreamingGL):
         self._n += 1
         if self._identity:
             return [float(v) for v in values]
+        # ndarray.dot: the same product as @, without the ufunc machinery (half the cost)
+        return self._output_rows[self._push(values) + 1].dot(self._memory).tolist()
+
+    def _push(self, sample: npt.ArrayLike) -> int:
+        """Buffer the increment of a checked sample (absorbing the oldest block when full);
+        returns how many increments the buffer held before it."""
         if self._count == self._capacity:
             self._absorb()
         count = self._count
-        np.subtract(values, self._last, out=self._buffer_rows[count])
-        self._last[:] = values
+        np.subtract(sample, self._last, out=self._buffer_rows[count])
+        self._last[:] = sample
         self._count = count + 1
-        # ndarray.dot: the same product as @, without the ufunc machinery (half the cost)
-        return self._output_rows[count + 1].dot(self._memory).tolist()
+        return count
 
     def run(self, values: npt.ArrayLike) -> FloatArray:
         """Take n samples at once, values shape (n, channels) (or (n,) for one channel).

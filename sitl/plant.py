@@ -383,12 +383,16 @@ class JsbsimQuad:
         if motor_cmd is not None:
             self._apply(motor_cmd)
         if self._lag_alpha is not None:
-            a, lagged = self._lag_alpha, self._lagged
-            for i, target in enumerate(self._last_cmd):
-                lagged[i] += a * (target - lagged[i])
-            self._write(lagged)
+            self._advance_lag()
         self._fdm.run()
         self._steps += 1
+
+    def _advance_lag(self) -> None:
+        """One step of the motor lag toward the held command, written to the plant."""
+        a, lagged = self._lag_alpha, self._lagged
+        for i, target in enumerate(self._last_cmd):
+            lagged[i] += a * (target - lagged[i])
+        self._write(lagged)
 
     def run_disturbed(self, motor_cmd: list[float],
                       disturbance: list[tuple[float, ...]]) -> None:
@@ -401,6 +405,7 @@ class JsbsimQuad:
         run = self._fdm.run
         lag = self._lag_alpha
         for fn, fe, fd, mr, mp, my in disturbance:
+            # set_disturbance_floats written out: a call per step is what this saves
             n0.set_double_value(fn)
             n1.set_double_value(fe)
             n2.set_double_value(fd)
@@ -408,10 +413,7 @@ class JsbsimQuad:
             n4.set_double_value(mp)
             n5.set_double_value(my)
             if lag is not None:
-                lagged = self._lagged
-                for i, target in enumerate(self._last_cmd):
-                    lagged[i] += lag * (target - lagged[i])
-                self._write(lagged)
+                self._advance_lag()
             run()
             self._steps += 1
 
