@@ -72,6 +72,15 @@ class LinkCounters:
         return dataclasses.asdict(self)
 
 
+#: how long MavlinkEndpoint.receive polls before it starts yielding the CPU between polls.
+#: Measured on the project machine (BENCHMARKS.md): with one CPU-bound process beside a
+#: lockstep flight, polling without yielding flew Example 2 at 1.3x real time, yielding
+#: after 100 us at 5-6x and from the first poll at 7-8x; alone, yielding from the first
+#: poll cost about 5 % and after 100 us about 1 %, within this machine's noise.
+SPIN_PATIENCE_S = 100e-6
+_sched_yield = getattr(os, "sched_yield", lambda: None)  # not on every platform
+
+
 def open_udp(bind: Address) -> socket.socket:
     """A UDP socket bound to `bind`; a port in use raises LinkError naming it."""
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -195,17 +204,24 @@ class MavlinkEndpoint:
 
         With `spin_s` > 0 it first polls without blocking for that long: in a lockstep
         ping-pong on a small machine, waking a blocked process costs more than the
-        message itself. The socket stays in blocking mode: polls pass MSG_DONTWAIT, waits
-        go through select, so no call switches the socket's mode, and datagrams land in
-        one preallocated buffer."""
+        message itself. After SPIN_PATIENCE_S of polling it yields the CPU between polls
+        (sched_yield: at once back when nothing else wants the CPU), so a poller never
+        holds a core that its peer, or any other process, is waiting for. The socket stays
+        in blocking mode: polls pass MSG_DONTWAIT, waits go through select, so no call
+        switches the socket's mode, and datagrams land in one preallocated buffer."""
         if self.spin_s > 0.0 and (timeout_s is None or timeout_s > 0.0):
-            end = time.perf_counter() + min(self.spin_s, timeout_s or self.spin_s)
+            now = time.perf_counter()
+            end = now + min(self.spin_s, timeout_s or self.spin_s)
+            patient = now + SPIN_PATIENCE_S
             while True:
                 got = self._receive_now()
                 if got is not None:
                     return got
-                if time.perf_counter() >= end:
+                now = time.perf_counter()
+                if now >= end:
                     break
+                if now >= patient:
+                    _sched_yield()
             if timeout_s is not None:
                 timeout_s = max(0.0, timeout_s - self.spin_s)
         if timeout_s is None or timeout_s > 0.0:

@@ -3,6 +3,7 @@
 import io
 import sys
 import tempfile
+import time
 
 import numpy as np
 import pytest
@@ -56,3 +57,35 @@ def tlog_messages(data: bytes) -> list:
         while (m := log.recv_match()) is not None:
             out.append(m)
         return out
+
+
+def test_polling_yields_and_still_takes_a_late_datagram(monkeypatch):
+    """receive() with spin_s polls, yields the CPU between polls after SPIN_PATIENCE_S, and
+    takes a datagram that arrives during the polling, without waiting in select."""
+    import threading
+
+    from fosmc_link import link
+
+    yields = []
+    monkeypatch.setattr(link, "_sched_yield", lambda: yields.append(1))
+    monkeypatch.setattr(link.select, "select", lambda *a: pytest.fail("should not block"))
+    a = MavlinkEndpoint(("127.0.0.1", 0), system_id=1, component_id=1)
+    b = MavlinkEndpoint(("127.0.0.1", 0), system_id=1, component_id=191)
+    a.spin_s = 1.0
+    try:
+        later = threading.Timer(0.02, lambda: b.send([b.mav.heartbeat_encode(18, 8, 0, 0, 4)],
+                                                     a.address))
+        later.start()
+        msgs, addr = a.receive(5.0)
+        later.join()
+        assert [m.get_type() for m in msgs] == ["HEARTBEAT"] and addr == b.address
+        assert yields  # 20 ms of polling is past the patience: it yielded
+        # a datagram already waiting is taken at the first poll, before any yield
+        yields.clear()
+        b.send([b.mav.heartbeat_encode(18, 8, 0, 0, 4)], a.address)
+        time.sleep(0.01)
+        msgs, _ = a.receive(5.0)
+        assert [m.get_type() for m in msgs] == ["HEARTBEAT"] and not yields
+    finally:
+        a.close()
+        b.close()
