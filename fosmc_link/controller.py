@@ -47,9 +47,10 @@ class ControlOutput(NamedTuple):
 
 class Controller(Protocol):
     """What the runner and the offboard process drive. A controller may also offer
-    `command(state, ref)` (the motor commands as 4 floats, after the same step `update`
-    takes) and `last_output()` (that step's ControlOutput): the offboard process then
-    sends the motors before the record is built (FosmcController does)."""
+    `command_values(values, ref)` (the motor commands as 4 floats, after the same step
+    `update` takes, on the state's 16 floats of `frames.state_values`) and `last_output()`
+    (that step's ControlOutput): the offboard process then sends the motors before it
+    builds the records (FosmcController does)."""
 
     name: str
     dt_s: float
