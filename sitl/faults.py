@@ -203,7 +203,6 @@ class _Slot:
         self.label = fault.label()
 
 
-_ZEROS4 = _read_only(np.zeros(4))
 _ROUNDING = 1e-12  # of w = Omega^2 / omega_max^2, in [0, 1]
 
 
@@ -350,11 +349,8 @@ class FaultInjector:
     @staticmethod
     def result(floats: tuple) -> FaultResult:
         """The FaultResult of an `apply_floats` result (read-only arrays, fault labels)."""
-        cmd, u_cmd, u_act, active, clipped = floats
-        if not active:
-            a = read_only_vector(*cmd, *u_cmd)
-            return FaultResult(a[0:4], a[4:8], a[4:8], _ZEROS4, (), False)
-        _, fault_u, _, labels = FaultInjector.result_values(floats)
+        _, u_cmd, u_act, _, _ = floats
+        cmd, fault_u, clipped, labels = FaultInjector.result_values(floats)
         a = read_only_vector(*cmd, *u_cmd, *u_act, *fault_u)  # one buffer, four views
         return FaultResult(a[0:4], a[4:8], a[8:12], a[12:16], labels, clipped)
 

@@ -70,7 +70,8 @@ class SimulatedVehicle:
         kind, speed, severity = turbulence
         self.plant.set_turbulence(kind, speed, severity)
         self._last_dist: object = None  # the disturbance sample last written to the plant
-        self._prepared: tuple[int, int, list[tuple[float, ...]]] | None = None  # prepare_tick
+        # prepare_tick's (first physics step, six disturbance floats per step)
+        self._prepared: tuple[int, list[tuple[float, ...]]] | None = None
 
     @property
     def t_s(self) -> float:
@@ -95,20 +96,20 @@ class SimulatedVehicle:
         t0 = plant.t_s
         t1 = t0 + n_steps * plant.dt_s
         faults_static = faults.static_between(t0, t1)
-        static = getattr(disturbance, "static_between", None)
-        dist_static = static is not None and static(t0, t1)
-        # disturbances that offer it give their steps as six floats (no arrays), computed
-        # ahead by prepare_tick when it was called for this tick
-        values_at = getattr(disturbance, "sim_values", None)
+        # the disturbance's six floats per step, if prepare_tick computed them for this tick
         prepared, self._prepared = self._prepared, None
-        ahead = prepared[2] if prepared is not None and prepared[:2] == (plant.steps, n_steps) \
-            else None
+        ahead = prepared[1] if prepared is not None and prepared[0] == plant.steps \
+            and len(prepared[1]) == n_steps else None
         values = faults.checked(motor_cmd)
         if ahead is not None and faults_static:  # the bridge's usual tick: one plant call
             fault = faults.apply_floats(t0, values)
             self._tick = (t0, motor_cmd, fault)
             plant.run_disturbed(fault[0], ahead)
             return
+        static = getattr(disturbance, "static_between", None)
+        dist_static = static is not None and static(t0, t1)
+        # disturbances that offer it give their steps as six floats (no arrays)
+        values_at = getattr(disturbance, "sim_values", None)
         for k in range(n_steps):
             t = plant.t_s
             # a static fault gives the same command all tick: the plant holds it (step(None))
@@ -142,7 +143,7 @@ class SimulatedVehicle:
             self._prepared = None
             return
         first, dt = self.plant.steps, self.plant.dt_s
-        self._prepared = (first, n_steps, [values_at((first + k) * dt) for k in range(n_steps)])
+        self._prepared = (first, [values_at((first + k) * dt) for k in range(n_steps)])
 
     def tick_values(self) -> tuple:
         """The last `run_tick` for the bridge's log, in floats: (motor command after faults,

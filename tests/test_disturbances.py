@@ -176,7 +176,7 @@ def test_prepared_tick_flies_the_same_numbers():
 
     def stale(v, k):  # noqa: ANN001, ANN202 -- prepared one tick behind, with wrong values
         v.prepare_tick(4)
-        v._prepared = (v._prepared[0] - 4, 4, [(9.0,) * 6] * 4)
+        v._prepared = (v._prepared[0] - 4, [(9.0,) * 6] * 4)
 
     np.testing.assert_array_equal(_fly_ticks(stale), inline)
     # the disturbance does act, so the comparisons above can fail
