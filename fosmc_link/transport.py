@@ -166,9 +166,16 @@ class HilMavlinkLink:
             return sample
         deadline = time.monotonic() + timeout_s
         next_hb = time.monotonic() + 1.0
+        refused = self.rejected_states + self.unsupported_frames
         while True:
             now = time.monotonic()
             if now >= deadline:
+                refused = self.rejected_states + self.unsupported_frames - refused
+                if refused:  # it talked, but nothing it sent could be flown on
+                    raise LinkLost(
+                        f"no usable state from the bridge at {self.bridge[0]}:{self.bridge[1]} "
+                        f"for {timeout_s:g} s: {refused} states refused (implausible, out of "
+                        "time order or in an unsupported frame)")
                 raise LinkLost(f"the bridge at {self.bridge[0]}:{self.bridge[1]} has been "
                                f"silent for {timeout_s:g} s")
             sample = self._read(min(deadline - now, 0.5))

@@ -278,87 +278,82 @@ def aircraft_xml(p: AircraftParams) -> str:
         w(f'    <property value="0">disturbance/force-{axis}-n</property>')
     for axis in ("roll", "pitch", "yaw"):
         w(f'    <property value="0">disturbance/moment-{axis}-n_m</property>')
-    for i, x, y, _ in rotors:
-        w(f'    <force name="rotor{i}" frame="BODY">')
-        w(f"      <function> <product> <value>{_g(p.thrust_coeff_n_s2 * n_to_lbf)}</value>")
-        w(f"        <property>propulsion/rotor[{i - 1}]/omega-rad_s</property>")
-        w(f"        <property>propulsion/rotor[{i - 1}]/omega-rad_s</property>")
-        w("      </product> </function>")
-        w(f'      <location unit="M"> <x>{_g(x)}</x> <y>{_g(y)}</y> <z>0</z> </location>')
-        w("      <direction> <x>0</x> <y>0</y> <z>-1</z> </direction>")
-        w("    </force>")
-    w('    <moment name="rotor-yaw-reaction" frame="BODY">')
-    w("      <!-- Eq. 1 U_psi is about the paper's z-up axis: FRD yaw is its negative -->")
+    # Seven reactions, one per axis, each the sum of its terms: every reaction costs JSBSim
+    # a frame transform and a moment per step, and nineteen separate ones (one per rotor
+    # and per effect) made a step 15 % slower (issue 7).
+    thrust = p.thrust_coeff_n_s2 * n_to_lbf  # lbf per (rad/s)^2
+
+    def omega2(i: int, coeff: float, indent: str) -> None:  # coeff * Omega_i^2
+        w(f"{indent}<product> <value>{_g(coeff)}</value>")
+        w(f"{indent}  <property>propulsion/rotor[{i - 1}]/omega-rad_s</property>")
+        w(f"{indent}  <property>propulsion/rotor[{i - 1}]/omega-rad_s</property> </product>")
+
+    w('    <force name="rotor-thrust" frame="BODY">')
+    w("      <!-- Eq. 1 U_1: the four rotors' thrust, along body -z, at the CG; the moments of")
+    w("           their arms are the roll and pitch terms below -->")
     w("      <function> <sum>")
-    for i, *_, sign in rotors:
-        w(f"        <product> <value>{_g(-sign * p.yaw_coeff_n_m_s2 * nm_to_ftlbf)}</value>")
-        w(f"          <property>propulsion/rotor[{i - 1}]/omega-rad_s</property>")
-        w(f"          <property>propulsion/rotor[{i - 1}]/omega-rad_s</property> </product>")
+    for i, *_ in rotors:
+        omega2(i, thrust, "        ")
     w("      </sum> </function>")
-    w("      <direction> <x>0</x> <y>0</y> <z>1</z> </direction>")
-    w("    </moment>")
-    gyro = p.gyroscopic_sign * p.rotor_inertia_kg_m2 * nm_to_ftlbf
-    # Eq. 7 in the paper's body frame: (-Ir q Om, +Ir p Om, 0); FRD: L = +Ir q Om, M = -Ir p Om
-    for name, rate, coeff, direction in (
-        ("gyroscopic-roll", "q", gyro, "<x>1</x> <y>0</y> <z>0</z>"),
-        ("gyroscopic-pitch", "p", -gyro, "<x>0</x> <y>1</y> <z>0</z>"),
-    ):
-        w(f'    <moment name="{name}" frame="BODY">')
-        w(f"      <function> <product> <value>{_g(coeff)}</value>")
-        w(f"        <property>velocities/{rate}-rad_sec</property>")
-        w("        <property>propulsion/rotor-omega-sum-rad_s</property>")
-        w("      </product> </function>")
-        w(f"      <direction> {direction} </direction>")
-        w("    </moment>")
-    # Rotational drag, Eq. 7 with its sign corrected: -K p|p| (the paper prints -K p^2).
-    for name, rate, coeff, direction in zip(
-        ("rot-drag-roll", "rot-drag-pitch", "rot-drag-yaw"),
-        ("p", "q", "r"),
-        p.rot_drag_coeff_n_m_s2,
-        ("<x>1</x> <y>0</y> <z>0</z>", "<x>0</x> <y>1</y> <z>0</z>", "<x>0</x> <y>0</y> <z>1</z>"),
-        strict=True,
-    ):
-        w(f'    <moment name="{name}" frame="BODY">')
-        w(f"      <function> <product> <value>{_g(-coeff * nm_to_ftlbf)}</value>")
-        w(f"        <property>velocities/{rate}-rad_sec</property>")
-        w(f"        <abs><property>velocities/{rate}-rad_sec</property></abs>")
-        w("      </product> </function>")
-        w(f"      <direction> {direction} </direction>")
-        w("    </moment>")
-    # Translational drag, Eq. 3, on the air-relative velocity in the local (NED) frame.
+    w('      <location unit="M"> <x>0</x> <y>0</y> <z>0</z> </location>')
+    w("      <direction> <x>0</x> <y>0</y> <z>-1</z> </direction>")
+    w("    </force>")
+    # Translational drag, Eq. 3, on the air-relative velocity in the local (NED) frame, and
+    # the disturbance force d(t) (newtons, NED).
     for axis, coeff, direction in zip(
         ("north", "east", "down"),
         p.drag_coeff_n_s_m,
         ("<x>1</x> <y>0</y> <z>0</z>", "<x>0</x> <y>1</y> <z>0</z>", "<x>0</x> <y>0</y> <z>1</z>"),
         strict=True,
     ):
-        w(f'    <force name="drag-{axis}" frame="LOCAL">')
-        w(f"      <function> <product> <value>{_g(-coeff * fps_to_m_s * n_to_lbf)}</value>")
-        w(f"        <difference> <property>velocities/v-{axis}-fps</property>")
-        w(f"          <property>atmosphere/total-wind-{axis}-fps</property> </difference>")
-        w("      </product> </function>")
+        w(f'    <force name="drag-and-disturbance-{axis}" frame="LOCAL">')
+        w("      <function> <sum>")
+        w(f"        <product> <value>{_g(-coeff * fps_to_m_s * n_to_lbf)}</value>")
+        w(f"          <difference> <property>velocities/v-{axis}-fps</property>")
+        w(f"            <property>atmosphere/total-wind-{axis}-fps</property> </difference>")
+        w("        </product>")
+        w(f"        <product> <value>{_g(n_to_lbf)}</value>")
+        w(f"          <property>disturbance/force-{axis}-n</property> </product>")
+        w("      </sum> </function>")
         w('      <location unit="M"> <x>0</x> <y>0</y> <z>0</z> </location>')
         w(f"      <direction> {direction} </direction>")
         w("    </force>")
-    for axis, direction in zip(
-        ("north", "east", "down"),
-        ("<x>1</x> <y>0</y> <z>0</z>", "<x>0</x> <y>1</y> <z>0</z>", "<x>0</x> <y>0</y> <z>1</z>"),
-        strict=True,
-    ):
-        w(f'    <force name="disturbance-{axis}" frame="LOCAL">')
-        w(f"      <function> <product> <value>{_g(n_to_lbf)}</value>")
-        w(f"        <property>disturbance/force-{axis}-n</property> </product> </function>")
-        w('      <location unit="M"> <x>0</x> <y>0</y> <z>0</z> </location>')
-        w(f"      <direction> {direction} </direction>")
-        w("    </force>")
-    for axis, direction in zip(
+    # Body moments (FRD), ft*lbf. Rotor arms: rotor i at body (x, y) = (-sx, sy) of its
+    # structural location (sx, sy), thrust (0, 0, -T): moment (-y T, x T, 0) = (-sy T, -sx T,
+    # 0). So roll = l (T4 - T2) = U_2 of Eq. 1 and pitch = l (T1 - T3) = -U_3 (FRD pitch is
+    # minus the paper's, docs/frames.md).
+    # Gyroscopic, Eq. 7 in the paper's body frame: (-Ir q Om, +Ir p Om, 0); FRD: L = +Ir q Om,
+    # M = -Ir p Om. Rotational drag, Eq. 7 with its sign corrected: -K p|p| (the paper
+    # prints -K p^2). Then the disturbance moment d(t) (N*m, FRD).
+    gyro = p.gyroscopic_sign * p.rotor_inertia_kg_m2 * nm_to_ftlbf
+    for axis, rate, coeff, direction in zip(
         ("roll", "pitch", "yaw"),
+        ("p", "q", "r"),
+        p.rot_drag_coeff_n_m_s2,
         ("<x>1</x> <y>0</y> <z>0</z>", "<x>0</x> <y>1</y> <z>0</z>", "<x>0</x> <y>0</y> <z>1</z>"),
         strict=True,
     ):
-        w(f'    <moment name="disturbance-{axis}" frame="BODY">')
-        w(f"      <function> <product> <value>{_g(nm_to_ftlbf)}</value>")
-        w(f"        <property>disturbance/moment-{axis}-n_m</property> </product> </function>")
+        w(f'    <moment name="{axis}" frame="BODY">')
+        w("      <function> <sum>")
+        for i, sx, sy, sign in rotors:
+            if axis == "roll" and sy != 0.0:
+                omega2(i, -(sy / FT_M) * thrust, "        ")
+            elif axis == "pitch" and sx != 0.0:
+                omega2(i, -(sx / FT_M) * thrust, "        ")
+            elif axis == "yaw":
+                # Eq. 1 U_psi is about the paper's z-up axis: FRD yaw is its negative
+                omega2(i, -sign * p.yaw_coeff_n_m_s2 * nm_to_ftlbf, "        ")
+        if axis != "yaw":
+            other, gyro_coeff = ("q", gyro) if axis == "roll" else ("p", -gyro)
+            w(f"        <product> <value>{_g(gyro_coeff)}</value>")
+            w(f"          <property>velocities/{other}-rad_sec</property>")
+            w("          <property>propulsion/rotor-omega-sum-rad_s</property> </product>")
+        w(f"        <product> <value>{_g(-coeff * nm_to_ftlbf)}</value>")
+        w(f"          <property>velocities/{rate}-rad_sec</property>")
+        w(f"          <abs><property>velocities/{rate}-rad_sec</property></abs> </product>")
+        w(f"        <product> <value>{_g(nm_to_ftlbf)}</value>")
+        w(f"          <property>disturbance/moment-{axis}-n_m</property> </product>")
+        w("      </sum> </function>")
         w(f"      <direction> {direction} </direction>")
         w("    </moment>")
     w("  </external_reactions>")

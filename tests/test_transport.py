@@ -9,7 +9,7 @@ from scipy.spatial.transform import Rotation
 
 from fosmc_link.frames import rotate_frd_to_ned
 from fosmc_link.link import MavlinkEndpoint
-from fosmc_link.transport import HilMavlinkLink, plausible
+from fosmc_link.transport import HilMavlinkLink, LinkLost, plausible
 from sitl.bridge import ODOMETRY_TAIL
 from sitl.plant import STATE_VALUES, JsbsimQuad, PlantState
 
@@ -68,6 +68,19 @@ def test_frames_it_cannot_read_are_counted_not_believed(pair):
     s = link.receive_state(2.0)
     assert s.time_usec == 8000
     assert link.counters()["unsupported_frames"] == 1
+
+
+def test_a_bridge_that_sends_only_unbelievable_states_is_not_called_silent(pair):
+    """A tumbling vehicle (body rates beyond MAX_RATE_RAD_S) sends states the controller will
+    not fly on: the link gives up saying so, not that the bridge went quiet."""
+    bridge, link = pair
+    for k in range(3):
+        send(bridge, link, odometry(bridge, 4000 * (k + 1), (0, 0, -2), (1, 0, 0, 0),
+                                    (0, 0, 0), (0.0, 150.0, 0.0)))
+    with pytest.raises(LinkLost, match=r"no usable state .* 3 states refused"):
+        link.receive_state(0.3)
+    with pytest.raises(LinkLost, match="has been silent for 0.2 s"):  # now it is quiet
+        link.receive_state(0.2)
 
 
 @pytest.mark.parametrize("seed", range(5))

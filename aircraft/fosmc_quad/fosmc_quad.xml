@@ -105,40 +105,101 @@
     <property value="0">disturbance/moment-roll-n_m</property>
     <property value="0">disturbance/moment-pitch-n_m</property>
     <property value="0">disturbance/moment-yaw-n_m</property>
-    <force name="rotor1" frame="BODY">
-      <function> <product> <value>7.036519919020939e-06</value>
-        <property>propulsion/rotor[0]/omega-rad_s</property>
-        <property>propulsion/rotor[0]/omega-rad_s</property>
-      </product> </function>
-      <location unit="M"> <x>-0.232</x> <y>0.0</y> <z>0</z> </location>
+    <force name="rotor-thrust" frame="BODY">
+      <!-- Eq. 1 U_1: the four rotors' thrust, along body -z, at the CG; the moments of
+           their arms are the roll and pitch terms below -->
+      <function> <sum>
+        <product> <value>7.036519919020939e-06</value>
+          <property>propulsion/rotor[0]/omega-rad_s</property>
+          <property>propulsion/rotor[0]/omega-rad_s</property> </product>
+        <product> <value>7.036519919020939e-06</value>
+          <property>propulsion/rotor[1]/omega-rad_s</property>
+          <property>propulsion/rotor[1]/omega-rad_s</property> </product>
+        <product> <value>7.036519919020939e-06</value>
+          <property>propulsion/rotor[2]/omega-rad_s</property>
+          <property>propulsion/rotor[2]/omega-rad_s</property> </product>
+        <product> <value>7.036519919020939e-06</value>
+          <property>propulsion/rotor[3]/omega-rad_s</property>
+          <property>propulsion/rotor[3]/omega-rad_s</property> </product>
+      </sum> </function>
+      <location unit="M"> <x>0</x> <y>0</y> <z>0</z> </location>
       <direction> <x>0</x> <y>0</y> <z>-1</z> </direction>
     </force>
-    <force name="rotor2" frame="BODY">
-      <function> <product> <value>7.036519919020939e-06</value>
-        <property>propulsion/rotor[1]/omega-rad_s</property>
-        <property>propulsion/rotor[1]/omega-rad_s</property>
-      </product> </function>
-      <location unit="M"> <x>0.0</x> <y>0.232</y> <z>0</z> </location>
-      <direction> <x>0</x> <y>0</y> <z>-1</z> </direction>
+    <force name="drag-and-disturbance-north" frame="LOCAL">
+      <function> <sum>
+        <product> <value>-3.814606705247598e-05</value>
+          <difference> <property>velocities/v-north-fps</property>
+            <property>atmosphere/total-wind-north-fps</property> </difference>
+        </product>
+        <product> <value>0.2248089430997105</value>
+          <property>disturbance/force-north-n</property> </product>
+      </sum> </function>
+      <location unit="M"> <x>0</x> <y>0</y> <z>0</z> </location>
+      <direction> <x>1</x> <y>0</y> <z>0</z> </direction>
     </force>
-    <force name="rotor3" frame="BODY">
-      <function> <product> <value>7.036519919020939e-06</value>
-        <property>propulsion/rotor[2]/omega-rad_s</property>
-        <property>propulsion/rotor[2]/omega-rad_s</property>
-      </product> </function>
-      <location unit="M"> <x>0.232</x> <y>0.0</y> <z>0</z> </location>
-      <direction> <x>0</x> <y>0</y> <z>-1</z> </direction>
+    <force name="drag-and-disturbance-east" frame="LOCAL">
+      <function> <sum>
+        <product> <value>-3.814606705247598e-05</value>
+          <difference> <property>velocities/v-east-fps</property>
+            <property>atmosphere/total-wind-east-fps</property> </difference>
+        </product>
+        <product> <value>0.2248089430997105</value>
+          <property>disturbance/force-east-n</property> </product>
+      </sum> </function>
+      <location unit="M"> <x>0</x> <y>0</y> <z>0</z> </location>
+      <direction> <x>0</x> <y>1</y> <z>0</z> </direction>
     </force>
-    <force name="rotor4" frame="BODY">
-      <function> <product> <value>7.036519919020939e-06</value>
-        <property>propulsion/rotor[3]/omega-rad_s</property>
-        <property>propulsion/rotor[3]/omega-rad_s</property>
-      </product> </function>
-      <location unit="M"> <x>0.0</x> <y>-0.232</y> <z>0</z> </location>
-      <direction> <x>0</x> <y>0</y> <z>-1</z> </direction>
+    <force name="drag-and-disturbance-down" frame="LOCAL">
+      <function> <sum>
+        <product> <value>-4.347706043613437e-05</value>
+          <difference> <property>velocities/v-down-fps</property>
+            <property>atmosphere/total-wind-down-fps</property> </difference>
+        </product>
+        <product> <value>0.2248089430997105</value>
+          <property>disturbance/force-down-n</property> </product>
+      </sum> </function>
+      <location unit="M"> <x>0</x> <y>0</y> <z>0</z> </location>
+      <direction> <x>0</x> <y>0</y> <z>1</z> </direction>
     </force>
-    <moment name="rotor-yaw-reaction" frame="BODY">
-      <!-- Eq. 1 U_psi is about the paper's z-up axis: FRD yaw is its negative -->
+    <moment name="roll" frame="BODY">
+      <function> <sum>
+        <product> <value>-5.355881303191791e-06</value>
+          <property>propulsion/rotor[1]/omega-rad_s</property>
+          <property>propulsion/rotor[1]/omega-rad_s</property> </product>
+        <product> <value>5.355881303191791e-06</value>
+          <property>propulsion/rotor[3]/omega-rad_s</property>
+          <property>propulsion/rotor[3]/omega-rad_s</property> </product>
+        <product> <value>0.0014751242985545309</value>
+          <property>velocities/q-rad_sec</property>
+          <property>propulsion/rotor-omega-sum-rad_s</property> </product>
+        <product> <value>-0.00041060084850265367</value>
+          <property>velocities/p-rad_sec</property>
+          <abs><property>velocities/p-rad_sec</property></abs> </product>
+        <product> <value>0.7375621492772654</value>
+          <property>disturbance/moment-roll-n_m</property> </product>
+      </sum> </function>
+      <direction> <x>1</x> <y>0</y> <z>0</z> </direction>
+    </moment>
+    <moment name="pitch" frame="BODY">
+      <function> <sum>
+        <product> <value>5.355881303191791e-06</value>
+          <property>propulsion/rotor[0]/omega-rad_s</property>
+          <property>propulsion/rotor[0]/omega-rad_s</property> </product>
+        <product> <value>-5.355881303191791e-06</value>
+          <property>propulsion/rotor[2]/omega-rad_s</property>
+          <property>propulsion/rotor[2]/omega-rad_s</property> </product>
+        <product> <value>-0.0014751242985545309</value>
+          <property>velocities/p-rad_sec</property>
+          <property>propulsion/rotor-omega-sum-rad_s</property> </product>
+        <product> <value>-0.00041060084850265367</value>
+          <property>velocities/q-rad_sec</property>
+          <abs><property>velocities/q-rad_sec</property></abs> </product>
+        <product> <value>0.7375621492772654</value>
+          <property>disturbance/moment-pitch-n_m</property> </product>
+      </sum> </function>
+      <direction> <x>0</x> <y>1</y> <z>0</z> </direction>
+    </moment>
+    <moment name="yaw" frame="BODY">
       <function> <sum>
         <product> <value>5.53171611957949e-07</value>
           <property>propulsion/rotor[0]/omega-rad_s</property>
@@ -152,99 +213,12 @@
         <product> <value>-5.53171611957949e-07</value>
           <property>propulsion/rotor[3]/omega-rad_s</property>
           <property>propulsion/rotor[3]/omega-rad_s</property> </product>
+        <product> <value>-0.0004679831837164249</value>
+          <property>velocities/r-rad_sec</property>
+          <abs><property>velocities/r-rad_sec</property></abs> </product>
+        <product> <value>0.7375621492772654</value>
+          <property>disturbance/moment-yaw-n_m</property> </product>
       </sum> </function>
-      <direction> <x>0</x> <y>0</y> <z>1</z> </direction>
-    </moment>
-    <moment name="gyroscopic-roll" frame="BODY">
-      <function> <product> <value>0.0014751242985545309</value>
-        <property>velocities/q-rad_sec</property>
-        <property>propulsion/rotor-omega-sum-rad_s</property>
-      </product> </function>
-      <direction> <x>1</x> <y>0</y> <z>0</z> </direction>
-    </moment>
-    <moment name="gyroscopic-pitch" frame="BODY">
-      <function> <product> <value>-0.0014751242985545309</value>
-        <property>velocities/p-rad_sec</property>
-        <property>propulsion/rotor-omega-sum-rad_s</property>
-      </product> </function>
-      <direction> <x>0</x> <y>1</y> <z>0</z> </direction>
-    </moment>
-    <moment name="rot-drag-roll" frame="BODY">
-      <function> <product> <value>-0.00041060084850265367</value>
-        <property>velocities/p-rad_sec</property>
-        <abs><property>velocities/p-rad_sec</property></abs>
-      </product> </function>
-      <direction> <x>1</x> <y>0</y> <z>0</z> </direction>
-    </moment>
-    <moment name="rot-drag-pitch" frame="BODY">
-      <function> <product> <value>-0.00041060084850265367</value>
-        <property>velocities/q-rad_sec</property>
-        <abs><property>velocities/q-rad_sec</property></abs>
-      </product> </function>
-      <direction> <x>0</x> <y>1</y> <z>0</z> </direction>
-    </moment>
-    <moment name="rot-drag-yaw" frame="BODY">
-      <function> <product> <value>-0.0004679831837164249</value>
-        <property>velocities/r-rad_sec</property>
-        <abs><property>velocities/r-rad_sec</property></abs>
-      </product> </function>
-      <direction> <x>0</x> <y>0</y> <z>1</z> </direction>
-    </moment>
-    <force name="drag-north" frame="LOCAL">
-      <function> <product> <value>-3.814606705247598e-05</value>
-        <difference> <property>velocities/v-north-fps</property>
-          <property>atmosphere/total-wind-north-fps</property> </difference>
-      </product> </function>
-      <location unit="M"> <x>0</x> <y>0</y> <z>0</z> </location>
-      <direction> <x>1</x> <y>0</y> <z>0</z> </direction>
-    </force>
-    <force name="drag-east" frame="LOCAL">
-      <function> <product> <value>-3.814606705247598e-05</value>
-        <difference> <property>velocities/v-east-fps</property>
-          <property>atmosphere/total-wind-east-fps</property> </difference>
-      </product> </function>
-      <location unit="M"> <x>0</x> <y>0</y> <z>0</z> </location>
-      <direction> <x>0</x> <y>1</y> <z>0</z> </direction>
-    </force>
-    <force name="drag-down" frame="LOCAL">
-      <function> <product> <value>-4.347706043613437e-05</value>
-        <difference> <property>velocities/v-down-fps</property>
-          <property>atmosphere/total-wind-down-fps</property> </difference>
-      </product> </function>
-      <location unit="M"> <x>0</x> <y>0</y> <z>0</z> </location>
-      <direction> <x>0</x> <y>0</y> <z>1</z> </direction>
-    </force>
-    <force name="disturbance-north" frame="LOCAL">
-      <function> <product> <value>0.2248089430997105</value>
-        <property>disturbance/force-north-n</property> </product> </function>
-      <location unit="M"> <x>0</x> <y>0</y> <z>0</z> </location>
-      <direction> <x>1</x> <y>0</y> <z>0</z> </direction>
-    </force>
-    <force name="disturbance-east" frame="LOCAL">
-      <function> <product> <value>0.2248089430997105</value>
-        <property>disturbance/force-east-n</property> </product> </function>
-      <location unit="M"> <x>0</x> <y>0</y> <z>0</z> </location>
-      <direction> <x>0</x> <y>1</y> <z>0</z> </direction>
-    </force>
-    <force name="disturbance-down" frame="LOCAL">
-      <function> <product> <value>0.2248089430997105</value>
-        <property>disturbance/force-down-n</property> </product> </function>
-      <location unit="M"> <x>0</x> <y>0</y> <z>0</z> </location>
-      <direction> <x>0</x> <y>0</y> <z>1</z> </direction>
-    </force>
-    <moment name="disturbance-roll" frame="BODY">
-      <function> <product> <value>0.7375621492772654</value>
-        <property>disturbance/moment-roll-n_m</property> </product> </function>
-      <direction> <x>1</x> <y>0</y> <z>0</z> </direction>
-    </moment>
-    <moment name="disturbance-pitch" frame="BODY">
-      <function> <product> <value>0.7375621492772654</value>
-        <property>disturbance/moment-pitch-n_m</property> </product> </function>
-      <direction> <x>0</x> <y>1</y> <z>0</z> </direction>
-    </moment>
-    <moment name="disturbance-yaw" frame="BODY">
-      <function> <product> <value>0.7375621492772654</value>
-        <property>disturbance/moment-yaw-n_m</property> </product> </function>
       <direction> <x>0</x> <y>0</y> <z>1</z> </direction>
     </moment>
   </external_reactions>
