@@ -45,12 +45,30 @@ class ControlOutput(NamedTuple):
     tilt_limited: bool
 
 
+def output_values(out: ControlOutput) -> tuple:
+    """`out` as one flat tuple in field order, each array spread into its floats: t_s,
+    motor_cmd (4), u_demand (4), u_achieved (4), saturated, s (4), fault_hat (4), dist_hat
+    (4), attitude_ref_rad (3), tilt_limited (30 values; OUTPUT_VALUES names the places)."""
+    return (float(out.t_s), *out.motor_cmd.tolist(), *out.u_demand.tolist(),
+            *out.u_achieved.tolist(), bool(out.saturated), *out.s.tolist(),
+            *out.fault_hat.tolist(), *out.dist_hat.tolist(), *out.attitude_ref_rad.tolist(),
+            bool(out.tilt_limited))
+
+
+#: where each ControlOutput field sits in `output_values`
+OUTPUT_VALUES = {"t_s": 0, "motor_cmd": slice(1, 5), "u_demand": slice(5, 9),
+                 "u_achieved": slice(9, 13), "saturated": 13, "s": slice(14, 18),
+                 "fault_hat": slice(18, 22), "dist_hat": slice(22, 26),
+                 "attitude_ref_rad": slice(26, 29), "tilt_limited": 29}
+
+
 class Controller(Protocol):
     """What the runner and the offboard process drive. A controller may also offer
     `command_values(values, ref)` (the motor commands as 4 floats, after the same step
-    `update` takes, on the state's 16 floats of `frames.state_values`) and `last_output()`
-    (that step's ControlOutput): the offboard process then sends the motors before it
-    builds the records (FosmcController does)."""
+    `update` takes, on the state's 16 floats of `frames.state_values`) and
+    `last_output_values()` (that step's ControlOutput as `output_values` gives it): the
+    offboard process then sends the motors first and logs from floats, never building
+    the records (FosmcController does)."""
 
     name: str
     dt_s: float
@@ -128,15 +146,21 @@ class FosmcController:
         self._last = (t_s, cmd, u, achieved, saturated, s, att)
         return cmd
 
-    def last_output(self) -> ControlOutput:
-        """The ControlOutput of the last `command` (the same record `update` returns)."""
+    def last_output_values(self) -> tuple:
+        """The last `command`'s ControlOutput as `output_values` flattens it, without the
+        record: what the offboard process logs (issue 7)."""
         t_s, cmd, u, achieved, saturated, s, att = self._last
         law = self.law
+        return (t_s, *cmd, *u, *achieved, saturated, *s, *law.fault_hat_values,
+                *law.dist_hat_values, *att.euler_rad, att.tilt_limited)
+
+    def last_output(self) -> ControlOutput:
+        """The ControlOutput of the last `command` (the same record `update` returns)."""
+        v = self.last_output_values()
         # one read-only buffer, seven views: a third of the cost of seven arrays (issue 7)
-        a = read_only_vector(*cmd, *u, *achieved, *s, *law.fault_hat_values,
-                             *law.dist_hat_values, *att.euler_rad)
+        a = read_only_vector(*v[1:13], *v[14:29])
         return ControlOutput(
-            t_s=t_s, motor_cmd=a[0:4], u_demand=a[4:8], u_achieved=a[8:12],
-            saturated=saturated, s=a[12:16], fault_hat=a[16:20], dist_hat=a[20:24],
-            attitude_ref_rad=a[24:27], tilt_limited=att.tilt_limited,
+            t_s=v[0], motor_cmd=a[0:4], u_demand=a[4:8], u_achieved=a[8:12],
+            saturated=v[13], s=a[12:16], fault_hat=a[16:20], dist_hat=a[20:24],
+            attitude_ref_rad=a[24:27], tilt_limited=v[29],
         )

@@ -26,9 +26,19 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from fosmc_link.controller import Controller, ControlOutput, NonFiniteStateError
+from fosmc_link.controller import (
+    Controller,
+    ControlOutput,
+    NonFiniteStateError,
+    output_values,
+)
 from fosmc_link.factory import SpecError, build_controller, build_trajectory
-from fosmc_link.frames import VehicleState, state_values_from_truth, vehicle_state_from_values
+from fosmc_link.frames import (
+    VehicleState,
+    state_values,
+    state_values_from_truth,
+    vehicle_state_from_values,
+)
 from fosmc_link.link import LinkError, peak_rss_mib, read_signing_key
 from fosmc_link.trajectories import FlatOutput, Trajectory
 from fosmc_link.transport import HilMavlinkLink, LinkLost, VehicleLink
@@ -47,12 +57,18 @@ def _say(msg: str) -> None:
     print(f"fosmc-link: {msg}", file=sys.stderr, flush=True)
 
 
-def controller_row(state: VehicleState, ref: FlatOutput, out: ControlOutput) -> list[float]:
-    return [state.t_s, *state.position_m.tolist(), *state.velocity_m_s.tolist(),
-            *state.euler_rad.tolist(), *ref.position_m.tolist(), float(ref.yaw_rad),
-            *out.attitude_ref_rad.tolist(), *out.u_demand.tolist(), *out.u_achieved.tolist(),
-            *out.motor_cmd.tolist(), float(out.saturated), float(out.tilt_limited),
-            *out.s.tolist(), *out.fault_hat.tolist(), *out.dist_hat.tolist()]
+def controller_row(state: VehicleState, ref: FlatOutput, out: ControlOutput) -> tuple:
+    """One CSV row (CONTROLLER_COLUMNS) of a step's records."""
+    return controller_row_values(state_values(state), ref.position_m.tolist(),
+                                 float(ref.yaw_rad), output_values(out))
+
+
+def controller_row_values(state: tuple[float, ...], ref_position_m: list[float],
+                          ref_yaw_rad: float, out: tuple) -> tuple:
+    """`controller_row` from floats: the state's 16 (`frames.state_values`), the reference's
+    position and yaw, and the step's output as `controller.output_values` flattens it."""
+    return (*state[0:10], *ref_position_m, ref_yaw_rad, *out[26:29], *out[5:13], *out[1:5],
+            float(out[13]), float(out[29]), *out[14:26])
 
 
 def csv_header(columns: dict[str, int]) -> str:
@@ -128,7 +144,7 @@ class Offboard:
         next_ref: FlatOutput | None = None
         # a controller that can give its motor commands before its full record (FOSMC)
         command = getattr(self.controller, "command_values", None)
-        if command is not None and not hasattr(self.controller, "last_output"):
+        if command is not None and not hasattr(self.controller, "last_output_values"):
             command = None
         start = time.perf_counter()
         try:
@@ -149,16 +165,15 @@ class Offboard:
                 ref = next_ref if sample.time_usec == next_usec else \
                     self.trajectory.update(values[0])
                 try:
-                    if command is not None:  # motors first, the records after the send
+                    if command is not None:  # motors first, then the log, from floats
                         wire_cmd = float32_command(command(values, ref))
                         self.link.send_motors(sample.time_usec, wire_cmd, armed)
-                        state = vehicle_state_from_values(values)
-                        out = self.controller.last_output()  # type: ignore[attr-defined]
+                        out = self.controller.last_output_values()  # type: ignore[attr-defined]
                     else:
-                        state = vehicle_state_from_values(values)
-                        out = self.controller.update(state, ref)
-                        wire_cmd = float32_command(out.motor_cmd.tolist())
+                        record = self.controller.update(vehicle_state_from_values(values), ref)
+                        wire_cmd = float32_command(record.motor_cmd.tolist())
                         self.link.send_motors(sample.time_usec, wire_cmd, armed)
+                        out = output_values(record)
                 except NonFiniteStateError:
                     stats.nonfinite_states += 1
                     bad_run += 1
@@ -173,13 +188,15 @@ class Offboard:
                 last_cmd = wire_cmd  # what the wire carried
                 last_usec = sample.time_usec
                 stats.ticks += 1
-                stats.t_end_s = state.t_s
-                stats.saturated_ticks += int(out.saturated)
-                err = math.dist(state.position_m.tolist(), ref.position_m.tolist())
+                stats.t_end_s = values[0]
+                stats.saturated_ticks += int(out[13])
+                ref_position = ref.position_m.tolist()
+                err = math.dist(values[1:4], ref_position)
                 stats.sum_sq_error += err * err
                 stats.max_position_error_m = max(stats.max_position_error_m, err)
                 if self.log is not None:
-                    self.log.write(self._fmt % tuple(controller_row(state, ref, out)))
+                    self.log.write(self._fmt % controller_row_values(
+                        values, ref_position, float(ref.yaw_rad), out))
                 next_usec = sample.time_usec + tick_usec
                 next_ref = self.trajectory.update(next_usec * 1e-6)
             stats.exit_reason = "interrupted"

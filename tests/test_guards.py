@@ -5,7 +5,12 @@ import math
 import numpy as np
 import pytest
 
-from fosmc_link.controller import FosmcController, NonFiniteStateError
+from fosmc_link.controller import (
+    OUTPUT_VALUES,
+    FosmcController,
+    NonFiniteStateError,
+    output_values,
+)
 from fosmc_link.flight import fly_in_process
 from fosmc_link.fosmc import preset
 from fosmc_link.frames import (
@@ -17,7 +22,15 @@ from fosmc_link.frames import (
 )
 from fosmc_link.mission import MissionError, mission_from_dict
 from fosmc_link.model import QuadModel
-from fosmc_link.offboard import EXIT_NONFINITE, EXIT_OK, MAX_NONFINITE, Offboard
+from fosmc_link.offboard import (
+    CONTROLLER_COLUMNS,
+    EXIT_NONFINITE,
+    EXIT_OK,
+    MAX_NONFINITE,
+    Offboard,
+    controller_row,
+    controller_row_values,
+)
 from fosmc_link.testing import prepare_mission
 from fosmc_link.trajectories import Hover
 from fosmc_link.transport import StateSample
@@ -159,6 +172,35 @@ def test_command_then_last_output_is_update():
     with pytest.raises(NonFiniteStateError):
         b.command(VehicleState.from_ned(1.0, (0, 0, math.nan), (0, 0, 0), (0, 0, 0),
                                         (0, 0, 0)), ref)
+
+
+def test_the_logged_floats_are_the_records():
+    """The offboard process logs from floats (last_output_values, controller_row_values)
+    without building VehicleState or ControlOutput: the same values, types and order as
+    the records give, for a tuned FOSMC that saturates and tilt-limits at times."""
+    ctl = FosmcController(MODEL, preset("tuned"), 0.004)
+    ref = Hover((2.0, -1.5, 3.0)).update(0.0)  # far enough to saturate the mixer
+    rng = np.random.default_rng(11)
+    seen = set()
+    for k in range(60):
+        s = VehicleState.from_ned(k * 0.004, rng.normal(0, 0.3, 3) + (0, 0, -2),
+                                  rng.normal(0, 0.3, 3), rng.normal(0, 0.2, 3),
+                                  rng.normal(0, 0.5, 3))
+        ctl.command(s, ref)
+        values, rec = ctl.last_output_values(), ctl.last_output()
+        assert values == output_values(rec)
+        assert [type(v) for v in values] == [type(v) for v in output_values(rec)]
+        for name, where in OUTPUT_VALUES.items():
+            got = values[where]
+            want = getattr(rec, name)
+            assert (list(got) == want.tolist()) if isinstance(where, slice) else got == want
+        row = controller_row_values(state_values(s), ref.position_m.tolist(),
+                                    float(ref.yaw_rad), values)
+        assert row == controller_row(s, ref, rec)
+        assert len(row) == sum(CONTROLLER_COLUMNS.values())
+        assert all(type(v) is float for v in row)  # %r of an int or a bool would differ
+        seen.add((rec.saturated, rec.tilt_limited))
+    assert (True, True) in seen or {(True, False), (False, True)} <= seen
 
 
 def test_state_floats_are_the_vehicle_state():
