@@ -1,6 +1,6 @@
 """Where a lockstep tick's time goes: the bridge's and the controller's critical paths, traced.
 
-Usage: python benchmarks/tick_breakdown.py [--json out.json] [--control-hz 250]
+Usage: python benchmarks/tick_breakdown.py [--json out.json] [--control-hz 250] [--raw DIR]
 
 Flies paper-example-2 (40 s, lockstep, physics 1 kHz) as `fosmc-link run` does, two processes
 over UDP, but each process is started through a small bootstrap that wraps a few functions
@@ -12,7 +12,7 @@ with perf_counter stamps (one list append per stamp, a few microseconds per tick
   (sendto + tlog);
 * controller: MavlinkEndpoint.parse (the state datagram), state_values_from_truth,
   FosmcController.command_values (the control step up to the motor commands; the offboard
-  process builds the step's records after the send), HilMavlinkLink.send_motors.
+  process logs the step from floats after the send), HilMavlinkLink.send_motors.
 
 A tick's critical path is the bridge from the actuator datagram's parse to the state datagram's
 sendto, then the controller from the state datagram's parse to its sendto; what each process
@@ -86,9 +86,8 @@ else:
     wrap(offboard, "state_values_from_truth", "vstate")
     wrap(controller.FosmcController, "command_values", "control")
     wrap(transport.HilMavlinkLink, "send_motors", "motors")
-    wrap(offboard, "vehicle_state_from_values", "xstate")
-    wrap(controller.FosmcController, "last_output", "xout")
-    wrap(offboard, "controller_row", "xrow")
+    wrap(controller.FosmcController, "last_output_values", "xout")
+    wrap(offboard, "controller_row_values", "xrow")
     from fosmc_link import trajectories
     wrap(trajectories.PaperHelix, "update", "xref")
     from fosmc_link.cli import main
@@ -104,7 +103,7 @@ BRIDGE_AFTER = [("xstate", "state_values (30 floats)"),
                 ("xgt", "ground-truth datagram (pack + sendto)"),
                 ("xtick", "tick_values (the tick's record)"), ("xlog", "CSV row"),
                 ("xgcs", "ground-station check"), ("xprep", "next tick's disturbance")]
-CONTROLLER_AFTER = [("xstate", "VehicleState"), ("xout", "last_output (ControlOutput)"),
+CONTROLLER_AFTER = [("xout", "last_output_values (the step's record as floats)"),
                     ("xrow", "CSV row's values"), ("xref", "next reference")]
 CONTROLLER_STEPS = [("parse", "state datagram parse"), ("vstate", "state floats (Eq. 5)"),
                     ("control", "command_values (the step)"),
@@ -148,28 +147,36 @@ def call_medians(rec: list, steps) -> list[tuple[str, float]]:
 def lateness(b_rec: list, c_rec: list) -> dict[str, tuple[float, float, float]]:
     """For each hand-off, from the sender's send of its lockstep datagram to the receiver's
     parse of it: (median µs, share of ticks in which the receiver was still busy with its
-    own work when the datagram left, mean µs it was late). Both processes stamp with
-    CLOCK_MONOTONIC (perf_counter), so their stamps compare."""
+    own work when the send was done, mean µs it was late: its receive call started after
+    the sendto returned). Both processes stamp with CLOCK_MONOTONIC (perf_counter), so
+    their stamps compare."""
     events = sorted([(t, "B", tag) for tag, t in b_rec] + [(t, "C", tag) for tag, t in c_rec])
     other = {"B": "C", "C": "B"}
     armed = {"B": False, "C": False}
-    sent: dict[str, float] = {}
+    sending: dict[str, bool] = {"B": False, "C": False}  # inside the lockstep send
+    sent: dict[str, list[float]] = {}  # receiver -> [send start, send end]
     ready: dict[str, float] = {}
     out: dict[str, list[tuple[float, float]]] = {"bridge -> controller": [],
                                                   "controller -> bridge": []}
     names = {"B": "bridge", "C": "controller"}
     for t, who, tag in events:
         if tag == "parse0":
-            if who in sent:
-                t_sent = sent.pop(who)
-                late = max(0.0, ready.get(who, t_sent) - t_sent)
-                out[f"{names[other[who]]} -> {names[who]}"].append((t - t_sent, late))
+            got = sent.pop(who, None)
+            if got is not None and len(got) == 2:
+                t_send, t_done = got
+                late = max(0.0, ready.get(who, t_done) - t_done)
+                out[f"{names[other[who]]} -> {names[who]}"].append((t - t_send, late))
             armed[who] = True
         elif tag == "recv0":
             ready[who] = t
         elif tag == "send0" and armed[who]:  # the first send after the lockstep parse
-            sent[other[who]] = t
+            sent[other[who]] = [t]
+            sending[who] = True
             armed[who] = False
+        elif tag == "send1" and sending[who]:
+            sending[who] = False
+            if other[who] in sent:
+                sent[other[who]].append(t)
     result = {}
     for k, v in out.items():
         v = v[1000:]
@@ -177,6 +184,22 @@ def lateness(b_rec: list, c_rec: list) -> dict[str, tuple[float, float, float]]:
                      sum(1 for _, y in v if y > 0) / len(v),
                      statistics.mean([y for _, y in v]) * 1e6)
     return result
+
+
+def waiting_us(rec: list, start: float, end: float, n_ticks: int) -> float:
+    """Time per tick a process spent in receive calls between `start` and `end` (polling,
+    and the system call that gets the datagram): how much of the period it had nothing
+    else to do. Near zero, the process bounds the period by its own work."""
+    total, t0 = 0.0, None
+    for tag, t in rec:
+        if not start <= t <= end:
+            continue
+        if tag == "recv0":
+            t0 = t
+        elif tag == "recv1" and t0 is not None:
+            total += t - t0
+            t0 = None
+    return total / n_ticks * 1e6
 
 
 def breakdown(ticks, steps) -> list[tuple[str, float]]:
@@ -190,6 +213,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", type=Path)
     parser.add_argument("--control-hz", type=int, default=250)
+    parser.add_argument("--raw", type=Path, help="also save both processes' stamps here")
     args = parser.parse_args()
     from fosmc_link.testing import prepare_mission
 
@@ -226,6 +250,10 @@ def main() -> None:
                              f"{ctl.returncode}")
         b_rec = json.loads((d / "bridge.json").read_text())
         c_rec = json.loads((d / "controller.json.out").read_text())
+        if args.raw is not None:
+            args.raw.mkdir(parents=True, exist_ok=True)
+            (args.raw / "bridge.json").write_text(json.dumps(b_rec))
+            (args.raw / "controller.json").write_text(json.dumps(c_rec))
     b_ticks = _ticks(b_rec, "parse", "send")
     c_ticks = _ticks(c_rec, "parse", "motors")
     sends = [x["motors1"] for x in c_ticks]
@@ -249,6 +277,10 @@ def main() -> None:
     print("  after the send (overlaps the other process; too long and the next datagram waits)")
     for title, rows in (("bridge", b_after), ("controller", c_after)):
         print(f"    {title}: " + ", ".join(f"{label} {us:.1f}" for label, us in rows) + " us")
+    w0, w1 = sends[0], sends[-1]  # the ticks the medians cover
+    waits = [waiting_us(r, w0, w1, len(sends) - 1) for r in (b_rec, c_rec)]
+    print(f"  time in receive calls per tick (waiting): bridge {waits[0]:.1f} us, "
+          f"controller {waits[1]:.1f} us")
     late = lateness(b_rec, c_rec)
     for k, (med, share, mean_late) in late.items():
         print(f"  {k}: send to parse {med:6.1f} us median; the receiver was still busy in "
@@ -258,6 +290,7 @@ def main() -> None:
             "benchmark": "tick_breakdown", "loadavg": load, "control_hz": args.control_hz,
             "bridge_us": dict(b_rows), "controller_us": dict(c_rows), "period_us": period,
             "bridge_after_send_us": dict(b_after), "controller_after_send_us": dict(c_after),
+            "waiting_us": {"bridge": waits[0], "controller": waits[1]},
             "handoffs": {k: {"median_us": m, "receiver_busy_share": sh, "mean_late_us": ml}
                          for k, (m, sh, ml) in late.items()},
             "fastest_block_us": fastest}, indent=2) + "\n")

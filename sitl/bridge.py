@@ -233,6 +233,8 @@ class Bridge:
         self._next_gps = 0.0
         self._stop = False
         self._tick_usec = 1_000_000 // cfg.control_hz
+        self._steps_per_tick = cfg.steps_per_tick  # read once: properties of the config
+        self._n_ticks = cfg.n_ticks
         self.impairment = LinkImpairment(cfg.link) if cfg.link.active else None
         self.spin_s = cfg.spin_wait_s if cfg.mode == "lockstep" else 0.0
         self._next_gcs_look = 0.0
@@ -606,7 +608,7 @@ class Bridge:
         logging overlaps the controller's work (lockstep)."""
         cmd, armed = self._command_now()
         vehicle = self.vehicle
-        vehicle.run_tick(cmd, self.config.steps_per_tick)
+        vehicle.run_tick(cmd, self._steps_per_tick)
         if send_next:  # the controller waits for these 13 floats only: send them first
             self.send_truth(self._sim_usec(), vehicle.plant.truth())
         # the rest on floats: the arrays of PlantState and TickRecord cost more than their
@@ -619,7 +621,7 @@ class Bridge:
         self._pending_event = ""
         self.send_gcs(state, tick[0])
         if send_next:  # the next tick's disturbance, while the controller works
-            vehicle.prepare_tick(self.config.steps_per_tick)
+            vehicle.prepare_tick(self._steps_per_tick)
         return new_state
 
     def run_lockstep(self) -> int:
@@ -629,8 +631,9 @@ class Bridge:
             return EXIT_PEER_LOST
         state = self.vehicle.plant.state_values()
         k = 0
+        n_ticks = self._n_ticks
         self.send_state(state)
-        while (cfg.n_ticks is None or k < cfg.n_ticks) and not self._stop:
+        while (n_ticks is None or k < n_ticks) and not self._stop:
             t_usec = k * self._tick_usec
             waited = 0.0
             last_send = time.monotonic()
@@ -651,11 +654,11 @@ class Bridge:
                         return EXIT_PEER_LOST
             if self._stop:
                 break
-            last_tick = cfg.n_ticks is not None and k + 1 >= cfg.n_ticks
+            last_tick = n_ticks is not None and k + 1 >= n_ticks
             state = self._step(state, send_next=not last_tick)
             k += 1
         self._finish(state)
-        return EXIT_INTERRUPTED if self._stop and cfg.n_ticks is not None and k < cfg.n_ticks \
+        return EXIT_INTERRUPTED if self._stop and n_ticks is not None and k < n_ticks \
             else EXIT_OK
 
     def run_realtime(self) -> int:
@@ -666,7 +669,7 @@ class Bridge:
         start = time.monotonic()
         last_cmd_wall = start
         k = 0
-        while (cfg.n_ticks is None or k < cfg.n_ticks) and not self._stop:
+        while (self._n_ticks is None or k < self._n_ticks) and not self._stop:
             self.send_state(state)
             deadline = start + (k + 1) * tick_s
             while not self._stop:

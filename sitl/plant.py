@@ -403,7 +403,7 @@ class JsbsimQuad:
         self._hold(motor_cmd)
         n0, n1, n2, n3, n4, n5 = self._disturbance_nodes
         run = self._fdm.run
-        lag = self._lag_alpha
+        lagged = self._lag_alpha is not None
         for fn, fe, fd, mr, mp, my in disturbance:
             # set_disturbance_floats written out: a call per step is what this saves
             n0.set_double_value(fn)
@@ -412,7 +412,7 @@ class JsbsimQuad:
             n3.set_double_value(mr)
             n4.set_double_value(mp)
             n5.set_double_value(my)
-            if lag is not None:
+            if lagged:
                 self._advance_lag()
             run()
             self._steps += 1
