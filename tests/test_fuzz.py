@@ -37,9 +37,11 @@ def valid_crc_frame(rng: random.Random, msg_id: int, sysid: int, compid: int) ->
 
 
 def test_fuzzing_every_port_neither_crashes_nor_reaches_the_plant(tmp_path):
-    # Example 2's controller, fault and disturbance, hovering: the paper's helix climbs 2 m/s
-    # and leaves the controller's envelope after about 650 s (errors grow to metres, and by
-    # 900-1000 s the vehicle may tumble faster than the link believes, so the flight stalls)
+    # Example 2's controller, fault and disturbance, hovering: past its 40 s the paper's helix
+    # turns ever faster (theta = pi (2t - t^2/D) / D, so d theta/dt grows linearly), and its
+    # centripetal acceleration passes 3 m/s^2 by 500 s and g by 900 s. Tracking degrades
+    # from about 450 s, and by 900-1000 s the vehicle may tumble faster than the link
+    # believes, so the lockstep stalls.
     mission = prepare_mission("paper-example-2", duration_s=FLIGHT_S,
                               trajectory={"kind": "hover", "position_m": [0.0, 0.0, 2.0]})
     sim = mission.sim_config(sim_port=0, gcs_port=0, gcs_target=None)
