@@ -71,28 +71,36 @@ def _read_csv(path: Path) -> tuple[list[str], list[list[str]]]:
 
 
 def merge_logs(controller_csv: Path, bridge_csv: Path, meta: dict[str, Any]) -> FlightResult:
-    """One FlightResult from the controller's internals and the bridge's truth, by tick."""
+    """One FlightResult from the controller's internals and the bridge's truth, by tick.
+
+    Both logs hold every float in repr form, and repr(float(text)) is text again: so the
+    merged rows keep the logs' own text for timeseries.csv (`FlightResult.csv_text`) and
+    only the arrays are parsed (numpy parses a table of strings in one call)."""
     c_head, c_rows = _read_csv(controller_csv)
     b_head, b_rows = _read_csv(bridge_csv)
     n = min(len(c_rows), len(b_rows))
+    c_rows, b_rows = c_rows[:n], b_rows[:n]
     c_idx = {name: i for i, name in enumerate(c_head)}
     b_idx = {name: i for i, name in enumerate(b_head)}
-    data: dict[str, np.ndarray] = {}
-    c_num = np.array([[float(v) for v in row] for row in c_rows[:n]]) if n else np.zeros(
-        (0, len(c_head)))
-    b_num_cols = [i for i, name in enumerate(b_head) if name not in ("active_faults", "event")]
-    b_num = np.array([[float(row[i]) for i in b_num_cols] for row in b_rows[:n]]) if n else \
-        np.zeros((0, len(b_num_cols)))
-    b_pos = {b_head[i]: j for j, i in enumerate(b_num_cols)}
+    # each output column: (which log, its column there), in SERIES order
+    picks: list[tuple[bool, int]] = []
     for name, width in SERIES.items():
         cols = [name] if width == 1 else [f"{name}[{i}]" for i in range(width)]
-        if name in BRIDGE_COLUMNS:
-            arr = b_num[:, [b_pos[c] for c in cols]]
-        else:
-            arr = c_num[:, [c_idx[c] for c in cols]]
-        data[name] = arr[:, 0] if width == 1 else arr
-    active = [row[b_idx["active_faults"]] for row in b_rows[:n]]
-    return FlightResult(data=data, meta=dict(meta), active_faults=active)
+        from_bridge = name in BRIDGE_COLUMNS
+        picks += [(from_bridge, (b_idx if from_bridge else c_idx)[c]) for c in cols]
+    active_col = b_idx["active_faults"]
+    text = [[(b if from_bridge else c)[i] for from_bridge, i in picks] + [b[active_col]]
+            for c, b in zip(c_rows, b_rows, strict=True)]
+    table = np.array([row[:-1] for row in text], dtype=np.float64).reshape(n, len(picks))
+    data: dict[str, np.ndarray] = {}
+    col = 0
+    for name, width in SERIES.items():
+        arr = table[:, col] if width == 1 else table[:, col:col + width]
+        arr.flags.writeable = False
+        data[name] = arr
+        col += width
+    return FlightResult(data=data, meta=dict(meta), active_faults=[row[-1] for row in text],
+                        csv_text=text)
 
 
 # -- expectations ---------------------------------------------------------------------

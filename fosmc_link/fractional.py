@@ -37,7 +37,6 @@ from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
-from scipy import linalg, special
 
 __all__ = [
     "FullMemoryGL",
@@ -191,6 +190,8 @@ def gl_increment_weights(beta: float, n: int) -> FloatArray:
     weights[0] = 1.0
     weights[1:head] = np.cumprod((lag - np.longdouble(order)) / lag)
     if count > head:
+        from scipy import special  # here: importing scipy costs a process 0.2 s (issue 7)
+
         far = np.arange(head, count, dtype=np.float64)
         weights[head:] = special.poch(far + 1.0, -order) / special.gamma(1.0 - order)
     return weights
@@ -198,6 +199,8 @@ def gl_increment_weights(beta: float, n: int) -> FloatArray:
 
 def _weights_at(beta: float, lags: npt.NDArray[np.int64]) -> FloatArray:
     """b_k at arbitrary (possibly huge) lags k, same accuracy as gl_increment_weights."""
+    from scipy import special
+
     head = gl_increment_weights(beta, _RECURRENCE_LIMIT)
     out = np.empty(lags.shape, dtype=np.float64)
     near = lags < _RECURRENCE_LIMIT
@@ -246,6 +249,8 @@ def _gauss_rule(rate: FloatArray, mass: FloatArray, nodes: int) -> tuple[FloatAr
             offdiag_sq[j] = norm / norm_prev
         p_next = (x - alpha[j]) * p_curr - offdiag_sq[j] * p_prev
         p_prev, p_curr, norm_prev = p_curr, p_next, norm
+    from scipy import linalg
+
     eigval, eigvec = linalg.eigh_tridiagonal(alpha, np.sqrt(offdiag_sq[1:]))
     return eigval * scale, float(mass.sum()) * eigvec[0] ** 2
 

@@ -67,6 +67,14 @@ class FlightResult:
     data: dict[str, np.ndarray]
     meta: dict[str, Any]
     active_faults: list[str]
+    #: the rows of `write_csv` as text, when the numbers were read from text already (a
+    #: flight over MAVLink merges the two processes' CSVs): written as they are instead of
+    #: formatted again. Only with read-only `data`, so they cannot go stale.
+    csv_text: list[list[str]] | None = field(default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.csv_text is not None and any(a.flags.writeable for a in self.data.values()):
+            raise ValueError("csv_text needs read-only data arrays")
 
     def __getattr__(self, name: str) -> np.ndarray:
         data = self.__dict__.get("data", {})
@@ -144,17 +152,18 @@ class FlightResult:
     def write_csv(self, path: Path) -> Path:
         """All series, one row per control tick; floats in repr form (round-trip exact)."""
         path = Path(path)
-        n = len(self.data["t_s"])
-        cols = [self.data[k].reshape(n, -1) for k in SERIES]
-        table = np.hstack(cols)
         with path.open("w", newline="") as fh:
             w = csv.writer(fh)
             w.writerow(self.csv_header())
-            for i in range(n):
-                w.writerow([repr(float(v)) for v in table[i]] + [self.active_faults[i]
-                                                                 if i < len(self.active_faults)
-                                                                 else ""])
+            w.writerows(self.csv_text if self.csv_text is not None else self._csv_rows())
         return path
+
+    def _csv_rows(self) -> list[list[str]]:
+        n = len(self.data["t_s"])
+        table = np.hstack([self.data[k].reshape(n, -1) for k in SERIES]).tolist()
+        faults = self.active_faults
+        return [[*map(repr, row), faults[i] if i < len(faults) else ""]
+                for i, row in enumerate(table)]
 
     def plot(self, out_dir: Path) -> list[Path]:
         from fosmc_link.plots import write_figures

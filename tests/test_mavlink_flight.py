@@ -11,6 +11,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from fosmc_link.flight import fly_in_process, fly_mission
 from fosmc_link.link import MavlinkEndpoint
+from fosmc_link.result import FlightResult
 from fosmc_link.testing import prepare_mission
 
 pytestmark = pytest.mark.slow
@@ -34,6 +35,23 @@ def test_two_lockstep_runs_give_identical_logs(tmp_path):
     b = fly_mission(mission, tmp_path / "b", figures=False)
     for name in ("bridge.csv", "controller.csv", "timeseries.csv"):
         assert (a.out_dir / name).read_bytes() == (b.out_dir / name).read_bytes(), name
+
+
+def test_the_merged_timeseries_keeps_the_logs_text(tmp_path):
+    """timeseries.csv of a MAVLink flight is the two logs' own text, merged by tick: the
+    same bytes as formatting the parsed numbers again, which the in-process flight does."""
+    r = fly_mission(prepare_mission("paper-example-2", duration_s=2.0), tmp_path, figures=False)
+    flight = r.flight
+    assert flight.csv_text is not None and len(flight.csv_text) == 500
+    assert not flight.position_m.flags.writeable  # the text cannot go stale
+    with pytest.raises(ValueError):
+        flight.position_m[0, 0] = 1.0
+    formatted = FlightResult(data={k: np.array(v) for k, v in flight.data.items()},
+                             meta={}, active_faults=flight.active_faults)
+    formatted.write_csv(tmp_path / "formatted.csv")
+    assert (tmp_path / "formatted.csv").read_bytes() == (tmp_path / "timeseries.csv").read_bytes()
+    with pytest.raises(ValueError, match="read-only"):
+        FlightResult(data=formatted.data, meta={}, active_faults=[], csv_text=[])
 
 
 def test_tlog_replays_the_whole_flight(tmp_path):
