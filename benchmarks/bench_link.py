@@ -27,8 +27,11 @@ of the same mission with duration_s = 0.1 (25 or 50 ticks, a few ms of flying). 
 factor = 40 s / (wall - start-up), targets 25x at 250 Hz and 12x at 500 Hz; the start-up target
 is <= 1.5 s. Also shown: 40 s / wall (start-up included) and the
 controller process's own figure (t_end / its wall time from the first wait for the bridge).
-Flights: three rounds of (start-up flight, 250 Hz, 500 Hz), interleaved; each figure is the
-median of its three, the fastest run beside it (1 shorter flight each with --quick).
+Flights: three rounds of (start-up flight, 250 Hz, 500 Hz, whole job), interleaved; each
+figure is the median of its three, the fastest run beside it (1 shorter flight each with
+--quick). The whole job is `fosmc-link run --no-figures --quiet` of the 40 s mission at
+250 Hz in a new interpreter, timed from its start to its exit: what a user waits for, with
+the merge of the two logs and the report after the flight. It has no target.
 
 (f) Peak memory: each flight process reports its own peak resident memory (VmHWM) in its
 summary; the figure is the largest over the flights, for the bridge and for the controller.
@@ -46,6 +49,8 @@ import multiprocessing as mp
 import os
 import platform
 import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -316,6 +321,19 @@ def fly(duration_s: float | None, control_hz: int) -> dict[str, object]:
             "passed": result.passed}
 
 
+def whole_job() -> float:
+    """Wall seconds of `fosmc-link run --no-figures --quiet` of the shipped mission (40 s,
+    also with --quick) as a user runs it, in a new interpreter: its start, the two
+    processes' start-up, the flight, merging the logs, writing timeseries.csv and
+    summary.json."""
+    with tempfile.TemporaryDirectory(prefix="bench-job-") as tmp:
+        start = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "fosmc_link.cli", "run", MISSION, "--no-figures",
+                        "--quiet", "--out", str(Path(tmp) / "run")], check=True,
+                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        return time.perf_counter() - start
+
+
 def closed_loop(quick: bool) -> dict[str, object]:
     """Start-up flights and full flights at each rate, interleaved round by round, so a change
     in the machine's speed (this VM's varies by tens of percent over minutes) hits all alike.
@@ -324,15 +342,18 @@ def closed_loop(quick: bool) -> dict[str, object]:
     repeats = 1 if quick else 3
     startup_runs: list[dict[str, object]] = []
     runs: dict[int, list[dict[str, object]]] = {hz: [] for hz in RTF_TARGETS}
+    jobs: list[float] = []
     for k in range(repeats):
         startup_runs.append(fly(0.1, 250))
         for hz in RTF_TARGETS:
             runs[hz].append(fly(duration, hz))
+        jobs.append(whole_job())
         print(f"  round {k + 1}/{repeats}: start-up {startup_runs[-1]['wall_time_s']:.2f} s, "
-              + ", ".join(f"{hz} Hz wall {runs[hz][-1]['wall_time_s']:.2f} s" for hz in runs),
-              flush=True)
+              + ", ".join(f"{hz} Hz wall {runs[hz][-1]['wall_time_s']:.2f} s" for hz in runs)
+              + f", whole job {jobs[-1]:.2f} s", flush=True)
     startup = statistics.median(r["wall_time_s"] for r in startup_runs)
-    out: dict[str, object] = {"startup_runs": startup_runs, "startup_s": startup, "rates": {}}
+    out: dict[str, object] = {"startup_runs": startup_runs, "startup_s": startup, "rates": {},
+                              "job_runs_s": jobs, "job_s": statistics.median(jobs)}
     for hz, rr in runs.items():
         walls = [r["wall_time_s"] for r in rr]
         wall = statistics.median(walls)
@@ -397,6 +418,8 @@ def main() -> None:
         rows.append((f"    RTF {hz} Hz incl. start-up", r["rtf_with_startup"], "x", None, ""))
         rows.append((f"    RTF {hz} Hz, controller's own", r["controller_rtf"], "x", None, ""))
 
+    rows.append(("(e) whole job, fosmc-link run, 250 Hz", cl["job_s"], "s", None,
+                 "interpreter start to summary.json, figures off"))
     rows.append(("(f) peak RSS, bridge / controller process", results["bridge_peak_rss_mib"],
                  "MiB", None, f"controller {results['controller_peak_rss_mib']:.1f} MiB "
                  "(VmHWM, largest of the flights)"))
