@@ -78,13 +78,15 @@ def _print_summary(s: dict[str, Any], out: Path) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     from fosmc_link.flight import FlightError, default_out_dir, fly_mission
-    from fosmc_link.mission import DEFAULT_MISSION, MissionError, load_mission
+    from fosmc_link.mission import DEFAULT_MISSION, MissionError, load_mission, mission_notes
 
     try:
         mission = load_mission(args.mission or DEFAULT_MISSION)
     except MissionError as exc:
         print(f"fosmc-link: {exc}", file=sys.stderr)
         return EXIT_MISSION
+    for note in mission_notes(mission):
+        print(f"fosmc-link: note: {note}", file=sys.stderr)
     out = args.out or default_out_dir(mission)
     progress = Progress(f"{mission.name}", None if not args.quiet else False)
     try:
@@ -111,7 +113,7 @@ def _run(args: argparse.Namespace) -> int:
 
 def _compare(args: argparse.Namespace) -> int:
     from fosmc_link.flight import FlightError, default_out_dir, fly_mission
-    from fosmc_link.mission import DEFAULT_MISSION, MissionError, load_mission
+    from fosmc_link.mission import DEFAULT_MISSION, MissionError, load_mission, mission_notes
     from fosmc_link.plots import write_comparison
 
     try:
@@ -122,6 +124,8 @@ def _compare(args: argparse.Namespace) -> int:
     except MissionError as exc:
         print(f"fosmc-link: {exc}", file=sys.stderr)
         return EXIT_MISSION
+    for note in mission_notes(base):
+        print(f"fosmc-link: note: {note}", file=sys.stderr)
     out = args.out or default_out_dir(base).with_name(default_out_dir(base).name + "-compare")
     results = []
     for name, m in missions:

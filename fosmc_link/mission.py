@@ -193,6 +193,24 @@ def _validate_parts(m: Mission) -> None:
         raise MissionError(f"{m.source}: {exc}") from None
 
 
+def mission_notes(m: Mission) -> list[str]:
+    """What a valid mission does that its author may not expect: printed before a flight,
+    never refused."""
+    from fosmc_link.trajectories import PaperHelix
+
+    notes: list[str] = []
+    ref = build_trajectory(m.trajectory)
+    if isinstance(ref, PaperHelix) and m.duration_s > ref.duration_s:
+        end = ref.update(m.duration_s).acceleration_m_s2
+        notes.append(
+            f"the paper_helix is the paper's reference for {ref.duration_s:g} s and this "
+            f"mission flies {m.duration_s:g} s: past that its formula turns ever faster "
+            "(theta = pi (2t - t^2/D) / D), and its horizontal acceleration reaches "
+            f"{math.hypot(end[0], end[1]):.2g} m/s^2 at the end (set the helix's duration_s to "
+            "the mission's for one slow half turn)")
+    return notes
+
+
 def load_mission(path: str | Path) -> Mission:
     """A mission file, or the name of a shipped mission (e.g. 'paper-example-2')."""
     p = Path(path)

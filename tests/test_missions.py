@@ -85,3 +85,20 @@ def test_bad_file_fails_before_any_process_starts(tmp_path):
 def test_missing_file_lists_the_shipped_missions(tmp_path):
     with pytest.raises(MissionError, match="paper-example-2"):
         load_mission(tmp_path / "nope.toml")
+
+
+def test_a_helix_flown_past_its_duration_gets_a_note():
+    """Past its D the paper's helix turns ever faster; a mission that flies on is told so,
+    with the reference's acceleration at its end, and still loads."""
+    from fosmc_link.mission import mission_notes
+    from fosmc_link.testing import prepare_mission
+
+    assert mission_notes(prepare_mission("paper-example-2")) == []  # 40 s: the paper's
+    long = prepare_mission("paper-example-2", duration_s=600.0)
+    (note,) = mission_notes(long)
+    assert "600 s" in note and "turns ever faster" in note
+    assert "4.8 m/s^2" in note  # r (pi (2 - 2t/D) / D)^2 at t = 600 s, D = 40 s: 4.84
+    matched = prepare_mission("paper-example-2", duration_s=600.0,
+                              trajectory={"kind": "paper_helix", "duration_s": 600.0})
+    assert mission_notes(matched) == []
+    assert mission_notes(prepare_mission("hover-motor-loss", duration_s=600.0)) == []
