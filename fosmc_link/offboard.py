@@ -27,6 +27,7 @@ from typing import Any, TextIO
 import numpy as np
 
 from fosmc_link.controller import (
+    OUTPUT_VALUES,
     Controller,
     ControlOutput,
     NonFiniteStateError,
@@ -63,12 +64,21 @@ def controller_row(state: VehicleState, ref: FlatOutput, out: ControlOutput) -> 
                                  float(ref.yaw_rad), output_values(out))
 
 
+# where controller_row_values finds CONTROLLER_COLUMNS' output fields in output_values
+_ATT, _U_DEMAND, _U_ACHIEVED, _CMD = (OUTPUT_VALUES[k] for k in (
+    "attitude_ref_rad", "u_demand", "u_achieved", "motor_cmd"))
+_SATURATED, _TILT = OUTPUT_VALUES["saturated"], OUTPUT_VALUES["tilt_limited"]
+_S_TO_DIST_HAT = slice(OUTPUT_VALUES["s"].start, OUTPUT_VALUES["dist_hat"].stop)  # s, f^, d^
+
+
 def controller_row_values(state: tuple[float, ...], ref_position_m: list[float],
                           ref_yaw_rad: float, out: tuple) -> tuple:
-    """`controller_row` from floats: the state's 16 (`frames.state_values`), the reference's
-    position and yaw, and the step's output as `controller.output_values` flattens it."""
-    return (*state[0:10], *ref_position_m, ref_yaw_rad, *out[26:29], *out[5:13], *out[1:5],
-            float(out[13]), float(out[29]), *out[14:26])
+    """`controller_row` from floats: the state's 16 (`frames.state_values`; the row takes
+    time, position, velocity and Euler angles), the reference's position and yaw, and the
+    step's output as `controller.output_values` flattens it."""
+    return (*state[0:10], *ref_position_m, ref_yaw_rad, *out[_ATT], *out[_U_DEMAND],
+            *out[_U_ACHIEVED], *out[_CMD], float(out[_SATURATED]), float(out[_TILT]),
+            *out[_S_TO_DIST_HAT])
 
 
 def csv_header(columns: dict[str, int]) -> str:
@@ -189,7 +199,7 @@ class Offboard:
                 last_usec = sample.time_usec
                 stats.ticks += 1
                 stats.t_end_s = values[0]
-                stats.saturated_ticks += int(out[13])
+                stats.saturated_ticks += int(out[_SATURATED])
                 ref_position = ref.position_m.tolist()
                 err = math.dist(values[1:4], ref_position)
                 stats.sum_sq_error += err * err

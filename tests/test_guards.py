@@ -197,7 +197,15 @@ def test_the_logged_floats_are_the_records():
         row = controller_row_values(state_values(s), ref.position_m.tolist(),
                                     float(ref.yaw_rad), values)
         assert row == controller_row(s, ref, rec)
-        assert len(row) == sum(CONTROLLER_COLUMNS.values())
+        # and the columns are what CONTROLLER_COLUMNS names, taken from the records by name
+        named = {"ref_position_m": ref.position_m, "ref_yaw_rad": ref.yaw_rad}
+        want = []
+        for name, width in CONTROLLER_COLUMNS.items():
+            v = named[name] if name in named else getattr(s if hasattr(s, name) else rec, name)
+            got = np.atleast_1d(np.asarray(v, dtype=float)).tolist()
+            assert len(got) == width, name
+            want += got
+        assert list(row) == want
         assert all(type(v) is float for v in row)  # %r of an int or a bool would differ
         seen.add((rec.saturated, rec.tilt_limited))
     assert (True, True) in seen or {(True, False), (False, True)} <= seen
