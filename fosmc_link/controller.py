@@ -62,6 +62,18 @@ OUTPUT_VALUES = {"t_s": 0, "motor_cmd": slice(1, 5), "u_demand": slice(5, 9),
                  "attitude_ref_rad": slice(26, 29), "tilt_limited": 29}
 
 
+def output_from_values(v: tuple) -> ControlOutput:
+    """The ControlOutput of `output_values`' 30 values (its inverse, OUTPUT_VALUES' layout):
+    the seven arrays are read-only views of one bytes-backed buffer, a third of the cost
+    of seven arrays (issue 7)."""
+    a = read_only_vector(*v[1:13], *v[14:29])  # all but the two flags, in order
+    return ControlOutput(
+        t_s=v[0], motor_cmd=a[0:4], u_demand=a[4:8], u_achieved=a[8:12],
+        saturated=v[13], s=a[12:16], fault_hat=a[16:20], dist_hat=a[20:24],
+        attitude_ref_rad=a[24:27], tilt_limited=v[29],
+    )
+
+
 class Controller(Protocol):
     """What the runner and the offboard process drive. A controller may also offer
     `command_values(values, ref)` (the motor commands as 4 floats, after the same step
@@ -156,11 +168,4 @@ class FosmcController:
 
     def last_output(self) -> ControlOutput:
         """The ControlOutput of the last `command` (the same record `update` returns)."""
-        v = self.last_output_values()
-        # one read-only buffer, seven views: a third of the cost of seven arrays (issue 7)
-        a = read_only_vector(*v[1:13], *v[14:29])
-        return ControlOutput(
-            t_s=v[0], motor_cmd=a[0:4], u_demand=a[4:8], u_achieved=a[8:12],
-            saturated=v[13], s=a[12:16], fault_hat=a[16:20], dist_hat=a[20:24],
-            attitude_ref_rad=a[24:27], tilt_limited=v[29],
-        )
+        return output_from_values(self.last_output_values())

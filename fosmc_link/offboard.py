@@ -34,12 +34,7 @@ from fosmc_link.controller import (
     output_values,
 )
 from fosmc_link.factory import SpecError, build_controller, build_trajectory
-from fosmc_link.frames import (
-    VehicleState,
-    state_values,
-    state_values_from_truth,
-    vehicle_state_from_values,
-)
+from fosmc_link.frames import state_values_from_truth, vehicle_state_from_values
 from fosmc_link.link import LinkError, peak_rss_mib, read_signing_key
 from fosmc_link.trajectories import FlatOutput, Trajectory
 from fosmc_link.transport import HilMavlinkLink, LinkLost, VehicleLink
@@ -58,12 +53,6 @@ def _say(msg: str) -> None:
     print(f"fosmc-link: {msg}", file=sys.stderr, flush=True)
 
 
-def controller_row(state: VehicleState, ref: FlatOutput, out: ControlOutput) -> tuple:
-    """One CSV row (CONTROLLER_COLUMNS) of a step's records."""
-    return controller_row_values(state_values(state), ref.position_m.tolist(),
-                                 float(ref.yaw_rad), output_values(out))
-
-
 # where controller_row_values finds CONTROLLER_COLUMNS' output fields in output_values
 _ATT, _U_DEMAND, _U_ACHIEVED, _CMD = (OUTPUT_VALUES[k] for k in (
     "attitude_ref_rad", "u_demand", "u_achieved", "motor_cmd"))
@@ -73,9 +62,10 @@ _S_TO_DIST_HAT = slice(OUTPUT_VALUES["s"].start, OUTPUT_VALUES["dist_hat"].stop)
 
 def controller_row_values(state: tuple[float, ...], ref_position_m: list[float],
                           ref_yaw_rad: float, out: tuple) -> tuple:
-    """`controller_row` from floats: the state's 16 (`frames.state_values`; the row takes
-    time, position, velocity and Euler angles), the reference's position and yaw, and the
-    step's output as `controller.output_values` flattens it."""
+    """One CSV row (CONTROLLER_COLUMNS) from floats: the state's 16 (`frames.state_values`;
+    the row takes time, position, velocity and Euler angles), the reference's position and
+    yaw, and the step's output as `controller.output_values` flattens it (a controller's
+    ControlOutput record goes through output_values first)."""
     return (*state[0:10], *ref_position_m, ref_yaw_rad, *out[_ATT], *out[_U_DEMAND],
             *out[_U_ACHIEVED], *out[_CMD], float(out[_SATURATED]), float(out[_TILT]),
             *out[_S_TO_DIST_HAT])

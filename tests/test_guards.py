@@ -28,7 +28,6 @@ from fosmc_link.offboard import (
     EXIT_OK,
     MAX_NONFINITE,
     Offboard,
-    controller_row,
     controller_row_values,
 )
 from fosmc_link.testing import prepare_mission
@@ -196,7 +195,9 @@ def test_the_logged_floats_are_the_records():
             assert (list(got) == want.tolist()) if isinstance(where, slice) else got == want
         row = controller_row_values(state_values(s), ref.position_m.tolist(),
                                     float(ref.yaw_rad), values)
-        assert row == controller_row(s, ref, rec)
+        # the path of a controller without the float path (PID, SMC): its record, flattened
+        assert row == controller_row_values(state_values(s), ref.position_m.tolist(),
+                                            float(ref.yaw_rad), output_values(rec))
         # and the columns are what CONTROLLER_COLUMNS names, taken from the records by name
         named = {"ref_position_m": ref.position_m, "ref_yaw_rad": ref.yaw_rad}
         want = []
