@@ -16,6 +16,7 @@ from fosmc_link.trajectories import Trajectory, make_trajectory
 
 CONTROLLER_KINDS = ("fosmc", "smc", "pid")
 CONTROLLER_KEYS = {"kind", "preset", "gains", "position", "model"}
+FRACTIONAL_METHODS = ("soe", "full")  # fosmc_link.fractional.fractional_derivative's
 
 
 class SpecError(ValueError):
@@ -47,9 +48,17 @@ def controller_label(spec: dict[str, Any]) -> tuple[str, str]:
     return kind, str(spec.get("preset", default_preset))
 
 
-def build_controller(spec: dict[str, Any], control_hz: int) -> Controller:
+def build_controller(spec: dict[str, Any], control_hz: int, *,
+                     fit_kernels: bool = True) -> Controller:
     """{"kind": "fosmc"|"smc"|"pid", "preset": ..., "gains": {...}, "position": {...},
-    "model": {...}} -> a controller stepping at `control_hz`."""
+    "model": {...}} -> a controller stepping at `control_hz`.
+
+    `fit_kernels=False` is for checking a spec (a mission's check, before any process
+    starts): the fractional operators are built with full memory instead of fitting their
+    sum-of-exponentials kernels, so the check runs every test of the spec without the fit
+    and its scipy import, about 0.3 s of each `fosmc-link run` (issue 7). Nothing is lost:
+    the fit's tolerance and horizon are fixed, and it succeeds for every valid beta
+    (tests/test_fractional.py). Such a controller is for the check only, not for flying."""
     if not isinstance(spec, dict):
         raise SpecError("controller must be a table")
     unknown = sorted(set(spec) - CONTROLLER_KEYS)
@@ -78,6 +87,11 @@ def build_controller(spec: dict[str, Any], control_hz: int) -> Controller:
         gains = preset(preset_name).with_overrides(spec.get("gains", {}))
     except (TypeError, ValueError) as exc:
         raise SpecError(f"controller.gains: {exc}") from None
+    if gains.fractional_method not in FRACTIONAL_METHODS:
+        raise SpecError(f"controller.gains.fractional_method must be one of "
+                        f"{FRACTIONAL_METHODS}, got {gains.fractional_method!r}")
+    if not fit_kernels and gains.fractional_method == "soe":
+        gains = dataclasses.replace(gains, fractional_method="full")
     position = _replace_dataclass(PositionGains(), spec.get("position", {}),
                                   "controller.position")
     return FosmcController(model, gains, dt, position, name=f"{kind}:{preset_name}")

@@ -187,7 +187,7 @@ def _validate_parts(m: Mission) -> None:
     except ConfigError as exc:
         raise MissionError(str(exc)) from None
     try:
-        build_controller(m.controller, m.control_hz)
+        build_controller(m.controller, m.control_hz, fit_kernels=False)
         build_trajectory(m.trajectory)
     except SpecError as exc:
         raise MissionError(f"{m.source}: {exc}") from None

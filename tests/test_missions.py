@@ -59,6 +59,8 @@ BASE = {"name": "m", "duration_s": 5.0, "trajectory": {"kind": "hover"}}
     ({"sim": {"mode": "fast"}}, "key 'mode' must be one of"),
     ({"controller": {"kind": "fosmc", "preset": "best"}}, "controller.preset must be one of"),
     ({"controller": {"kind": "fosmc", "gains": {"lamda": 1}}}, "unknown gain 'lamda'"),
+    ({"controller": {"kind": "fosmc", "gains": {"fractional_method": "fast"}}},
+     "controller.gains.fractional_method must be one of"),
     ({"trajectory": {"kind": "spiral"}}, "trajectory"),
     ({"vehicle": {"mass_kg": 0}}, "mass_kg must be a finite number > 0"),
     ({"disturbance": {"kind": "storm"}}, "disturbance.kind"),
@@ -80,6 +82,22 @@ def test_bad_file_fails_before_any_process_starts(tmp_path):
     assert proc.returncode == 2
     assert str(path) in proc.stderr and "target" in proc.stderr
     assert not (tmp_path / "run").exists()  # nothing was flown
+
+
+def test_checking_a_mission_fits_no_kernel(monkeypatch):
+    """The check builds the controller with full-memory operators: no SOE fit, and so no
+    scipy import, in the process that only checks (issue 7); flying it still fits one."""
+    from fosmc_link import fractional
+    from fosmc_link.factory import build_controller
+
+    def no_fit(*args):
+        raise AssertionError("a mission check fitted an SOE kernel")
+
+    monkeypatch.setattr(fractional, "_fit_soe_kernel", no_fit)
+    mission = load_mission("paper-example-2")
+    assert mission.controller["preset"] == "tuned"
+    with pytest.raises(AssertionError, match="fitted an SOE kernel"):
+        build_controller(mission.controller, mission.control_hz)
 
 
 def test_missing_file_lists_the_shipped_missions(tmp_path):
