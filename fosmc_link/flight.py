@@ -37,8 +37,13 @@ import numpy as np
 
 from fosmc_link.factory import build_controller, build_trajectory, model_from_spec
 from fosmc_link.mission import Mission, load_mission
+from fosmc_link.offboard import EXIT_VEHICLE_LOST
 from fosmc_link.result import SERIES, FlightResult
 from sitl.aircraft import load_params
+
+#: sitl.bridge's EXIT_INTERRUPTED: a bridge stopped by a signal before its last tick (the
+#: constant is not imported, so that this process never loads the bridge)
+EXIT_BRIDGE_STOPPED = 130
 
 BRIDGE_COLUMNS = ("motor_cmd_applied", "fault_true", "dist_true", "fault_clipped")
 
@@ -110,6 +115,8 @@ def evaluate(result: FlightResult, mission: Mission) -> tuple[dict[str, Any], li
     start = e.get("metrics_from_s", 5.0 if mission.duration_s > 10 else 0.0)
     metrics = result.metrics(start)
     failures: list[str] = []
+    if "vehicle_lost" in result.meta:  # whatever [expect] says: the flight did not finish
+        failures.append(f"vehicle lost: {result.meta['vehicle_lost']}")
 
     def check(name: str, value: float, limit_key: str, unit: str) -> None:
         if limit_key in e and not (value <= e[limit_key]):
@@ -181,7 +188,8 @@ def write_report(result: FlightResult, mission: Mission, out_dir: Path, *,
         "preset": preset, "transport": result.meta.get("transport"),
         "duration_s": mission.duration_s, "seed": mission.seed,
         "real_time_factor": result.meta.get("real_time_factor"),
-        **metrics, "expect": mission.expect, "passed": not failures, "failures": failures,
+        **metrics, "vehicle_lost": result.meta.get("vehicle_lost"),
+        "expect": mission.expect, "passed": not failures, "failures": failures,
         "faults": mission.faults, "disturbance": mission.disturbance,
     }
     for k in ("bridge", "controller_process"):
@@ -267,6 +275,9 @@ def fly_over_mavlink(mission: Mission, out_dir: Path, *, gcs_target: int | None 
             codes = [p.poll() for p in procs]
             if all(c is not None for c in codes):
                 break
+            if codes[1] == EXIT_VEHICLE_LOST:  # the flight is over: the bridge waits in vain
+                _stop([bridge])
+                break
             for p, name, log in ((bridge, "bridge", "bridge.log"),
                                  (ctl, "controller", "controller.log")):
                 code = p.poll()
@@ -290,15 +301,20 @@ def fly_over_mavlink(mission: Mission, out_dir: Path, *, gcs_target: int | None 
         _stop(procs)
         raise
     wall = time.perf_counter() - wall0
+    lost = procs[1].returncode == EXIT_VEHICLE_LOST
     for name in ("bridge", "controller"):
         code = procs[0 if name == "bridge" else 1].returncode
-        if code != 0:
+        if code != 0 and not (lost and code in (EXIT_VEHICLE_LOST, EXIT_BRIDGE_STOPPED)):
             raise FlightError(f"the {name} exited with code {code}: "
                               f"{_tail(out_dir / (name + '.log'))}")
+    controller_summary = json.loads((out_dir / "controller_summary.json").read_text())
     meta = {"transport": "mavlink-udp", "wall_time_s": wall,
-            "real_time_factor": mission.duration_s / wall,
+            "real_time_factor": (controller_summary["t_end_s"] if lost
+                                 else mission.duration_s) / wall,
             "bridge": json.loads((out_dir / "bridge_summary.json").read_text()),
-            "controller_process": json.loads((out_dir / "controller_summary.json").read_text())}
+            "controller_process": controller_summary}
+    if lost:
+        meta["vehicle_lost"] = controller_summary["exit"]
     return merge_logs(out_dir / "controller.csv", out_dir / "bridge.csv", meta)
 
 

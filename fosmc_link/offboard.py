@@ -37,9 +37,10 @@ from fosmc_link.factory import SpecError, build_controller, build_trajectory
 from fosmc_link.frames import state_values_from_truth, vehicle_state_from_values
 from fosmc_link.link import LinkError, peak_rss_mib, read_signing_key
 from fosmc_link.trajectories import FlatOutput, Trajectory
-from fosmc_link.transport import HilMavlinkLink, LinkLost, VehicleLink
+from fosmc_link.transport import HilMavlinkLink, LinkLost, VehicleLink, VehicleLost
 
 EXIT_OK, EXIT_CONFIG, EXIT_LINK_LOST, EXIT_NONFINITE, EXIT_INTERRUPTED = 0, 2, 3, 4, 130
+EXIT_VEHICLE_LOST = 5  # the vehicle left the link's envelope: a flight's end, logs complete
 MAX_NONFINITE = 25  # consecutive bad states before the controller disarms and exits
 
 CONTROLLER_COLUMNS: dict[str, int] = {
@@ -205,6 +206,10 @@ class Offboard:
             stats.exit_reason = str(exc)
             _say(f"error: {exc}")
             return EXIT_LINK_LOST
+        except VehicleLost as exc:
+            stats.exit_reason = str(exc)
+            _say(f"vehicle lost: {exc}")
+            return EXIT_VEHICLE_LOST
         finally:
             stats.wall_s = time.perf_counter() - start
             if self.log is not None:

@@ -20,6 +20,7 @@ from fosmc_link.frames import VehicleState, vehicle_state_from_truth
 from fosmc_link.offboard import motor_command_on_the_wire
 from fosmc_link.result import FlightRecorder, FlightResult
 from fosmc_link.trajectories import FlatOutput, Trajectory
+from fosmc_link.transport import envelope_breach
 from sitl.config import SimConfig
 from sitl.vehicle import TickRecord, truth_fields
 
@@ -37,10 +38,15 @@ def fly(sim: SimConfig, controller: Controller, trajectory: Trajectory,
     recorder = FlightRecorder()
     controller.reset()
     n_ticks = sim.n_ticks or 0
+    lost = ""
     wall0 = time.perf_counter()
     try:
         for k in range(n_ticks):
             truth = truth_fields(vehicle.state())
+            # where the MAVLink controller would refuse the state and end the flight
+            lost = envelope_breach(*truth)
+            if lost:
+                break
             state = vehicle_state_from_truth(truth.time_usec, truth.position_ned_m,
                                              truth.velocity_ned_m_s, truth.quaternion_wxyz,
                                              truth.body_rate_frd_rad_s)
@@ -53,10 +59,14 @@ def fly(sim: SimConfig, controller: Controller, trajectory: Trajectory,
     finally:
         vehicle.close()
     wall = time.perf_counter() - wall0
+    times = recorder.rows["t_s"]
+    flown_s = (times[-1] if times else 0.0) if lost else sim.duration_s
     info = {"controller": controller.name, "duration_s": sim.duration_s,
             "physics_hz": sim.physics_hz, "control_hz": sim.control_hz, "wall_time_s": wall,
-            "real_time_factor": sim.duration_s / wall, "transport": "in-process",
+            "real_time_factor": flown_s / wall, "transport": "in-process",
             "fault_onsets_s": sorted({f.start_s for f in sim.faults})}
+    if lost:
+        info["vehicle_lost"] = lost
     return recorder.finish({**info, **(meta or {})})
 
 

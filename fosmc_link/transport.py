@@ -9,6 +9,7 @@ An adapter for a real autopilot would implement the same three calls
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from collections.abc import Sequence
@@ -29,6 +30,11 @@ LOCKSTEP_FLAG = 1  # HIL_ACTUATOR_CONTROLS.flags bit 0
 
 class LinkLost(RuntimeError):
     """The vehicle stopped talking; the message says for how long."""
+
+
+class VehicleLost(RuntimeError):
+    """The vehicle's state left the envelope the link believes (`plausible`) and stayed out:
+    a tumbling or runaway vehicle, whose flight is over. The message says which bound."""
 
 
 class VehicleLink(Protocol):
@@ -64,16 +70,49 @@ def plausible(pos, vel, quat, rates) -> bool:
             and 0.9 <= w * w + a * a + b * b + c * c <= 1.1)
 
 
+def implausibility(pos, vel, quat, rates) -> str:
+    """Which of `plausible`'s bounds a state breaks, in words ("" if none): the message of a
+    refusal (slow path)."""
+    for name, values, bound, unit in (("position", pos, MAX_POSITION_M, "m"),
+                                      ("velocity", vel, MAX_VELOCITY_M_S, "m/s"),
+                                      ("body rate", rates, MAX_RATE_RAD_S, "rad/s")):
+        for axis, v in zip("xyz" if name != "body rate" else "pqr", values, strict=True):
+            if not math.isfinite(v):
+                return f"{name} {axis} is {v}"
+            if abs(v) > bound:
+                return f"{name} {axis} = {v:.4g} {unit}, beyond +-{bound:g} {unit}"
+    norm_sq = sum(c * c for c in quat)
+    if not 0.9 <= norm_sq <= 1.1:
+        return f"quaternion norm^2 = {norm_sq:.4g}, outside 0.9..1.1"
+    return ""
+
+
+def envelope_breach(t_usec: int, pos, vel, quat, rates) -> str:
+    """"" for a plausible state, else what a lost vehicle's report says of it (the link's
+    VehicleLost, and the in-process runner, which stops where the link would)."""
+    why = implausibility(pos, vel, quat, rates)
+    return why and f"the vehicle left the envelope the link believes at t = " \
+                   f"{t_usec * 1e-6:.3f} s: {why}"
+
+
+#: how long a link refuses every state as implausible before it calls the vehicle lost
+ENVELOPE_TIMEOUT_S = 1.0
+
+
 class HilMavlinkLink:
     """The controller's end of the bridge's HIL link (UDP, MAVLink 2).
 
     A state is believed only when it is complete, finite and plausible, and when
     its time is the last one (a resend) or later by at most `max_gap_usec` (lost
-    datagrams skip ticks in real time); everything else is dropped and counted."""
+    datagrams skip ticks in real time); everything else is dropped and counted. When every
+    state for `envelope_timeout_s` of wall time was refused as implausible, and none
+    accepted, `receive_state` raises VehicleLost instead of waiting for the peer timeout:
+    in lockstep the bridge keeps resending the state it cannot get past."""
 
     def __init__(self, bridge: Address, bind: Address = ("127.0.0.1", 0), *,
                  signing_key: bytes | None = None, tlog=None,
-                 max_gap_usec: int = 1_000_000, spin_wait_s: float = 0.0) -> None:
+                 max_gap_usec: int = 1_000_000, spin_wait_s: float = 0.0,
+                 envelope_timeout_s: float = ENVELOPE_TIMEOUT_S) -> None:
         self.endpoint = MavlinkEndpoint(bind, system_id=CONTROLLER_SYSTEM_ID,
                                         component_id=CONTROLLER_COMPONENT_ID, remote=bridge,
                                         signing_key=signing_key, tlog=tlog,
@@ -86,6 +125,10 @@ class HilMavlinkLink:
         self.unsupported_frames = 0  # ODOMETRY in frames we do not read (docs/mavlink.md)
         self.rejected_states = 0  # implausible values or an unexpected time
         self.max_gap_usec = max_gap_usec
+        self.envelope_timeout_s = envelope_timeout_s
+        # since when (monotonic) every state was refused as implausible, and the first one
+        self._implausible_since: float | None = None
+        self._implausible_first = ""
         self._accepted_usec: int | None = None
         self._last_usec = 0
         self._pending: StateSample | None = None
@@ -130,6 +173,9 @@ class HilMavlinkLink:
         vel, rates = (m.vx, m.vy, m.vz), (m.rollspeed, m.pitchspeed, m.yawspeed)
         if not plausible(pos, vel, quat, rates):
             self.rejected_states += 1
+            if self._implausible_since is None:
+                self._implausible_since = time.monotonic()
+                self._implausible_first = envelope_breach(t_usec, pos, vel, quat, rates)
             return None
         if m.child_frame_id == mavlink2.MAV_FRAME_BODY_FRD:  # as older PX4 sends it: into NED
             vel = rotate_frd_to_ned(quat, vel)
@@ -139,6 +185,7 @@ class HilMavlinkLink:
             return None
         self._accepted_usec = t_usec
         self._last_usec = t_usec
+        self._implausible_since = None
         return StateSample(t_usec, pos, vel, quat, rates)  # type: ignore[arg-type]
 
     def wait_for_vehicle(self, timeout_s: float) -> None:
@@ -183,6 +230,10 @@ class HilMavlinkLink:
                 return None
             if sample is not None:
                 return sample
+            since = self._implausible_since
+            if since is not None and time.monotonic() - since >= self.envelope_timeout_s:
+                raise VehicleLost(f"{self._implausible_first}; every state since was refused "
+                                  f"({self.envelope_timeout_s:g} s)")
             if time.monotonic() >= next_hb:  # keep the bridge's view of us fresh
                 next_hb += 1.0
                 self._heartbeat_now()

@@ -182,3 +182,50 @@ def test_a_child_that_dies_stops_the_run_and_its_sibling(tmp_path):
     assert "flight failed" in err
     time.sleep(0.5)
     assert not any(alive(k) for k in kids)
+
+
+TUMBLE = {"name": "tumble", "duration_s": 4.0,
+          "initial": {"position_ned_m": [0.0, 0.0, -20.0]},
+          "trajectory": {"kind": "hover", "position_m": [0.0, 0.0, 20.0]},
+          # 10 N m of roll: beyond what the motors can answer, so the roll rate passes the
+          # link's 100 rad/s bound about 1.1 s in
+          "disturbance": {"kind": "constant", "moment_frd_n_m": [10.0, 0.0, 0.0],
+                          "start_s": 1.0},
+          "sim": {"peer_timeout_s": 30.0}}
+
+
+def test_a_tumbling_vehicle_ends_the_flight_with_a_report_not_a_timeout(tmp_path):
+    """The link refuses states beyond its envelope. A vehicle that stays out (here, spun up
+    by a disturbance no motor can answer) ends the flight within ENVELOPE_TIMEOUT_S, not
+    the 30 s peer timeout, and the mission FAILS with its report written; in process the
+    flight ends at the same state, with the same rows."""
+    from fosmc_link.flight import fly_mission
+    from fosmc_link.mission import mission_from_dict
+
+    mission = mission_from_dict(TUMBLE, "tumble.toml")
+    start = time.monotonic()
+    over_udp = fly_mission(mission, tmp_path / "udp", figures=False)
+    wall = time.monotonic() - start
+    in_process = fly_mission(mission, tmp_path / "inproc", transport="in-process",
+                             figures=False)
+    assert wall < 10.0  # start-up, about 1.1 s of flight and the 1 s envelope timeout
+    for r in (over_udp, in_process):
+        assert not r.passed
+        assert r.failures[0].startswith("vehicle lost: the vehicle left the envelope the link "
+                                        "believes at t = 1.0")
+        assert "body rate p = " in r.failures[0] and "beyond +-100 rad/s" in r.failures[0]
+        summary = json.loads((r.out_dir / "summary.json").read_text())
+        assert summary["passed"] is False and summary["vehicle_lost"]
+    assert "every state since was refused (1 s)" in over_udp.failures[0]
+    t_udp, t_in = over_udp.flight.t_s, in_process.flight.t_s
+    assert 1.0 < t_udp[-1] < 1.2 and np.array_equal(t_udp, t_in)
+    assert np.array_equal(over_udp.flight.position_m, in_process.flight.position_m)
+
+
+def test_the_run_knows_the_bridge_s_exit_code_when_stopped():
+    """flight.py accepts a bridge stopped by its signal after a lost vehicle, without
+    importing the bridge: the two constants must agree."""
+    from fosmc_link import flight
+    from sitl import bridge
+
+    assert flight.EXIT_BRIDGE_STOPPED == bridge.EXIT_INTERRUPTED

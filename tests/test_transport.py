@@ -1,6 +1,7 @@
 """The controller's end of the HIL link reads ODOMETRY, over real UDP on 127.0.0.1."""
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -9,7 +10,13 @@ from scipy.spatial.transform import Rotation
 
 from fosmc_link.frames import rotate_frd_to_ned
 from fosmc_link.link import MavlinkEndpoint
-from fosmc_link.transport import HilMavlinkLink, LinkLost, plausible
+from fosmc_link.transport import (
+    HilMavlinkLink,
+    LinkLost,
+    VehicleLost,
+    implausibility,
+    plausible,
+)
 from sitl.bridge import ODOMETRY_TAIL
 from sitl.plant import STATE_VALUES, JsbsimQuad, PlantState
 
@@ -81,6 +88,46 @@ def test_a_bridge_that_sends_only_unbelievable_states_is_not_called_silent(pair)
         link.receive_state(0.3)
     with pytest.raises(LinkLost, match="has been silent for 0.2 s"):  # now it is quiet
         link.receive_state(0.2)
+
+
+def test_a_vehicle_that_stays_beyond_the_envelope_is_lost_not_silent():
+    """Every state refused as implausible for envelope_timeout_s, none accepted: the link
+    calls the vehicle lost and says which bound, at once rather than at the peer timeout.
+    In lockstep the bridge resends the state it cannot get past every 0.2 s."""
+    bridge = MavlinkEndpoint(("127.0.0.1", 0), system_id=1, component_id=1)
+    link = HilMavlinkLink(bridge.address, envelope_timeout_s=0.3)
+    try:
+        send(bridge, link, odometry(bridge, 4000, (0, 0, -2), (1, 0, 0, 0), (0, 0, 0),
+                                    (0, 0, 0)))
+        assert link.receive_state(1.0).time_usec == 4000
+        tumbling = odometry(bridge, 8000, (0, 0, -2), (1, 0, 0, 0), (0, 0, 0),
+                            (0.0, 150.0, 0.0))
+        start = time.monotonic()
+        send(bridge, link, tumbling)
+        with pytest.raises(VehicleLost, match=r"at t = 0.008 s: body rate q = 150 rad/s, "
+                                              r"beyond \+-100 rad/s; every state since"):
+            for _ in range(20):  # resends, as the bridge sends them
+                send(bridge, link, tumbling)
+                try:
+                    link.receive_state(0.1)
+                except LinkLost:
+                    pass
+        assert time.monotonic() - start < 2.0
+    finally:
+        link.close()
+        bridge.close()
+
+
+@pytest.mark.parametrize("pos, vel, quat, rates, words", [
+    ((0, 0, 2e6), (0, 0, 0), (1, 0, 0, 0), (0, 0, 0), "position z = 2e+06 m, beyond +-1e+06 m"),
+    ((0, 0, 0), (0, math.nan, 0), (1, 0, 0, 0), (0, 0, 0), "velocity y is nan"),
+    ((0, 0, 0), (0, 0, 0), (1, 0, 0, 0), (0, 0, -101), "body rate r = -101 rad/s"),
+    ((0, 0, 0), (0, 0, 0), (2, 0, 0, 0), (0, 0, 0), "quaternion norm^2 = 4, outside 0.9..1.1"),
+    ((0, 0, 0), (0, 0, 0), (1, 0, 0, 0), (0, 0, 0), ""),
+])
+def test_implausibility_names_the_bound_plausible_refuses(pos, vel, quat, rates, words):
+    assert implausibility(pos, vel, quat, rates).startswith(words)
+    assert plausible(pos, vel, quat, rates) == (words == "")
 
 
 @pytest.mark.parametrize("seed", range(5))
