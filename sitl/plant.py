@@ -185,6 +185,7 @@ class JsbsimQuad:
             root = tmp / "aircraft"
             (root / AIRCRAFT_NAME).mkdir(parents=True)
             (root / AIRCRAFT_NAME / f"{AIRCRAFT_NAME}.xml").write_text(aircraft_xml(self.params))
+        #: the XML JSBSim loads (a rendered one is deleted once loaded, with the planet file)
         self.aircraft_file = root / AIRCRAFT_NAME / f"{AIRCRAFT_NAME}.xml"
         if not self.aircraft_file.is_file():
             raise FileNotFoundError(f"JSBSim aircraft file not found: {self.aircraft_file}")
@@ -243,6 +244,9 @@ class JsbsimQuad:
         self._extra_nodes = [node(p) for p in extra]
         for name in (*_IC_PROPERTIES, *_ENVIRONMENT_PROPERTIES):
             node(name)  # JSBSim creates a misspelt property silently: fail here instead
+        # JSBSim has read the planet (and a rendered aircraft) and never reads them again:
+        # removed now, so that a process killed later (SIGKILL) leaves no directory behind
+        self._tmp.cleanup()
         self._last_cmd: list[float] = [0.0] * 4
         tau = self.params.motor_time_constant_s
         # exact zero-order-hold discretisation of du/dt = (u_cmd - u) / tau

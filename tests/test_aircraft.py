@@ -98,6 +98,12 @@ def test_overrides_render_a_different_vehicle():
     with JsbsimQuad(p) as plant:
         assert plant.property("inertia/mass-slugs") * SLUG_KG == pytest.approx(0.6, rel=1e-6)
         assert "fosmc-jsbsim-" in str(plant.aircraft_file)
+        # loaded, the rendered files are gone (a killed process leaves nothing behind),
+        # and the plant still flies and resets
+        assert not plant.aircraft_file.parents[2].exists()
+        plant.step([0.6] * 4)
+        plant.reset()
+        assert plant.state().t_s == 0.0
 
 
 def test_bad_overrides_name_the_key():
