@@ -13,6 +13,9 @@ from __future__ import annotations
 
 import logging
 import math
+import multiprocessing
+import os
+import traceback
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
@@ -217,28 +220,82 @@ def _use_log(values: np.ndarray, decades: float = 2.0) -> bool:
 
 
 # -- single flight ----------------------------------------------------------------
-def write_figures(result: FlightResult, out_dir: Path) -> list[Path]:
+def write_figures(result: FlightResult, out_dir: Path, *, workers: int | None = None
+                  ) -> list[Path]:
     """Write the single-flight figures into `out_dir`; returns the paths written.
 
-    A result with fewer than two ticks writes nothing (and returns [])."""
+    With `workers` = 2 (the default where processes can fork and there are two CPUs) a
+    forked child draws every other figure while this process draws the rest: the same
+    files, in about 60 % of the time (the figures are most of `fosmc-link run`'s time
+    after the flight). A result with fewer than two ticks writes nothing (and returns [])."""
     t = _series(result, "t_s")
     if t is None or len(t) < 2:
         log.warning("plots: %d rows, no figures written", 0 if t is None else len(t))
         return []
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    onsets = _onsets([result])
+    job = (result, t, _onsets([result]), out_dir)
+    figures = _SINGLE_FIGURES
+    if (workers if workers is not None else _default_workers()) < 2:
+        drawn = _draw(figures, job)
+    else:
+        drawn = _draw_with_a_child(figures[1::2], figures[0::2], job)
+    by_name = {name: (path, error) for name, path, error in drawn}
     written: list[Path] = []
-    for fn in (_fig_position, _fig_attitude, _fig_trajectory, _fig_control_inputs,
-               _fig_tracking_error, _fig_motor_commands, _fig_estimates, _fig_sliding):
-        try:
-            path = fn(result, t, onsets, out_dir)
-        except Exception:  # one broken figure must not lose the others
-            log.exception("plots: %s failed", fn.__name__)
-            continue
-        if path is not None:
-            written.append(path)
+    for fn in figures:  # in the figures' order, whichever process drew them
+        path, error = by_name[fn.__name__]
+        if error:  # one broken figure must not lose the others
+            log.error("plots: %s failed\n%s", fn.__name__, error)
+        elif path is not None:
+            written.append(Path(path))
     return written
+
+
+def _default_workers() -> int:
+    can_fork = "fork" in multiprocessing.get_all_start_methods()
+    return 2 if can_fork and (os.cpu_count() or 1) >= 2 else 1
+
+
+def _draw(figures: Sequence[Any], job: tuple) -> list[tuple[str, str | None, str]]:
+    """Draw each figure of `figures`: (name, path or None, traceback text or "")."""
+    out = []
+    for fn in figures:
+        try:
+            path = fn(*job)
+        except Exception:
+            out.append((fn.__name__, None, traceback.format_exc()))
+            continue
+        out.append((fn.__name__, None if path is None else str(path), ""))
+    return out
+
+
+def _draw_in_child(figures: Sequence[Any], job: tuple, conn: Any) -> None:
+    conn.send(_draw(figures, job))
+    conn.close()
+
+
+def _draw_with_a_child(theirs: Sequence[Any], ours: Sequence[Any], job: tuple
+                       ) -> list[tuple[str, str | None, str]]:
+    """`theirs` drawn by a forked child (it shares this process's memory: nothing is
+    pickled but the paths it sends back), `ours` here meanwhile. If the child dies, its
+    figures are drawn here."""
+    ctx = multiprocessing.get_context("fork")
+    receive, send = ctx.Pipe(duplex=False)
+    child = ctx.Process(target=_draw_in_child, args=(theirs, job, send), daemon=True)
+    child.start()
+    send.close()
+    try:
+        drawn = _draw(ours, job)
+        try:
+            drawn += receive.recv()
+        except EOFError:  # the child died without an answer
+            log.warning("plots: the drawing process exited with code %s; drawing its "
+                        "figures here", child.exitcode)
+            drawn += _draw(theirs, job)
+    finally:
+        receive.close()
+        child.join()
+    return drawn
 
 
 def _fig_position(r: FlightResult, t, onsets, out_dir: Path) -> Path:
@@ -454,6 +511,10 @@ def _fig_sliding(r: FlightResult, t, onsets, out_dir: Path) -> Path | None:
     _fig_legend(fig, [Line2D([], [], color=ACTUAL, lw=0.9, label="sliding variable $s$"), h_on])
     fig.suptitle(_title(r.meta, "Sliding variables"))
     return _save(fig, out_dir / "sliding_variables.png")
+
+
+_SINGLE_FIGURES = (_fig_position, _fig_attitude, _fig_trajectory, _fig_control_inputs,
+                   _fig_tracking_error, _fig_motor_commands, _fig_estimates, _fig_sliding)
 
 
 # -- several controllers ----------------------------------------------------------

@@ -104,3 +104,44 @@ def test_degenerate_results_do_not_raise(rows: int, tmp_path: Path) -> None:
     assert write_comparison([r], ["empty"], tmp_path) == []
     assert write_comparison([], [], tmp_path) == []
     assert not list(tmp_path.glob("*.png"))
+
+
+def test_two_processes_draw_the_same_files(flight: FlightResult, tmp_path: Path) -> None:
+    """workers=2 (the default here) forks a child for every other figure: the same PNGs,
+    byte for byte, as one process drawing them all."""
+    one = write_figures(flight, tmp_path / "one", workers=1)
+    two = write_figures(flight, tmp_path / "two", workers=2)
+    assert [p.name for p in one] == [p.name for p in two] == SINGLE
+    for a, b in zip(one, two, strict=True):
+        assert a.read_bytes() == b.read_bytes(), a.name
+
+
+def test_a_figure_broken_in_the_child_is_reported_and_the_rest_written(
+        flight: FlightResult, tmp_path: Path, monkeypatch, caplog) -> None:
+    import os
+
+    from fosmc_link import plots
+
+    parent = os.getpid()
+
+    def broken(*args):
+        raise RuntimeError(f"broken in {'the parent' if os.getpid() == parent else 'a child'}")
+
+    def dies(*args):
+        if os.getpid() != parent:
+            os._exit(3)  # a crash: no answer from the child at all
+        return plots._fig_sliding(*args)
+
+    figures = list(plots._SINGLE_FIGURES)
+    figures[1] = broken  # odd places are the child's
+    monkeypatch.setattr(plots, "_SINGLE_FIGURES", tuple(figures))
+    paths = write_figures(flight, tmp_path / "a", workers=2)
+    assert [p.name for p in paths] == [n for i, n in enumerate(SINGLE) if i != 1]
+    assert "broken in a child" in caplog.text
+    figures[1] = plots._fig_attitude
+    figures[7] = dies
+    dies.__name__ = "_fig_sliding"
+    monkeypatch.setattr(plots, "_SINGLE_FIGURES", tuple(figures))
+    paths = write_figures(flight, tmp_path / "b", workers=2)
+    assert [p.name for p in paths] == SINGLE  # the child's figures drawn here instead
+    assert "exited with code 3" in caplog.text
