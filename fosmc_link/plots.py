@@ -234,8 +234,13 @@ def write_figures(result: FlightResult, out_dir: Path, *, workers: int | None = 
         return []
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    job = (result, t, _onsets([result]), out_dir)
-    figures = _SINGLE_FIGURES
+    return _write_all(_SINGLE_FIGURES, (result, t, _onsets([result]), out_dir), workers)
+
+
+def _write_all(figures: Sequence[Any], job: tuple, workers: int | None) -> list[Path]:
+    """Each figure function called with `job`, in one process or two (write_figures);
+    the paths written, in the figures' order. A figure that raises is logged and skipped:
+    one broken figure must not lose the others."""
     if (workers if workers is not None else _default_workers()) < 2:
         drawn = _draw(figures, job)
     else:
@@ -244,7 +249,7 @@ def write_figures(result: FlightResult, out_dir: Path, *, workers: int | None = 
     written: list[Path] = []
     for fn in figures:  # in the figures' order, whichever process drew them
         path, error = by_name[fn.__name__]
-        if error:  # one broken figure must not lose the others
+        if error:
             log.error("plots: %s failed\n%s", fn.__name__, error)
         elif path is not None:
             written.append(Path(path))
@@ -519,12 +524,13 @@ _SINGLE_FIGURES = (_fig_position, _fig_attitude, _fig_trajectory, _fig_control_i
 
 # -- several controllers ----------------------------------------------------------
 def write_comparison(results: Sequence[FlightResult], labels: Sequence[str],
-                     out_dir: Path) -> list[Path]:
+                     out_dir: Path, *, workers: int | None = None) -> list[Path]:
     """Overlay several flights of one mission (the paper's Figs. 4-5).
 
     Writes compare_position.png, compare_attitude.png, compare_trajectory_3d.png,
     compare_position_error.png and compare_control_inputs.png; the reference is taken
-    from the first flight. Flights with fewer than two ticks are skipped."""
+    from the first flight. Flights with fewer than two ticks are skipped. `workers` as
+    in write_figures."""
     labels = list(labels) + [f"flight {i + 1}" for i in range(len(labels), len(results))]
     pairs = []
     for r, lab in zip(results, labels, strict=False):
@@ -536,16 +542,8 @@ def write_comparison(results: Sequence[FlightResult], labels: Sequence[str],
         return []
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    written: list[Path] = []
-    for fn in (_cmp_position, _cmp_attitude, _cmp_trajectory, _cmp_error, _cmp_inputs):
-        try:
-            path = fn(pairs, out_dir)
-        except Exception:
-            log.exception("plots: %s failed", fn.__name__)
-            continue
-        if path is not None:
-            written.append(path)
-    return written
+    return _write_all((_cmp_position, _cmp_attitude, _cmp_trajectory, _cmp_error,
+                       _cmp_inputs), (pairs, out_dir), workers)
 
 
 def _colours(n: int) -> list[str]:

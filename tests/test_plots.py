@@ -77,6 +77,9 @@ def test_write_comparison(flight: FlightResult, tmp_path: Path) -> None:
     other = synthetic(n=1500, phase=0.3, meta={"mission": "synthetic"})
     paths = write_comparison([flight, other], ["FOSMC", "SMC"], tmp_path)
     assert_pngs(paths, tmp_path, COMPARISON)
+    one = write_comparison([flight, other], ["FOSMC", "SMC"], tmp_path / "one", workers=1)
+    assert [p.name for p in one] == [p.name for p in paths]  # the same, in one process
+    assert all(a.read_bytes() == b.read_bytes() for a, b in zip(one, paths, strict=True))
 
 
 def test_nan_and_no_meta(tmp_path: Path, caplog) -> None:
