@@ -301,7 +301,7 @@ def breakdown(variants: dict[str, bytes | None], size: int = 200,
 # -- closed loop ----------------------------------------------------------------------------
 def fly(duration_s: float | None, control_hz: int) -> dict[str, object]:
     from fosmc_link.flight import fly_mission
-    from fosmc_link.testing import prepare_mission
+    from fosmc_link.mission import prepare_mission
 
     base = prepare_mission(MISSION)
     changes: dict[str, object] = {"sim": {**base.sim, "physics_hz": 1000,

@@ -215,7 +215,7 @@ def main() -> None:
     parser.add_argument("--control-hz", type=int, default=250)
     parser.add_argument("--raw", type=Path, help="also save both processes' stamps here")
     args = parser.parse_args()
-    from fosmc_link.testing import prepare_mission
+    from fosmc_link.mission import prepare_mission
 
     load = os.getloadavg()
     print(f"load average (1, 5, 15 min): {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} on "

@@ -228,6 +228,15 @@ def load_mission(path: str | Path) -> Mission:
     return mission_from_dict(data, str(p))
 
 
+def prepare_mission(mission: str | Path | Mission, **changes: Any) -> Mission:
+    """A mission (object, file or shipped name) with top-level changes (controller=...,
+    duration_s=..., sim=...), checked again as a whole."""
+    m = mission if isinstance(mission, Mission) else load_mission(mission)
+    if not changes:
+        return m
+    return mission_from_dict({**m.raw, **changes}, m.source)
+
+
 def shipped_missions() -> dict[str, Path]:
     """Missions installed with the package (the repo's missions/ folder, `fosmc_missions`)."""
     root = Path(str(resources.files("fosmc_missions")))

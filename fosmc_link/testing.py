@@ -20,15 +20,9 @@ from typing import Any
 import pytest
 
 from fosmc_link.flight import MissionResult, fly_mission
-from fosmc_link.mission import Mission, load_mission, mission_from_dict
+from fosmc_link.mission import Mission, prepare_mission
 
-
-def prepare_mission(mission: str | Path | Mission, **changes: Any) -> Mission:
-    m = mission if isinstance(mission, Mission) else load_mission(mission)
-    if not changes:
-        return m
-    raw = {**m.raw, **changes}
-    return mission_from_dict(raw, m.source)
+__all__ = ["fly", "prepare_mission"]
 
 
 @pytest.fixture

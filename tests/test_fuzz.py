@@ -14,7 +14,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from fosmc_link.flight import fly_in_process
 from fosmc_link.link import MavlinkEndpoint
-from fosmc_link.testing import prepare_mission
+from fosmc_link.mission import prepare_mission
 
 pytestmark = pytest.mark.slow
 N_DATAGRAMS = 100_000

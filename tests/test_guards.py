@@ -20,7 +20,7 @@ from fosmc_link.frames import (
     state_values_from_truth,
     vehicle_state_from_values,
 )
-from fosmc_link.mission import MissionError, mission_from_dict
+from fosmc_link.mission import MissionError, mission_from_dict, prepare_mission
 from fosmc_link.model import QuadModel
 from fosmc_link.offboard import (
     CONTROLLER_COLUMNS,
@@ -30,7 +30,6 @@ from fosmc_link.offboard import (
     Offboard,
     controller_row_values,
 )
-from fosmc_link.testing import prepare_mission
 from fosmc_link.trajectories import Hover
 from fosmc_link.transport import StateSample
 

@@ -108,8 +108,7 @@ def test_missing_file_lists_the_shipped_missions(tmp_path):
 def test_a_helix_flown_past_its_duration_gets_a_note():
     """Past its D the paper's helix turns ever faster; a mission that flies on is told so,
     with the reference's acceleration at its end, and still loads."""
-    from fosmc_link.mission import mission_notes
-    from fosmc_link.testing import prepare_mission
+    from fosmc_link.mission import mission_notes, prepare_mission
 
     assert mission_notes(prepare_mission("paper-example-2")) == []  # 40 s: the paper's
     long = prepare_mission("paper-example-2", duration_s=600.0)

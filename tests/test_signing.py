@@ -11,7 +11,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from fosmc_link.flight import fly_in_process
 from fosmc_link.link import LinkError, MavlinkEndpoint, read_signing_key
-from fosmc_link.testing import prepare_mission
+from fosmc_link.mission import prepare_mission
 
 KEY = hashlib.sha256(b"fosmc-link test key").digest()
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from fosmc_link.flight import fly_in_process
-from fosmc_link.testing import prepare_mission
+from fosmc_link.mission import prepare_mission
 
 pytestmark = pytest.mark.slow
 
