@@ -146,16 +146,23 @@ def _compare(args: argparse.Namespace) -> int:
              "chattering_U1_n_s": r.summary["chattering_index"]["U1"],
              "chattering_U2_n_m_s": r.summary["chattering_index"]["U2"],
              "saturation_fraction": r.summary["saturation_fraction"],
+             "flown_s": float(r.flight.t_s[-1]) if len(r.flight.t_s) else 0.0,
+             "vehicle_lost": r.summary.get("vehicle_lost"),
              "passed": r.passed} for n, r in results]
     (out / "comparison.json").write_text(json.dumps(rows, indent=2))
-    header = ("| controller | RMS pos (m) | max pos (m) | RMS att (rad) | chatter U1 (N/s) "
-              "| chatter U2 (N·m/s) | saturated |")
-    lines = [header, "|" + "---|" * 7]
+    header = ("| controller | flown | RMS pos (m) | max pos (m) | RMS att (rad) "
+              "| chatter U1 (N/s) | chatter U2 (N·m/s) | saturated |")
+    lines = [header, "|" + "---|" * 8]
     for row in rows:
-        lines.append(f"| {row['controller']} | {row['rms_position_error_m']:.4g} | "
+        # a lost vehicle's figures cover only the seconds it flew: say so in the row
+        flown = f"{row['flown_s']:.3g} s" + (", vehicle lost" if row["vehicle_lost"] else "")
+        lines.append(f"| {row['controller']} | {flown} | {row['rms_position_error_m']:.4g} | "
                      f"{row['max_position_error_m']:.4g} | {row['rms_attitude_error_rad']:.4g} | "
                      f"{row['chattering_U1_n_s']:.4g} | {row['chattering_U2_n_m_s']:.4g} | "
                      f"{row['saturation_fraction']:.1%} |")
+    lost = [f"{row['controller']}: vehicle lost: {row['vehicle_lost']}"
+            for row in rows if row["vehicle_lost"]]
+    lines += [""] + lost if lost else []
     table = "\n".join(lines)
     (out / "comparison.md").write_text(f"# {base.name}: controller comparison\n\n{table}\n")
     if not args.no_figures:

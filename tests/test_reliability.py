@@ -229,3 +229,27 @@ def test_the_run_knows_the_bridge_s_exit_code_when_stopped():
     from sitl import bridge
 
     assert flight.EXIT_BRIDGE_STOPPED == bridge.EXIT_INTERRUPTED
+
+
+def test_compare_says_which_controllers_lost_the_vehicle(tmp_path):
+    """A lost vehicle's figures cover only the seconds it flew: the comparison's table and
+    JSON say how long each flight lasted and why it ended."""
+    path = tmp_path / "tumble.toml"
+    path.write_text('name = "tumble"\nduration_s = 4.0\n'
+                    '[initial]\nposition_ned_m = [0.0, 0.0, -20.0]\n'
+                    '[trajectory]\nkind = "hover"\nposition_m = [0.0, 0.0, 20.0]\n'
+                    '[disturbance]\nkind = "constant"\nmoment_frd_n_m = [10.0, 0.0, 0.0]\n'
+                    'start_s = 1.0\n')
+    proc = subprocess.run([sys.executable, "-m", "fosmc_link.cli", "compare", str(path),
+                           "--controllers", "fosmc:tuned,pid", "--in-process", "--no-figures",
+                           "--quiet", "--out", str(tmp_path / "cmp")],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    rows = json.loads((tmp_path / "cmp" / "comparison.json").read_text())
+    assert [r["controller"] for r in rows] == ["fosmc:tuned", "pid"]
+    for r in rows:
+        assert 1.0 < r["flown_s"] < 1.3 and r["vehicle_lost"].startswith("the vehicle left")
+        assert r["passed"] is False
+    table = (tmp_path / "cmp" / "comparison.md").read_text()
+    assert table.count("s, vehicle lost |") == 2
+    assert "pid: vehicle lost: the vehicle left the envelope" in proc.stdout
