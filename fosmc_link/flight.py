@@ -263,9 +263,10 @@ def fly_over_mavlink(mission: Mission, out_dir: Path, *, gcs_target: int | None 
     procs: list[subprocess.Popen] = []
     try:
         procs.append(_spawn(bridge_cmd, out_dir / "bridge.log", signing_key))
-        sim_port = wait_for_ports(ports_file, procs[0], out_dir / "bridge.log")["sim"]
+        # at once, not after the bridge has bound: the controller reads the port from the
+        # bridge's ports file once its own start-up is done, so the two start-ups overlap
         ctl_cmd = [py, "-m", "fosmc_link.cli", "control", "--config",
-                   str(out_dir / "controller.json"), "--bridge", f"127.0.0.1:{sim_port}",
+                   str(out_dir / "controller.json"), "--bridge-ports-file", str(ports_file),
                    "--log", str(out_dir / "controller.csv"),
                    "--summary", str(out_dir / "controller_summary.json"),
                    "--peer-timeout", str(mission.sim.get("peer_timeout_s", 10.0))]

@@ -229,11 +229,27 @@ def load_config(path: Path | None, overrides: dict[str, Any]) -> dict[str, Any]:
     return cfg
 
 
+def bridge_port_from_file(path: Path, timeout_s: float) -> int:
+    """The controller port in the JSON a bridge's --ports-file writes (atomically, once
+    bound), waited for up to `timeout_s`; LinkLost if it does not appear."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            return int(json.loads(path.read_text())["sim"])
+        except FileNotFoundError:
+            if time.monotonic() > deadline:
+                raise LinkLost(f"no bridge ports file {path} after {timeout_s:g} s") from None
+            time.sleep(0.002)
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", type=Path, help="controller config (JSON): controller, "
                    "trajectory, control_hz")
     p.add_argument("--bridge", default="127.0.0.1:14560", help="bridge address host:port "
                    "(default 127.0.0.1:14560)")
+    p.add_argument("--bridge-ports-file", type=Path, help="instead of --bridge: the JSON the "
+                   "bridge's --ports-file writes on 127.0.0.1, waited for up to --peer-timeout "
+                   "once this process is ready (so both processes can start at once)")
     p.add_argument("--control-hz", type=int, help="control rate (default 250)")
     p.add_argument("--log", type=Path, help="write the controller's time series (CSV)")
     p.add_argument("--tlog", type=Path, help="write a MAVLink telemetry log")
@@ -251,11 +267,18 @@ def control_main(args: argparse.Namespace) -> int:
         cfg = load_config(args.config, {"control_hz": args.control_hz})
         controller = build_controller(cfg["controller"], int(cfg["control_hz"]))
         trajectory = build_trajectory(cfg["trajectory"])
-        host, _, port = args.bridge.rpartition(":")
+        if args.bridge_ports_file is not None:  # built first: the bridge starts meanwhile
+            host, port = "127.0.0.1", bridge_port_from_file(args.bridge_ports_file,
+                                                             args.peer_timeout)
+        else:
+            host, _, port = args.bridge.rpartition(":")
         key = read_signing_key(args.key_file)
         tlog = args.tlog.open("wb") if args.tlog else None
         link = HilMavlinkLink((host or "127.0.0.1", int(port)), signing_key=key, tlog=tlog,
                               spin_wait_s=max(0.0, args.spin_wait))
+    except LinkLost as exc:
+        _say(f"error: {exc}")
+        return EXIT_LINK_LOST
     except (SpecError, ValueError, OSError, LinkError, json.JSONDecodeError) as exc:
         _say(f"error: {exc}")
         return EXIT_CONFIG

@@ -253,3 +253,17 @@ def test_compare_says_which_controllers_lost_the_vehicle(tmp_path):
     table = (tmp_path / "cmp" / "comparison.md").read_text()
     assert table.count("s, vehicle lost |") == 2
     assert "pid: vehicle lost: the vehicle left the envelope" in proc.stdout
+
+
+def test_a_controller_started_before_its_bridge_waits_for_the_ports_file(tmp_path):
+    """fosmc-link run starts both processes at once; the controller reads the bridge's
+    port from the bridge's --ports-file once it is ready, and says so when it never
+    comes."""
+    ports = tmp_path / "ports.json"
+    start = time.monotonic()
+    proc = subprocess.run([sys.executable, "-m", "fosmc_link.cli", "control",
+                           "--bridge-ports-file", str(ports), "--peer-timeout", "0.5"],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 3
+    assert f"no bridge ports file {ports} after 0.5 s" in proc.stderr
+    assert time.monotonic() - start < 20
