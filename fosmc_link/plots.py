@@ -15,6 +15,7 @@ import logging
 import math
 import multiprocessing
 import os
+import threading
 import traceback
 from collections.abc import Iterable, Sequence
 from pathlib import Path
@@ -257,7 +258,10 @@ def _write_all(figures: Sequence[Any], job: tuple, workers: int | None) -> list[
 
 
 def _default_workers() -> int:
-    can_fork = "fork" in multiprocessing.get_all_start_methods()
+    """2 where a child can be forked safely (the start method exists, and this process has
+    no other thread, whose locks a fork could copy held: Jupyter, a GUI), with 2 CPUs."""
+    can_fork = ("fork" in multiprocessing.get_all_start_methods()
+                and threading.active_count() == 1)
     return 2 if can_fork and (os.cpu_count() or 1) >= 2 else 1
 
 

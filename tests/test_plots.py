@@ -148,3 +148,16 @@ def test_a_figure_broken_in_the_child_is_reported_and_the_rest_written(
     paths = write_figures(flight, tmp_path / "b", workers=2)
     assert [p.name for p in paths] == SINGLE  # the child's figures drawn here instead
     assert "exited with code 3" in caplog.text
+
+
+def test_a_process_with_threads_draws_alone(monkeypatch) -> None:
+    """Forking a process with other threads can copy a lock held: then no child."""
+    import threading
+
+    from fosmc_link import plots
+
+    monkeypatch.setattr(plots.os, "cpu_count", lambda: 2)
+    monkeypatch.setattr(threading, "active_count", lambda: 1)
+    assert plots._default_workers() == 2
+    monkeypatch.setattr(threading, "active_count", lambda: 3)
+    assert plots._default_workers() == 1
