@@ -235,11 +235,15 @@ def bridge_port_from_file(path: Path, timeout_s: float) -> int:
     deadline = time.monotonic() + timeout_s
     while True:
         try:
-            return int(json.loads(path.read_text())["sim"])
+            ports = json.loads(path.read_text())
         except FileNotFoundError:
             if time.monotonic() > deadline:
                 raise LinkLost(f"no bridge ports file {path} after {timeout_s:g} s") from None
             time.sleep(0.002)
+            continue
+        if not isinstance(ports, dict) or not isinstance(ports.get("sim"), int):
+            raise LinkError(f"{path} does not name the bridge's port ('sim'): {ports!r}")
+        return ports["sim"]
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

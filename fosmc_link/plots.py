@@ -32,6 +32,8 @@ from fosmc_link.result import FlightResult
 log = logging.getLogger(__name__)
 
 DPI = 150
+#: how long write_figures waits for its drawing child after drawing its own share
+CHILD_TIMEOUT_S = 120.0
 #: at most this many points per plotted line
 MAX_POINTS = 20_000
 
@@ -296,10 +298,14 @@ def _draw_with_a_child(theirs: Sequence[Any], ours: Sequence[Any], job: tuple
     try:
         drawn = _draw(ours, job)
         try:
+            if not receive.poll(CHILD_TIMEOUT_S):
+                raise EOFError
             drawn += receive.recv()
-        except EOFError:  # the child died without an answer
-            log.warning("plots: the drawing process exited with code %s; drawing its "
-                        "figures here", child.exitcode)
+        except EOFError:  # the child died (or hung) without an answer
+            child.terminate()
+            child.join()
+            log.warning("plots: the drawing process gave no answer (exit code %s); drawing "
+                        "its figures here", child.exitcode)
             drawn += _draw(theirs, job)
     finally:
         receive.close()

@@ -88,11 +88,13 @@ def implausibility(pos, vel, quat, rates) -> str:
 
 
 def envelope_breach(t_usec: int, pos, vel, quat, rates) -> str:
-    """"" for a plausible state, else what a lost vehicle's report says of it (the link's
-    VehicleLost, and the in-process runner, which stops where the link would)."""
-    why = implausibility(pos, vel, quat, rates)
-    return why and f"the vehicle left the envelope the link believes at t = " \
-                   f"{t_usec * 1e-6:.3f} s: {why}"
+    """What a lost vehicle's report says of a state `plausible` refuses (the link's
+    VehicleLost, and the in-process runner, which stops where the link would); the empty
+    string for a plausible state, at `plausible`'s cost."""
+    if plausible(pos, vel, quat, rates):
+        return ""
+    return (f"the vehicle left the envelope the link believes at t = {t_usec * 1e-6:.3f} s: "
+            f"{implausibility(pos, vel, quat, rates)}")
 
 
 #: how long a link refuses every state as implausible before it calls the vehicle lost

@@ -122,6 +122,7 @@ def test_two_processes_draw_the_same_files(flight: FlightResult, tmp_path: Path)
 def test_a_figure_broken_in_the_child_is_reported_and_the_rest_written(
         flight: FlightResult, tmp_path: Path, monkeypatch, caplog) -> None:
     import os
+    import time
 
     from fosmc_link import plots
 
@@ -147,7 +148,22 @@ def test_a_figure_broken_in_the_child_is_reported_and_the_rest_written(
     monkeypatch.setattr(plots, "_SINGLE_FIGURES", tuple(figures))
     paths = write_figures(flight, tmp_path / "b", workers=2)
     assert [p.name for p in paths] == SINGLE  # the child's figures drawn here instead
-    assert "exited with code 3" in caplog.text
+    assert "gave no answer (exit code 3)" in caplog.text
+
+    def hangs(*args):
+        if os.getpid() != parent:
+            time.sleep(60)  # a child that never answers is stopped after CHILD_TIMEOUT_S
+        return plots._fig_sliding(*args)
+
+    figures[7] = hangs
+    hangs.__name__ = "_fig_sliding"
+    monkeypatch.setattr(plots, "_SINGLE_FIGURES", tuple(figures))
+    monkeypatch.setattr(plots, "CHILD_TIMEOUT_S", 0.5)
+    start = time.monotonic()
+    paths = write_figures(flight, tmp_path / "c", workers=2)
+    assert [p.name for p in paths] == SINGLE
+    assert "gave no answer (exit code -15)" in caplog.text  # SIGTERM
+    assert time.monotonic() - start < 30
 
 
 def test_a_process_with_threads_draws_alone(monkeypatch) -> None:
