@@ -36,7 +36,9 @@ def construction_times() -> list[dict[str, float]]:
     for beta in BETAS:
         fresh = []
         for _ in range(5):
-            fractional._fit_soe_kernel.cache_clear()  # force a new fit, as for a new beta
+            # a new process's first operator of this beta: a fit, or the shipped kernel
+            fractional._soe_kernel.cache_clear()
+            fractional._fit_soe_kernel.cache_clear()
             start = time.perf_counter()
             operator = SoeGL(beta, 1e-3, CHANNELS)
             fresh.append(time.perf_counter() - start)
@@ -53,6 +55,7 @@ def construction_times() -> list[dict[str, float]]:
                 "n_exponentials": operator.n_exponentials,
                 "exact_lags": operator.exact_lags,
                 "kernel_rel_error": operator.kernel_rel_error,
+                "shipped": (beta, 1e-8, 10_000_000) in fractional.SHIPPED_KERNELS,
             }
         )
     return rows
@@ -138,12 +141,14 @@ def main() -> None:
     }
 
     print("SoeGL construction (new beta, h = 1 ms, 4 channels)")
-    print(f"{'beta':>6} {'fresh ms':>9} {'cached ms':>10} {'L':>4} {'K0':>4} {'kernel err':>11}")
+    print(f"{'beta':>6} {'fresh ms':>9} {'cached ms':>10} {'L':>4} {'K0':>4} {'kernel err':>11}"
+          "  kernel")
     for row in results["construction"]:
         print(
             f"{row['beta']:6.2f} {row['construction_ms']:9.2f}"
             f" {row['construction_cached_ms']:10.3f} {row['n_exponentials']:4d}"
             f" {row['exact_lags']:4d} {row['kernel_rel_error']:11.2e}"
+            f"  {'shipped (no fit)' if row['shipped'] else 'fitted'}"
         )
     print("\nPer-step cost, 4 channels, beta = 0.4 (median, us per call)")
     print(f"{'history n':>10} {'SoeGL.step':>11} {'FullMemoryGL.step':>18}")

@@ -175,6 +175,55 @@ def test_soe_kernel_fit_tolerance_and_size() -> None:
         assert operator.exact_lags == 32
 
 
+def test_the_shipped_kernels_are_fits_that_meet_their_tolerance() -> None:
+    """fosmc_link/soe_kernels.py (written by `python -m fosmc_link.fractional
+    --write-kernels`) holds a fresh fit's numbers for every key of SHIPPED_KERNELS, each
+    within its rel_tol of the exact weights, and SoeGL uses them."""
+    from fosmc_link import fractional
+    from fosmc_link.soe_kernels import KERNELS
+
+    assert sorted(KERNELS) == sorted(fractional.SHIPPED_KERNELS)
+    for (beta, rel_tol, max_steps), (decay, weight, error) in KERNELS.items():
+        fresh = fractional._fit_soe_kernel(beta, rel_tol, max_steps)
+        np.testing.assert_allclose(decay, fresh.decay, rtol=1e-13, atol=0.0)
+        np.testing.assert_allclose(weight, fresh.weight, rtol=1e-11, atol=0.0)
+        lags = fractional._check_lags(max_steps)
+        exact = fractional._weights_at(beta, lags)
+        measured = np.max(np.abs(fractional._soe_values(np.array(decay), np.array(weight), lags)
+                                 / exact - 1.0))
+        assert measured <= rel_tol and measured == pytest.approx(error, rel=1e-6)
+        operator = SoeGL(beta, 1e-3, rel_tol=rel_tol, max_steps=max_steps)
+        assert operator.kernel_rel_error == error
+
+
+def test_every_preset_flies_on_a_shipped_kernel_without_scipy() -> None:
+    """Each FOSMC preset's beta is shipped, so a controller process never imports scipy
+    (checked in a new interpreter: the tuned preset built and stepped)."""
+    import subprocess
+    import sys
+
+    from fosmc_link import fractional
+    from fosmc_link.fosmc import PRESETS
+
+    betas = {g.channel(n).beta for g in PRESETS.values() for n in ("z", "phi", "theta", "psi")}
+    assert {b for b in betas if b > 0} <= {k[0] for k in fractional.SHIPPED_KERNELS}
+    code = ("import sys\n"
+            "from fosmc_link.factory import build_controller\n"
+            "from fosmc_link.frames import state_values_from_truth\n"
+            "from fosmc_link.trajectories import make_trajectory\n"
+            "c = build_controller({'kind': 'fosmc', 'preset': 'tuned'}, 250)\n"
+            "c.reset()\n"
+            "ref = make_trajectory('hover', position_m=[0.0, 0.0, 2.0]).update(0.0)\n"
+            "v = state_values_from_truth(0, (0.0, 0.0, -2.0), (0.0, 0.0, 0.0), "
+            "(1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0))\n"
+            "for _ in range(40):\n"
+            "    c.command_values(v, ref)\n"
+            "assert 'scipy' not in sys.modules, sorted(m for m in sys.modules if 'scipy' in m)\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode == 0, proc.stderr
+
+
 def test_soe_beyond_max_steps_keeps_working() -> None:
     """Constant input, so D_n = h^-beta b_n exactly; fit horizon 10_000 steps, run 100_000."""
     beta, step_s = 0.4, 1e-3
