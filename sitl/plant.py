@@ -177,35 +177,11 @@ class JsbsimQuad:
         self.home = home
         self.terrain_below_home_m = float(terrain_below_home_m)
         self.counters = InputCounters()
-        self._tmp = tempfile.TemporaryDirectory(prefix="fosmc-jsbsim-")
-        tmp = Path(self._tmp.name)
-        if self.params == default:
-            root = aircraft_root()
-        else:  # a model-mismatch vehicle: render it beside the planet file
-            root = tmp / "aircraft"
-            (root / AIRCRAFT_NAME).mkdir(parents=True)
-            (root / AIRCRAFT_NAME / f"{AIRCRAFT_NAME}.xml").write_text(aircraft_xml(self.params))
-        #: the XML JSBSim loads (a rendered one is deleted once loaded, with the planet file)
-        self.aircraft_file = root / AIRCRAFT_NAME / f"{AIRCRAFT_NAME}.xml"
-        if not self.aircraft_file.is_file():
-            raise FileNotFoundError(f"JSBSim aircraft file not found: {self.aircraft_file}")
-        planet = tmp / "planet.xml"
-        planet.write_text(planet_xml(self.params.gravity_m_s2, home.altitude_m))
-
-        jsbsim.FGJSBBase().debug_lvl = 0  # must precede construction to silence the banner
-        fdm = jsbsim.FGFDMExec(str(tmp), None)
-        fdm.set_debug_level(0)
-        fdm.disable_output()
-        fdm.set_aircraft_path(str(root))
-        fdm.set_dt(self.dt_s)  # before load_model: FCS filters take dt when they are built
-        if not fdm.load_planet(str(planet), False):
-            raise RuntimeError(f"JSBSim refused the planet file {planet}")
-        if not fdm.load_model(AIRCRAFT_NAME):
-            raise RuntimeError(f"JSBSim could not load {self.aircraft_file}")
-        fdm.set_dt(self.dt_s)
-        for name in _INTEGRATORS:
-            fdm[name] = ADAMS_BASHFORTH_2
-        self._fdm = fdm
+        # JSBSim reads the planet (and a rendered aircraft) at load and never again: the
+        # files live only as long as the loading, so that no process, however it ends
+        # (SIGKILL), leaves a directory behind
+        with tempfile.TemporaryDirectory(prefix="fosmc-jsbsim-") as tmp_name:
+            fdm = self._fdm = self._load(Path(tmp_name), rendered=self.params != default)
         pm = fdm.get_property_manager()
 
         def node(path: str):  # noqa: ANN202 - jsbsim's node type
@@ -244,9 +220,6 @@ class JsbsimQuad:
         self._extra_nodes = [node(p) for p in extra]
         for name in (*_IC_PROPERTIES, *_ENVIRONMENT_PROPERTIES):
             node(name)  # JSBSim creates a misspelt property silently: fail here instead
-        # JSBSim has read the planet (and a rendered aircraft) and never reads them again:
-        # removed now, so that a process killed later (SIGKILL) leaves no directory behind
-        self._tmp.cleanup()
         self._last_cmd: list[float] = [0.0] * 4
         tau = self.params.motor_time_constant_s
         # exact zero-order-hold discretisation of du/dt = (u_cmd - u) / tau
@@ -255,6 +228,37 @@ class JsbsimQuad:
         self.reset(initial)
 
     # -- set-up ---------------------------------------------------------------
+    def _load(self, tmp: Path, *, rendered: bool):  # noqa: ANN202 - jsbsim's FGFDMExec
+        """JSBSim with the planet file written to `tmp` and the aircraft loaded: the shipped
+        one, or (`rendered`, a model-mismatch vehicle) this plant's params rendered there."""
+        if rendered:
+            root = tmp / "aircraft"
+            (root / AIRCRAFT_NAME).mkdir(parents=True)
+            (root / AIRCRAFT_NAME / f"{AIRCRAFT_NAME}.xml").write_text(aircraft_xml(self.params))
+        else:
+            root = aircraft_root()
+        #: the XML JSBSim loaded (a rendered one is gone once loaded, with the planet file)
+        self.aircraft_file = root / AIRCRAFT_NAME / f"{AIRCRAFT_NAME}.xml"
+        if not self.aircraft_file.is_file():
+            raise FileNotFoundError(f"JSBSim aircraft file not found: {self.aircraft_file}")
+        planet = tmp / "planet.xml"
+        planet.write_text(planet_xml(self.params.gravity_m_s2, self.home.altitude_m))
+
+        jsbsim.FGJSBBase().debug_lvl = 0  # must precede construction to silence the banner
+        fdm = jsbsim.FGFDMExec(str(tmp), None)
+        fdm.set_debug_level(0)
+        fdm.disable_output()
+        fdm.set_aircraft_path(str(root))
+        fdm.set_dt(self.dt_s)  # before load_model: FCS filters take dt when they are built
+        if not fdm.load_planet(str(planet), False):
+            raise RuntimeError(f"JSBSim refused the planet file {planet}")
+        if not fdm.load_model(AIRCRAFT_NAME):
+            raise RuntimeError(f"JSBSim could not load {self.aircraft_file}")
+        fdm.set_dt(self.dt_s)
+        for name in _INTEGRATORS:
+            fdm[name] = ADAMS_BASHFORTH_2
+        return fdm
+
     def reset(self, initial: InitialState = InitialState()) -> PlantState:
         """Put the vehicle at `initial` with time 0 and return its state."""
         p = self.params
@@ -496,7 +500,8 @@ class JsbsimQuad:
         return float(self._fdm[name])
 
     def close(self) -> None:
-        self._tmp.cleanup()
+        """Nothing is left to release (the temporary files went at load); kept so that a
+        plant is closed like the rest of a vehicle, and works as a context manager."""
 
     def __enter__(self) -> JsbsimQuad:
         return self
