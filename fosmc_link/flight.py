@@ -319,20 +319,6 @@ def fly_over_mavlink(mission: Mission, out_dir: Path, *, gcs_target: int | None 
     return merge_logs(out_dir / "controller.csv", out_dir / "bridge.csv", meta)
 
 
-def wait_for_ports(ports_file: Path, bridge: subprocess.Popen, log: Path,
-                   timeout_s: float = 20.0) -> dict[str, int]:
-    """The ports the bridge bound, from its --ports-file."""
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if ports_file.exists():
-            return json.loads(ports_file.read_text())
-        if bridge.poll() is not None:
-            raise FlightError(f"the bridge exited with code {bridge.returncode} before it "
-                              f"bound its ports: {_tail(log)}")
-        time.sleep(0.02)
-    raise FlightError(f"the bridge did not bind its ports within {timeout_s:g} s")
-
-
 def _progress_of(csv_path: Path, duration_s: float) -> float:
     try:
         with csv_path.open("rb") as fh:

@@ -8,8 +8,22 @@ import sys
 import time
 from pathlib import Path
 
-from fosmc_link.flight import wait_for_ports
 from fosmc_link.link import MavlinkEndpoint, free_udp_port
+
+
+def wait_for_ports(ports_file: Path, bridge: subprocess.Popen, log: Path,
+                   timeout_s: float = 20.0) -> dict[str, int]:
+    """The ports the bridge bound, from its --ports-file (fosmc-link run no longer waits
+    for them: its controller reads them itself, `offboard.bridge_port_from_file`)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if ports_file.exists():
+            return json.loads(ports_file.read_text())
+        if bridge.poll() is not None:
+            raise RuntimeError(f"the bridge exited with code {bridge.returncode} before it "
+                               f"bound its ports: {log.read_text()[-500:]}")
+        time.sleep(0.02)
+    raise RuntimeError(f"the bridge did not bind its ports within {timeout_s:g} s")
 
 
 def read_bridge_csv(path: Path) -> list[dict[str, str]]:
