@@ -19,7 +19,6 @@ summary.json and the figures.
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 import os
@@ -35,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from fosmc_link.csvfloats import CsvError, read_log
 from fosmc_link.factory import build_controller, build_trajectory, model_from_spec
 from fosmc_link.mission import Mission, load_mission
 from fosmc_link.offboard import EXIT_VEHICLE_LOST
@@ -46,6 +46,9 @@ from sitl.aircraft import load_params
 EXIT_BRIDGE_STOPPED = 130
 
 BRIDGE_COLUMNS = ("motor_cmd_applied", "fault_true", "dist_true", "fault_clipped")
+#: the text columns that end each row of the bridge's log (sitl.bridge.BridgeLog, which is
+#: not imported here for the same reason)
+BRIDGE_TEXT_COLUMNS = ("active_faults", "event")
 
 
 class FlightError(RuntimeError):
@@ -67,45 +70,34 @@ class MissionResult:
 
 
 # -- merging the two sides' logs ---------------------------------------------------
-def _read_csv(path: Path) -> tuple[list[str], list[list[str]]]:
-    with path.open(newline="") as fh:
-        rows = list(csv.reader(fh))
-    if not rows:
-        raise FlightError(f"{path} is empty")
-    return rows[0], rows[1:]
-
-
 def merge_logs(controller_csv: Path, bridge_csv: Path, meta: dict[str, Any]) -> FlightResult:
     """One FlightResult from the controller's internals and the bridge's truth, by tick.
 
-    Both logs hold every float in repr form, and repr(float(text)) is text again: so the
-    merged rows keep the logs' own text for timeseries.csv (`FlightResult.csv_text`) and
-    only the arrays are parsed (numpy parses a table of strings in one call)."""
-    c_head, c_rows = _read_csv(controller_csv)
-    b_head, b_rows = _read_csv(bridge_csv)
-    n = min(len(c_rows), len(b_rows))
-    c_rows, b_rows = c_rows[:n], b_rows[:n]
+    Both logs hold every number exact (fosmc_link.csvfloats), so the merged series are the
+    doubles each process had. A flight cut short leaves one log a row or two ahead of the
+    other: the merge keeps the ticks both have."""
+    try:
+        c_head, c_table, _ = read_log(controller_csv)
+        b_head, b_table, b_text = read_log(bridge_csv, len(BRIDGE_TEXT_COLUMNS))
+    except CsvError as exc:
+        raise FlightError(str(exc)) from None
+    if tuple(b_head[-len(BRIDGE_TEXT_COLUMNS):]) != BRIDGE_TEXT_COLUMNS:
+        raise FlightError(f"{bridge_csv} does not end with the columns {BRIDGE_TEXT_COLUMNS}")
+    n = min(len(c_table), len(b_table))
     c_idx = {name: i for i, name in enumerate(c_head)}
     b_idx = {name: i for i, name in enumerate(b_head)}
-    # each output column: (which log, its column there), in SERIES order
-    picks: list[tuple[bool, int]] = []
+    data: dict[str, np.ndarray] = {}
     for name, width in SERIES.items():
         cols = [name] if width == 1 else [f"{name}[{i}]" for i in range(width)]
-        from_bridge = name in BRIDGE_COLUMNS
-        picks += [(from_bridge, (b_idx if from_bridge else c_idx)[c]) for c in cols]
-    active_col = b_idx["active_faults"]
-    text = [[(b if from_bridge else c)[i] for from_bridge, i in picks] + [b[active_col]]
-            for c, b in zip(c_rows, b_rows, strict=True)]
-    table = np.array([row[:-1] for row in text], dtype=np.float64).reshape(n, len(picks))
-    data: dict[str, np.ndarray] = {}
-    col = 0
-    for name, width in SERIES.items():
-        arr = table[:, col] if width == 1 else table[:, col:col + width]
-        arr.flags.writeable = False
-        data[name] = arr
-        col += width
-    return FlightResult(data=data, meta=dict(meta), active_faults=[row[-1] for row in text],
-                        csv_text=text)
+        table, idx = (b_table, b_idx) if name in BRIDGE_COLUMNS else (c_table, c_idx)
+        try:
+            picked = table[:n, [idx[c] for c in cols]]
+        except KeyError as exc:
+            log = bridge_csv if name in BRIDGE_COLUMNS else controller_csv
+            raise FlightError(f"{log} has no column {exc.args[0]}") from None
+        data[name] = picked[:, 0] if width == 1 else picked
+    return FlightResult(data=data, meta=dict(meta),
+                        active_faults=[row[0] for row in b_text[:n]])
 
 
 # -- expectations ---------------------------------------------------------------------

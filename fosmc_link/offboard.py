@@ -22,7 +22,7 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any, BinaryIO
 
 import numpy as np
 
@@ -33,6 +33,7 @@ from fosmc_link.controller import (
     NonFiniteStateError,
     output_values,
 )
+from fosmc_link.csvfloats import format_row
 from fosmc_link.factory import SpecError, build_controller, build_trajectory
 from fosmc_link.frames import state_values_from_truth, vehicle_state_from_values
 from fosmc_link.link import LinkError, peak_rss_mib, read_signing_key
@@ -115,7 +116,7 @@ class OffboardStats:
 
 class Offboard:
     def __init__(self, controller: Controller, trajectory: Trajectory, link: VehicleLink,
-                 log: TextIO | None = None, peer_timeout_s: float = 5.0) -> None:
+                 log: BinaryIO | None = None, peer_timeout_s: float = 5.0) -> None:
         self.controller = controller
         self.trajectory = trajectory
         self.link = link
@@ -124,9 +125,7 @@ class Offboard:
         self.stats = OffboardStats()
         self._stop = False
         if log is not None:
-            log.write(csv_header(CONTROLLER_COLUMNS) + "\n")
-        # repr of every value: the CSV round-trips exactly
-        self._fmt = ",".join(["%r"] * sum(CONTROLLER_COLUMNS.values())) + "\n"
+            log.write(csv_header(CONTROLLER_COLUMNS).encode() + b"\n")
 
     def stop(self, *_: object) -> None:
         self._stop = True
@@ -196,8 +195,8 @@ class Offboard:
                 stats.sum_sq_error += err * err
                 stats.max_position_error_m = max(stats.max_position_error_m, err)
                 if self.log is not None:
-                    self.log.write(self._fmt % controller_row_values(
-                        values, ref_position, float(ref.yaw_rad), out))
+                    self.log.write(format_row(controller_row_values(  # exact numbers
+                        values, ref_position, float(ref.yaw_rad), out)) + b"\n")
                 next_usec = sample.time_usec + tick_usec
                 next_ref = self.trajectory.update(next_usec * 1e-6)
             stats.exit_reason = "interrupted"
@@ -286,7 +285,7 @@ def control_main(args: argparse.Namespace) -> int:
     except (SpecError, ValueError, OSError, LinkError, json.JSONDecodeError) as exc:
         _say(f"error: {exc}")
         return EXIT_CONFIG
-    log = args.log.open("w") if args.log else None
+    log = args.log.open("wb") if args.log else None
     off = Offboard(controller, trajectory, link, log, args.peer_timeout)
     signal.signal(signal.SIGINT, off.stop)
     signal.signal(signal.SIGTERM, off.stop)

@@ -7,13 +7,14 @@ y west, z up); U in the paper's frame; motor commands per rotor (1 front, 2 righ
 
 from __future__ import annotations
 
-import csv
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from fosmc_link.csvfloats import format_row, minimal
 
 #: name -> width of each per-tick series; the CSV columns follow this order.
 SERIES: dict[str, int] = {
@@ -67,14 +68,6 @@ class FlightResult:
     data: dict[str, np.ndarray]
     meta: dict[str, Any]
     active_faults: list[str]
-    #: the rows of `write_csv` as text, when the numbers were read from text already (a
-    #: flight over MAVLink merges the two processes' CSVs): written as they are instead of
-    #: formatted again. Only with read-only `data`, so they cannot go stale.
-    csv_text: list[list[str]] | None = field(default=None, repr=False)
-
-    def __post_init__(self) -> None:
-        if self.csv_text is not None and any(a.flags.writeable for a in self.data.values()):
-            raise ValueError("csv_text needs read-only data arrays")
 
     def __getattr__(self, name: str) -> np.ndarray:
         data = self.__dict__.get("data", {})
@@ -150,20 +143,16 @@ class FlightResult:
         return names + ["active_faults"]
 
     def write_csv(self, path: Path) -> Path:
-        """All series, one row per control tick; floats in repr form (round-trip exact)."""
+        """All series, one row per control tick; every number exact (fosmc_link.csvfloats)."""
         path = Path(path)
-        with path.open("w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(self.csv_header())
-            w.writerows(self.csv_text if self.csv_text is not None else self._csv_rows())
-        return path
-
-    def _csv_rows(self) -> list[list[str]]:
         n = len(self.data["t_s"])
         table = np.hstack([self.data[k].reshape(n, -1) for k in SERIES]).tolist()
         faults = self.active_faults
-        return [[*map(repr, row), faults[i] if i < len(faults) else ""]
-                for i, row in enumerate(table)]
+        with path.open("wb") as fh:
+            fh.write(",".join(self.csv_header()).encode() + b"\n")
+            fh.writelines(format_row(row) + b"," + minimal(faults[i] if i < len(faults) else "")
+                          + b"\n" for i, row in enumerate(table))
+        return path
 
     def plot(self, out_dir: Path) -> list[Path]:
         from fosmc_link.plots import write_figures

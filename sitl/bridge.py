@@ -34,10 +34,11 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, BinaryIO, NamedTuple, TextIO
+from typing import Any, BinaryIO, NamedTuple
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from fosmc_link.csvfloats import format_row, quoted
 from fosmc_link.link import LinkError, MavlinkEndpoint, peak_rss_mib, read_signing_key
 from sitl.config import (
     BRIDGE_COMPONENT_ID,
@@ -159,7 +160,8 @@ class FaultParameters:
 
 
 class BridgeLog:
-    """The bridge's time series: one CSV row per control tick."""
+    """The bridge's time series: one CSV row per control tick (fosmc_link.csvfloats: every
+    number exact, the two text columns quoted)."""
 
     COLUMNS = (["t_s"] + [f"position_ned_m[{i}]" for i in range(3)]
                + [f"velocity_ned_m_s[{i}]" for i in range(3)]
@@ -170,13 +172,14 @@ class BridgeLog:
                + [f"fault_true[{i}]" for i in range(4)]
                + [f"dist_true[{i}]" for i in range(6)]
                + ["fault_clipped", "armed", "failsafe", "active_faults", "event"])
+    TEXT_COLUMNS = 2  # active_faults, event
 
-    def __init__(self, fh: TextIO | None) -> None:
+    def __init__(self, fh: BinaryIO | None) -> None:
         self.fh = fh
         self.rows = 0
-        self._fmt = ",".join(["%r"] * (len(self.COLUMNS) - 2)) + ',"%s","%s"\n'  # repr: exact
+        self._no_text = b',"",""\n'  # the usual tick: no fault active, no event
         if fh is not None:
-            fh.write(",".join(self.COLUMNS) + "\n")
+            fh.write(",".join(self.COLUMNS).encode() + b"\n")
 
     def write(self, state: tuple[float, ...], cmd_in: Sequence[float], tick: tuple,
               armed: bool, failsafe: bool, event: str) -> None:
@@ -186,10 +189,12 @@ class BridgeLog:
             return
         t, n, e, d, vn, ve, vd, roll, pitch, yaw, _, _, _, _, p, q, r = state[_LOGGED]
         applied, fault_u, dist, clipped, active = tick
-        self.fh.write(self._fmt % (
+        numbers = format_row((
             t, n, e, d, vn, ve, vd, roll, pitch, yaw, p, q, r, *map(float, cmd_in), *applied,
-            *fault_u, *dist, float(clipped), float(armed), float(failsafe), ";".join(active),
-            event))
+            *fault_u, *dist, float(clipped), float(armed), float(failsafe)))
+        text = (b"," + quoted(";".join(active)) + b"," + quoted(event) + b"\n"
+                if active or event else self._no_text)
+        self.fh.write(numbers + text)
         self.rows += 1
 
 
@@ -205,7 +210,7 @@ class ControlSample(NamedTuple):
 class Bridge:
     config: SimConfig
     tlog: BinaryIO | None = None
-    csv: TextIO | None = None
+    csv: BinaryIO | None = None
     signing_key: bytes | None = None
     counters: BridgeCounters = field(default_factory=BridgeCounters)
 
@@ -782,7 +787,7 @@ def main(argv: list[str] | None = None) -> int:
         _log(f"error: {exc}")
         return EXIT_CONFIG
     tlog = args.tlog.open("wb") if args.tlog else None
-    csv_fh = args.csv.open("w") if args.csv else None
+    csv_fh = args.csv.open("wb") if args.csv else None
     try:
         bridge = Bridge(config, tlog=tlog, csv=csv_fh, signing_key=key)
     except (LinkError, ConfigError, FaultError) as exc:

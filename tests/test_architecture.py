@@ -30,7 +30,8 @@ def test_control_core_is_pure():
 def test_simulator_never_imports_the_control_law():
     for path in (ROOT / "sitl").glob("*.py"):
         mods = imports_of(path)
-        bad = {m for m in mods if m.startswith("fosmc_link") and m != "fosmc_link.link"}
+        bad = {m for m in mods if m.startswith("fosmc_link")
+               and m not in ("fosmc_link.link", "fosmc_link.csvfloats")}
         assert not bad, f"{path.name} imports {bad}"
 
 

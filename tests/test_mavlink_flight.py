@@ -37,21 +37,28 @@ def test_two_lockstep_runs_give_identical_logs(tmp_path):
         assert (a.out_dir / name).read_bytes() == (b.out_dir / name).read_bytes(), name
 
 
-def test_the_merged_timeseries_keeps_the_logs_text(tmp_path):
-    """timeseries.csv of a MAVLink flight is the two logs' own text, merged by tick: the
-    same bytes as formatting the parsed numbers again, which the in-process flight does."""
+def test_the_merged_timeseries_holds_each_logs_own_numbers(tmp_path):
+    """timeseries.csv of a MAVLink flight takes each column from the log that owns it, bit
+    for bit: read here with the csv module and float(), not the package's reader."""
     r = fly_mission(prepare_mission("paper-example-2", duration_s=2.0), tmp_path, figures=False)
-    flight = r.flight
-    assert flight.csv_text is not None and len(flight.csv_text) == 500
-    assert not flight.position_m.flags.writeable  # the text cannot go stale
-    with pytest.raises(ValueError):
-        flight.position_m[0, 0] = 1.0
-    formatted = FlightResult(data={k: np.array(v) for k, v in flight.data.items()},
-                             meta={}, active_faults=flight.active_faults)
+
+    def columns(name: str) -> dict[str, np.ndarray]:
+        rows = read_bridge_csv(tmp_path / name)  # csv.DictReader
+        return {k: np.array([float(row[k]) for row in rows]) for k in rows[0]
+                if k not in ("active_faults", "event")}
+
+    series, ctl, bridge = (columns(n) for n in ("timeseries.csv", "controller.csv",
+                                                "bridge.csv"))
+    assert len(series["t_s"]) == len(ctl["t_s"]) == len(bridge["t_s"]) == 500
+    for k, v in series.items():
+        owner = bridge if k.startswith(("motor_cmd_applied", "fault_true", "dist_true",
+                                        "fault_clipped")) else ctl
+        np.testing.assert_array_equal(v.view(np.int64), owner[k].view(np.int64), err_msg=k)
+    np.testing.assert_array_equal(r.flight.position_m[:, 2], series["position_m[2]"])
+    formatted = FlightResult(data={k: np.array(v) for k, v in r.flight.data.items()},
+                             meta={}, active_faults=r.flight.active_faults)
     formatted.write_csv(tmp_path / "formatted.csv")
     assert (tmp_path / "formatted.csv").read_bytes() == (tmp_path / "timeseries.csv").read_bytes()
-    with pytest.raises(ValueError, match="read-only"):
-        FlightResult(data=formatted.data, meta={}, active_faults=[], csv_text=[])
 
 
 def test_tlog_replays_the_whole_flight(tmp_path):

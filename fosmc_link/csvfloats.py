@@ -1,0 +1,130 @@
+"""CSV rows of floats, exact and fast: the number format of the logs and of timeseries.csv.
+
+Every number is written as the shortest decimal that reads back as the same double: the
+digits of Python's repr, with the exponent spelled as JSON spells it (1e-7 for repr's 1e-07,
+1e+16 as repr has it) and small numbers in fixed point (0.00001 for repr's 1e-05). Any float
+parser, Python's, numpy's or a spreadsheet's, reads the text back bit for bit.
+
+orjson formats a row of 60 floats in about 1.4 µs where "%r" % row takes about 22 µs on this
+machine, and both flight processes write a row per control tick (BENCHMARKS.md). JSON has no
+spelling for NaN and the infinities: a row holding one, or anything that is not a number, is
+written field by field instead, with repr's nan, inf and -inf.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import numbers
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import orjson
+
+_dumps = orjson.dumps
+_NUMBER_BYTES = b"0123456789.-+e,[]"  # all orjson writes for an array of finite floats
+
+
+class CsvError(ValueError):
+    """A log that cannot be read back as the table it should be; the message says where."""
+
+
+def format_row(values: Sequence[float]) -> bytes:
+    """`values` as the fields of one CSV line, without its newline."""
+    text = _dumps(values, default=float)  # numpy scalars that are not floats: float()
+    if text.translate(None, _NUMBER_BYTES):  # null (NaN, inf), true, a string, ...
+        return b",".join(map(_field, values))
+    return text[1:-1]
+
+
+def _field(value: object) -> bytes:
+    if not isinstance(value, numbers.Real):  # a bool is an int, so it passes as 0 or 1
+        raise TypeError(f"a CSV number must be a real number, not {value!r}")
+    x = float(value)
+    return _dumps(x) if math.isfinite(x) else repr(x).encode()
+
+
+def quoted(text: str) -> bytes:
+    """`text` as one CSV field, always quoted (a quote inside is doubled)."""
+    return b'"' + text.replace('"', '""').encode() + b'"'
+
+
+def minimal(text: str) -> bytes:
+    """`text` as one CSV field, quoted only when it must be (csv.QUOTE_MINIMAL's rule)."""
+    if any(c in text for c in ',"\r\n'):
+        return quoted(text)
+    return text.encode()
+
+
+def parse_rows(lines: Sequence[bytes], width: int, where: str = "log",
+               first_line: int = 2) -> np.ndarray:
+    """The (len(lines), width) float64 table of lines written by `format_row`.
+
+    One orjson call parses the whole table; a table it cannot take (NaN or inf in some row,
+    or a malformed line) is parsed line by line, which names the first bad line."""
+    if not lines:
+        return np.empty((0, width))
+    try:
+        table = np.array(orjson.loads(b"[[" + b"],[".join(lines) + b"]]"), dtype=np.float64)
+    except (orjson.JSONDecodeError, ValueError, TypeError):
+        table = None
+    if table is None or table.shape != (len(lines), width):
+        table = np.array([_parse_line(line, width, where, first_line + i)
+                          for i, line in enumerate(lines)], dtype=np.float64)
+    return table.reshape(len(lines), width)
+
+
+def _parse_line(line: bytes, width: int, where: str, number: int) -> list[float]:
+    fields = line.split(b",")
+    if len(fields) != width:
+        raise CsvError(f"{where}, line {number}: {len(fields)} numbers, expected {width}")
+    try:
+        return [float(f) for f in fields]
+    except ValueError:
+        bad = next(f for f in fields if not _is_float(f))
+        raise CsvError(f"{where}, line {number}: {bad.decode(errors='replace')!r} is not a "
+                       "number") from None
+
+
+def _is_float(field: bytes) -> bool:
+    try:
+        float(field)
+    except ValueError:
+        return False
+    return True
+
+
+def read_log(path: Path, text_columns: int = 0) -> tuple[list[str], np.ndarray,
+                                                        list[list[str]]]:
+    """A log written with `format_row`: its header, its numbers, and its text columns.
+
+    The last `text_columns` columns are text, each written with `quoted`, after the numbers.
+    A last line without its newline was cut short by a process that died while writing it,
+    and is left out."""
+    data = path.read_bytes()
+    if not data:
+        raise CsvError(f"{path} is empty")
+    lines = data.split(b"\n")
+    lines.pop()  # after the last newline: empty, or a row cut short
+    if not lines:
+        raise CsvError(f"{path} has no complete header line")
+    header = lines[0].decode().split(",")
+    body = lines[1:]
+    width = len(header) - text_columns
+    texts: list[list[str]] = []
+    if text_columns:
+        empty = b'"' + b'","' * (text_columns - 1) + b'"'
+        numbers_part: list[bytes] = []
+        for i, line in enumerate(body):
+            head, sep, tail = line.partition(b',"')
+            if not sep:
+                raise CsvError(f"{path}, line {i + 2}: no text columns")
+            numbers_part.append(head)
+            texts.append([""] * text_columns if tail == empty[1:] else
+                         next(csv.reader(['"' + tail.decode()])))
+            if len(texts[-1]) != text_columns:
+                raise CsvError(f"{path}, line {i + 2}: {len(texts[-1])} text fields, "
+                               f"expected {text_columns}")
+        body = numbers_part
+    return header, parse_rows(body, width, str(path)), texts
