@@ -31,7 +31,10 @@ Flights: three rounds of (start-up flight, 250 Hz, 500 Hz, whole job), interleav
 figure is the median of its three, the fastest run beside it (1 shorter flight each with
 --quick). The whole job is `fosmc-link run --no-figures --quiet` of the 40 s mission at
 250 Hz in a new interpreter, timed from its start to its exit: what a user waits for, with
-the merge of the two logs and the report after the flight. It has no target.
+the merge of the two logs and the report after the flight. It has no target. Before each
+round, a machine probe times fixed work in this process (bare JSBSim run() steps per second,
+as bench_plant.py measures them): this VM's speed drifts over minutes, and the probe shows
+that drift beside the flights of the same round. It has no target either.
 
 (f) Peak memory: each flight process reports its own peak resident memory (VmHWM) in its
 summary; the figure is the largest over the flights, for the bridge and for the controller.
@@ -334,6 +337,21 @@ def whole_job() -> float:
         return time.perf_counter() - start
 
 
+def machine_probe(plant, blocks: int = 5, steps: int = 4_000) -> float:  # noqa: ANN001
+    """Bare JSBSim run() steps per second, the median of `blocks` blocks: the same fixed work
+    timed in this process before each round of flights, so that a slow spell of the machine
+    shows beside the flights it slowed (bench_plant.py's bare figure, done quickly)."""
+    run = plant._fdm.run
+    rates = []
+    for _ in range(blocks):
+        plant.reset()
+        start = time.perf_counter()
+        for _ in range(steps):
+            run()
+        rates.append(steps / (time.perf_counter() - start))
+    return statistics.median(rates)
+
+
 def closed_loop(quick: bool) -> dict[str, object]:
     """Start-up flights and full flights at each rate, interleaved round by round, so a change
     in the machine's speed (this VM's varies by tens of percent over minutes) hits all alike.
@@ -343,17 +361,25 @@ def closed_loop(quick: bool) -> dict[str, object]:
     startup_runs: list[dict[str, object]] = []
     runs: dict[int, list[dict[str, object]]] = {hz: [] for hz in RTF_TARGETS}
     jobs: list[float] = []
+    probes: list[float] = []
+    from sitl.plant import JsbsimQuad
+
+    plant = JsbsimQuad(terrain_below_home_m=100.0)
     for k in range(repeats):
+        probes.append(machine_probe(plant))
         startup_runs.append(fly(0.1, 250))
         for hz in RTF_TARGETS:
             runs[hz].append(fly(duration, hz))
         jobs.append(whole_job())
-        print(f"  round {k + 1}/{repeats}: start-up {startup_runs[-1]['wall_time_s']:.2f} s, "
+        print(f"  round {k + 1}/{repeats}: probe {probes[-1]:,.0f} JSBSim steps/s, "
+              f"start-up {startup_runs[-1]['wall_time_s']:.2f} s, "
               + ", ".join(f"{hz} Hz wall {runs[hz][-1]['wall_time_s']:.2f} s" for hz in runs)
               + f", whole job {jobs[-1]:.2f} s", flush=True)
     startup = statistics.median(r["wall_time_s"] for r in startup_runs)
     out: dict[str, object] = {"startup_runs": startup_runs, "startup_s": startup, "rates": {},
-                              "job_runs_s": jobs, "job_s": statistics.median(jobs)}
+                              "job_runs_s": jobs, "job_s": statistics.median(jobs),
+                              "probe_steps_per_s": probes}
+    plant.close()
     for hz, rr in runs.items():
         walls = [r["wall_time_s"] for r in rr]
         wall = statistics.median(walls)
@@ -418,6 +444,10 @@ def main() -> None:
         rows.append((f"    RTF {hz} Hz incl. start-up", r["rtf_with_startup"], "x", None, ""))
         rows.append((f"    RTF {hz} Hz, controller's own", r["controller_rtf"], "x", None, ""))
 
+    probes = cl["probe_steps_per_s"]
+    rows.append(("    machine probe, bare JSBSim run()", statistics.median(probes) / 1e3,
+                 "k/s", None, "steps per s before each round: "
+                 + ", ".join(f"{p / 1e3:.0f}k" for p in probes)))
     rows.append(("(e) whole job, fosmc-link run, 250 Hz", cl["job_s"], "s", None,
                  "interpreter start to summary.json, figures off"))
     rows.append(("(f) peak RSS, bridge / controller process", results["bridge_peak_rss_mib"],
