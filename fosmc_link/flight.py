@@ -234,6 +234,21 @@ def _tail(path: Path, lines: int = 5) -> str:
         return ""
 
 
+def controller_command(mission: Mission, out_dir: Path, ports_file: Path) -> list[str]:
+    """The offboard controller's command line for a flight of `mission` in `out_dir`."""
+    cmd = [sys.executable, "-m", "fosmc_link.cli", "control", "--config",
+           str(out_dir / "controller.json"), "--bridge-ports-file", str(ports_file),
+           "--log", str(out_dir / "controller.csv"),
+           "--summary", str(out_dir / "controller_summary.json"),
+           "--peer-timeout", str(mission.sim.get("peer_timeout_s", 10.0))]
+    if mission.sim.get("mode", "lockstep") == "realtime":
+        # a state per tick of the wall clock: polling for 2 ms of each 4 ms tick would cost
+        # half a core (the bridge does not poll in real time either), and the wake-up from
+        # select, about 50 us, is nothing against the tick
+        cmd += ["--spin-wait", "0"]
+    return cmd
+
+
 def fly_over_mavlink(mission: Mission, out_dir: Path, *, gcs_target: int | None = None,
                      progress: Callable[[float], None] | None = None,
                      timeout_s: float | None = None,
@@ -257,12 +272,8 @@ def fly_over_mavlink(mission: Mission, out_dir: Path, *, gcs_target: int | None 
         procs.append(_spawn(bridge_cmd, out_dir / "bridge.log", signing_key))
         # at once, not after the bridge has bound: the controller reads the port from the
         # bridge's ports file once its own start-up is done, so the two start-ups overlap
-        ctl_cmd = [py, "-m", "fosmc_link.cli", "control", "--config",
-                   str(out_dir / "controller.json"), "--bridge-ports-file", str(ports_file),
-                   "--log", str(out_dir / "controller.csv"),
-                   "--summary", str(out_dir / "controller_summary.json"),
-                   "--peer-timeout", str(mission.sim.get("peer_timeout_s", 10.0))]
-        procs.append(_spawn(ctl_cmd, out_dir / "controller.log", signing_key))
+        procs.append(_spawn(controller_command(mission, out_dir, ports_file),
+                            out_dir / "controller.log", signing_key))
         bridge, ctl = procs
         while True:
             codes = [p.poll() for p in procs]

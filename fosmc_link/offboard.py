@@ -294,6 +294,7 @@ def control_main(args: argparse.Namespace) -> int:
     summary["controller"] = controller.name
     summary["link"] = link.counters()
     summary["bind"] = list(link.endpoint.address)
+    summary["spin_wait_s"] = link.endpoint.spin_s
     summary["peak_rss_mib"] = peak_rss_mib()
     _say(f"{summary['exit']}: {summary['ticks']} ticks, t = {summary['t_end_s']:.3f} s, "
          f"RMS error {summary['rms_position_error_m']:.4f} m, "

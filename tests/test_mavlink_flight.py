@@ -41,6 +41,7 @@ def test_the_merged_timeseries_holds_each_logs_own_numbers(tmp_path):
     """timeseries.csv of a MAVLink flight takes each column from the log that owns it, bit
     for bit: read here with the csv module and float(), not the package's reader."""
     r = fly_mission(prepare_mission("paper-example-2", duration_s=2.0), tmp_path, figures=False)
+    assert r.flight.meta["controller_process"]["spin_wait_s"] == 0.002  # lockstep polls
 
     def columns(name: str) -> dict[str, np.ndarray]:
         rows = read_bridge_csv(tmp_path / name)  # csv.DictReader
@@ -59,6 +60,19 @@ def test_the_merged_timeseries_holds_each_logs_own_numbers(tmp_path):
                              meta={}, active_faults=r.flight.active_faults)
     formatted.write_csv(tmp_path / "formatted.csv")
     assert (tmp_path / "formatted.csv").read_bytes() == (tmp_path / "timeseries.csv").read_bytes()
+
+
+def test_a_realtime_flight_does_not_poll(tmp_path):
+    """In real time a state comes every 4 ms of the wall clock: the controller blocks in
+    select instead of polling for 2 ms of each tick (half a core)."""
+    base = prepare_mission("paper-example-2")
+    mission = prepare_mission("paper-example-2", duration_s=1.0,
+                              sim={**base.sim, "mode": "realtime"})
+    r = fly_mission(mission, tmp_path, figures=False)
+    ctl = r.flight.meta["controller_process"]
+    assert ctl["spin_wait_s"] == 0.0
+    assert ctl["ticks"] == 250 and ctl["exit"] == "flight complete"
+    assert r.flight.meta["wall_time_s"] >= 1.0  # it flew on the wall clock
 
 
 def test_tlog_replays_the_whole_flight(tmp_path):
