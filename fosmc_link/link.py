@@ -142,6 +142,7 @@ class MavlinkEndpoint:
             self.mav.signing.allow_unsigned_callback = None
         self.signed = signing_key is not None
         self.spin_s = 0.0  # poll this long before blocking in receive (see receive)
+        self._polling_pays = True  # the last wait was shorter than spin_s (see receive)
         self._key = signing_key
         self._stream_ts: dict[tuple[int, int, int], int] = {}
         self._packers: dict[type, Packer] = {}
@@ -206,13 +207,23 @@ class MavlinkEndpoint:
         ping-pong on a small machine, waking a blocked process costs more than the
         message itself. After SPIN_PATIENCE_S of polling it yields the CPU between polls
         (sched_yield: at once back when nothing else wants the CPU), so a poller never
-        holds a core that its peer, or any other process, is waiting for. The socket stays
-        in blocking mode: polls pass MSG_DONTWAIT, waits go through select, so no call
-        switches the socket's mode, and datagrams land in one preallocated buffer."""
-        if self.spin_s > 0.0 and (timeout_s is None or timeout_s > 0.0):
-            now = time.perf_counter()
-            end = now + min(self.spin_s, timeout_s or self.spin_s)
-            patient = now + SPIN_PATIENCE_S
+        holds a core that its peer, or any other process, is waiting for. It polls only
+        while polling pays: after a wait longer than `spin_s` (a peer on the wall clock,
+        such as a real-time bridge or an autopilot, whose messages come every few ms) the
+        next waits block at once, until one shorter than `spin_s` turns polling on again.
+        A datagram that was already waiting says nothing of the peer's pace, and changes
+        neither. The socket stays in blocking mode: polls pass MSG_DONTWAIT, waits go
+        through select, so no call switches the socket's mode, and datagrams land in one
+        preallocated buffer."""
+        if self.spin_s <= 0.0 or timeout_s == 0.0:
+            return self._wait(timeout_s)
+        got = self._receive_now()
+        if got is not None:
+            return got
+        start = time.perf_counter()
+        if self._polling_pays:
+            end = start + min(self.spin_s, timeout_s or self.spin_s)
+            patient = start + SPIN_PATIENCE_S
             while True:
                 got = self._receive_now()
                 if got is not None:
@@ -224,6 +235,16 @@ class MavlinkEndpoint:
                     _sched_yield()
             if timeout_s is not None:
                 timeout_s = max(0.0, timeout_s - self.spin_s)
+        got = self._wait(timeout_s)
+        waited = time.perf_counter() - start
+        if got[1] is not None or waited >= self.spin_s:  # a timeout says only "at least"
+            self._polling_pays = waited < self.spin_s
+        return got
+
+    def _wait(self, timeout_s: float | None) -> tuple[list[mavlink2.MAVLink_message],
+                                                      Address | None]:
+        """The next datagram's messages, blocking in select up to `timeout_s` (None: no
+        limit, 0: only what is waiting); ([], None) if none came."""
         if timeout_s is None or timeout_s > 0.0:
             try:
                 ready, _, _ = select.select([self.sock], [], [], timeout_s)

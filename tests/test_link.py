@@ -89,3 +89,47 @@ def test_polling_yields_and_still_takes_a_late_datagram(monkeypatch):
     finally:
         a.close()
         b.close()
+
+
+def test_polling_stops_for_a_peer_on_the_wall_clock_and_resumes_in_lockstep(monkeypatch):
+    """After a wait longer than spin_s (a peer on the wall clock, as a real-time bridge or an
+    autopilot is) the next receive blocks in select at once instead of polling for spin_s;
+    a wait shorter than spin_s turns polling on again. spin_s is 20 ms here, with waits of
+    60 ms and 1 ms, so that a busy machine's timer threads cannot blur the two."""
+    import threading
+
+    a = MavlinkEndpoint(("127.0.0.1", 0), system_id=1, component_id=1)
+    b = MavlinkEndpoint(("127.0.0.1", 0), system_id=1, component_id=191)
+    a.spin_s = 0.020
+    polls = []
+    receive_now = a._receive_now
+    monkeypatch.setattr(a, "_receive_now", lambda: polls.append(1) or receive_now())
+    beat = [b.mav.heartbeat_encode(18, 8, 0, 0, 4)]
+
+    def paced(n: int, period_s: float) -> list[int]:
+        """Polls per receive while b sends a heartbeat every period_s."""
+        counts = []
+        for _ in range(n):
+            threading.Timer(period_s, lambda: b.send(beat, a.address)).start()
+            polls.clear()
+            msgs, _ = a.receive(5.0)
+            assert [m.get_type() for m in msgs] == ["HEARTBEAT"]
+            counts.append(len(polls))
+        return counts
+
+    try:
+        slow = paced(4, 0.060)
+        assert slow[0] > 10  # the first wait polls for its 20 ms, then blocks
+        assert slow[1:] == [2, 2, 2]  # then each wait blocks at once: a look, select, a read
+        assert not a._polling_pays
+        b.send(beat, a.address)  # a datagram already waiting tells nothing of the pace
+        time.sleep(0.005)
+        polls.clear()
+        a.receive(5.0)
+        assert polls == [1] and not a._polling_pays
+        fast = paced(3, 0.001)  # lockstep again: answers within 20 ms
+        assert fast[0] == 2 and a._polling_pays
+        assert any(c > 2 for c in fast[1:])  # polling again: several polls per wait
+    finally:
+        a.close()
+        b.close()
