@@ -210,7 +210,8 @@ def test_bad_datagrams_are_dropped_counted_and_never_reach_the_plant(tmp_path):
     """A lockstep flight bombarded with junk flies exactly as the clean in-process one."""
     import random
 
-    # long enough that the bombardment lasts seconds at 15x real time
+    # the bombardment starts once the flight has (the controller's log has its first
+    # block on disk) and lasts until the bridge exits: about a second at 35x real time
     mission = prepare_mission("paper-example-2", duration_s=40.0)
     sim = mission.sim_config(sim_port=0, gcs_port=0, gcs_target=None)
     sim.pop("sim_bind"), sim.pop("gcs_bind"), sim.pop("gcs_target")
@@ -223,7 +224,10 @@ def test_bad_datagrams_are_dropped_counted_and_never_reach_the_plant(tmp_path):
     sim_addr, gcs_addr = ("127.0.0.1", procs.sim_port), ("127.0.0.1", procs.gcs_port)
     good = rogue.pack(rogue.mav.hil_actuator_controls_encode(0, [0.5] * 16, 128, 1))
     try:
-        time.sleep(1.0)
+        flying = tmp_path / "controller.csv"
+        deadline = time.monotonic() + 20.0
+        while not (flying.exists() and flying.stat().st_size) and time.monotonic() < deadline:
+            time.sleep(0.002)
         while procs.bridge.poll() is None:
             rogue.sock.sendto(bytes(rng.getrandbits(8) for _ in range(rng.randint(1, 280))),
                               sim_addr)

@@ -76,7 +76,8 @@ def test_no_key_option_on_the_command_line():
 
 @pytest.mark.slow
 def test_signed_flight_survives_forgeries_and_rejects_the_unsigned(tmp_path):
-    # long enough that the forgeries go on for seconds at 15-20x real time
+    # the forgeries start once the flight has (the controller's log has its first block on
+    # disk) and go on until the bridge exits: over a second at signed lockstep speed
     mission = prepare_mission("paper-example-2", duration_s=40.0)
     sim = mission.sim_config(sim_port=0, gcs_port=0, gcs_target=None)
     for k in ("sim_bind", "gcs_bind", "gcs_target"):
@@ -88,7 +89,10 @@ def test_signed_flight_survives_forgeries_and_rejects_the_unsigned(tmp_path):
     future = int((time.time() - 1420070400) * 1e5) + 10**10
     sent = 0
     try:
-        time.sleep(1.0)
+        flying = tmp_path / "signed" / "controller.csv"
+        deadline = time.monotonic() + 20.0
+        while not (flying.exists() and flying.stat().st_size) and time.monotonic() < deadline:
+            time.sleep(0.002)
         while procs.bridge.poll() is None:
             for cmd in ([1.0] * 16, [0.0] * 16):
                 forger.sock.sendto(forged_frame(forger, forger.mav.hil_actuator_controls_encode(
