@@ -21,7 +21,11 @@ rates and body rates), and a Hover((0, 0, 2)) reference; states are built before
 Each controller is stepped continuously from n = 0; at each checkpoint the last `window`
 steps (10,000 for the SOE run, fewer for the others) are timed in 10 blocks and the figure is
 the median of the block means (block means include the SOE's every-32-steps absorb). A
-separate instance of the same controller is stepped 2,000 times first (warm-up).
+separate instance of the same controller is stepped 2,000 times first (warm-up); at each
+checkpoint it is reset and timed too, its blocks alternating with the long flight's, so that
+the ratio of the two (flatness against a fresh controller) holds whatever the machine's speed
+in those seconds: this VM's drifts by tens of percent over minutes, which the checkpoints'
+own figures, timed minutes apart, do not escape.
 
 Targets for fosmc:tuned (SOE), flat from 1 s to 30 min: <= 100 us per step (issue 3) and
 <= 50 us per step (issue 7). The figure is the worst checkpoint; ratio = limit / figure, so
@@ -127,6 +131,21 @@ class Runner:
         return out
 
 
+def timed_alternately(runner: Runner, fresh: Runner, steps: int,
+                      blocks: int = 10) -> tuple[list[float], list[float]]:
+    """`runner.timed` and the same for `fresh`, a new instance of the same controller reset
+    to n = 0 first, block by block in turn: the ratio of the two is the cost of the flight's
+    length alone, whatever the machine's speed in those seconds."""
+    fresh.controller.reset()
+    fresh.n = 0
+    size = max(1, steps // blocks)
+    late, early = [], []
+    for _ in range(blocks):
+        late += runner.timed(size, 1)
+        early += fresh.timed(size, 1)
+    return late, early
+
+
 def pad_full_history(controller, n: int) -> bool:
     """Make the full-memory operator(s) hold n increments (zeros), cost only. Private state."""
     try:
@@ -136,6 +155,9 @@ def pad_full_history(controller, n: int) -> bool:
             while cap < n + 20_000:
                 cap *= 2
             op._grow(cap)
+            # np.zeros maps untouched pages to the kernel's one zero page, which a dot
+            # product reads from cache: write them, so the padded history costs real memory
+            op._history.fill(0.0)
             op._n = n
         return True
     except AttributeError:
@@ -156,7 +178,8 @@ def estimate_s(rows: list[dict[str, object]], n_now: int, n_to: int) -> float:
 
 def run_controller(kind: str, model: QuadModel, states, ref, checkpoints: list[int],
                    window: int, budget_s: float) -> list[dict[str, object]]:
-    Runner(make(kind, model), states, ref).advance(2_000)  # warm-up on another instance
+    fresh = Runner(make(kind, model), states, ref)  # another instance: warm-up, reference
+    fresh.advance(2_000)
     runner = Runner(make(kind, model), states, ref)
     rows: list[dict[str, object]] = []
     start = time.perf_counter()
@@ -174,10 +197,12 @@ def run_controller(kind: str, model: QuadModel, states, ref, checkpoints: list[i
             else:
                 break
         runner.advance(n - w - runner.n)
-        blocks = runner.timed(w)
+        blocks, fresh_blocks = timed_alternately(runner, fresh, w)
+        cost, fresh_cost = statistics.median(blocks), statistics.median(fresh_blocks)
         rows.append({"flight_s": n / CONTROL_HZ, "n_steps": n, "window_steps": w,
-                     "us_per_step": statistics.median(blocks), "min_block_us": min(blocks),
-                     "max_block_us": max(blocks), "padded_history": padded})
+                     "us_per_step": cost, "min_block_us": min(blocks),
+                     "max_block_us": max(blocks), "padded_history": padded,
+                     "fresh_us_per_step": fresh_cost, "over_fresh": cost / fresh_cost})
     return rows
 
 
@@ -236,7 +261,11 @@ def main() -> None:
               f" {limit / worst:>6.2f}")
     ten_s = next((r for r in soe if r["n_steps"] == 10 * CONTROL_HZ), soe[0])
     growth = longest["us_per_step"] / ten_s["us_per_step"]
-    print(f"flatness: {longest['flight_s']:g} s / {ten_s['flight_s']:g} s = {growth:.2f}x")
+    print(f"flatness: {longest['flight_s']:g} s / {ten_s['flight_s']:g} s = {growth:.2f}x "
+          "(checkpoints timed minutes apart)")
+    over = [r["over_fresh"] for r in soe]
+    print("flatness against a fresh controller timed in alternate blocks, per checkpoint: "
+          + ", ".join(f"{x:.2f}x" for x in over) + f"; worst {max(over):.2f}x")
 
     end_load = os.getloadavg()
     print(f"load average at the end: {end_load[0]:.2f} {end_load[1]:.2f} {end_load[2]:.2f}")
@@ -244,7 +273,8 @@ def main() -> None:
     if args.json is not None:
         out = {"benchmark": "controller", "loadavg": load, "loadavg_end": end_load,
                "quick": args.quick, "control_hz": CONTROL_HZ, "results": results, "targets": table,
-               "soe_growth_longest_over_10s": growth}
+               "soe_growth_longest_over_10s": growth,
+               "soe_worst_over_fresh": max(over)}
         args.json.write_text(json.dumps(out, indent=2) + "\n")
         print(f"wrote {args.json}")
 
