@@ -2,8 +2,9 @@
 
 Every number is written as the shortest decimal that reads back as the same double: the
 digits of Python's repr, with the exponent spelled as JSON spells it (1e-7 for repr's 1e-07,
-1e+16 as repr has it) and small numbers in fixed point (0.00001 for repr's 1e-05). Any float
-parser, Python's, numpy's or a spreadsheet's, reads the text back bit for bit.
+1e+16 as repr has it) and small numbers in fixed point (0.00001 for repr's 1e-05). A
+correctly rounding parser, such as Python's float() or numpy's, reads the text back bit for
+bit (tests/test_csvfloats.py).
 
 orjson formats a row of 60 floats in about 1.4 µs where "%r" % row takes about 22 µs on this
 machine, and both flight processes write a row per control tick (BENCHMARKS.md). JSON has no
