@@ -14,6 +14,7 @@ Exit codes: 0 flight complete; 2 bad configuration; 3 the bridge went silent;
 from __future__ import annotations
 
 import argparse
+import io
 import json
 import math
 import signal
@@ -124,6 +125,8 @@ class Offboard:
         self.peer_timeout_s = peer_timeout_s
         self.stats = OffboardStats()
         self._stop = False
+        if isinstance(log, io.TextIOBase):
+            raise TypeError("the controller's log takes bytes: open it with 'wb'")
         if log is not None:
             log.write(csv_header(CONTROLLER_COLUMNS).encode() + b"\n")
 

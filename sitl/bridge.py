@@ -25,6 +25,7 @@ holds the last command, and cuts the motors (failsafe) when no command arrived f
 from __future__ import annotations
 
 import argparse
+import io
 import json
 import math
 import select
@@ -175,6 +176,8 @@ class BridgeLog:
     TEXT_COLUMNS = 2  # active_faults, event
 
     def __init__(self, fh: BinaryIO | None) -> None:
+        if isinstance(fh, io.TextIOBase):
+            raise TypeError("the bridge's log takes bytes: open it with 'wb'")
         self.fh = fh
         self.rows = 0
         self._no_text = b',"",""\n'  # the usual tick: no fault active, no event

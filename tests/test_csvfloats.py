@@ -134,3 +134,13 @@ def test_timeseries_csv_holds_every_number_exactly(tmp_path):
     np.testing.assert_array_equal(bits(table), bits(want))
     assert [r[-1] for r in rows[1:]] == faults
 
+
+
+def test_a_log_opened_as_text_is_refused_at_once(tmp_path):
+    from fosmc_link.offboard import Offboard
+
+    with (tmp_path / "log.csv").open("w") as fh:
+        with pytest.raises(TypeError, match="open it with 'wb'"):
+            BridgeLog(fh)
+        with pytest.raises(TypeError, match="open it with 'wb'"):
+            Offboard(None, None, None, fh)  # type: ignore[arg-type]
