@@ -265,7 +265,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--key-file", help="MAVLink 2 signing key file (or $FOSMC_MAVLINK_KEY)")
     p.add_argument("--spin-wait", type=float, default=0.002,
                    help="poll the socket this many seconds before blocking (default 0.002: "
-                   "faster lockstep on small machines; 0 to save CPU in real time)")
+                   "faster lockstep on small machines; polling stops by itself while the "
+                   "bridge's states come slower than that, as in real time; 0: never poll)")
 
 
 def control_main(args: argparse.Namespace) -> int:
