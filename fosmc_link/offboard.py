@@ -8,7 +8,8 @@ is deterministic. It logs its internals per tick (CSV) and prints a summary at t
 end of the flight and on Ctrl-C.
 
 Exit codes: 0 flight complete; 2 bad configuration; 3 the bridge went silent;
-4 too many non-finite states; 130 interrupted.
+4 too many non-finite states; 5 the vehicle left the link's envelope (the bridge is told
+to end the flight, MAV_CMD_DO_FLIGHTTERMINATION); 130 interrupted.
 """
 
 from __future__ import annotations
@@ -211,6 +212,9 @@ class Offboard:
         except VehicleLost as exc:
             stats.exit_reason = str(exc)
             _say(f"vehicle lost: {exc}")
+            terminate = getattr(self.link, "terminate_flight", None)
+            if terminate is not None:  # the bridge need not wait for its peer timeout
+                terminate()
             return EXIT_VEHICLE_LOST
         finally:
             stats.wall_s = time.perf_counter() - start

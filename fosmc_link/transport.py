@@ -19,11 +19,12 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
 from fosmc_link.frames import rotate_frd_to_ned
-from fosmc_link.link import Address, MavlinkEndpoint, StateSample
+from fosmc_link.link import Address, LinkError, MavlinkEndpoint, StateSample
 
 CONTROLLER_SYSTEM_ID = 1
 CONTROLLER_COMPONENT_ID = 191  # MAV_COMP_ID_ONBOARD_COMPUTER
 BRIDGE_SYSTEM_ID = 1
+BRIDGE_COMPONENT_ID = 1  # MAV_COMP_ID_AUTOPILOT1, as sitl.bridge answers
 ARMED = mavlink2.MAV_MODE_FLAG_SAFETY_ARMED
 LOCKSTEP_FLAG = 1  # HIL_ACTUATOR_CONTROLS.flags bit 0
 
@@ -239,6 +240,18 @@ class HilMavlinkLink:
             if time.monotonic() >= next_hb:  # keep the bridge's view of us fresh
                 next_hb += 1.0
                 self._heartbeat_now()
+
+    def terminate_flight(self) -> None:
+        """Tell the bridge this controller gives the flight up (MAV_CMD_DO_FLIGHTTERMINATION,
+        as PX4 takes it): it cuts the motors and ends the flight instead of waiting for its
+        peer timeout. Best effort: a lost datagram leaves the bridge to that timeout."""
+        cmd = self.endpoint.mav.command_long_encode(
+            BRIDGE_SYSTEM_ID, BRIDGE_COMPONENT_ID, mavlink2.MAV_CMD_DO_FLIGHTTERMINATION, 0,
+            1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        try:
+            self.endpoint.send([cmd])
+        except LinkError:
+            pass
 
     def send_motors(self, time_usec: int, motor_cmd: Sequence[float] | np.ndarray,
                     armed: bool) -> None:

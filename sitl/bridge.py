@@ -9,7 +9,9 @@ and rate):
   (the same truth as PX4's simulator protocol rounds it) and HIL_SENSOR; HIL_GPS at
   10 Hz;
 - from the controller: HIL_ACTUATOR_CONTROLS, motors in controls[0..3] in [0, 1],
-  mode bit 128 = armed; motors stay at 0 until armed;
+  mode bit 128 = armed; motors stay at 0 until armed; COMMAND_LONG
+  MAV_CMD_DO_FLIGHTTERMINATION (param1 = 1) when it gives the flight up, which ends the
+  flight at once (exit code 5) instead of after the peer timeout;
 - to ground stations: HEARTBEAT, SYS_STATUS, ATTITUDE, LOCAL_POSITION_NED,
   GLOBAL_POSITION_INT, ACTUATOR_OUTPUT_STATUS (motors after faults), STATUSTEXT;
   from them PARAM_REQUEST_LIST/READ, PARAM_SET and COMMAND_LONG
@@ -65,6 +67,7 @@ MAV_CMD_INJECT_FAILURE = 420
 #: FAILURE_TYPE -> how the bridge realises it on a motor (docs/mavlink.md)
 FAILURE_TYPES = {0: "ok", 1: "off", 2: "stuck", 4: "wrong", 5: "slow"}
 EXIT_OK, EXIT_CONFIG, EXIT_PEER_LOST, EXIT_INTERRUPTED = 0, 2, 3, 130
+EXIT_TERMINATED = 5  # the controller gave the flight up (MAV_CMD_DO_FLIGHTTERMINATION)
 
 GCS_PERIODS_S = {  # ground-station message periods, in simulation time
     "HEARTBEAT": 1.0, "SYS_STATUS": 1.0, "ATTITUDE": 0.02, "LOCAL_POSITION_NED": 1 / 30,
@@ -240,6 +243,7 @@ class Bridge:
         self._next_gcs = dict.fromkeys(GCS_PERIODS_S, 0.0)
         self._next_gps = 0.0
         self._stop = False
+        self.terminated = False  # the controller sent MAV_CMD_DO_FLIGHTTERMINATION
         self._tick_usec = 1_000_000 // cfg.control_hz
         self._steps_per_tick = cfg.steps_per_tick  # read once: properties of the config
         self._n_ticks = cfg.n_ticks
@@ -532,6 +536,15 @@ class Bridge:
             if self.controller_addr != addr:
                 self.controller_addr = addr
                 _log(f"controller at {addr[0]}:{addr[1]}")
+        elif kind == "COMMAND_LONG" and m.command == mavlink2.MAV_CMD_DO_FLIGHTTERMINATION \
+                and m.param1 >= 0.5 and m.target_system == BRIDGE_SYSTEM_ID:
+            self.sim.send([self.sim.mav.command_ack_encode(
+                m.command, mavlink2.MAV_RESULT_ACCEPTED, 0, 0, m.get_srcSystem(),
+                m.get_srcComponent())], addr)
+            if not self.terminated:
+                self.terminated = True
+                self._stop = True
+                self.event("flight terminated by the controller")
         elif kind == "HIL_ACTUATOR_CONTROLS":
             self.counters.actuator_messages += 1
             c0, c1, c2, c3 = values = tuple(map(float, m.controls[:4]))
@@ -666,6 +679,8 @@ class Bridge:
             state = self._step(state, send_next=not last_tick)
             k += 1
         self._finish(state)
+        if self.terminated:
+            return EXIT_TERMINATED
         return EXIT_INTERRUPTED if self._stop and n_ticks is not None and k < n_ticks \
             else EXIT_OK
 
@@ -702,10 +717,10 @@ class Bridge:
             state = self._step(state)
             k += 1
         self._finish(state)
-        return EXIT_OK
+        return EXIT_TERMINATED if self.terminated else EXIT_OK
 
     def _finish(self, state: tuple[float, ...]) -> None:
-        text = f"flight complete t={state[0]:.3f}"
+        text = f"flight {'terminated' if self.terminated else 'complete'} t={state[0]:.3f}"
         if self.controller_addr is not None:
             self.sim.send([self.sim.mav.statustext_encode(mavlink2.MAV_SEVERITY_NOTICE,
                                                           text.encode())], self.controller_addr)

@@ -222,6 +222,40 @@ def test_a_tumbling_vehicle_ends_the_flight_with_a_report_not_a_timeout(tmp_path
     assert np.array_equal(over_udp.flight.position_m, in_process.flight.position_m)
 
 
+def test_a_bridge_started_by_hand_ends_when_its_controller_loses_the_vehicle(tmp_path):
+    """The controller that gives the flight up tells the bridge (MAV_CMD_DO_FLIGHTTERMINATION):
+    both processes exit 5 within seconds, not after the bridge's 30 s peer timeout, and the
+    bridge's summary says why."""
+    from fosmc_link.mission import mission_from_dict
+
+    mission = mission_from_dict(TUMBLE, "tumble.toml")
+    sim = mission.sim_config(sim_port=0, gcs_port=0, gcs_target=None)
+    for k in ("sim_bind", "gcs_bind", "gcs_target"):
+        sim.pop(k)
+    start = time.monotonic()
+    procs = Processes(tmp_path, sim, mission.controller_config(), peer_timeout_s=30.0)
+    try:
+        assert procs.controller.wait(30) == 5
+        assert procs.bridge.wait(30) == 5
+    finally:
+        procs.close()
+    assert time.monotonic() - start < 15.0  # start-up, 1.1 s of flight, the 1 s envelope wait
+    summary = json.loads((tmp_path / "bridge.json").read_text())
+    assert any("flight terminated by the controller" in e for e in summary["events"])
+    assert 1.0 < summary["t_end_s"] < 1.3
+
+
+def test_the_controller_and_the_bridge_agree_on_their_ids():
+    """The controller side keeps its own copy of the MAVLink ids, so that it never imports
+    the simulator: the copies must agree."""
+    from fosmc_link import transport
+    from sitl import config
+
+    for name in ("BRIDGE_SYSTEM_ID", "BRIDGE_COMPONENT_ID", "CONTROLLER_SYSTEM_ID",
+                 "CONTROLLER_COMPONENT_ID"):
+        assert getattr(transport, name) == getattr(config, name), name
+
+
 def test_the_run_knows_the_bridge_s_exit_code_when_stopped():
     """flight.py accepts a bridge stopped by its signal after a lost vehicle, without
     importing the bridge: the two constants must agree."""
