@@ -175,8 +175,9 @@ class BridgeLog:
                + [f"motor_cmd_applied[{i}]" for i in range(4)]
                + [f"fault_true[{i}]" for i in range(4)]
                + [f"dist_true[{i}]" for i in range(6)]
-               + ["fault_clipped", "armed", "failsafe", "active_faults", "event"])
-    TEXT_COLUMNS = 2  # active_faults, event
+               + ["fault_clipped", "armed", "failsafe"])
+    TEXT_COLUMNS = ("active_faults", "event")  # after the numbers, always quoted
+    COLUMNS += list(TEXT_COLUMNS)
 
     def __init__(self, fh: BinaryIO | None) -> None:
         if isinstance(fh, io.TextIOBase):
