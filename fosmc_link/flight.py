@@ -41,9 +41,11 @@ from fosmc_link.offboard import EXIT_VEHICLE_LOST
 from fosmc_link.result import SERIES, FlightResult
 from sitl.aircraft import load_params
 
-#: sitl.bridge's EXIT_INTERRUPTED: a bridge stopped by a signal before its last tick (the
-#: constant is not imported, so that this process never loads the bridge)
+#: sitl.bridge's EXIT_INTERRUPTED: a bridge stopped by a signal before its last tick, and
+#: its EXIT_TERMINATED: a bridge whose controller gave the flight up (the constants are not
+#: imported, so that this process never loads the bridge)
 EXIT_BRIDGE_STOPPED = 130
+EXIT_BRIDGE_TERMINATED = 5
 
 BRIDGE_COLUMNS = ("motor_cmd_applied", "fault_true", "dist_true", "fault_clipped")
 #: the text columns that end each row of the bridge's log (sitl.bridge.BridgeLog, which is
@@ -306,9 +308,13 @@ def fly_over_mavlink(mission: Mission, out_dir: Path, *, gcs_target: int | None 
         raise
     wall = time.perf_counter() - wall0
     lost = procs[1].returncode == EXIT_VEHICLE_LOST
+    # after a lost vehicle, how each may end: the controller with its code, the bridge
+    # told to end the flight, or stopped by _stop if the parent came first
+    ends_when_lost = {"bridge": (EXIT_BRIDGE_TERMINATED, EXIT_BRIDGE_STOPPED),
+                      "controller": (EXIT_VEHICLE_LOST,)}
     for name in ("bridge", "controller"):
         code = procs[0 if name == "bridge" else 1].returncode
-        if code != 0 and not (lost and code in (EXIT_VEHICLE_LOST, EXIT_BRIDGE_STOPPED)):
+        if code != 0 and not (lost and code in ends_when_lost[name]):
             raise FlightError(f"the {name} exited with code {code}: "
                               f"{_tail(out_dir / (name + '.log'))}")
     controller_summary = json.loads((out_dir / "controller_summary.json").read_text())

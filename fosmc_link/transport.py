@@ -243,8 +243,9 @@ class HilMavlinkLink:
 
     def terminate_flight(self) -> None:
         """Tell the bridge this controller gives the flight up (MAV_CMD_DO_FLIGHTTERMINATION,
-        as PX4 takes it): it cuts the motors and ends the flight instead of waiting for its
-        peer timeout. Best effort: a lost datagram leaves the bridge to that timeout."""
+        param1 = 1, as PX4 takes it): the bridge ends the flight at once instead of waiting
+        for its peer timeout. Best effort: a lost datagram leaves the bridge to that
+        timeout."""
         cmd = self.endpoint.mav.command_long_encode(
             BRIDGE_SYSTEM_ID, BRIDGE_COMPONENT_ID, mavlink2.MAV_CMD_DO_FLIGHTTERMINATION, 0,
             1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)

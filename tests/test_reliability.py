@@ -263,6 +263,7 @@ def test_the_run_knows_the_bridge_s_exit_code_when_stopped():
     from sitl import bridge
 
     assert flight.EXIT_BRIDGE_STOPPED == bridge.EXIT_INTERRUPTED
+    assert flight.EXIT_BRIDGE_TERMINATED == bridge.EXIT_TERMINATED
 
 
 def test_compare_says_which_controllers_lost_the_vehicle(tmp_path):
