@@ -46,6 +46,9 @@ from sitl.aircraft import load_params
 #: imported, so that this process never loads the bridge)
 EXIT_BRIDGE_STOPPED = 130
 EXIT_BRIDGE_TERMINATED = 5
+#: how long a run waits for the bridge to end a flight its controller gave up, before it
+#: stops the bridge itself (the controller's MAV_CMD_DO_FLIGHTTERMINATION may be lost)
+BRIDGE_END_WAIT_S = 2.0
 
 BRIDGE_COLUMNS = ("motor_cmd_applied", "fault_true", "dist_true", "fault_clipped")
 #: the text columns that end each row of the bridge's log (sitl.bridge.BridgeLog, which is
@@ -281,12 +284,17 @@ def fly_over_mavlink(mission: Mission, out_dir: Path, *, gcs_target: int | None 
             codes = [p.poll() for p in procs]
             if all(c is not None for c in codes):
                 break
-            if codes[1] == EXIT_VEHICLE_LOST:  # the flight is over: the bridge waits in vain
-                _stop([bridge])
+            if codes[1] == EXIT_VEHICLE_LOST:  # the flight is over: the controller told
+                try:                            # the bridge, which ends it too
+                    bridge.wait(BRIDGE_END_WAIT_S)
+                except subprocess.TimeoutExpired:  # the telling was lost: stop it
+                    _stop([bridge])
                 break
             for p, name, log in ((bridge, "bridge", "bridge.log"),
                                  (ctl, "controller", "controller.log")):
                 code = p.poll()
+                if p is bridge and code == EXIT_BRIDGE_TERMINATED:
+                    continue  # told by the controller, which exits 5 in a moment
                 if code not in (None, 0):
                     raise FlightError(f"the {name} exited with code {code}: "
                                       f"{_tail(out_dir / log)}")
@@ -310,7 +318,8 @@ def fly_over_mavlink(mission: Mission, out_dir: Path, *, gcs_target: int | None 
     lost = procs[1].returncode == EXIT_VEHICLE_LOST
     # after a lost vehicle, how each may end: the controller with its code, the bridge
     # told to end the flight, or stopped by _stop if the parent came first
-    ends_when_lost = {"bridge": (EXIT_BRIDGE_TERMINATED, EXIT_BRIDGE_STOPPED),
+    ends_when_lost = {"bridge": (EXIT_BRIDGE_TERMINATED, EXIT_BRIDGE_STOPPED,
+                                 -signal.SIGTERM),  # _stop's signal in the bridge's exit
                       "controller": (EXIT_VEHICLE_LOST,)}
     for name in ("bridge", "controller"):
         code = procs[0 if name == "bridge" else 1].returncode
