@@ -7,7 +7,13 @@ Usage: python benchmarks/bench_fractional.py [--json out.json]
   n = 1e3, 1e4, 1e5 samples of history: median over blocks of calls (block time / calls);
   FullMemoryGL only while it stays under 5 ms per step;
 * accuracy: SoeGL over 1.8e6 steps at h = 1 ms against the exact GL sum (FFT convolution),
-  error_n = |D_soe - D_ref| / (h^-beta sum_k b_k |Delta f_{n-k}|), max over n and channels.
+  error_n = |D_soe - D_ref| / (h^-beta sum_k b_k |Delta f_{n-k}|), max over channels and over
+  n, in all and for n in each decade (the error against n);
+* closed forms: D^beta 1 = t^-beta / Gamma(1 - beta) and D^beta t = t^(1-beta) / Gamma(2 - beta)
+  (Riemann-Liouville from t = 0), relative error at t_n = n h, n = 10 ... 1e6, of the exact GL
+  sum (in closed form too: h^-beta b_n and h^(1-beta) poch(n, 1 - beta) / Gamma(2 - beta), from
+  scipy.special, not from fosmc_link) and of SoeGL: the first-order error of the GL
+  definition itself, which SoeGL must reproduce, not improve on.
 """
 
 from __future__ import annotations
@@ -19,6 +25,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from scipy import special
 from scipy.signal import fftconvolve
 
 from fosmc_link import fractional
@@ -28,6 +35,9 @@ BETAS = (0.1, 0.2, 0.4, 0.6, 0.8, 0.9)
 HISTORY_STEPS = (1_000, 10_000, 100_000)
 CHANNELS = 4
 LONG_RECORD = 1_800_000
+#: n at which the closed forms are compared, and the decades of the long record's error
+CLOSED_FORM_STEPS = (10, 100, 1_000, 10_000, 100_000, 1_000_000)
+DECADES = (10, 100, 1_000, 10_000, 100_000, 1_000_000, LONG_RECORD)
 FULL_LIMIT_US = 5_000.0
 
 
@@ -117,16 +127,53 @@ def long_record_errors(step_s: float = 1e-3) -> list[dict[str, float]]:
         conv = fftconvolve(weights[:, None], both, axes=0)[:LONG_RECORD] * step_s**-beta
         reference, scale = conv[:, :3], conv[:, 3:]
         err = np.where(silent, 0.0, np.abs(output - reference) / np.where(silent, 1.0, scale))
+        worst = err.max(axis=1)
         rows.append(
             {
                 "beta": beta,
                 "step_s": step_s,
                 "steps": LONG_RECORD,
-                "max_rel_error": float(err.max()),
+                "max_rel_error": float(worst.max()),
+                # n from the decade's start (0 for the first) to below its end
+                "max_rel_error_by_n": [
+                    {"n_from": lo, "n_to": hi, "max_rel_error": float(worst[lo:hi].max())}
+                    for lo, hi in zip((0, *DECADES[:-1]), DECADES, strict=True)],
                 "run_us_per_step": 1e6 * run_s / LONG_RECORD,
             }
         )
     return rows
+
+
+def closed_form_errors(step_s: float = 1e-3) -> list[dict[str, object]]:
+    """Relative errors against the closed forms of D^beta 1 and D^beta t at n h (see above)."""
+    count = CLOSED_FORM_STEPS[-1] + 1
+    n = np.asarray(CLOSED_FORM_STEPS, dtype=float)
+    t = n * step_s
+    rows = []
+    for beta in (0.1, 0.4, 0.9):
+        operator = SoeGL(beta, step_s, 2)
+        samples = np.stack([np.ones(count), np.arange(count) * step_s], axis=1)
+        soe = operator.run(samples)[CLOSED_FORM_STEPS, :]
+        exact = {"1": t**-beta / special.gamma(1 - beta),
+                 "t": t ** (1 - beta) / special.gamma(2 - beta)}
+        gl = {"1": step_s**-beta * special.poch(n + 1, -beta) / special.gamma(1 - beta),
+              "t": step_s ** (1 - beta) * special.poch(n, 1 - beta) / special.gamma(2 - beta)}
+        for column, signal in enumerate(("1", "t")):
+            rows.append({
+                "beta": beta, "signal": signal, "step_s": step_s,
+                "n": list(CLOSED_FORM_STEPS),
+                "gl_rel_error": (np.abs(gl[signal] - exact[signal]) / exact[signal]).tolist(),
+                "soe_rel_error": (np.abs(soe[:, column] - exact[signal])
+                                  / exact[signal]).tolist(),
+                "soe_vs_gl_rel": (np.abs(soe[:, column] - gl[signal]) / gl[signal]).tolist(),
+            })
+    return rows
+
+
+def _n_label(n: int) -> str:
+    """10 -> '1e1', 1_800_000 -> '1.8e6'."""
+    mantissa, exponent = f"{n:.1e}".split("e")
+    return f"{mantissa.removesuffix('.0')}e{int(exponent)}"
 
 
 def main() -> None:
@@ -138,6 +185,7 @@ def main() -> None:
         "construction": construction_times(),
         "step_cost": step_costs(),
         "accuracy": long_record_errors(),
+        "closed_forms": closed_form_errors(),
     }
 
     print("SoeGL construction (new beta, h = 1 ms, 4 channels)")
@@ -159,6 +207,21 @@ def main() -> None:
     print(f"{'beta':>6} {'max rel err':>12} {'run() us/step':>14}")
     for row in results["accuracy"]:
         print(f"{row['beta']:6.2f} {row['max_rel_error']:12.2e} {row['run_us_per_step']:14.3f}")
+    print("\nThe same error against n: max rel err for n below ...")
+    print(f"{'beta':>6}" + "".join(f"{_n_label(hi):>9}" for hi in DECADES))
+    for row in results["accuracy"]:
+        print(f"{row['beta']:6.2f}" + "".join(f"{d['max_rel_error']:9.1e}"
+                                             for d in row["max_rel_error_by_n"]))
+    print("\nAgainst closed forms at t = n h, h = 1 ms: D^beta 1 = t^-beta / Gamma(1 - beta), "
+          "D^beta t = t^(1-beta) / Gamma(2 - beta);\nrelative error of the exact GL sum (its "
+          "first-order error), of SoeGL, and SoeGL against the exact GL sum")
+    print(f"{'beta':>6} {'f':>2} {'method':>9}"
+          + "".join(f"{'n=' + _n_label(k):>9}" for k in CLOSED_FORM_STEPS))
+    for row in results["closed_forms"]:
+        for key, label in (("gl_rel_error", "GL"), ("soe_rel_error", "SoeGL"),
+                           ("soe_vs_gl_rel", "SoeGL-GL")):
+            print(f"{row['beta']:6.2f} {row['signal']:>2} {label:>9}"
+                  + "".join(f"{v:9.1e}" for v in row[key]))
 
     if args.json is not None:
         args.json.write_text(json.dumps(results, indent=2) + "\n")
