@@ -1,6 +1,6 @@
 """Benchmark of fosmc_link.fractional: construction time, per-step cost, long-record accuracy.
 
-Usage: python benchmarks/bench_fractional.py [--json out.json]
+Usage: python benchmarks/bench_fractional.py [--json out.json] [--figure errors.png]
 
 * construction: SoeGL(beta, 1 ms) with the kernel-fit cache cleared (a new beta), median of 5;
 * per-step cost (microseconds per call, 4 channels) of SoeGL.step and FullMemoryGL.step after
@@ -145,15 +145,18 @@ def long_record_errors(step_s: float = 1e-3) -> list[dict[str, float]]:
 
 
 def closed_form_errors(step_s: float = 1e-3) -> list[dict[str, object]]:
-    """Relative errors against the closed forms of D^beta 1 and D^beta t at n h (see above)."""
+    """Relative errors against the closed forms of D^beta 1 and D^beta t at n h (see above),
+    for n on a grid of 16 points per decade from 1 to 1e6 that holds CLOSED_FORM_STEPS."""
     count = CLOSED_FORM_STEPS[-1] + 1
-    n = np.asarray(CLOSED_FORM_STEPS, dtype=float)
+    grid = np.unique(np.round(np.logspace(0, 6, 97)).astype(int))
+    assert set(CLOSED_FORM_STEPS) <= set(grid.tolist())
+    n = grid.astype(float)
     t = n * step_s
     rows = []
     for beta in (0.1, 0.4, 0.9):
         operator = SoeGL(beta, step_s, 2)
         samples = np.stack([np.ones(count), np.arange(count) * step_s], axis=1)
-        soe = operator.run(samples)[CLOSED_FORM_STEPS, :]
+        soe = operator.run(samples)[grid, :]
         exact = {"1": t**-beta / special.gamma(1 - beta),
                  "t": t ** (1 - beta) / special.gamma(2 - beta)}
         gl = {"1": step_s**-beta * special.poch(n + 1, -beta) / special.gamma(1 - beta),
@@ -161,13 +164,51 @@ def closed_form_errors(step_s: float = 1e-3) -> list[dict[str, object]]:
         for column, signal in enumerate(("1", "t")):
             rows.append({
                 "beta": beta, "signal": signal, "step_s": step_s,
-                "n": list(CLOSED_FORM_STEPS),
+                "n": grid.tolist(),
                 "gl_rel_error": (np.abs(gl[signal] - exact[signal]) / exact[signal]).tolist(),
                 "soe_rel_error": (np.abs(soe[:, column] - exact[signal])
                                   / exact[signal]).tolist(),
                 "soe_vs_gl_rel": (np.abs(soe[:, column] - gl[signal]) / gl[signal]).tolist(),
             })
     return rows
+
+
+def write_figure(rows: list[dict[str, object]], path: Path) -> None:
+    """The closed-form errors against n, one panel per signal, log-log (matplotlib's
+    object-oriented API on the Agg canvas, as fosmc_link.plots draws)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(9.0, 3.8), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, 2, sharey=True)
+    colours = {0.1: "tab:blue", 0.4: "tab:orange", 0.9: "tab:green"}
+    titles = {"1": r"$D^\beta\,1 = t^{-\beta}/\Gamma(1-\beta)$",
+              "t": r"$D^\beta\,t = t^{1-\beta}/\Gamma(2-\beta)$"}
+    for ax, signal in zip(axes, ("1", "t"), strict=True):
+        for row in rows:
+            if row["signal"] != signal:
+                continue
+            n, c, b = row["n"], colours[row["beta"]], row["beta"]
+            ax.loglog(n, row["gl_rel_error"], color=c, lw=1.6,
+                      label=rf"exact GL sum, $\beta$ = {b:g}")
+            ax.loglog(n[::6], row["soe_rel_error"][::6], "o", color=c, ms=4, mfc="none",
+                      label=rf"SoeGL, $\beta$ = {b:g}")
+            # SoeGL's weights are exact for lags up to 32-63 (EXACT_LAGS, ABSORB_BLOCK): there
+            # it differs from the sum by rounding only; a zero difference is left out
+            gap = np.where(np.asarray(row["soe_vs_gl_rel"]) > 0, row["soe_vs_gl_rel"], np.nan)
+            ax.loglog(n, gap, ":", color=c, lw=1.2, label=rf"|SoeGL - GL| / GL, $\beta$ = {b:g}")
+        ax.set_title(titles[signal], fontsize=10)
+        ax.set_xlabel("step n (t = n h, h = 1 ms)")
+        ax.grid(True, which="major", lw=0.4, alpha=0.5)
+    axes[0].set_ylabel("relative error")
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside right center", fontsize=7, frameon=False)
+    fig.suptitle("Grünwald-Letnikov D$^\\beta$ against closed forms: the exact sum's error is "
+                 "$\\beta(1-\\beta)/(2n)$\n(so $\\beta$ = 0.1 and 0.9 coincide), and SoeGL "
+                 "reproduces the sum to within 2e-9", fontsize=10)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=150)
 
 
 def _n_label(n: int) -> str:
@@ -179,6 +220,8 @@ def _n_label(n: int) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", type=Path, help="write the results to this JSON file")
+    parser.add_argument("--figure", type=Path,
+                        help="draw the errors against the closed forms into this PNG")
     args = parser.parse_args()
 
     results = {
@@ -218,14 +261,18 @@ def main() -> None:
     print(f"{'beta':>6} {'f':>2} {'method':>9}"
           + "".join(f"{'n=' + _n_label(k):>9}" for k in CLOSED_FORM_STEPS))
     for row in results["closed_forms"]:
+        at = [row["n"].index(k) for k in CLOSED_FORM_STEPS]
         for key, label in (("gl_rel_error", "GL"), ("soe_rel_error", "SoeGL"),
                            ("soe_vs_gl_rel", "SoeGL-GL")):
             print(f"{row['beta']:6.2f} {row['signal']:>2} {label:>9}"
-                  + "".join(f"{v:9.1e}" for v in row[key]))
+                  + "".join(f"{row[key][i]:9.1e}" for i in at))
 
     if args.json is not None:
         args.json.write_text(json.dumps(results, indent=2) + "\n")
         print(f"\nwrote {args.json}")
+    if args.figure is not None:
+        write_figure(results["closed_forms"], args.figure)
+        print(f"wrote {args.figure}")
 
 
 if __name__ == "__main__":
