@@ -34,7 +34,9 @@ figure is the median of its three, the fastest run beside it (1 shorter flight e
 the merge of the two logs and the report after the flight. It has no target. Before each
 round, a machine probe times fixed work in this process (bare JSBSim run() steps per second,
 as bench_plant.py measures them): this VM's speed drifts over minutes, and the probe shows
-that drift beside the flights of the same round. It has no target either.
+that drift beside the flights of the same round. It has no target either. When its slowest
+round reads under PROBE_STEADY (0.85) of its fastest, the run says so after the table: its
+medians then mix rounds flown at different speeds.
 
 (f) Peak memory: each flight process reports its own peak resident memory (VmHWM) in its
 summary; the figure is the largest over the flights, for the bridge and for the controller.
@@ -337,6 +339,11 @@ def whole_job() -> float:
         return time.perf_counter() - start
 
 
+#: the probe's slowest round over its fastest below which the run says the machine changed
+#: speed (most runs' rounds read within 10 % of each other here; a slow spell, 0.6-0.8)
+PROBE_STEADY = 0.85
+
+
 def machine_probe(plant, blocks: int = 5, steps: int = 4_000) -> float:  # noqa: ANN001
     """Bare JSBSim run() steps per second, the median of `blocks` blocks: the same fixed work
     timed in this process before each round of flights, so that a slow spell of the machine
@@ -467,6 +474,12 @@ def main() -> None:
         table.append({"measure": name.strip(), "figure": value, "unit": unit, "limit": limit,
                       "ratio": ratio, "ratio_definition": None if limit is None else
                       ("limit / figure" if unit == "s" else "figure / limit")})
+    steadiness = min(probes) / max(probes)
+    cl["probe_min_over_max"] = steadiness
+    if steadiness < PROBE_STEADY:
+        print(f"note: the machine probe's rounds differ (slowest / fastest {steadiness:.2f}): "
+              "the machine's speed changed during this run, and each figure is the median of "
+              "rounds that ran at different speeds; run it again to compare")
     end_load = os.getloadavg()
     print(f"load average at the end: {end_load[0]:.2f} {end_load[1]:.2f} {end_load[2]:.2f}")
 
