@@ -340,7 +340,8 @@ def whole_job() -> float:
 
 
 #: the probe's slowest round over its fastest below which the run says the machine changed
-#: speed (most runs' rounds read within 10 % of each other here; a slow spell, 0.6-0.8)
+#: speed (here about half the runs' rounds read within 10 % of each other, and in the others
+#: one round or more fell in a slower spell: 0.60-0.84 over 21 runs)
 PROBE_STEADY = 0.85
 
 
