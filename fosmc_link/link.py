@@ -224,15 +224,15 @@ class MavlinkEndpoint:
         if self._polling_pays:
             end = start + min(self.spin_s, timeout_s or self.spin_s)
             patient = start + SPIN_PATIENCE_S
-            while True:
-                got = self._receive_now()
-                if got is not None:
-                    return got
+            while True:  # its first poll is the one above
                 now = time.perf_counter()
                 if now >= end:
                     break
                 if now >= patient:
                     _sched_yield()
+                got = self._receive_now()
+                if got is not None:
+                    return got
             if timeout_s is not None:
                 timeout_s = max(0.0, timeout_s - self.spin_s)
         got = self._wait(timeout_s)
