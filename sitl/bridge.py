@@ -490,9 +490,12 @@ class Bridge:
                 self.counters.malformed_messages += 1
             else:
                 result = self._inject_failure(*(int(v) for v in params))
-        ack = self.gcs.mav.command_ack_encode(m.command, result, 0, 0, m.get_srcSystem(),
-                                              m.get_srcComponent())
-        self.gcs.send([ack], addr)
+        self._ack(self.gcs, m, result, addr)
+
+    def _ack(self, link, m, result: int, addr: tuple[str, int]) -> None:  # noqa: ANN001
+        """COMMAND_ACK of command `m` with `result`, to its sender over `link`."""
+        link.send([link.mav.command_ack_encode(m.command, result, 0, 0, m.get_srcSystem(),
+                                               m.get_srcComponent())], addr)
 
     def _inject_failure(self, unit: int, ftype: int, instance: int) -> int:
         if self.params.values["SYS_FAILURE_EN"] != 1.0:
@@ -537,15 +540,8 @@ class Bridge:
             if self.controller_addr != addr:
                 self.controller_addr = addr
                 _log(f"controller at {addr[0]}:{addr[1]}")
-        elif kind == "COMMAND_LONG" and m.command == mavlink2.MAV_CMD_DO_FLIGHTTERMINATION \
-                and m.param1 >= 0.5 and m.target_system == BRIDGE_SYSTEM_ID:
-            self.sim.send([self.sim.mav.command_ack_encode(
-                m.command, mavlink2.MAV_RESULT_ACCEPTED, 0, 0, m.get_srcSystem(),
-                m.get_srcComponent())], addr)
-            if not self.terminated:
-                self.terminated = True
-                self._stop = True
-                self.event("flight terminated by the controller")
+        elif kind == "COMMAND_LONG":
+            self._controller_command(m, addr)
         elif kind == "HIL_ACTUATOR_CONTROLS":
             self.counters.actuator_messages += 1
             c0, c1, c2, c3 = values = tuple(map(float, m.controls[:4]))
@@ -558,6 +554,23 @@ class Bridge:
             self.latest = ControlSample(int(m.time_usec), values, bool(m.mode & ARMED))
         else:
             self.counters.unknown_messages += 1
+
+    def _controller_command(self, m, addr: tuple[str, int]) -> None:  # noqa: ANN001
+        """The controller's one command: MAV_CMD_DO_FLIGHTTERMINATION with param1 = 1 (>= 0.5,
+        as PX4 takes it) ends the flight (exit 5). Targeted and answered as a ground
+        station's commands are; any other is UNSUPPORTED."""
+        self.counters.commands += 1
+        if not self._targets_us(m):
+            self.counters.wrong_system += 1
+            return
+        if m.command != mavlink2.MAV_CMD_DO_FLIGHTTERMINATION or not m.param1 >= 0.5:
+            self._ack(self.sim, m, mavlink2.MAV_RESULT_UNSUPPORTED, addr)
+            return
+        self._ack(self.sim, m, mavlink2.MAV_RESULT_ACCEPTED, addr)
+        if not self.terminated:
+            self.terminated = True
+            self._stop = True
+            self.event("flight terminated by the controller")
 
     def poll(self, timeout_s: float) -> None:
         """Wait up to `timeout_s` for traffic on either socket and handle one datagram each
