@@ -662,6 +662,9 @@ class Bridge:
     def run_lockstep(self) -> int:
         cfg = self.config
         if not self.wait_for_controller():
+            if self._stop:  # a signal, or a termination, before the first tick
+                self._finish(self.vehicle.plant.state_values())
+                return EXIT_TERMINATED if self.terminated else EXIT_INTERRUPTED
             _log(f"no controller after {cfg.peer_timeout_s:g} s: giving up")
             return EXIT_PEER_LOST
         state = self.vehicle.plant.state_values()

@@ -245,6 +245,48 @@ def test_a_bridge_started_by_hand_ends_when_its_controller_loses_the_vehicle(tmp
     assert 1.0 < summary["t_end_s"] < 1.3
 
 
+def test_the_bridge_answers_its_controllers_commands_as_a_ground_stations(tmp_path):
+    """A command from the controller is targeted and answered as a ground station's: one the
+    bridge does not know gets UNSUPPORTED and changes nothing; a flight termination
+    addressed to every system (target 0) is ACCEPTED and ends the flight, exit 5."""
+    from pymavlink.dialects.v20 import common as mavlink2
+
+    from fosmc_link.link import MavlinkEndpoint
+    from fosmc_link.mission import mission_from_dict
+
+    mission = mission_from_dict(TUMBLE, "tumble.toml")
+    sim = mission.sim_config(sim_port=0, gcs_port=0, gcs_target=None)
+    for k in ("sim_bind", "gcs_bind", "gcs_target"):
+        sim.pop(k)
+    procs = Processes(tmp_path, sim, None)
+    controller = MavlinkEndpoint(("127.0.0.1", 0), system_id=1, component_id=191)
+    bridge_addr = ("127.0.0.1", procs.sim_port)
+
+    def ack_of(command: int, target_system: int) -> int:
+        controller.send([controller.mav.command_long_encode(
+            target_system, 1, command, 0, 1.0, 0, 0, 0, 0, 0, 0)], bridge_addr)
+        deadline = time.monotonic() + 10.0
+        while time.monotonic() < deadline:
+            msgs, _ = controller.receive(0.5)
+            for m in msgs:
+                if m.get_type() == "COMMAND_ACK" and m.command == command:
+                    return m.result
+        raise AssertionError(f"no COMMAND_ACK for command {command}")
+
+    try:
+        assert ack_of(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1) == \
+            mavlink2.MAV_RESULT_UNSUPPORTED
+        assert procs.bridge.poll() is None  # still waiting for its flight
+        assert ack_of(mavlink2.MAV_CMD_DO_FLIGHTTERMINATION, 0) == mavlink2.MAV_RESULT_ACCEPTED
+        assert procs.bridge.wait(30) == 5
+    finally:
+        controller.close()
+        procs.close()
+    summary = json.loads((tmp_path / "bridge.json").read_text())
+    assert summary["bridge"]["commands"] == 2
+    assert any("flight terminated by the controller" in e for e in summary["events"])
+
+
 def test_the_controller_and_the_bridge_agree_on_their_ids():
     """The controller side keeps its own copy of the MAVLink ids, so that it never imports
     the simulator: the copies must agree."""
