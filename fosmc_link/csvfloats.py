@@ -15,6 +15,7 @@ written field by field instead, with repr's nan, inf and -inf.
 from __future__ import annotations
 
 import csv
+import io
 import math
 import numbers
 from collections.abc import Sequence
@@ -29,6 +30,13 @@ _NUMBER_BYTES = b"0123456789.-+e,[]"  # all orjson writes for an array of finite
 
 class CsvError(ValueError):
     """A log that cannot be read back as the table it should be; the message says where."""
+
+
+def require_binary(fh: object, whose: str) -> None:
+    """TypeError unless `fh` (a log file, or None) takes bytes: the rows are bytes, and a
+    text file would fail on the first row, mid-flight."""
+    if isinstance(fh, io.TextIOBase):
+        raise TypeError(f"{whose} log takes bytes: open it with 'wb'")
 
 
 def format_row(values: Sequence[float]) -> bytes:

@@ -15,7 +15,6 @@ to end the flight, MAV_CMD_DO_FLIGHTTERMINATION); 130 interrupted.
 from __future__ import annotations
 
 import argparse
-import io
 import json
 import math
 import signal
@@ -35,7 +34,7 @@ from fosmc_link.controller import (
     NonFiniteStateError,
     output_values,
 )
-from fosmc_link.csvfloats import format_row
+from fosmc_link.csvfloats import format_row, require_binary
 from fosmc_link.factory import SpecError, build_controller, build_trajectory
 from fosmc_link.frames import state_values_from_truth, vehicle_state_from_values
 from fosmc_link.link import LinkError, peak_rss_mib, read_signing_key
@@ -126,8 +125,7 @@ class Offboard:
         self.peer_timeout_s = peer_timeout_s
         self.stats = OffboardStats()
         self._stop = False
-        if isinstance(log, io.TextIOBase):
-            raise TypeError("the controller's log takes bytes: open it with 'wb'")
+        require_binary(log, "the controller's")
         if log is not None:
             log.write(csv_header(CONTROLLER_COLUMNS).encode() + b"\n")
 

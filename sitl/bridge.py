@@ -27,7 +27,6 @@ holds the last command, and cuts the motors (failsafe) when no command arrived f
 from __future__ import annotations
 
 import argparse
-import io
 import json
 import math
 import select
@@ -41,7 +40,7 @@ from typing import Any, BinaryIO, NamedTuple
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fosmc_link.csvfloats import format_row, quoted
+from fosmc_link.csvfloats import format_row, quoted, require_binary
 from fosmc_link.link import LinkError, MavlinkEndpoint, peak_rss_mib, read_signing_key
 from sitl.config import (
     BRIDGE_COMPONENT_ID,
@@ -180,8 +179,7 @@ class BridgeLog:
     COLUMNS += list(TEXT_COLUMNS)
 
     def __init__(self, fh: BinaryIO | None) -> None:
-        if isinstance(fh, io.TextIOBase):
-            raise TypeError("the bridge's log takes bytes: open it with 'wb'")
+        require_binary(fh, "the bridge's")
         self.fh = fh
         self.rows = 0
         self._no_text = b',"",""\n'  # the usual tick: no fault active, no event
