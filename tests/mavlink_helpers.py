@@ -26,6 +26,15 @@ def wait_for_ports(ports_file: Path, bridge: subprocess.Popen, log: Path,
     raise RuntimeError(f"the bridge did not bind its ports within {timeout_s:g} s")
 
 
+def wait_until_flying(controller_csv: Path, timeout_s: float = 20.0) -> None:
+    """Return once the controller's log has its first block on disk: the flight has begun
+    (a test that disturbs a flight starts then, not after a guessed delay)."""
+    deadline = time.monotonic() + timeout_s
+    while not (controller_csv.exists() and controller_csv.stat().st_size) \
+            and time.monotonic() < deadline:
+        time.sleep(0.002)
+
+
 def read_bridge_csv(path: Path) -> list[dict[str, str]]:
     with path.open() as fh:
         return list(csv.DictReader(fh))

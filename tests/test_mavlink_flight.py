@@ -5,7 +5,7 @@ import time
 
 import numpy as np
 import pytest
-from mavlink_helpers import GroundStation, Processes, read_bridge_csv
+from mavlink_helpers import GroundStation, Processes, read_bridge_csv, wait_until_flying
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -224,10 +224,7 @@ def test_bad_datagrams_are_dropped_counted_and_never_reach_the_plant(tmp_path):
     sim_addr, gcs_addr = ("127.0.0.1", procs.sim_port), ("127.0.0.1", procs.gcs_port)
     good = rogue.pack(rogue.mav.hil_actuator_controls_encode(0, [0.5] * 16, 128, 1))
     try:
-        flying = tmp_path / "controller.csv"
-        deadline = time.monotonic() + 20.0
-        while not (flying.exists() and flying.stat().st_size) and time.monotonic() < deadline:
-            time.sleep(0.002)
+        wait_until_flying(tmp_path / "controller.csv")
         while procs.bridge.poll() is None:
             rogue.sock.sendto(bytes(rng.getrandbits(8) for _ in range(rng.randint(1, 280))),
                               sim_addr)

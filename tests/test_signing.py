@@ -6,7 +6,7 @@ import time
 
 import numpy as np
 import pytest
-from mavlink_helpers import Processes, read_bridge_csv
+from mavlink_helpers import Processes, read_bridge_csv, wait_until_flying
 from pymavlink.dialects.v20 import common as mavlink2
 
 from fosmc_link.flight import fly_in_process
@@ -89,10 +89,7 @@ def test_signed_flight_survives_forgeries_and_rejects_the_unsigned(tmp_path):
     future = int((time.time() - 1420070400) * 1e5) + 10**10
     sent = 0
     try:
-        flying = tmp_path / "signed" / "controller.csv"
-        deadline = time.monotonic() + 20.0
-        while not (flying.exists() and flying.stat().st_size) and time.monotonic() < deadline:
-            time.sleep(0.002)
+        wait_until_flying(tmp_path / "signed" / "controller.csv")
         while procs.bridge.poll() is None:
             for cmd in ([1.0] * 16, [0.0] * 16):
                 forger.sock.sendto(forged_frame(forger, forger.mav.hil_actuator_controls_encode(
