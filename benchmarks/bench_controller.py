@@ -12,7 +12,7 @@ of 1 s, 10 s, 60 s, 300 s and 1800 s (n = 250 ... 450,000 steps), for
   n = 450,000 increments (private state of FullMemoryGL: the cost of the O(n) dot product is
   right, the controller's output is not meaningful);
 * smc                - the `smc` preset (alpha = beta = 0: no fractional memory);
-* pid                - the PX4-style cascade (fosmc_link.pid.PidController).
+* pid                - the PX4-style cascade (fosmc_link.control.pid.PidController).
 
 The plant is not flown: every controller gets the same synthetic, realistic input, a cycle
 of 2,500 paper-frame VehicleStates (10 s at 250 Hz) hovering at (0, 0, 2) m with small
@@ -46,12 +46,12 @@ from pathlib import Path
 
 import numpy as np
 
-from fosmc_link.controller import FosmcController
-from fosmc_link.fosmc import preset
-from fosmc_link.frames import VehicleState
-from fosmc_link.model import QuadModel
-from fosmc_link.pid import PidController
-from fosmc_link.trajectories import Hover
+from fosmc_link.control.fosmc.controller import FosmcController
+from fosmc_link.control.fosmc.law import preset
+from fosmc_link.control.frames import VehicleState
+from fosmc_link.control.model import QuadModel
+from fosmc_link.control.pid import PidController
+from fosmc_link.control.trajectories import Hover
 
 CONTROL_HZ = 250
 DT = 1.0 / CONTROL_HZ

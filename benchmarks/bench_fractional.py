@@ -1,4 +1,5 @@
-"""Benchmark of fosmc_link.fractional: construction time, per-step cost, long-record accuracy.
+"""Benchmark of fosmc_link.control.fosmc.fractional: construction time, per-step cost,
+long-record accuracy.
 
 Usage: python benchmarks/bench_fractional.py [--json out.json] [--figure errors.png]
 
@@ -28,8 +29,8 @@ import numpy as np
 from scipy import special
 from scipy.signal import fftconvolve
 
-from fosmc_link import fractional
-from fosmc_link.fractional import FullMemoryGL, SoeGL, gl_increment_weights
+from fosmc_link.control.fosmc import fractional
+from fosmc_link.control.fosmc.fractional import FullMemoryGL, SoeGL, gl_increment_weights
 
 BETAS = (0.1, 0.2, 0.4, 0.6, 0.8, 0.9)
 HISTORY_STEPS = (1_000, 10_000, 100_000)
@@ -175,7 +176,7 @@ def closed_form_errors(step_s: float = 1e-3) -> list[dict[str, object]]:
 
 def write_figure(rows: list[dict[str, object]], path: Path) -> None:
     """The closed-form errors against n, one panel per signal, log-log (matplotlib's
-    object-oriented API on the Agg canvas, as fosmc_link.plots draws)."""
+    object-oriented API on the Agg canvas, as fosmc_link.experiment.plots draws)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 

@@ -5,12 +5,15 @@ Usage: python benchmarks/bench_link.py [--json out.json] [--quick]
 (d) Round trip, unsigned and signed (MAVLink 2 signing, a 32-byte key), both ends polling
 their sockets for up to 2 ms before blocking as flights do (spin_wait_s), and unsigned with
 plain blocking reads (no polling) to show the cost of waking a process. Process A (this one)
-plays the bridge: per tick it packs the state datagram's ODOMETRY with fosmc_link.wire.Packer
+plays the bridge: per tick it packs the state datagram's ODOMETRY with
+fosmc_link.protocol.wire.Packer
 (as sitl.bridge does; the bridge's HIL_STATE_QUATERNION and HIL_SENSOR go in a second datagram
 the controller does not wait for, so they are left out here), sends it in one datagram with
-fosmc_link.link.MavlinkEndpoint and waits for the HIL_ACTUATOR_CONTROLS stamped with that
+fosmc_link.protocol.mavlink_udp.MavlinkEndpoint and waits for the HIL_ACTUATOR_CONTROLS
+stamped with that
 tick's time. Process B (multiprocessing, spawn) plays the controller with the project's own
-transport, fosmc_link.transport.HilMavlinkLink: receive_state() parses the datagram into a
+transport, fosmc_link.transport.hil_mavlink.HilMavlinkLink: receive_state() parses the
+datagram into a
 StateSample and send_motors() answers. No control law runs: the figure is the link alone.
 Figure: median microseconds per round trip over >= 5,000 ticks after 500 warm-up
 ticks (p90 and p99 beside it). Breakdown, measured in this process: packing the state
@@ -19,7 +22,7 @@ that datagram, packing HIL_ACTUATOR_CONTROLS and its parse (medians over blocks,
 for every parse so signed frames are never replays). The rest of a round trip is two
 sendto/recvfrom pairs and two hand-offs between processes. No target is set for (d): ratio '-'.
 
-(e) Closed loop: fosmc_link.flight.fly_mission of "paper-example-2" (40 s, FOSMC tuned,
+(e) Closed loop: fosmc_link.experiment.flight.fly_mission of "paper-example-2" (40 s, FOSMC tuned,
 lockstep, physics 1 kHz) at control 250 Hz and 500 Hz, two processes over UDP, figures off.
 meta["wall_time_s"] runs from spawning both processes until both have exited, so it contains
 their start-up (interpreter, imports, JSBSim load) and shutdown. Start-up estimate = wall time
@@ -63,14 +66,14 @@ from pathlib import Path
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fosmc_link.link import MavlinkEndpoint
-from fosmc_link.transport import (
+from fosmc_link.protocol.mavlink_udp import MavlinkEndpoint
+from fosmc_link.protocol.wire import Packer
+from fosmc_link.transport.hil_mavlink import (
     BRIDGE_SYSTEM_ID,
     CONTROLLER_COMPONENT_ID,
     CONTROLLER_SYSTEM_ID,
     HilMavlinkLink,
 )
-from fosmc_link.wire import Packer
 from sitl.bridge import ODOMETRY_TAIL
 
 BRIDGE_COMPONENT_ID = 1  # sitl.config.BRIDGE_COMPONENT_ID
@@ -305,8 +308,8 @@ def breakdown(variants: dict[str, bytes | None], size: int = 200,
 
 # -- closed loop ----------------------------------------------------------------------------
 def fly(duration_s: float | None, control_hz: int) -> dict[str, object]:
-    from fosmc_link.flight import fly_mission
-    from fosmc_link.mission import prepare_mission
+    from fosmc_link.experiment.flight import fly_mission
+    from fosmc_link.experiment.spec import prepare_mission
 
     base = prepare_mission(MISSION)
     changes: dict[str, object] = {"sim": {**base.sim, "physics_hz": 1000,
@@ -430,7 +433,7 @@ def main() -> None:
         rows.append((f"    p90 / p99, {name}", rt["p90_us"], "us", None,
                      f"p99 {rt['p99_us']:.0f} us"))
         rows.append((f"    state pack, {name}", bd["state_encode_pack_us"], "us", None,
-                     f"{bd['state_datagram_bytes']} B, fosmc_link.wire"))
+                     f"{bd['state_datagram_bytes']} B, fosmc_link.protocol.wire"))
         rows.append((f"    same with pymavlink, {name}", bd["state_pymavlink_encode_pack_us"],
                      "us", None, "encode + pack"))
         rows.append((f"    state parse, {name}", bd["state_parse_us"], "us", None, ""))

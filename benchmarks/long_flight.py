@@ -65,10 +65,10 @@ def main() -> int:
     sys.path.insert(0, str(ROOT))
     import subprocess
 
-    from fosmc_link.flight import merge_logs
-    from fosmc_link.fractional import SoeGL, gl_increment_weights
-    from fosmc_link.link import free_udp_port
-    from fosmc_link.mission import mission_from_dict
+    from fosmc_link.control.fosmc.fractional import SoeGL, gl_increment_weights
+    from fosmc_link.experiment.flight import merge_logs
+    from fosmc_link.experiment.spec import mission_from_dict
+    from fosmc_link.protocol.mavlink_udp import free_udp_port
 
     duration = args.minutes * 60.0
     mission = mission_from_dict({
@@ -122,7 +122,7 @@ def main() -> int:
     counted = (bsum["sim_link"]["messages_sent"] + bsum["sim_link"]["messages_received"]
                + bsum["gcs_link"]["messages_sent"] + bsum["gcs_link"]["messages_received"])
     # the fractional operator on the flight's own input (the z channel: sat(s / layer))
-    from fosmc_link.fosmc import preset
+    from fosmc_link.control.fosmc.law import preset
 
     g = preset("tuned").z
     u = np.clip(result.s[:, 0] / g.boundary_layer, -1.0, 1.0)

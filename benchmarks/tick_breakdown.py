@@ -53,7 +53,7 @@ def wrap(obj, name, tag):
         rec.append((tag + "1", pc()))
         return r
     setattr(obj, name, w)
-from fosmc_link import link
+from fosmc_link.protocol import mavlink_udp as link
 _parse = link.MavlinkEndpoint.parse
 def parse(self, data):  # tagged by what it held: the lockstep frame, or anything else
     t0 = pc()
@@ -82,13 +82,15 @@ if role == "bridge":
     wrap(vehicle.SimulatedVehicle, "prepare_tick", "xprep")
     from sitl.bridge import main
 else:
-    from fosmc_link import controller, offboard, transport
+    from fosmc_link import offboard
+    from fosmc_link.control.fosmc import controller
+    from fosmc_link.transport import hil_mavlink as transport
     wrap(offboard, "state_values_from_truth", "vstate")
     wrap(controller.FosmcController, "command_values", "control")
     wrap(transport.HilMavlinkLink, "send_motors", "motors")
     wrap(controller.FosmcController, "last_output_values", "xout")
     wrap(offboard, "controller_row_values", "xrow")
-    from fosmc_link import trajectories
+    from fosmc_link.control import trajectories
     wrap(trajectories.PaperHelix, "update", "xref")
     from fosmc_link.cli import main
 atexit.register(lambda: json.dump(rec, open(out, "w")))
@@ -215,7 +217,7 @@ def main() -> None:
     parser.add_argument("--control-hz", type=int, default=250)
     parser.add_argument("--raw", type=Path, help="also save both processes' stamps here")
     args = parser.parse_args()
-    from fosmc_link.mission import prepare_mission
+    from fosmc_link.experiment.spec import prepare_mission
 
     load = os.getloadavg()
     print(f"load average (1, 5, 15 min): {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} on "

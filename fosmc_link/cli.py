@@ -77,8 +77,13 @@ def _print_summary(s: dict[str, Any], out: Path) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from fosmc_link.flight import FlightError, default_out_dir, fly_mission
-    from fosmc_link.mission import DEFAULT_MISSION, MissionError, load_mission, mission_notes
+    from fosmc_link.experiment.flight import FlightError, default_out_dir, fly_mission
+    from fosmc_link.experiment.spec import (
+        DEFAULT_MISSION,
+        MissionError,
+        load_mission,
+        mission_notes,
+    )
 
     try:
         mission = load_mission(args.mission or DEFAULT_MISSION)
@@ -112,9 +117,14 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from fosmc_link.flight import FlightError, default_out_dir, fly_mission
-    from fosmc_link.mission import DEFAULT_MISSION, MissionError, load_mission, mission_notes
-    from fosmc_link.plots import write_comparison
+    from fosmc_link.experiment.flight import FlightError, default_out_dir, fly_mission
+    from fosmc_link.experiment.plots import write_comparison
+    from fosmc_link.experiment.spec import (
+        DEFAULT_MISSION,
+        MissionError,
+        load_mission,
+        mission_notes,
+    )
 
     try:
         base = load_mission(args.mission or DEFAULT_MISSION)

@@ -18,7 +18,6 @@ import argparse
 import json
 import math
 import signal
-import struct
 import sys
 import time
 from dataclasses import dataclass
@@ -27,29 +26,27 @@ from typing import Any, BinaryIO
 
 import numpy as np
 
-from fosmc_link.controller import (
-    OUTPUT_VALUES,
-    Controller,
-    ControlOutput,
-    NonFiniteStateError,
-    output_values,
+from fosmc_link.control.base import OUTPUT_VALUES, Controller, NonFiniteStateError, output_values
+from fosmc_link.control.frames import state_values_from_truth, vehicle_state_from_values
+from fosmc_link.control.registry import SpecError, build_controller, build_trajectory
+from fosmc_link.control.trajectories import FlatOutput, Trajectory
+from fosmc_link.protocol.csvfloats import format_row, require_binary
+from fosmc_link.protocol.ids import (
+    EXIT_CONFIG,
+    EXIT_INTERRUPTED,
+    EXIT_LINK_LOST,
+    EXIT_NONFINITE,
+    EXIT_OK,
+    EXIT_VEHICLE_LOST,
 )
-from fosmc_link.csvfloats import format_row, require_binary
-from fosmc_link.factory import SpecError, build_controller, build_trajectory
-from fosmc_link.frames import state_values_from_truth, vehicle_state_from_values
-from fosmc_link.link import LinkError, peak_rss_mib, read_signing_key
-from fosmc_link.trajectories import FlatOutput, Trajectory
-from fosmc_link.transport import HilMavlinkLink, LinkLost, VehicleLink, VehicleLost
+from fosmc_link.protocol.logs import CONTROLLER_COLUMNS, column_names
+from fosmc_link.protocol.mavlink_udp import LinkError, peak_rss_mib, read_signing_key
+from fosmc_link.protocol.state import float32_command
+from fosmc_link.transport.base import LinkLost, VehicleLink, VehicleLost
+from fosmc_link.transport.hil_mavlink import HilMavlinkLink
 
-EXIT_OK, EXIT_CONFIG, EXIT_LINK_LOST, EXIT_NONFINITE, EXIT_INTERRUPTED = 0, 2, 3, 4, 130
-EXIT_VEHICLE_LOST = 5  # the vehicle left the link's envelope: a flight's end, logs complete
 MAX_NONFINITE = 25  # consecutive bad states before the controller disarms and exits
 
-CONTROLLER_COLUMNS: dict[str, int] = {
-    "t_s": 1, "position_m": 3, "velocity_m_s": 3, "euler_rad": 3, "ref_position_m": 3,
-    "ref_yaw_rad": 1, "attitude_ref_rad": 3, "u_demand": 4, "u_achieved": 4, "motor_cmd": 4,
-    "saturated": 1, "tilt_limited": 1, "s": 4, "fault_hat": 4, "dist_hat": 4,
-}
 
 
 def _say(msg: str) -> None:
@@ -72,26 +69,6 @@ def controller_row_values(state: tuple[float, ...], ref_position_m: list[float],
     return (*state[0:10], *ref_position_m, ref_yaw_rad, *out[_ATT], *out[_U_DEMAND],
             *out[_U_ACHIEVED], *out[_CMD], float(out[_SATURATED]), float(out[_TILT]),
             *out[_S_TO_DIST_HAT])
-
-
-def csv_header(columns: dict[str, int]) -> str:
-    names = []
-    for k, w in columns.items():
-        names += [k] if w == 1 else [f"{k}[{i}]" for i in range(w)]
-    return ",".join(names)
-
-
-_FLOAT32_X4 = struct.Struct("<4f")
-
-
-def float32_command(motor_cmd) -> tuple[float, float, float, float]:  # noqa: ANN001
-    """Four motor commands rounded as HIL_ACTUATOR_CONTROLS's float32 fields round them."""
-    return _FLOAT32_X4.unpack(_FLOAT32_X4.pack(*motor_cmd))  # type: ignore[return-value]
-
-
-def motor_command_on_the_wire(out: ControlOutput) -> np.ndarray:
-    """HIL_ACTUATOR_CONTROLS carries float32: round here so every path sees the same value."""
-    return np.array(float32_command(out.motor_cmd.tolist()))
 
 
 @dataclass
@@ -127,7 +104,7 @@ class Offboard:
         self._stop = False
         require_binary(log, "the controller's")
         if log is not None:
-            log.write(csv_header(CONTROLLER_COLUMNS).encode() + b"\n")
+            log.write(",".join(column_names(CONTROLLER_COLUMNS)).encode() + b"\n")
 
     def stop(self, *_: object) -> None:
         self._stop = True

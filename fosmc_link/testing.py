@@ -19,8 +19,8 @@ from typing import Any
 
 import pytest
 
-from fosmc_link.flight import MissionResult, fly_mission
-from fosmc_link.mission import Mission, prepare_mission
+from fosmc_link.experiment.flight import MissionResult, fly_mission
+from fosmc_link.experiment.spec import Mission, prepare_mission
 
 __all__ = ["fly", "prepare_mission"]
 

@@ -1,1 +1,1 @@
-"""Shipped mission files (installed as `fosmc_missions`); see fosmc_link.mission."""
+"""Shipped mission files (installed as `fosmc_missions`); see fosmc_link.experiment.spec."""

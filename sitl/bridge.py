@@ -40,16 +40,26 @@ from typing import Any, BinaryIO, NamedTuple
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fosmc_link.csvfloats import format_row, quoted, require_binary
-from fosmc_link.link import LinkError, MavlinkEndpoint, peak_rss_mib, read_signing_key
-from sitl.config import (
+from fosmc_link.protocol.csvfloats import format_row, quoted, require_binary
+from fosmc_link.protocol.ids import (
     BRIDGE_COMPONENT_ID,
     BRIDGE_SYSTEM_ID,
     CONTROLLER_COMPONENT_ID,
     CONTROLLER_SYSTEM_ID,
-    ConfigError,
-    SimConfig,
+    EXIT_CONFIG,
+    EXIT_INTERRUPTED,
+    EXIT_LINK_LOST,
+    EXIT_OK,
+    EXIT_VEHICLE_LOST,
 )
+from fosmc_link.protocol.logs import BRIDGE_NUMBER_COLUMNS, BRIDGE_TEXT_COLUMNS, column_names
+from fosmc_link.protocol.mavlink_udp import (
+    LinkError,
+    MavlinkEndpoint,
+    peak_rss_mib,
+    read_signing_key,
+)
+from sitl.config import ConfigError, SimConfig
 from sitl.faults import Fault, FaultError
 from sitl.impairment import LinkImpairment
 from sitl.plant import STATE_VALUES, plant_state_from_values
@@ -65,8 +75,6 @@ FAILURE_UNIT_MOTOR = 101  # FAILURE_UNIT_SYSTEM_MOTOR
 MAV_CMD_INJECT_FAILURE = 420
 #: FAILURE_TYPE -> how the bridge realises it on a motor (docs/mavlink.md)
 FAILURE_TYPES = {0: "ok", 1: "off", 2: "stuck", 4: "wrong", 5: "slow"}
-EXIT_OK, EXIT_CONFIG, EXIT_PEER_LOST, EXIT_INTERRUPTED = 0, 2, 3, 130
-EXIT_TERMINATED = 5  # the controller gave the flight up (MAV_CMD_DO_FLIGHTTERMINATION)
 
 GCS_PERIODS_S = {  # ground-station message periods, in simulation time
     "HEARTBEAT": 1.0, "SYS_STATUS": 1.0, "ATTITUDE": 0.02, "LOCAL_POSITION_NED": 1 / 30,
@@ -163,20 +171,10 @@ class FaultParameters:
 
 
 class BridgeLog:
-    """The bridge's time series: one CSV row per control tick (fosmc_link.csvfloats: every
+    """The bridge's time series: one CSV row per control tick (fosmc_link.protocol.csvfloats: every
     number exact, the two text columns quoted)."""
 
-    COLUMNS = (["t_s"] + [f"position_ned_m[{i}]" for i in range(3)]
-               + [f"velocity_ned_m_s[{i}]" for i in range(3)]
-               + [f"euler_frd_rad[{i}]" for i in range(3)]
-               + [f"body_rate_frd_rad_s[{i}]" for i in range(3)]
-               + [f"motor_cmd_in[{i}]" for i in range(4)]
-               + [f"motor_cmd_applied[{i}]" for i in range(4)]
-               + [f"fault_true[{i}]" for i in range(4)]
-               + [f"dist_true[{i}]" for i in range(6)]
-               + ["fault_clipped", "armed", "failsafe"])
-    TEXT_COLUMNS = ("active_faults", "event")  # after the numbers, always quoted
-    COLUMNS += list(TEXT_COLUMNS)
+    COLUMNS = [*column_names(BRIDGE_NUMBER_COLUMNS), *BRIDGE_TEXT_COLUMNS]
 
     def __init__(self, fh: BinaryIO | None) -> None:
         require_binary(fh, "the bridge's")
@@ -287,7 +285,7 @@ class Bridge:
     # -- messages to the controller ------------------------------------------------
     def state_frame(self, time_usec: int, truth: tuple[float, ...]) -> bytes:
         """The state datagram: one ODOMETRY carrying `truth` (`JsbsimQuad.truth`'s 13 floats,
-        which are ODOMETRY's wire order) in float32, packed by fosmc_link.wire."""
+        which are ODOMETRY's wire order) in float32, packed by fosmc_link.protocol.wire."""
         return self._odometry(time_usec, *truth)
 
     def ground_truth_frames(self, v: tuple[float, ...]) -> list[bytes]:
@@ -662,9 +660,9 @@ class Bridge:
         if not self.wait_for_controller():
             if self._stop:  # a signal, or a termination, before the first tick
                 self._finish(self.vehicle.plant.state_values())
-                return EXIT_TERMINATED if self.terminated else EXIT_INTERRUPTED
+                return EXIT_VEHICLE_LOST if self.terminated else EXIT_INTERRUPTED
             _log(f"no controller after {cfg.peer_timeout_s:g} s: giving up")
-            return EXIT_PEER_LOST
+            return EXIT_LINK_LOST
         state = self.vehicle.plant.state_values()
         k = 0
         n_ticks = self._n_ticks
@@ -687,7 +685,7 @@ class Bridge:
                     self.send_state(state)
                     if waited > cfg.peer_timeout_s:
                         self.event(f"controller silent for {waited:.1f} s: stopping")
-                        return EXIT_PEER_LOST
+                        return EXIT_LINK_LOST
             if self._stop:
                 break
             last_tick = n_ticks is not None and k + 1 >= n_ticks
@@ -695,7 +693,7 @@ class Bridge:
             k += 1
         self._finish(state)
         if self.terminated:
-            return EXIT_TERMINATED
+            return EXIT_VEHICLE_LOST
         return EXIT_INTERRUPTED if self._stop and n_ticks is not None and k < n_ticks \
             else EXIT_OK
 
@@ -732,7 +730,7 @@ class Bridge:
             state = self._step(state)
             k += 1
         self._finish(state)
-        return EXIT_TERMINATED if self.terminated else EXIT_OK
+        return EXIT_VEHICLE_LOST if self.terminated else EXIT_OK
 
     def _finish(self, state: tuple[float, ...]) -> None:
         text = f"flight {'terminated' if self.terminated else 'complete'} t={state[0]:.3f}"

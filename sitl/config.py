@@ -26,11 +26,6 @@ DEFAULT_SIM_PORT = 14560  # bridge <-> offboard controller (HIL messages)
 DEFAULT_GCS_PORT = 14551  # the bridge's ground-station socket
 DEFAULT_GCS_TARGET_PORT = 14550  # where ground stations listen (QGroundControl's default)
 
-BRIDGE_SYSTEM_ID = 1
-BRIDGE_COMPONENT_ID = 1  # MAV_COMP_ID_AUTOPILOT1: what ground stations look for
-CONTROLLER_SYSTEM_ID = 1
-CONTROLLER_COMPONENT_ID = 191  # MAV_COMP_ID_ONBOARD_COMPUTER
-
 
 class ConfigError(ValueError):
     """A configuration value that cannot be used; the message names the key."""

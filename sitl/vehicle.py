@@ -17,7 +17,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from fosmc_link.link import StateSample
+from fosmc_link.protocol.state import StateSample
 from sitl.aircraft import AircraftParams
 from sitl.disturbances import Disturbance, NoDisturbance
 from sitl.faults import Fault, FaultInjector, FaultResult

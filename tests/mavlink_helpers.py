@@ -8,7 +8,7 @@ import sys
 import time
 from pathlib import Path
 
-from fosmc_link.link import MavlinkEndpoint, free_udp_port
+from fosmc_link.protocol.mavlink_udp import MavlinkEndpoint, free_udp_port
 
 
 def wait_for_ports(ports_file: Path, bridge: subprocess.Popen, log: Path,

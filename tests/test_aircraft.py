@@ -6,7 +6,7 @@ import fosmc_aircraft
 import numpy as np
 import pytest
 
-from fosmc_link.model import QuadModel
+from fosmc_link.control.model import QuadModel
 from sitl.aircraft import (
     SLUG_FT2_KG_M2,
     SLUG_KG,

@@ -8,9 +8,16 @@ from decimal import Decimal
 import numpy as np
 import pytest
 
-from fosmc_link import flight
-from fosmc_link.csvfloats import CsvError, format_row, minimal, parse_rows, quoted, read_log
-from fosmc_link.result import SERIES, FlightResult
+from fosmc_link.experiment.result import FlightResult
+from fosmc_link.protocol.csvfloats import (
+    CsvError,
+    format_row,
+    minimal,
+    parse_rows,
+    quoted,
+    read_log,
+)
+from fosmc_link.protocol.logs import BRIDGE_TEXT_COLUMNS, SERIES
 from sitl.bridge import BridgeLog
 
 
@@ -108,10 +115,9 @@ def test_the_bridge_log_round_trips_through_the_merge_reader(tmp_path):
         log.write(s, (0.25, 0.25, 0.25, 0.25), t, True, False, e)
     path = tmp_path / "bridge.csv"
     path.write_bytes(fh.getvalue())
-    header, table, text = read_log(path, len(BridgeLog.TEXT_COLUMNS))
+    header, table, text = read_log(path, len(BRIDGE_TEXT_COLUMNS))
     assert header == BridgeLog.COLUMNS
-    assert tuple(header[-len(BridgeLog.TEXT_COLUMNS):]) == flight.BRIDGE_TEXT_COLUMNS
-    assert BridgeLog.TEXT_COLUMNS == flight.BRIDGE_TEXT_COLUMNS
+    assert tuple(header[-len(BRIDGE_TEXT_COLUMNS):]) == BRIDGE_TEXT_COLUMNS
     assert text == [["", ""], ["thrust_loss:1;wind", ""], ["", events[2]]]
     assert table[:, 0].tolist() == [s[0] for s in states]  # t_s
     assert table[1, header.index("dist_true[0]")] == 1e-9

@@ -5,8 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from fosmc_link.controller import FosmcController, NonFiniteStateError
-from fosmc_link.fosmc import (
+from fosmc_link.control.base import NonFiniteStateError
+from fosmc_link.control.fosmc.controller import FosmcController
+from fosmc_link.control.fosmc.law import (
     CHANNELS,
     PRESETS,
     AttitudeReference,
@@ -14,10 +15,10 @@ from fosmc_link.fosmc import (
     FosmcLaw,
     preset,
 )
-from fosmc_link.frames import VehicleState
-from fosmc_link.mixer import Mixer
-from fosmc_link.model import QuadModel, paper_dynamics
-from fosmc_link.trajectories import Hover
+from fosmc_link.control.frames import VehicleState
+from fosmc_link.control.mixer import Mixer
+from fosmc_link.control.model import QuadModel, paper_dynamics
+from fosmc_link.control.trajectories import Hover
 
 MODEL = QuadModel.default()
 

@@ -1,4 +1,5 @@
-"""Tests of fosmc_link.fractional: GL accuracy, SOE accuracy, Lemma 3.1, Eq. 32, validation.
+"""Tests of fosmc_link.control.fosmc.fractional: GL accuracy, SOE accuracy, Lemma 3.1,
+Eq. 32, validation.
 
 Error metric used for SoeGL against the exact GL sum (stated once, used everywhere):
 
@@ -20,7 +21,7 @@ import pytest
 from scipy import integrate, special
 from scipy.signal import fftconvolve
 
-from fosmc_link.fractional import (
+from fosmc_link.control.fosmc.fractional import (
     FullMemoryGL,
     SoeGL,
     fractional_derivative,
@@ -176,11 +177,11 @@ def test_soe_kernel_fit_tolerance_and_size() -> None:
 
 
 def test_the_shipped_kernels_are_fits_that_meet_their_tolerance() -> None:
-    """fosmc_link/soe_kernels.py (written by `python -m fosmc_link.fractional
+    """control/fosmc/kernels.py (written by `python -m fosmc_link.control.fosmc.fractional
     --write-kernels`) holds a fresh fit's numbers for every key of SHIPPED_KERNELS, each
     within its rel_tol of the exact weights, and SoeGL uses them."""
-    from fosmc_link import fractional
-    from fosmc_link.soe_kernels import KERNELS
+    from fosmc_link.control.fosmc import fractional
+    from fosmc_link.control.fosmc.kernels import KERNELS
 
     assert sorted(KERNELS) == sorted(fractional.SHIPPED_KERNELS)
     for (beta, rel_tol, max_steps), (decay, weight, error) in KERNELS.items():
@@ -202,15 +203,15 @@ def test_every_preset_flies_on_a_shipped_kernel_without_scipy() -> None:
     import subprocess
     import sys
 
-    from fosmc_link import fractional
-    from fosmc_link.fosmc import PRESETS
+    from fosmc_link.control.fosmc import fractional
+    from fosmc_link.control.fosmc.law import PRESETS
 
     betas = {g.channel(n).beta for g in PRESETS.values() for n in ("z", "phi", "theta", "psi")}
     assert {b for b in betas if b > 0} <= {k[0] for k in fractional.SHIPPED_KERNELS}
     code = ("import sys\n"
-            "from fosmc_link.factory import build_controller\n"
-            "from fosmc_link.frames import state_values_from_truth\n"
-            "from fosmc_link.trajectories import make_trajectory\n"
+            "from fosmc_link.control.registry import build_controller\n"
+            "from fosmc_link.control.frames import state_values_from_truth\n"
+            "from fosmc_link.control.trajectories import make_trajectory\n"
             "c = build_controller({'kind': 'fosmc', 'preset': 'tuned'}, 250)\n"
             "c.reset()\n"
             "ref = make_trajectory('hover', position_m=[0.0, 0.0, 2.0]).update(0.0)\n"

@@ -12,9 +12,9 @@ import pytest
 from mavlink_helpers import Processes, read_bridge_csv
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fosmc_link.flight import fly_in_process
-from fosmc_link.link import MavlinkEndpoint
-from fosmc_link.mission import prepare_mission
+from fosmc_link.experiment.flight import fly_in_process
+from fosmc_link.experiment.spec import prepare_mission
+from fosmc_link.protocol.mavlink_udp import MavlinkEndpoint
 
 pytestmark = pytest.mark.slow
 N_DATAGRAMS = 100_000

@@ -5,33 +5,24 @@ import math
 import numpy as np
 import pytest
 
-from fosmc_link.controller import (
-    OUTPUT_VALUES,
-    FosmcController,
-    NonFiniteStateError,
-    output_values,
-)
-from fosmc_link.flight import fly_in_process
-from fosmc_link.fosmc import preset
-from fosmc_link.frames import (
+from fosmc_link.control.base import OUTPUT_VALUES, NonFiniteStateError, output_values
+from fosmc_link.control.fosmc.controller import FosmcController
+from fosmc_link.control.fosmc.law import preset
+from fosmc_link.control.frames import (
     VehicleState,
     euler_from_quaternion,
     state_values,
     state_values_from_truth,
     vehicle_state_from_values,
 )
-from fosmc_link.mission import MissionError, mission_from_dict, prepare_mission
-from fosmc_link.model import QuadModel
-from fosmc_link.offboard import (
-    CONTROLLER_COLUMNS,
-    EXIT_NONFINITE,
-    EXIT_OK,
-    MAX_NONFINITE,
-    Offboard,
-    controller_row_values,
-)
-from fosmc_link.trajectories import Hover
-from fosmc_link.transport import StateSample
+from fosmc_link.control.model import QuadModel
+from fosmc_link.control.trajectories import Hover
+from fosmc_link.experiment.flight import fly_in_process
+from fosmc_link.experiment.spec import MissionError, mission_from_dict, prepare_mission
+from fosmc_link.offboard import MAX_NONFINITE, Offboard, controller_row_values
+from fosmc_link.protocol.ids import EXIT_NONFINITE, EXIT_OK
+from fosmc_link.protocol.logs import CONTROLLER_COLUMNS
+from fosmc_link.protocol.state import StateSample
 
 MODEL = QuadModel.default()
 

@@ -1,4 +1,4 @@
-"""fosmc_link.link helpers that are not about frames (those are in test_wire.py)."""
+"""fosmc_link.protocol.mavlink_udp helpers that are not about frames (those are in test_wire.py)."""
 
 import io
 import sys
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from pymavlink import mavutil
 
-from fosmc_link.link import MavlinkEndpoint, peak_rss_mib
+from fosmc_link.protocol.mavlink_udp import MavlinkEndpoint, peak_rss_mib
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc/self/status")
@@ -64,7 +64,7 @@ def test_polling_yields_and_still_takes_a_late_datagram(monkeypatch):
     takes a datagram that arrives during the polling, without waiting in select."""
     import threading
 
-    from fosmc_link import link
+    from fosmc_link.protocol import mavlink_udp as link
 
     yields = []
     monkeypatch.setattr(link, "_sched_yield", lambda: yields.append(1))

@@ -9,10 +9,10 @@ from mavlink_helpers import GroundStation, Processes, read_bridge_csv, wait_unti
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fosmc_link.flight import fly_in_process, fly_mission
-from fosmc_link.link import MavlinkEndpoint
-from fosmc_link.mission import prepare_mission
-from fosmc_link.result import FlightResult
+from fosmc_link.experiment.flight import fly_in_process, fly_mission
+from fosmc_link.experiment.result import FlightResult
+from fosmc_link.experiment.spec import prepare_mission
+from fosmc_link.protocol.mavlink_udp import MavlinkEndpoint
 
 pytestmark = pytest.mark.slow
 

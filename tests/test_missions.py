@@ -5,7 +5,12 @@ import sys
 
 import pytest
 
-from fosmc_link.mission import MissionError, load_mission, mission_from_dict, shipped_missions
+from fosmc_link.experiment.spec import (
+    MissionError,
+    load_mission,
+    mission_from_dict,
+    shipped_missions,
+)
 
 MISSIONS = sorted(shipped_missions())
 
@@ -87,8 +92,8 @@ def test_bad_file_fails_before_any_process_starts(tmp_path):
 def test_checking_a_mission_fits_no_kernel(monkeypatch):
     """The check builds the controller with full-memory operators: no SOE kernel at all, and
     so no scipy import, in the process that only checks (issue 7); flying it needs one."""
-    from fosmc_link import fractional
-    from fosmc_link.factory import build_controller
+    from fosmc_link.control.fosmc import fractional
+    from fosmc_link.control.registry import build_controller
 
     def no_kernel(*args):
         raise AssertionError("a mission check asked for an SOE kernel")
@@ -109,7 +114,7 @@ def test_missing_file_lists_the_shipped_missions(tmp_path):
 def test_a_helix_flown_past_its_duration_gets_a_note():
     """Past its D the paper's helix turns ever faster; a mission that flies on is told so,
     with the reference's acceleration at its end, and still loads."""
-    from fosmc_link.mission import mission_notes, prepare_mission
+    from fosmc_link.experiment.spec import mission_notes, prepare_mission
 
     assert mission_notes(prepare_mission("paper-example-2")) == []  # 40 s: the paper's
     long = prepare_mission("paper-example-2", duration_s=600.0)

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from fosmc_link.mixer import Mixer, hover_command
-from fosmc_link.model import QuadModel, mixer_matrix
+from fosmc_link.control.mixer import Mixer, hover_command
+from fosmc_link.control.model import QuadModel, mixer_matrix
 
 MODEL = QuadModel.default()
 MIX = Mixer(MODEL)

@@ -1,4 +1,4 @@
-"""fosmc_link.pid: the PX4-style cascaded PID baseline, flown on the JSBSim plant in process
+"""fosmc_link.control.pid: the PX4-style cascaded PID baseline, flown on the JSBSim plant in process
 (physics 1 kHz, control 250 Hz) and checked on bad input."""
 
 from __future__ import annotations
@@ -8,12 +8,12 @@ import math
 import numpy as np
 import pytest
 
-from fosmc_link.controller import NonFiniteStateError
-from fosmc_link.frames import VehicleState, euler_from_quaternion, vehicle_state_from_truth
-from fosmc_link.model import QuadModel
-from fosmc_link.pid import PidController, PidGains
-from fosmc_link.runner import fly
-from fosmc_link.trajectories import make_trajectory
+from fosmc_link.control.base import NonFiniteStateError
+from fosmc_link.control.frames import VehicleState, euler_from_quaternion, vehicle_state_from_truth
+from fosmc_link.control.model import QuadModel
+from fosmc_link.control.pid import PidController, PidGains
+from fosmc_link.control.trajectories import make_trajectory
+from fosmc_link.experiment.runner import fly
 from sitl.config import SimConfig
 from sitl.faults import Fault
 from sitl.plant import InitialState

@@ -9,9 +9,9 @@ import math
 import numpy as np
 import pytest
 
-from fosmc_link.frames import VehicleState, euler_frd_to_paper, frd_to_paper_body
-from fosmc_link.mixer import Mixer, hover_command
-from fosmc_link.model import QuadModel, rk4_step
+from fosmc_link.control.frames import VehicleState, euler_frd_to_paper, frd_to_paper_body
+from fosmc_link.control.mixer import Mixer, hover_command
+from fosmc_link.control.model import QuadModel, rk4_step
 from sitl.plant import InitialState, JsbsimQuad
 
 DT = 0.001

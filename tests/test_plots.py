@@ -1,4 +1,4 @@
-"""fosmc_link.plots: every figure is written as a real PNG, and degenerate results
+"""fosmc_link.experiment.plots: every figure is written as a real PNG, and degenerate results
 (no rows, one row, NaNs) do not raise."""
 
 from __future__ import annotations
@@ -9,8 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fosmc_link.plots import write_comparison, write_figures
-from fosmc_link.result import SERIES, FlightRecorder, FlightResult
+from fosmc_link.experiment.plots import write_comparison, write_figures
+from fosmc_link.experiment.result import FlightRecorder, FlightResult
+from fosmc_link.protocol.logs import SERIES
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -124,7 +125,7 @@ def test_a_figure_broken_in_the_child_is_reported_and_the_rest_written(
     import os
     import time
 
-    from fosmc_link import plots
+    from fosmc_link.experiment import plots
 
     parent = os.getpid()
 
@@ -170,7 +171,7 @@ def test_a_process_with_threads_draws_alone(monkeypatch) -> None:
     """Forking a process with other threads can copy a lock held: then no child."""
     import threading
 
-    from fosmc_link import plots
+    from fosmc_link.experiment import plots
 
     monkeypatch.setattr(plots.os, "cpu_count", lambda: 2)
     monkeypatch.setattr(threading, "active_count", lambda: 1)

@@ -1,4 +1,4 @@
-"""fosmc_link.position_loop: the command filter against its closed form, its written-out
+"""fosmc_link.control.position_loop: the command filter against its closed form, its written-out
 two-channel path against the general one, and the loop's frozen gains."""
 
 from __future__ import annotations
@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from fosmc_link.model import QuadModel
-from fosmc_link.position_loop import CommandFilter, PositionGains, PositionLoop
+from fosmc_link.control.model import QuadModel
+from fosmc_link.control.position_loop import CommandFilter, PositionGains, PositionLoop
 
 
 def test_command_filter_step_response_is_the_closed_form():

@@ -199,8 +199,8 @@ def test_a_tumbling_vehicle_ends_the_flight_with_a_report_not_a_timeout(tmp_path
     by a disturbance no motor can answer) ends the flight within ENVELOPE_TIMEOUT_S, not
     the 30 s peer timeout, and the mission FAILS with its report written; in process the
     flight ends at the same state, with the same rows."""
-    from fosmc_link.flight import fly_mission
-    from fosmc_link.mission import mission_from_dict
+    from fosmc_link.experiment.flight import fly_mission
+    from fosmc_link.experiment.spec import mission_from_dict
 
     mission = mission_from_dict(TUMBLE, "tumble.toml")
     start = time.monotonic()
@@ -226,7 +226,7 @@ def test_a_bridge_started_by_hand_ends_when_its_controller_loses_the_vehicle(tmp
     """The controller that gives the flight up tells the bridge (MAV_CMD_DO_FLIGHTTERMINATION):
     both processes exit 5 within seconds, not after the bridge's 30 s peer timeout, and the
     bridge's summary says why."""
-    from fosmc_link.mission import mission_from_dict
+    from fosmc_link.experiment.spec import mission_from_dict
 
     mission = mission_from_dict(TUMBLE, "tumble.toml")
     sim = mission.sim_config(sim_port=0, gcs_port=0, gcs_target=None)
@@ -251,8 +251,8 @@ def test_the_bridge_answers_its_controllers_commands_as_a_ground_stations(tmp_pa
     addressed to every system (target 0) is ACCEPTED and ends the flight, exit 5."""
     from pymavlink.dialects.v20 import common as mavlink2
 
-    from fosmc_link.link import MavlinkEndpoint
-    from fosmc_link.mission import mission_from_dict
+    from fosmc_link.experiment.spec import mission_from_dict
+    from fosmc_link.protocol.mavlink_udp import MavlinkEndpoint
 
     mission = mission_from_dict(TUMBLE, "tumble.toml")
     sim = mission.sim_config(sim_port=0, gcs_port=0, gcs_target=None)
@@ -285,27 +285,6 @@ def test_the_bridge_answers_its_controllers_commands_as_a_ground_stations(tmp_pa
     summary = json.loads((tmp_path / "bridge.json").read_text())
     assert summary["bridge"]["commands"] == 2
     assert any("flight terminated by the controller" in e for e in summary["events"])
-
-
-def test_the_controller_and_the_bridge_agree_on_their_ids():
-    """The controller side keeps its own copy of the MAVLink ids, so that it never imports
-    the simulator: the copies must agree."""
-    from fosmc_link import transport
-    from sitl import config
-
-    for name in ("BRIDGE_SYSTEM_ID", "BRIDGE_COMPONENT_ID", "CONTROLLER_SYSTEM_ID",
-                 "CONTROLLER_COMPONENT_ID"):
-        assert getattr(transport, name) == getattr(config, name), name
-
-
-def test_the_run_knows_the_bridge_s_exit_code_when_stopped():
-    """flight.py accepts a bridge stopped by its signal after a lost vehicle, without
-    importing the bridge: the two constants must agree."""
-    from fosmc_link import flight
-    from sitl import bridge
-
-    assert flight.EXIT_BRIDGE_STOPPED == bridge.EXIT_INTERRUPTED
-    assert flight.EXIT_BRIDGE_TERMINATED == bridge.EXIT_TERMINATED
 
 
 def test_compare_says_which_controllers_lost_the_vehicle(tmp_path):

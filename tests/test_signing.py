@@ -9,9 +9,9 @@ import pytest
 from mavlink_helpers import Processes, read_bridge_csv, wait_until_flying
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fosmc_link.flight import fly_in_process
-from fosmc_link.link import LinkError, MavlinkEndpoint, read_signing_key
-from fosmc_link.mission import prepare_mission
+from fosmc_link.experiment.flight import fly_in_process
+from fosmc_link.experiment.spec import prepare_mission
+from fosmc_link.protocol.mavlink_udp import LinkError, MavlinkEndpoint, read_signing_key
 
 KEY = hashlib.sha256(b"fosmc-link test key").digest()
 

@@ -6,8 +6,8 @@ These are the controller issue's goals; each flight takes a few seconds.
 import numpy as np
 import pytest
 
-from fosmc_link.flight import fly_in_process
-from fosmc_link.mission import prepare_mission
+from fosmc_link.experiment.flight import fly_in_process
+from fosmc_link.experiment.spec import prepare_mission
 
 pytestmark = pytest.mark.slow
 
@@ -58,7 +58,7 @@ def test_hover_with_half_a_motor(motor):
 
 
 def test_takes_off_from_the_ground_when_the_origin_is_on_it():
-    from fosmc_link.mission import mission_from_dict
+    from fosmc_link.experiment.spec import mission_from_dict
 
     r = fly_in_process(mission_from_dict({"name": "takeoff", "duration_s": 6.0, "trajectory": {
         "kind": "hover", "position_m": [0, 0, 2]}}))

@@ -1,4 +1,4 @@
-"""Contract tests for fosmc_link.trajectories (paper world frame: x north, y west, z up)."""
+"""Contract tests for fosmc_link.control.trajectories (paper world frame: x north, y west, z up)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from fosmc_link.trajectories import (
+from fosmc_link.control.trajectories import (
     TRAJECTORY_KINDS,
     Circle,
     FigureEight,
@@ -489,7 +489,7 @@ def test_fast_constructor_equals_the_checking_one(traj: Trajectory) -> None:
 
 
 def test_fast_constructor_rejects_non_finite_values() -> None:
-    from fosmc_link.trajectories import _flat
+    from fosmc_link.control.trajectories import _flat
 
     good = [0.5] * 18
     assert _flat(*good).yaw_accel_rad_s2 == 0.5

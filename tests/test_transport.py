@@ -8,15 +8,11 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 from scipy.spatial.transform import Rotation
 
-from fosmc_link.frames import rotate_frd_to_ned
-from fosmc_link.link import MavlinkEndpoint
-from fosmc_link.transport import (
-    HilMavlinkLink,
-    LinkLost,
-    VehicleLost,
-    implausibility,
-    plausible,
-)
+from fosmc_link.control.frames import rotate_frd_to_ned
+from fosmc_link.protocol.envelope import implausibility, plausible
+from fosmc_link.protocol.mavlink_udp import MavlinkEndpoint
+from fosmc_link.transport.base import LinkLost, VehicleLost
+from fosmc_link.transport.hil_mavlink import HilMavlinkLink
 from sitl.bridge import ODOMETRY_TAIL
 from sitl.plant import STATE_VALUES, JsbsimQuad, PlantState
 

@@ -1,4 +1,4 @@
-"""fosmc_link.wire against pymavlink: the same bytes out, the same fields in, the same CRC."""
+"""protocol.wire against pymavlink: the same bytes out, the same fields in, the same CRC."""
 
 import os
 import random
@@ -7,8 +7,8 @@ import struct
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fosmc_link import wire
-from fosmc_link.link import MavlinkEndpoint
+from fosmc_link.protocol import wire
+from fosmc_link.protocol.mavlink_udp import MavlinkEndpoint
 
 KEY = bytes(range(32))
 INT_RANGES = {"uint8_t": (0, 255), "int8_t": (-128, 127), "uint16_t": (0, 65535),

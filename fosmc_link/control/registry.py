@@ -8,15 +8,16 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
-from fosmc_link.controller import Controller, FosmcController
-from fosmc_link.fosmc import PRESETS, preset
-from fosmc_link.model import QuadModel
-from fosmc_link.position_loop import PositionGains
-from fosmc_link.trajectories import Trajectory, make_trajectory
+from fosmc_link.control.base import Controller
+from fosmc_link.control.fosmc.controller import FosmcController
+from fosmc_link.control.fosmc.law import PRESETS, preset
+from fosmc_link.control.model import QuadModel
+from fosmc_link.control.position_loop import PositionGains
+from fosmc_link.control.trajectories import Trajectory, make_trajectory
 
 CONTROLLER_KINDS = ("fosmc", "smc", "pid")
 CONTROLLER_KEYS = {"kind", "preset", "gains", "position", "model"}
-FRACTIONAL_METHODS = ("soe", "full")  # fosmc_link.fractional.fractional_derivative's
+FRACTIONAL_METHODS = ("soe", "full")  # fosmc_link.control.fosmc.fractional.fractional_derivative's
 
 
 class SpecError(ValueError):
@@ -71,7 +72,7 @@ def build_controller(spec: dict[str, Any], control_hz: int, *,
     dt = 1.0 / control_hz
     model = model_from_spec(spec.get("model"))
     if kind == "pid":
-        from fosmc_link.pid import PidController, PidGains
+        from fosmc_link.control.pid import PidController, PidGains
 
         if preset_name != "default":
             raise SpecError(f"controller.preset for pid must be 'default', got {preset_name!r}")

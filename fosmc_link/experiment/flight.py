@@ -1,6 +1,6 @@
 """Fly a mission end to end and write its report (the Python API behind `fosmc-link run`).
 
-    from fosmc_link.flight import fly_mission
+    from fosmc_link.experiment.flight import fly_mission
     result = fly_mission("paper-example-2", out_dir="runs/ex2")
     assert result.passed, result.failures
 
@@ -34,27 +34,18 @@ from typing import Any
 
 import numpy as np
 
-from fosmc_link.csvfloats import CsvError, read_log
-from fosmc_link.factory import build_controller, build_trajectory, model_from_spec
-from fosmc_link.mission import Mission, load_mission
-from fosmc_link.offboard import EXIT_VEHICLE_LOST
-from fosmc_link.result import SERIES, FlightResult
+from fosmc_link.control.registry import build_controller, build_trajectory, model_from_spec
+from fosmc_link.experiment.plots import write_figures
+from fosmc_link.experiment.result import FlightResult
+from fosmc_link.experiment.spec import Mission, load_mission
+from fosmc_link.protocol.csvfloats import CsvError, read_log
+from fosmc_link.protocol.ids import EXIT_INTERRUPTED, EXIT_VEHICLE_LOST
+from fosmc_link.protocol.logs import BRIDGE_SERIES, BRIDGE_TEXT_COLUMNS, SERIES
 from sitl.aircraft import load_params
 
-#: sitl.bridge's EXIT_INTERRUPTED: a bridge stopped by a signal before its last tick, and
-#: its EXIT_TERMINATED: a bridge whose controller gave the flight up (the constants are not
-#: imported, so that this process never loads the bridge)
-EXIT_BRIDGE_STOPPED = 130
-EXIT_BRIDGE_TERMINATED = 5
 #: how long a run waits for the bridge to end a flight its controller gave up, before it
 #: stops the bridge itself (the controller's MAV_CMD_DO_FLIGHTTERMINATION may be lost)
 BRIDGE_END_WAIT_S = 2.0
-
-BRIDGE_COLUMNS = ("motor_cmd_applied", "fault_true", "dist_true", "fault_clipped")
-#: the text columns that end each row of the bridge's log (sitl.bridge.BridgeLog, which is
-#: not imported here for the same reason)
-BRIDGE_TEXT_COLUMNS = ("active_faults", "event")
-
 
 class FlightError(RuntimeError):
     """A flight that could not be completed; the message says which process and why."""
@@ -78,7 +69,7 @@ class MissionResult:
 def merge_logs(controller_csv: Path, bridge_csv: Path, meta: dict[str, Any]) -> FlightResult:
     """One FlightResult from the controller's internals and the bridge's truth, by tick.
 
-    Both logs hold every number exact (fosmc_link.csvfloats), so the merged series are the
+    Both logs hold every number exact (fosmc_link.protocol.csvfloats), so the merged series are the
     doubles each process had. A flight cut short leaves one log a row or two ahead of the
     other: the merge keeps the ticks both have."""
     try:
@@ -94,11 +85,11 @@ def merge_logs(controller_csv: Path, bridge_csv: Path, meta: dict[str, Any]) -> 
     data: dict[str, np.ndarray] = {}
     for name, width in SERIES.items():
         cols = [name] if width == 1 else [f"{name}[{i}]" for i in range(width)]
-        table, idx = (b_table, b_idx) if name in BRIDGE_COLUMNS else (c_table, c_idx)
+        table, idx = (b_table, b_idx) if name in BRIDGE_SERIES else (c_table, c_idx)
         try:
             picked = table[:n, [idx[c] for c in cols]]
         except KeyError as exc:
-            log = bridge_csv if name in BRIDGE_COLUMNS else controller_csv
+            log = bridge_csv if name in BRIDGE_SERIES else controller_csv
             raise FlightError(f"{log} has no column {exc.args[0]}") from None
         data[name] = picked[:, 0] if width == 1 else picked
     return FlightResult(data=data, meta=dict(meta),
@@ -195,7 +186,7 @@ def write_report(result: FlightResult, mission: Mission, out_dir: Path, *,
     out_dir.mkdir(parents=True, exist_ok=True)
     result.write_csv(out_dir / "timeseries.csv")
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=_jsonable))
-    paths = result.plot(out_dir) if figures else []
+    paths = write_figures(result, out_dir) if figures else []
     return MissionResult(mission, result, summary, out_dir, failures, paths)
 
 
@@ -293,7 +284,7 @@ def fly_over_mavlink(mission: Mission, out_dir: Path, *, gcs_target: int | None 
             for p, name, log in ((bridge, "bridge", "bridge.log"),
                                  (ctl, "controller", "controller.log")):
                 code = p.poll()
-                if p is bridge and code == EXIT_BRIDGE_TERMINATED:
+                if p is bridge and code == EXIT_VEHICLE_LOST:
                     continue  # told by the controller, which exits 5 in a moment
                 if code not in (None, 0):
                     raise FlightError(f"the {name} exited with code {code}: "
@@ -318,7 +309,7 @@ def fly_over_mavlink(mission: Mission, out_dir: Path, *, gcs_target: int | None 
     lost = procs[1].returncode == EXIT_VEHICLE_LOST
     # after a lost vehicle, how each may end: the controller with its code, the bridge
     # told to end the flight, or stopped by _stop if the parent came first
-    ends_when_lost = {"bridge": (EXIT_BRIDGE_TERMINATED, EXIT_BRIDGE_STOPPED,
+    ends_when_lost = {"bridge": (EXIT_VEHICLE_LOST, EXIT_INTERRUPTED,
                                  -signal.SIGTERM),  # _stop's signal in the bridge's exit
                       "controller": (EXIT_VEHICLE_LOST,)}
     for name in ("bridge", "controller"):
@@ -349,7 +340,7 @@ def _progress_of(csv_path: Path, duration_s: float) -> float:
 
 def fly_in_process(mission: Mission,
                    progress: Callable[[float], None] | None = None) -> FlightResult:
-    from fosmc_link.runner import fly
+    from fosmc_link.experiment.runner import fly
     from sitl.config import SimConfig
 
     sim = SimConfig.from_dict(mission.sim_config(sim_port=0, gcs_port=0, gcs_target=None),

@@ -1,4 +1,4 @@
-"""One flight's record: time series, metrics, CSV, and the figures (fosmc_link.plots).
+"""One flight's record: time series, metrics, CSV, and the figures (fosmc_link.experiment.plots).
 
 Frames: positions, velocities and angles are in the paper's frame (x north,
 y west, z up); U in the paper's frame; motor commands per rotor (1 front, 2 right,
@@ -14,30 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from fosmc_link.csvfloats import format_row, minimal
-
-#: name -> width of each per-tick series; the CSV columns follow this order.
-SERIES: dict[str, int] = {
-    "t_s": 1,
-    "position_m": 3,
-    "velocity_m_s": 3,
-    "euler_rad": 3,
-    "ref_position_m": 3,
-    "ref_yaw_rad": 1,
-    "attitude_ref_rad": 3,
-    "u_demand": 4,
-    "u_achieved": 4,
-    "motor_cmd": 4,
-    "motor_cmd_applied": 4,
-    "saturated": 1,
-    "tilt_limited": 1,
-    "s": 4,
-    "fault_hat": 4,
-    "dist_hat": 4,
-    "fault_true": 4,
-    "dist_true": 6,
-    "fault_clipped": 1,
-}
+from fosmc_link.protocol.csvfloats import format_row, minimal
+from fosmc_link.protocol.logs import SERIES, column_names
 
 
 @dataclass
@@ -137,13 +115,10 @@ class FlightResult:
 
     # -- files ------------------------------------------------------------------
     def csv_header(self) -> list[str]:
-        names = []
-        for k, width in SERIES.items():
-            names += [k] if width == 1 else [f"{k}[{i}]" for i in range(width)]
-        return names + ["active_faults"]
+        return column_names(SERIES) + ["active_faults"]
 
     def write_csv(self, path: Path) -> Path:
-        """All series, one row per control tick; every number exact (fosmc_link.csvfloats)."""
+        """All series, one row per control tick; every number exact (protocol.csvfloats)."""
         path = Path(path)
         n = len(self.data["t_s"])
         table = np.hstack([self.data[k].reshape(n, -1) for k in SERIES]).tolist()
@@ -153,8 +128,3 @@ class FlightResult:
             fh.writelines(format_row(row) + b"," + minimal(faults[i] if i < len(faults) else "")
                           + b"\n" for i, row in enumerate(table))
         return path
-
-    def plot(self, out_dir: Path) -> list[Path]:
-        from fosmc_link.plots import write_figures
-
-        return write_figures(self, Path(out_dir))

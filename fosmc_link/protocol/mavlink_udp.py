@@ -7,7 +7,7 @@ nothing of control laws or of JSBSim.
 - Each UDP datagram is parsed on its own: the parser state is cleared before
   every datagram, so a truncated frame cannot swallow the next good one.
 - Several messages sent together go out in one datagram (one system call).
-- The lockstep messages are packed and parsed by `fosmc_link.wire` (struct speed, the
+- The lockstep messages are packed and parsed by `fosmc_link.protocol.wire` (struct speed, the
   same bytes as pymavlink); any other datagram goes through pymavlink's parser.
 - Everything sent and received can go to a .tlog: per message an 8-byte
   big-endian timestamp in microseconds, then the raw frame (mavutil reads it).
@@ -31,28 +31,15 @@ import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import BinaryIO, NamedTuple
+from typing import BinaryIO
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fosmc_link.wire import Packer, decode_datagram
+from fosmc_link.protocol.wire import Packer, decode_datagram
 
 Address = tuple[str, int]
 MAX_DATAGRAM = 65535
 RECEIVE_BUFFER_BYTES = 1 << 22
-
-
-class StateSample(NamedTuple):
-    """Ground truth at `time_usec` (sim time), NED/FRD, as it travels on the wire: the
-    float32 fields of ODOMETRY (velocity in NED). The bridge sends it, the controller's
-    transport reads it back, the in-process runner builds it with `truth_fields`. A
-    NamedTuple: immutable, and a third of a frozen dataclass's construction cost."""
-
-    time_usec: int
-    position_ned_m: tuple[float, float, float]
-    velocity_ned_m_s: tuple[float, float, float]
-    quaternion_wxyz: tuple[float, float, float, float]
-    body_rate_frd_rad_s: tuple[float, float, float]
 
 
 class LinkError(RuntimeError):
@@ -151,7 +138,7 @@ class MavlinkEndpoint:
 
     # -- sending ------------------------------------------------------------------
     def packer(self, cls: type) -> Packer:
-        """A struct-speed packer of `cls` frames from this endpoint (fosmc_link.wire)."""
+        """A struct-speed packer of `cls` frames from this endpoint (fosmc_link.protocol.wire)."""
         pk = self._packers.get(cls)
         if pk is None:
             pk = self._packers[cls] = Packer(self.mav, cls)

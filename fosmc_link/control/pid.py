@@ -11,7 +11,7 @@ The cascade follows PX4's mc_pos_control (PositionControl), mc_att_control
    part is clipped to the thrust limits, the horizontal part to the tilt limit and
    to what the thrust limit leaves;
 4. attitude setpoint: phi_r, theta_r from the thrust direction (the inversion of
-   Eq. 9 that `fosmc_link.position_loop.PositionLoop` uses), psi_r = reference yaw;
+   Eq. 9 that `fosmc_link.control.position_loop.PositionLoop` uses), psi_r = reference yaw;
 5. attitude P on the quaternion error with PX4's reduced-attitude yaw weighting,
    plus the reference yaw rate fed forward -> body rate setpoint (limited);
 6. rate PID (derivative on the measured rate) -> body angular acceleration, times
@@ -41,11 +41,11 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from fosmc_link.controller import ControlOutput, check_finite
-from fosmc_link.frames import VehicleState
-from fosmc_link.mixer import Mixer, MixerOutput
-from fosmc_link.model import QuadModel
-from fosmc_link.trajectories import FlatOutput
+from fosmc_link.control.base import ControlOutput, check_finite
+from fosmc_link.control.frames import VehicleState
+from fosmc_link.control.mixer import Mixer, MixerOutput
+from fosmc_link.control.model import QuadModel
+from fosmc_link.control.trajectories import FlatOutput
 
 Quat = tuple[float, float, float, float]  # w, x, y, z (Hamilton, body -> world)
 

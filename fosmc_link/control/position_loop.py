@@ -18,7 +18,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from fosmc_link.model import QuadModel
+from fosmc_link.control.model import QuadModel
 
 
 @dataclass(frozen=True, slots=True)

@@ -14,7 +14,12 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from fosmc_link.factory import SpecError, build_controller, build_trajectory, controller_label
+from fosmc_link.control.registry import (
+    SpecError,
+    build_controller,
+    build_trajectory,
+    controller_label,
+)
 
 TOP_KEYS = {"name", "description", "duration_s", "seed", "sim", "world", "vehicle", "initial",
             "controller", "trajectory", "faults", "disturbance", "expect", "compare"}
@@ -196,7 +201,7 @@ def _validate_parts(m: Mission) -> None:
 def mission_notes(m: Mission) -> list[str]:
     """What a valid mission does that its author may not expect: printed before a flight,
     never refused."""
-    from fosmc_link.trajectories import PaperHelix
+    from fosmc_link.control.trajectories import PaperHelix
 
     notes: list[str] = []
     ref = build_trajectory(m.trajectory)

@@ -35,7 +35,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from fosmc_link.frames import all_finite, read_only_vector
+from fosmc_link.control.frames import all_finite, read_only_vector
 
 __all__ = [
     "TRAJECTORY_KINDS",

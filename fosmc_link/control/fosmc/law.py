@@ -36,8 +36,8 @@ from typing import Any
 
 import numpy as np
 
-from fosmc_link.fractional import fractional_derivative
-from fosmc_link.model import QuadModel
+from fosmc_link.control.fosmc.fractional import fractional_derivative
+from fosmc_link.control.model import QuadModel
 
 CHANNELS = ("z", "phi", "theta", "psi")
 

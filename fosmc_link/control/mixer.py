@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fosmc_link.model import QuadModel, mixer_matrix
+from fosmc_link.control.model import QuadModel, mixer_matrix
 
 
 @dataclass(frozen=True, slots=True)

@@ -15,12 +15,14 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 
-from fosmc_link.controller import Controller, ControlOutput
-from fosmc_link.frames import VehicleState, vehicle_state_from_truth
-from fosmc_link.offboard import motor_command_on_the_wire
-from fosmc_link.result import FlightRecorder, FlightResult
-from fosmc_link.trajectories import FlatOutput, Trajectory
-from fosmc_link.transport import envelope_breach
+import numpy as np
+
+from fosmc_link.control.base import Controller, ControlOutput
+from fosmc_link.control.frames import VehicleState, vehicle_state_from_truth
+from fosmc_link.control.trajectories import FlatOutput, Trajectory
+from fosmc_link.experiment.result import FlightRecorder, FlightResult
+from fosmc_link.protocol.envelope import envelope_breach
+from fosmc_link.protocol.state import float32_command
 from sitl.config import SimConfig
 from sitl.vehicle import TickRecord, truth_fields
 
@@ -52,7 +54,8 @@ def fly(sim: SimConfig, controller: Controller, trajectory: Trajectory,
                                              truth.body_rate_frd_rad_s)
             ref = trajectory.update(state.t_s)
             out = controller.update(state, ref)
-            tick = vehicle.advance(motor_command_on_the_wire(out), sim.steps_per_tick)
+            tick = vehicle.advance(np.array(float32_command(out.motor_cmd.tolist())),
+                                   sim.steps_per_tick)
             record_tick(recorder, state, ref, out, tick)
             if progress is not None and k % 250 == 0:
                 progress(k / n_ticks)

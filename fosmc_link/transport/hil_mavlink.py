@@ -1,105 +1,33 @@
-"""Transport adapters between the controller and a vehicle.
-
-The control core never sees MAVLink: it gets `StateSample`s and returns four
-normalised motor commands. `VehicleLink` is the contract; `HilMavlinkLink` is the
-adapter for the fosmc-sitl bridge, which speaks PX4's simulator (HIL) protocol.
-An adapter for a real autopilot would implement the same three calls
-(docs/mavlink.md, "A real autopilot link").
-"""
+"""The controller's end of the fosmc-sitl bridge's link: PX4's simulator (HIL) protocol
+over UDP, MAVLink 2 (`VehicleLink` in transport.base is the contract it keeps)."""
 
 from __future__ import annotations
 
-import math
 import sys
 import time
 from collections.abc import Sequence
-from typing import Protocol
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fosmc_link.frames import rotate_frd_to_ned
-from fosmc_link.link import Address, LinkError, MavlinkEndpoint, StateSample
+from fosmc_link.control.frames import rotate_frd_to_ned
+from fosmc_link.protocol.envelope import (
+    ENVELOPE_TIMEOUT_S,
+    envelope_breach,
+    plausible,
+)
+from fosmc_link.protocol.ids import (
+    BRIDGE_COMPONENT_ID,
+    BRIDGE_SYSTEM_ID,
+    CONTROLLER_COMPONENT_ID,
+    CONTROLLER_SYSTEM_ID,
+    LOCKSTEP_FLAG,
+)
+from fosmc_link.protocol.mavlink_udp import Address, LinkError, MavlinkEndpoint
+from fosmc_link.protocol.state import StateSample
+from fosmc_link.transport.base import LinkLost, VehicleLost
 
-CONTROLLER_SYSTEM_ID = 1
-CONTROLLER_COMPONENT_ID = 191  # MAV_COMP_ID_ONBOARD_COMPUTER
-BRIDGE_SYSTEM_ID = 1
-BRIDGE_COMPONENT_ID = 1  # MAV_COMP_ID_AUTOPILOT1, as sitl.bridge answers
 ARMED = mavlink2.MAV_MODE_FLAG_SAFETY_ARMED
-LOCKSTEP_FLAG = 1  # HIL_ACTUATOR_CONTROLS.flags bit 0
-
-
-class LinkLost(RuntimeError):
-    """The vehicle stopped talking; the message says for how long."""
-
-
-class VehicleLost(RuntimeError):
-    """The vehicle's state left the envelope the link believes (`plausible`) and stayed out:
-    a tumbling or runaway vehicle, whose flight is over. The message says which bound."""
-
-
-class VehicleLink(Protocol):
-    finished: bool
-
-    def wait_for_vehicle(self, timeout_s: float) -> None: ...
-
-    def receive_state(self, timeout_s: float) -> StateSample | None: ...
-
-    def send_motors(self, time_usec: int, motor_cmd: Sequence[float] | np.ndarray,
-                    armed: bool) -> None: ...
-
-    def close(self) -> None: ...
-
-
-#: bounds beyond which a state is not believed (a corrupted or hostile datagram)
-MAX_POSITION_M = 1e6
-MAX_VELOCITY_M_S = 1e3
-MAX_RATE_RAD_S = 100.0
-
-
-def plausible(pos, vel, quat, rates) -> bool:
-    """Finite, within the bounds above, and a quaternion of norm 0.9..1.1. One chain of
-    comparisons (NaN and inf fail them all): a quarter of the cost of map/max (issue 7)."""
-    x, y, z = pos
-    vx, vy, vz = vel
-    w, a, b, c = quat
-    p, q, r = rates
-    mp, mv, mr = MAX_POSITION_M, MAX_VELOCITY_M_S, MAX_RATE_RAD_S
-    return (-mp <= x <= mp and -mp <= y <= mp and -mp <= z <= mp
-            and -mv <= vx <= mv and -mv <= vy <= mv and -mv <= vz <= mv
-            and -mr <= p <= mr and -mr <= q <= mr and -mr <= r <= mr
-            and 0.9 <= w * w + a * a + b * b + c * c <= 1.1)
-
-
-def implausibility(pos, vel, quat, rates) -> str:
-    """Which of `plausible`'s bounds a state breaks, in words ("" if none): the message of a
-    refusal (slow path)."""
-    for name, values, bound, unit in (("position", pos, MAX_POSITION_M, "m"),
-                                      ("velocity", vel, MAX_VELOCITY_M_S, "m/s"),
-                                      ("body rate", rates, MAX_RATE_RAD_S, "rad/s")):
-        for axis, v in zip("xyz" if name != "body rate" else "pqr", values, strict=True):
-            if not math.isfinite(v):
-                return f"{name} {axis} is {v}"
-            if abs(v) > bound:
-                return f"{name} {axis} = {v:.4g} {unit}, beyond +-{bound:g} {unit}"
-    norm_sq = sum(c * c for c in quat)
-    if not 0.9 <= norm_sq <= 1.1:
-        return f"quaternion norm^2 = {norm_sq:.4g}, outside 0.9..1.1"
-    return ""
-
-
-def envelope_breach(t_usec: int, pos, vel, quat, rates) -> str:
-    """What a lost vehicle's report says of a state `plausible` refuses (the link's
-    VehicleLost, and the in-process runner, which stops where the link would); the empty
-    string for a plausible state, at `plausible`'s cost."""
-    if plausible(pos, vel, quat, rates):
-        return ""
-    return (f"the vehicle left the envelope the link believes at t = {t_usec * 1e-6:.3f} s: "
-            f"{implausibility(pos, vel, quat, rates)}")
-
-
-#: how long a link refuses every state as implausible before it calls the vehicle lost
-ENVELOPE_TIMEOUT_S = 1.0
 
 
 class HilMavlinkLink:

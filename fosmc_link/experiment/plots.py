@@ -5,7 +5,7 @@ Matplotlib's object-oriented API on the Agg canvas: no pyplot state, no window, 
 every figure is released once written. Long flights are decimated per line (min/max
 per bucket, so spikes and chatter envelopes survive) to at most `MAX_POINTS` points.
 
-Frames and units follow `fosmc_link.result`: paper frame (x north, y west, z up);
+Frames and units follow `fosmc_link.experiment.result`: paper frame (x north, y west, z up);
 U_1 in N, U_2..U_4 in N*m; motor commands normalised to [0, 1].
 """
 
@@ -27,7 +27,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
-from fosmc_link.result import FlightResult
+from fosmc_link.experiment.result import FlightResult
 
 log = logging.getLogger(__name__)
 
