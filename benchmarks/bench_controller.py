@@ -27,10 +27,10 @@ the ratio of the two (flatness against a fresh controller) holds whatever the ma
 in those seconds: this VM's drifts by tens of percent over minutes, which the checkpoints'
 own figures, timed minutes apart, do not escape.
 
-Targets for fosmc:tuned (SOE), flat from 1 s to 30 min: <= 100 us per step (issue 3) and
-<= 50 us per step (issue 7). The figure is the worst checkpoint; ratio = limit / figure, so
-ratio >= 1 means the target is met. The load average is printed first: on a busy 2-core
-machine the figures are upper bounds.
+Targets for fosmc:tuned (SOE), flat from 1 s to 30 min: <= 100 us per step (the
+controller's first target) and <= 50 us per step (the speed target). The figure is the
+worst checkpoint; ratio = limit / figure, so ratio >= 1 means the target is met. The load
+average is printed first: on a busy 2-core machine the figures are upper bounds.
 """
 
 from __future__ import annotations
@@ -58,7 +58,7 @@ DT = 1.0 / CONTROL_HZ
 FLIGHTS_S = (1, 10, 60, 300, 1800)
 CYCLE = 2_500  # states in the input cycle (10 s: every perturbation frequency is k * 0.1 Hz)
 FULL_STOP_US = 2_000.0
-TARGETS_US = {"issue 3": 100.0, "issue 7": 50.0}
+TARGETS_US = {"first target": 100.0, "speed target": 50.0}
 HOVER_M = (0.0, 0.0, 2.0)
 
 

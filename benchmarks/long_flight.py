@@ -11,7 +11,8 @@ script samples both processes' resident memory. Afterwards it checks:
   and the tlog holds every message the bridge counted as sent or received;
 - the fractional operator: the SOE evaluator against an exact (FFT) Gruenwald-
   Letnikov reference on the flight's own D^beta input, over every tick, and
-  how much D^beta of a one-signed input fades over the flight (NOTES 2.8).
+  how much D^beta of a one-signed input fades over the flight (docs/controller.md,
+  "Fractional memory over long flights").
 
 It prints a table and writes JSON. Nothing here is pass/fail for CI.
 """
@@ -137,7 +138,7 @@ def main() -> int:
     err = np.abs(soe - ref)
     significant = scale > 1e-9  # where the input has not moved at all, both are ~0
     rel = float(np.max(err[significant] / scale[significant])) if np.any(significant) else 0.0
-    # NOTES 2.8: D^beta of a constant sign at 1 s and at the end of the flight
+    # D^beta of a constant sign at 1 s and at the end of the flight
     fade = (duration ** (-g.beta)) / (1.0 ** (-g.beta))
     report = {
         "simulated_s": duration, "wall_s": wall, "real_time_factor": duration / wall,
@@ -160,7 +161,7 @@ def main() -> int:
          f"{n_ticks} / {report['bridge_rows']} / {report['controller_rows']}", "equal"),
         ("tlog messages / counted by the bridge", f"{tlog_messages} / {counted}", "equal"),
         ("SOE vs exact GL, max relative error", f"{rel:.2e}", "<= 1e-6"),
-        ("D^beta(const) at the end / at 1 s", f"{fade:.4f}", "(fades, NOTES 2.8)"),
+        ("D^beta(const) at the end / at 1 s", f"{fade:.4f}", "(fades)"),
         ("RMS / max position error (m)",
          f"{report['rms_position_error_m']:.4f} / {report['max_position_error_m']:.4f}", ""),
         ("real-time factor", f"{report['real_time_factor']:.1f}x", ""),

@@ -13,7 +13,7 @@ MAX_RATE_RAD_S = 100.0
 
 def plausible(pos, vel, quat, rates) -> bool:
     """Finite, within the bounds above, and a quaternion of norm 0.9..1.1. One chain of
-    comparisons (NaN and inf fail them all): a quarter of the cost of map/max (issue 7)."""
+    comparisons (NaN and inf fail them all): a quarter of the cost of map/max."""
     x, y, z = pos
     vx, vy, vz = vel
     w, a, b, c = quat

@@ -15,7 +15,7 @@ nothing of control laws or of JSBSim.
   frame is checked here, before pymavlink sees it: unsigned, wrongly signed and
   replayed frames are dropped and counted. pymavlink records a stream's
   timestamp before it checks the signature, so a forged frame with a later
-  timestamp would lock the real sender out (NOTES 6); checking first prevents it.
+  timestamp would lock the real sender out (docs/mavlink.md); checking first prevents it.
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """MAVLink 2 frames of fixed-layout messages at `struct` speed, for the lockstep hot path.
 
 pymavlink builds a message object, a header object and several byte arrays for every
-frame it packs or parses: about 9 us to pack and 16 us to parse a HIL message (NOTES 6),
+frame it packs or parses: about 9 us to pack and 16 us to parse a HIL message,
 most of a lockstep tick's budget. This module does the same work with one precompiled
 `struct` per message type, taken from pymavlink's own generated classes (field order,
 array lengths, CRC extra), so the wire format is still pymavlink's; tests check every
