@@ -1,11 +1,31 @@
-"""Vehicle data shared by the simulator and the controller (installed as `fosmc_aircraft`).
+"""The vehicle, shared by the simulator and the controller (installed as `fosmc_aircraft`).
 
-This package holds data only: `fosmc_quad/params.toml` (Table 1, the one statement
-of the vehicle) and the JSBSim aircraft rendered from it. Both `sitl` (the truth)
-and `fosmc_link` (the controller's belief) read the parameters through `params_path`.
+`fosmc_quad/params.toml` is Table 1, the one statement of the vehicle; `fosmc_quad.xml`
+is the JSBSim aircraft rendered from it (by `python -m sitl.aircraft --write`).
+`load_vehicle()` gives the parsed, validated `Vehicle`: `sitl` flies it (the truth,
+after mission overrides) and `fosmc_link` builds the controller's belief from it. The
+package imports neither of them.
 """
 
+from __future__ import annotations
+
+import functools
 from pathlib import Path
+
+from fosmc_aircraft.params import (
+    ROTORS,
+    AircraftError,
+    Rotor,
+    RotorConstants,
+    Vehicle,
+    hover_command,
+    mixer_rows,
+    parse_params,
+)
+
+__all__ = ["AIRCRAFT_NAME", "ROOT", "ROTORS", "AircraftError", "Rotor", "RotorConstants",
+           "Vehicle", "hover_command", "load_vehicle", "mixer_rows", "params_path",
+           "parse_params"]
 
 AIRCRAFT_NAME = "fosmc_quad"
 ROOT = Path(__file__).resolve().parent
@@ -19,9 +39,14 @@ def params_path(name: str = AIRCRAFT_NAME) -> Path:
     return path
 
 
-def load_table(name: str = AIRCRAFT_NAME) -> dict:
-    """The parsed params.toml of vehicle `name` (a plain dict of its TOML tables)."""
-    import tomllib
+@functools.lru_cache(maxsize=8)
+def _shipped(path: Path) -> Vehicle:
+    return parse_params(path)
 
-    with params_path(name).open("rb") as fh:
-        return tomllib.load(fh)
+
+def load_vehicle(path: Path | str | None = None) -> Vehicle:
+    """The vehicle of the params.toml at `path`; by default the shipped one, parsed once
+    per process (a `Vehicle` is frozen, so every caller may share it)."""
+    if path is None:
+        return _shipped(params_path())
+    return parse_params(Path(path))

@@ -1,8 +1,9 @@
 """The simulated vehicle: its parameters and the JSBSim files made from them.
 
 `aircraft/fosmc_quad/params.toml` states Table 1 of Shi et al. (2020) once. This
-module reads it into `AircraftParams`, applies mission overrides (model-mismatch
-tests), and renders the JSBSim aircraft and planet XML. The committed
+module flies it as `AircraftParams` (`fosmc_aircraft.Vehicle`, the one parse of the
+file, with mission overrides for model-mismatch tests) and renders the JSBSim aircraft
+and planet XML. The committed
 `aircraft/fosmc_quad/fosmc_quad.xml` is the rendering of the default parameters;
 `python -m sitl.aircraft --write` regenerates it and a test keeps the two in sync.
 
@@ -13,12 +14,9 @@ Unit conversions use exact definitions (1 ft = 0.3048 m, 1 lbm = 0.45359237 kg,
 from __future__ import annotations
 
 import argparse
-import dataclasses
-import math
-import tomllib
-from dataclasses import dataclass
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import NamedTuple
 
 import fosmc_aircraft
 
@@ -38,99 +36,9 @@ SLUG_FT2_KG_M2 = SLUG_KG * FT_M**2
 PLANET_RADIUS_M = 6_371_000.0
 
 
-class AircraftError(ValueError):
-    """A parameter file or override that cannot describe a vehicle."""
-
-
-@dataclass(frozen=True, slots=True)
-class AircraftParams:
-    """Physical parameters of the simulated quadrotor, SI units, body axes principal."""
-
-    mass_kg: float
-    gravity_m_s2: float
-    inertia_kg_m2: tuple[float, float, float]
-    arm_m: float
-    thrust_coeff_n_s2: float
-    yaw_coeff_n_m_s2: float
-    rotor_inertia_kg_m2: float
-    drag_coeff_n_s_m: tuple[float, float, float]
-    rot_drag_coeff_n_m_s2: tuple[float, float, float]
-    omega_max_rad_s: float
-    motor_time_constant_s: float
-    contact_below_cg_m: float
-    contact_spring_n_m: float
-    contact_damping_n_s_m: float
-    static_friction: float
-    dynamic_friction: float
-    #: +1 applies Eq. 7's gyroscopic torque as printed; -1 the opposite sign, which is
-    #: what the rotor spin directions implied by Eq. 1's yaw row give (docs/frames.md).
-    gyroscopic_sign: float = 1.0
-
-    def __post_init__(self) -> None:
-        positive = {
-            "mass_kg": self.mass_kg,
-            "gravity_m_s2": self.gravity_m_s2,
-            "arm_m": self.arm_m,
-            "thrust_coeff_n_s2": self.thrust_coeff_n_s2,
-            "yaw_coeff_n_m_s2": self.yaw_coeff_n_m_s2,
-            "omega_max_rad_s": self.omega_max_rad_s,
-            "contact_below_cg_m": self.contact_below_cg_m,
-            "contact_spring_n_m": self.contact_spring_n_m,
-        }
-        for i, v in enumerate(self.inertia_kg_m2):
-            positive[f"inertia_kg_m2[{i}]"] = v
-        for name, value in positive.items():
-            if not (math.isfinite(value) and value > 0):
-                raise AircraftError(f"{name} must be a finite number > 0, got {value!r}")
-        non_negative = {
-            "rotor_inertia_kg_m2": self.rotor_inertia_kg_m2,
-            "motor_time_constant_s": self.motor_time_constant_s,
-            "contact_damping_n_s_m": self.contact_damping_n_s_m,
-            "static_friction": self.static_friction,
-            "dynamic_friction": self.dynamic_friction,
-        }
-        for i, v in enumerate(self.drag_coeff_n_s_m):
-            non_negative[f"drag_coeff_n_s_m[{i}]"] = v
-        for i, v in enumerate(self.rot_drag_coeff_n_m_s2):
-            non_negative[f"rot_drag_coeff_n_m_s2[{i}]"] = v
-        for name, value in non_negative.items():
-            if not (math.isfinite(value) and value >= 0):
-                raise AircraftError(f"{name} must be a finite number >= 0, got {value!r}")
-        if self.gyroscopic_sign not in (1.0, -1.0):
-            raise AircraftError(f"gyroscopic_sign must be +1 or -1, got {self.gyroscopic_sign!r}")
-
-    @property
-    def hover_thrust_n(self) -> float:
-        return self.mass_kg * self.gravity_m_s2
-
-    @property
-    def hover_command(self) -> float:
-        """Normalised motor command u that holds hover with four equal motors."""
-        omega = math.sqrt(self.hover_thrust_n / (4.0 * self.thrust_coeff_n_s2))
-        return omega / self.omega_max_rad_s
-
-    def with_overrides(self, overrides: dict[str, Any]) -> AircraftParams:
-        """A copy with fields replaced; unknown names raise `AircraftError`."""
-        fields = {f.name for f in dataclasses.fields(self)}
-        unknown = sorted(set(overrides) - fields)
-        if unknown:
-            raise AircraftError(
-                f"unknown vehicle parameter(s) {unknown}; expected any of {sorted(fields)}"
-            )
-        cleaned: dict[str, Any] = {}
-        for name, value in overrides.items():
-            current = getattr(self, name)
-            if isinstance(current, tuple):
-                if isinstance(value, (int, float)):
-                    value = (float(value),) * 3
-                if not (isinstance(value, (list, tuple)) and len(value) == 3):
-                    raise AircraftError(f"{name} must be a number or a list of 3 numbers")
-                cleaned[name] = tuple(float(v) for v in value)
-            else:
-                if isinstance(value, bool) or not isinstance(value, (int, float)):
-                    raise AircraftError(f"{name} must be a number, got {value!r}")
-                cleaned[name] = float(value)
-        return dataclasses.replace(self, **cleaned)
+#: The simulated vehicle is the one record of params.toml (`fosmc_aircraft.Vehicle`).
+AircraftParams = fosmc_aircraft.Vehicle
+AircraftError = fosmc_aircraft.AircraftError
 
 
 def aircraft_root() -> Path:
@@ -142,76 +50,47 @@ def default_params_path() -> Path:
     return fosmc_aircraft.params_path(AIRCRAFT_NAME)
 
 
-def _triple(table: dict[str, Any], key: str, path: Path) -> tuple[float, float, float]:
-    value = table[key]
-    if not (isinstance(value, list) and len(value) == 3):
-        raise AircraftError(f"{path}: '{key}' must be a list of 3 numbers, got {value!r}")
-    return (float(value[0]), float(value[1]), float(value[2]))
-
-
 def load_params(path: Path | None = None) -> AircraftParams:
-    """Read a params.toml (default: the shipped Table 1 vehicle)."""
-    if path is None:
-        path, data = default_params_path(), fosmc_aircraft.load_table()
-    else:
-        path = Path(path)
-        if not path.is_file():
-            raise FileNotFoundError(f"vehicle parameter file not found: {path}")
-        with path.open("rb") as fh:
-            data = tomllib.load(fh)
-    try:
-        t1, motor, ground = data["table1"], data["motor"], data["ground"]
-        conventions = data.get("conventions", {})
-        return AircraftParams(
-            mass_kg=float(t1["mass_kg"]),
-            gravity_m_s2=float(t1["gravity_m_s2"]),
-            inertia_kg_m2=_triple(t1, "inertia_kg_m2", path),
-            arm_m=float(t1["arm_m"]),
-            thrust_coeff_n_s2=float(t1["thrust_coeff_n_s2"]),
-            yaw_coeff_n_m_s2=float(t1["yaw_coeff_n_m_s2"]),
-            rotor_inertia_kg_m2=float(t1["rotor_inertia_kg_m2"]),
-            drag_coeff_n_s_m=_triple(t1, "drag_coeff_n_s_m", path),
-            rot_drag_coeff_n_m_s2=_triple(t1, "rot_drag_coeff_n_m_s2", path),
-            omega_max_rad_s=float(motor["omega_max_rad_s"]),
-            motor_time_constant_s=float(motor["time_constant_s"]),
-            contact_below_cg_m=float(ground["contact_below_cg_m"]),
-            contact_spring_n_m=float(ground["spring_n_m"]),
-            contact_damping_n_s_m=float(ground["damping_n_s_m"]),
-            static_friction=float(ground["static_friction"]),
-            dynamic_friction=float(ground["dynamic_friction"]),
-            gyroscopic_sign=float(conventions.get("gyroscopic_sign", 1.0)),
-        )
-    except KeyError as exc:
-        raise AircraftError(f"{path}: missing key {exc.args[0]!r}") from None
+    """Read a params.toml (default: the shipped Table 1 vehicle, parsed once per process)."""
+    return fosmc_aircraft.load_vehicle(path)
 
 
 def _g(x: float) -> str:
     return repr(float(x))
 
 
-def aircraft_xml(p: AircraftParams) -> str:
-    """JSBSim aircraft definition for `p` (the rotor and drag physics of Eq. 1-7).
+_N_TO_LBF = 1.0 / LBF_N
+_NM_TO_FTLBF = 1.0 / FTLBF_NM
+_AXES_XYZ = ("<x>1</x> <y>0</y> <z>0</z>", "<x>0</x> <y>1</y> <z>0</z>",
+             "<x>0</x> <y>0</y> <z>1</z>")
 
-    Frames: JSBSim's structural frame (x aft, y right, z up) places the rotors; forces
-    and moments use BODY (FRD) or LOCAL (NED). Paper-frame signs are converted here,
-    as docs/frames.md derives: roll keeps its sign, pitch and yaw flip.
-    """
-    n_to_lbf = 1.0 / LBF_N
-    nm_to_ftlbf = 1.0 / FTLBF_NM
-    fps_to_m_s = FT_M
+
+class _StructuralRotor(NamedTuple):
+    """A rotor in JSBSim's structural frame (x aft, y right, z up), metres."""
+
+    number: int
+    x_m: float
+    y_m: float
+    yaw_sign: float  # its sign in Eq. 1's yaw row
+
+
+def _structural_rotors(p: AircraftParams) -> list[_StructuralRotor]:
+    # the paper's body frame (x forward, y left) is the structural frame turned half a turn
+    return [_StructuralRotor(r.number, -r.x_arm * p.arm_m, -r.y_arm * p.arm_m,
+                             float(r.yaw_sign)) for r in fosmc_aircraft.ROTORS]
+
+
+def _omega2(w: Callable[[str], None], i: int, coeff: float, indent: str) -> None:
+    """A term coeff * Omega_i^2 of rotor i (1-based)."""
+    w(f"{indent}<product> <value>{_g(coeff)}</value>")
+    w(f"{indent}  <property>propulsion/rotor[{i - 1}]/omega-rad_s</property>")
+    w(f"{indent}  <property>propulsion/rotor[{i - 1}]/omega-rad_s</property> </product>")
+
+
+def _header(w: Callable[[str], None], p: AircraftParams) -> None:
+    """File header, metrics and mass balance."""
     ix, iy, iz = (v / SLUG_FT2_KG_M2 for v in p.inertia_kg_m2)
     weight_lbs = p.mass_kg / LBM_KG
-    spring = p.contact_spring_n_m * n_to_lbf * FT_M  # lbs/ft
-    damping = p.contact_damping_n_s_m * n_to_lbf * FT_M  # lbs/ft/sec
-    # rotor i (1-based): structural location, and its yaw-row sign in Eq. 1
-    rotors = [
-        (1, -p.arm_m, 0.0, -1.0),  # front
-        (2, 0.0, p.arm_m, 1.0),  # right
-        (3, p.arm_m, 0.0, -1.0),  # rear
-        (4, 0.0, -p.arm_m, 1.0),  # left
-    ]
-    out: list[str] = []
-    w = out.append
     w('<?xml version="1.0"?>')
     w("<!-- Generated from params.toml by sitl/aircraft.py (its write option). Do not edit. -->")
     w(f'<fdm_config name="{AIRCRAFT_NAME}" version="2.0" release="BETA">')
@@ -237,6 +116,12 @@ def aircraft_xml(p: AircraftParams) -> str:
     w(f'    <emptywt unit="LBS">{_g(weight_lbs)}</emptywt>')
     w('    <location name="CG" unit="M"> <x>0</x> <y>0</y> <z>0</z> </location>')
     w("  </mass_balance>")
+
+
+def _ground(w: Callable[[str], None], p: AircraftParams, rotors: list[_StructuralRotor]) -> None:
+    """One contact point under each rotor arm."""
+    spring = p.contact_spring_n_m * _N_TO_LBF * FT_M  # lbs/ft
+    damping = p.contact_damping_n_s_m * _N_TO_LBF * FT_M  # lbs/ft/sec
     w("  <ground_reactions>")
     for i, x, y, _ in rotors:
         w(f'    <contact type="STRUCTURE" name="foot{i}">')
@@ -248,6 +133,10 @@ def aircraft_xml(p: AircraftParams) -> str:
         w(f'      <damping_coeff unit="LBS/FT/SEC">{_g(damping)}</damping_coeff>')
         w("    </contact>")
     w("  </ground_reactions>")
+
+
+def _motors(w: Callable[[str], None], p: AircraftParams, rotors: list[_StructuralRotor]) -> None:
+    """Commands to rotor speeds, and the signed speed sum of Eq. 7's gyroscopic term."""
     w("  <propulsion/>")
     w('  <system name="motors">')
     w("    <!-- Inputs: normalised commands u in [0, 1]; Omega = u * omega_max. The optional")
@@ -273,6 +162,97 @@ def aircraft_xml(p: AircraftParams) -> str:
     w("      </fcs_function>")
     w("    </channel>")
     w("  </system>")
+
+
+def _forces(w: Callable[[str], None], p: AircraftParams, rotors: list[_StructuralRotor]) -> None:
+    """Rotor thrust (body), then translational drag and the disturbance force (local)."""
+    thrust = p.thrust_coeff_n_s2 * _N_TO_LBF  # lbf per (rad/s)^2
+    w('    <force name="rotor-thrust" frame="BODY">')
+    w("      <!-- Eq. 1 U_1: the four rotors' thrust, along body -z, at the CG; the moments of")
+    w("           their arms are the roll and pitch terms below -->")
+    w("      <function> <sum>")
+    for i, *_ in rotors:
+        _omega2(w, i, thrust, "        ")
+    w("      </sum> </function>")
+    w('      <location unit="M"> <x>0</x> <y>0</y> <z>0</z> </location>')
+    w("      <direction> <x>0</x> <y>0</y> <z>-1</z> </direction>")
+    w("    </force>")
+    # Translational drag, Eq. 3, on the air-relative velocity in the local (NED) frame, and
+    # the disturbance force d(t) (newtons, NED).
+    for axis, coeff, direction in zip(("north", "east", "down"), p.drag_coeff_n_s_m,
+                                      _AXES_XYZ, strict=True):
+        w(f'    <force name="drag-and-disturbance-{axis}" frame="LOCAL">')
+        w("      <function> <sum>")
+        w(f"        <product> <value>{_g(-coeff * FT_M * _N_TO_LBF)}</value>")
+        w(f"          <difference> <property>velocities/v-{axis}-fps</property>")
+        w(f"            <property>atmosphere/total-wind-{axis}-fps</property> </difference>")
+        w("        </product>")
+        w(f"        <product> <value>{_g(_N_TO_LBF)}</value>")
+        w(f"          <property>disturbance/force-{axis}-n</property> </product>")
+        w("      </sum> </function>")
+        w('      <location unit="M"> <x>0</x> <y>0</y> <z>0</z> </location>')
+        w(f"      <direction> {direction} </direction>")
+        w("    </force>")
+
+
+def _rotor_moment_terms(w: Callable[[str], None], p: AircraftParams, axis: str,
+                        rotors: list[_StructuralRotor]) -> None:
+    """The rotors' part of one body moment: arm moments of thrust, or reaction torques."""
+    thrust = p.thrust_coeff_n_s2 * _N_TO_LBF  # lbf per (rad/s)^2
+    for i, sx, sy, sign in rotors:
+        if axis == "roll" and sy != 0.0:
+            _omega2(w, i, -(sy / FT_M) * thrust, "        ")
+        elif axis == "pitch" and sx != 0.0:
+            _omega2(w, i, -(sx / FT_M) * thrust, "        ")
+        elif axis == "yaw":
+            # Eq. 1 U_psi is about the paper's z-up axis: FRD yaw is its negative
+            _omega2(w, i, -sign * p.yaw_coeff_n_m_s2 * _NM_TO_FTLBF, "        ")
+
+
+def _moments(w: Callable[[str], None], p: AircraftParams, rotors: list[_StructuralRotor]) -> None:
+    """Body moments (FRD), ft*lbf: rotor arms and reaction torques, gyroscopic, rotational
+    drag and the disturbance moment."""
+    # Rotor arms: rotor i at body (x, y) = (-sx, sy) of its structural location (sx, sy),
+    # thrust (0, 0, -T): moment (-y T, x T, 0) = (-sy T, -sx T, 0). So roll = l (T4 - T2) =
+    # U_2 of Eq. 1 and pitch = l (T1 - T3) = -U_3 (FRD pitch is minus the paper's,
+    # docs/frames.md).
+    # Gyroscopic, Eq. 7 in the paper's body frame: (-Ir q Om, +Ir p Om, 0); FRD: L = +Ir q Om,
+    # M = -Ir p Om. Rotational drag, Eq. 7 with its sign corrected: -K p|p| (the paper
+    # prints -K p^2). Then the disturbance moment d(t) (N*m, FRD).
+    gyro = p.gyroscopic_sign * p.rotor_inertia_kg_m2 * _NM_TO_FTLBF
+    for axis, rate, coeff, direction in zip(("roll", "pitch", "yaw"), ("p", "q", "r"),
+                                            p.rot_drag_coeff_n_m_s2, _AXES_XYZ, strict=True):
+        w(f'    <moment name="{axis}" frame="BODY">')
+        w("      <function> <sum>")
+        _rotor_moment_terms(w, p, axis, rotors)
+        if axis != "yaw":
+            other, gyro_coeff = ("q", gyro) if axis == "roll" else ("p", -gyro)
+            w(f"        <product> <value>{_g(gyro_coeff)}</value>")
+            w(f"          <property>velocities/{other}-rad_sec</property>")
+            w("          <property>propulsion/rotor-omega-sum-rad_s</property> </product>")
+        w(f"        <product> <value>{_g(-coeff * _NM_TO_FTLBF)}</value>")
+        w(f"          <property>velocities/{rate}-rad_sec</property>")
+        w(f"          <abs><property>velocities/{rate}-rad_sec</property></abs> </product>")
+        w(f"        <product> <value>{_g(_NM_TO_FTLBF)}</value>")
+        w(f"          <property>disturbance/moment-{axis}-n_m</property> </product>")
+        w("      </sum> </function>")
+        w(f"      <direction> {direction} </direction>")
+        w("    </moment>")
+
+
+def aircraft_xml(p: AircraftParams) -> str:
+    """JSBSim aircraft definition for `p` (the rotor and drag physics of Eq. 1-7).
+
+    Frames: JSBSim's structural frame (x aft, y right, z up) places the rotors; forces
+    and moments use BODY (FRD) or LOCAL (NED). Paper-frame signs are converted here,
+    as docs/frames.md derives: roll keeps its sign, pitch and yaw flip.
+    """
+    rotors = _structural_rotors(p)
+    out: list[str] = []
+    w = out.append
+    _header(w, p)
+    _ground(w, p, rotors)
+    _motors(w, p, rotors)
     w("  <external_reactions>")
     for axis in ("north", "east", "down"):
         w(f'    <property value="0">disturbance/force-{axis}-n</property>')
@@ -280,82 +260,9 @@ def aircraft_xml(p: AircraftParams) -> str:
         w(f'    <property value="0">disturbance/moment-{axis}-n_m</property>')
     # Seven reactions, one per axis, each the sum of its terms: every reaction costs JSBSim
     # a frame transform and a moment per step, and nineteen separate ones (one per rotor
-    # and per effect) made a step 15 % slower (issue 7).
-    thrust = p.thrust_coeff_n_s2 * n_to_lbf  # lbf per (rad/s)^2
-
-    def omega2(i: int, coeff: float, indent: str) -> None:  # coeff * Omega_i^2
-        w(f"{indent}<product> <value>{_g(coeff)}</value>")
-        w(f"{indent}  <property>propulsion/rotor[{i - 1}]/omega-rad_s</property>")
-        w(f"{indent}  <property>propulsion/rotor[{i - 1}]/omega-rad_s</property> </product>")
-
-    w('    <force name="rotor-thrust" frame="BODY">')
-    w("      <!-- Eq. 1 U_1: the four rotors' thrust, along body -z, at the CG; the moments of")
-    w("           their arms are the roll and pitch terms below -->")
-    w("      <function> <sum>")
-    for i, *_ in rotors:
-        omega2(i, thrust, "        ")
-    w("      </sum> </function>")
-    w('      <location unit="M"> <x>0</x> <y>0</y> <z>0</z> </location>')
-    w("      <direction> <x>0</x> <y>0</y> <z>-1</z> </direction>")
-    w("    </force>")
-    # Translational drag, Eq. 3, on the air-relative velocity in the local (NED) frame, and
-    # the disturbance force d(t) (newtons, NED).
-    for axis, coeff, direction in zip(
-        ("north", "east", "down"),
-        p.drag_coeff_n_s_m,
-        ("<x>1</x> <y>0</y> <z>0</z>", "<x>0</x> <y>1</y> <z>0</z>", "<x>0</x> <y>0</y> <z>1</z>"),
-        strict=True,
-    ):
-        w(f'    <force name="drag-and-disturbance-{axis}" frame="LOCAL">')
-        w("      <function> <sum>")
-        w(f"        <product> <value>{_g(-coeff * fps_to_m_s * n_to_lbf)}</value>")
-        w(f"          <difference> <property>velocities/v-{axis}-fps</property>")
-        w(f"            <property>atmosphere/total-wind-{axis}-fps</property> </difference>")
-        w("        </product>")
-        w(f"        <product> <value>{_g(n_to_lbf)}</value>")
-        w(f"          <property>disturbance/force-{axis}-n</property> </product>")
-        w("      </sum> </function>")
-        w('      <location unit="M"> <x>0</x> <y>0</y> <z>0</z> </location>')
-        w(f"      <direction> {direction} </direction>")
-        w("    </force>")
-    # Body moments (FRD), ft*lbf. Rotor arms: rotor i at body (x, y) = (-sx, sy) of its
-    # structural location (sx, sy), thrust (0, 0, -T): moment (-y T, x T, 0) = (-sy T, -sx T,
-    # 0). So roll = l (T4 - T2) = U_2 of Eq. 1 and pitch = l (T1 - T3) = -U_3 (FRD pitch is
-    # minus the paper's, docs/frames.md).
-    # Gyroscopic, Eq. 7 in the paper's body frame: (-Ir q Om, +Ir p Om, 0); FRD: L = +Ir q Om,
-    # M = -Ir p Om. Rotational drag, Eq. 7 with its sign corrected: -K p|p| (the paper
-    # prints -K p^2). Then the disturbance moment d(t) (N*m, FRD).
-    gyro = p.gyroscopic_sign * p.rotor_inertia_kg_m2 * nm_to_ftlbf
-    for axis, rate, coeff, direction in zip(
-        ("roll", "pitch", "yaw"),
-        ("p", "q", "r"),
-        p.rot_drag_coeff_n_m_s2,
-        ("<x>1</x> <y>0</y> <z>0</z>", "<x>0</x> <y>1</y> <z>0</z>", "<x>0</x> <y>0</y> <z>1</z>"),
-        strict=True,
-    ):
-        w(f'    <moment name="{axis}" frame="BODY">')
-        w("      <function> <sum>")
-        for i, sx, sy, sign in rotors:
-            if axis == "roll" and sy != 0.0:
-                omega2(i, -(sy / FT_M) * thrust, "        ")
-            elif axis == "pitch" and sx != 0.0:
-                omega2(i, -(sx / FT_M) * thrust, "        ")
-            elif axis == "yaw":
-                # Eq. 1 U_psi is about the paper's z-up axis: FRD yaw is its negative
-                omega2(i, -sign * p.yaw_coeff_n_m_s2 * nm_to_ftlbf, "        ")
-        if axis != "yaw":
-            other, gyro_coeff = ("q", gyro) if axis == "roll" else ("p", -gyro)
-            w(f"        <product> <value>{_g(gyro_coeff)}</value>")
-            w(f"          <property>velocities/{other}-rad_sec</property>")
-            w("          <property>propulsion/rotor-omega-sum-rad_s</property> </product>")
-        w(f"        <product> <value>{_g(-coeff * nm_to_ftlbf)}</value>")
-        w(f"          <property>velocities/{rate}-rad_sec</property>")
-        w(f"          <abs><property>velocities/{rate}-rad_sec</property></abs> </product>")
-        w(f"        <product> <value>{_g(nm_to_ftlbf)}</value>")
-        w(f"          <property>disturbance/moment-{axis}-n_m</property> </product>")
-        w("      </sum> </function>")
-        w(f"      <direction> {direction} </direction>")
-        w("    </moment>")
+    # and per effect) made a step 15 % slower.
+    _forces(w, p, rotors)
+    _moments(w, p, rotors)
     w("  </external_reactions>")
     w("  <aerodynamics>")
     w("    <!-- Every aerodynamic effect is an external reaction; JSBSim needs this element. -->")
@@ -369,7 +276,7 @@ def aircraft_xml(p: AircraftParams) -> str:
 def planet_xml(gravity_m_s2: float, altitude_m: float) -> str:
     """A non-rotating sphere whose gravity at `altitude_m` equals `gravity_m_s2`.
 
-    The default rotating WGS84 Earth makes a hover at m*9.80665 sink (NOTES 5); the
+    The default rotating WGS84 Earth makes a hover at m*9.80665 sink; the
     paper's model has neither Earth rotation nor the WGS84 gravity field.
     """
     r = PLANET_RADIUS_M

@@ -178,18 +178,6 @@ class FaultResult(NamedTuple):
     clipped: bool  # a fault asked for more than the motors can give (or < 0)
 
 
-def _mixer(params: AircraftParams) -> np.ndarray:
-    """Eq. 1's M: [U_z, U_phi, U_theta, U_psi] = M @ Omega^2, paper frame."""
-    b, d = params.thrust_coeff_n_s2, params.yaw_coeff_n_m_s2
-    bl = b * params.arm_m
-    return np.array([
-        [b, b, b, b],
-        [0.0, -bl, 0.0, bl],
-        [-bl, 0.0, bl, 0.0],
-        [-d, d, -d, d],
-    ])
-
-
 class _Slot:
     """A registered fault and what it remembers (the stuck value at onset)."""
 
@@ -211,7 +199,7 @@ class FaultInjector:
 
     def __init__(self, params: AircraftParams, faults: Sequence[Fault] = ()) -> None:
         self.params = params
-        m = _mixer(params)
+        m = np.array(params.mixer_rows)  # Eq. 1, paper frame
         w_scale = params.omega_max_rad_s**2
         self._mixer_w = _read_only(m * w_scale)  # U = M_w @ w, w = u^2
         self._bw = float(self._mixer_w[0, 0])

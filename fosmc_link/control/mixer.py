@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import fosmc_aircraft
 import numpy as np
 
 from fosmc_link.control.model import QuadModel, mixer_matrix
@@ -122,4 +123,6 @@ class Mixer:
 
 
 def hover_command(model: QuadModel) -> float:
-    return math.sqrt(model.hover_thrust_n / (4 * model.thrust_coeff_n_s2)) / model.omega_max_rad_s
+    """Normalised motor command u that holds hover on the believed vehicle, four equal
+    motors (`fosmc_aircraft.hover_command`)."""
+    return fosmc_aircraft.hover_command(model)

@@ -4,7 +4,7 @@ Everything here is in the paper's frame: world x north, y west, z up; body x
 forward, y left, z up; Euler angles (phi, theta, psi) in that frame
 (docs/frames.md). Pure numpy; no JSBSim.
 
-Errata applied (NOTES 2): f_2, f_3, f_4 in the three attitude rows (Eq. 10 prints
+Errata applied (docs/controller.md): f_2, f_3, f_4 in the three attitude rows (Eq. 10 prints
 f_2 thrice); rotational drag -K*rate*|rate| (Eq. 7 prints -K*rate^2, which pushes
 one way whatever the direction of rotation).
 """
@@ -22,7 +22,8 @@ import numpy as np
 
 @dataclass(frozen=True, slots=True)
 class QuadModel:
-    """Table 1 as the controller believes it, SI units."""
+    """Table 1 as the controller believes it, SI units: the fields of `fosmc_aircraft.Vehicle`
+    the control laws use (`from_vehicle`), changed by a mission for model-mismatch tests."""
 
     mass_kg: float
     gravity_m_s2: float
@@ -38,25 +39,13 @@ class QuadModel:
 
     @classmethod
     def default(cls) -> QuadModel:
-        """The shipped vehicle, read from aircraft/fosmc_quad/params.toml."""
-        return cls.from_table(fosmc_aircraft.load_table())
+        """The shipped vehicle (aircraft/fosmc_quad/params.toml, parsed once per process)."""
+        return cls.from_vehicle(fosmc_aircraft.load_vehicle())
 
     @classmethod
-    def from_table(cls, data: dict[str, Any]) -> QuadModel:
-        t1, motor = data["table1"], data["motor"]
-        return cls(
-            mass_kg=float(t1["mass_kg"]),
-            gravity_m_s2=float(t1["gravity_m_s2"]),
-            inertia_kg_m2=tuple(float(v) for v in t1["inertia_kg_m2"]),  # type: ignore[arg-type]
-            arm_m=float(t1["arm_m"]),
-            thrust_coeff_n_s2=float(t1["thrust_coeff_n_s2"]),
-            yaw_coeff_n_m_s2=float(t1["yaw_coeff_n_m_s2"]),
-            rotor_inertia_kg_m2=float(t1["rotor_inertia_kg_m2"]),
-            drag_coeff_n_s_m=tuple(float(v) for v in t1["drag_coeff_n_s_m"]),  # type: ignore[arg-type]
-            rot_drag_coeff_n_m_s2=tuple(float(v) for v in t1["rot_drag_coeff_n_m_s2"]),  # type: ignore[arg-type]
-            omega_max_rad_s=float(motor["omega_max_rad_s"]),
-            gyroscopic_sign=float(data.get("conventions", {}).get("gyroscopic_sign", 1.0)),
-        )
+    def from_vehicle(cls, vehicle: fosmc_aircraft.Vehicle) -> QuadModel:
+        """The belief that `vehicle` is the plant (its Table 1 and motor values)."""
+        return cls(**{f.name: getattr(vehicle, f.name) for f in dataclasses.fields(cls)})
 
     def replace(self, **changes: Any) -> QuadModel:
         return dataclasses.replace(self, **changes)
@@ -71,21 +60,13 @@ class QuadModel:
 
 
 def mixer_matrix(model: QuadModel) -> np.ndarray:
-    """M of Eq. 1: [U_z, U_phi, U_theta, U_psi] = M @ Omega^2 (N, N*m)."""
-    b, d = model.thrust_coeff_n_s2, model.yaw_coeff_n_m_s2
-    bl = b * model.arm_m
-    return np.array(
-        [
-            [b, b, b, b],
-            [0.0, -bl, 0.0, bl],
-            [-bl, 0.0, bl, 0.0],
-            [-d, d, -d, d],
-        ]
-    )
+    """M of Eq. 1: [U_z, U_phi, U_theta, U_psi] = M @ Omega^2 (N, N*m), paper body frame,
+    for the believed rotor constants (`fosmc_aircraft.mixer_rows`)."""
+    return np.array(fosmc_aircraft.mixer_rows(model))
 
 
 def rotor_speed_sum(omega_rad_s: np.ndarray) -> float:
-    """Omega of the gyroscopic terms: sum (-1)^i Omega_i = -O1 + O2 - O3 + O4 (NOTES 2.5)."""
+    """Omega of the gyroscopic terms: sum (-1)^i Omega_i = -O1 + O2 - O3 + O4."""
     o = omega_rad_s
     return float(-o[0] + o[1] - o[2] + o[3])
 
