@@ -1,22 +1,32 @@
-"""Build controllers and trajectories from plain dicts (mission files, CLI, configs).
+"""The controller registry, and controllers and trajectories from plain dicts.
 
+One entry of `CONTROLLERS` per controller kind; each controller lives in its own file
+(fosmc/, smc.py, pid.py, pd.py). A new controller is one file plus one line here.
+
+A controller spec is {"kind": ..., "preset": ..., "gains": {...}, "position": {...},
+"model": {...}}. `controller_settings` checks one and returns its validated gains
+(cheap frozen dataclasses, nothing built): that is the mission's check, in the parent.
+`build_controller` builds the controller from the same settings: that is the flight.
 Every bad key or value raises `SpecError` naming the key and what was expected.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from typing import Any
 
+from fosmc_link.control import pd, smc
 from fosmc_link.control.base import Controller
 from fosmc_link.control.fosmc.controller import FosmcController
-from fosmc_link.control.fosmc.law import PRESETS, preset
+from fosmc_link.control.fosmc.law import PRESETS as FOSMC_PRESETS
+from fosmc_link.control.fosmc.law import FosmcGains
 from fosmc_link.control.model import QuadModel
+from fosmc_link.control.pid import PidController, PidGains
 from fosmc_link.control.position_loop import PositionGains
 from fosmc_link.control.trajectories import Trajectory, make_trajectory
 
-CONTROLLER_KINDS = ("fosmc", "smc", "pid")
-CONTROLLER_KEYS = {"kind", "preset", "gains", "position", "model"}
 FRACTIONAL_METHODS = ("soe", "full")  # fosmc_link.control.fosmc.fractional.fractional_derivative's
 
 
@@ -24,7 +34,9 @@ class SpecError(ValueError):
     pass
 
 
-def _replace_dataclass(obj: Any, overrides: dict[str, Any], where: str) -> Any:
+def replace_dataclass(obj: Any, overrides: dict[str, Any], where: str) -> Any:
+    """`obj` with the fields `overrides` names replaced (lists become tuples); its own
+    checks (__post_init__) run on the result."""
     if not isinstance(overrides, dict):
         raise SpecError(f"{where} must be a table of overrides")
     names = {f.name for f in dataclasses.fields(obj)}
@@ -38,64 +50,123 @@ def _replace_dataclass(obj: Any, overrides: dict[str, Any], where: str) -> Any:
         raise SpecError(f"{where}: {exc}") from None
 
 
+def _fosmc_gains(base: FosmcGains, overrides: dict[str, Any], where: str) -> FosmcGains:
+    """Per-gain changes of a FOSMC gain set ({"lam": 3.0}, {"phi.lam": 3.0})."""
+    if not isinstance(overrides, dict):
+        raise SpecError(f"{where} must be a table of overrides")
+    try:
+        gains = base.with_overrides(overrides)
+    except (TypeError, ValueError) as exc:
+        raise SpecError(f"{where}: {exc}") from None
+    if gains.fractional_method not in FRACTIONAL_METHODS:
+        raise SpecError(f"{where}.fractional_method must be one of "
+                        f"{FRACTIONAL_METHODS}, got {gains.fractional_method!r}")
+    return gains
+
+
+def _build_fosmc(model: QuadModel, gains: FosmcGains, position: PositionGains, dt_s: float,
+                 name: str) -> Controller:
+    return FosmcController(model, gains, dt_s, position, name=name)
+
+
+def _build_pid(model: QuadModel, gains: PidGains, position: None, dt_s: float,
+               name: str) -> Controller:
+    return PidController(model, dt_s, gains, name=name)
+
+
+@dataclass(frozen=True)
+class ControllerKind:
+    """What the registry knows of one controller kind."""
+
+    #: preset name -> its gains (a frozen dataclass); the first is the default
+    presets: Mapping[str, Any]
+    #: (model, gains, position gains or None, dt_s, name) -> the controller
+    build: Callable[[QuadModel, Any, Any, float, str], Controller]
+    #: (preset gains, [controller.gains] table, where) -> the gains flown
+    gains: Callable[[Any, dict[str, Any], str], Any] = replace_dataclass
+    #: takes a [controller.position] table (the shared PositionLoop's gains)
+    position: bool = True
+    #: logs name it "kind:preset" (several presets) rather than "kind"
+    preset_in_name: bool = False
+
+    @property
+    def default_preset(self) -> str:
+        return next(iter(self.presets))
+
+
+CONTROLLERS: dict[str, ControllerKind] = {
+    "fosmc": ControllerKind({"tuned": FOSMC_PRESETS["tuned"], **FOSMC_PRESETS}, _build_fosmc,
+                            _fosmc_gains, preset_in_name=True),
+    "smc": ControllerKind(smc.PRESETS, smc.build_smc, _fosmc_gains, preset_in_name=True),
+    "pid": ControllerKind({"default": PidGains()}, _build_pid, position=False),
+    "pd": ControllerKind(pd.PRESETS, pd.build_pd),
+}
+CONTROLLER_KINDS = tuple(CONTROLLERS)
+
+
+@dataclass(frozen=True)
+class ControllerSettings:
+    """A checked controller spec: its kind, preset and the gains it will fly."""
+
+    kind: str
+    preset: str
+    gains: Any
+    position: PositionGains | None
+    model: dict[str, Any]
+
+    @property
+    def name(self) -> str:
+        """The controller's name in logs and summaries ("fosmc:tuned", "smc:smc", "pid")."""
+        entry = CONTROLLERS[self.kind]
+        return f"{self.kind}:{self.preset}" if entry.preset_in_name else self.kind
+
+
 def model_from_spec(overrides: dict[str, Any] | None) -> QuadModel:
     """The controller's belief: Table 1 unless the mission says otherwise (mismatch tests)."""
-    return _replace_dataclass(QuadModel.default(), overrides or {}, "controller.model")
+    return replace_dataclass(QuadModel.default(), overrides or {}, "controller.model")
 
 
 def controller_label(spec: dict[str, Any]) -> tuple[str, str]:
+    """(kind, preset) of a controller spec, the preset defaulted to the kind's first."""
     kind = spec.get("kind", "fosmc")
-    default_preset = {"fosmc": "tuned", "smc": "smc", "pid": "default"}.get(kind, "")
-    return kind, str(spec.get("preset", default_preset))
+    entry = CONTROLLERS.get(kind)
+    return kind, str(spec.get("preset", entry.default_preset if entry else ""))
 
 
-def build_controller(spec: dict[str, Any], control_hz: int, *,
-                     fit_kernels: bool = True) -> Controller:
-    """{"kind": "fosmc"|"smc"|"pid", "preset": ..., "gains": {...}, "position": {...},
-    "model": {...}} -> a controller stepping at `control_hz`.
-
-    `fit_kernels=False` is for checking a spec (a mission's check, before any process
-    starts): the fractional operators are built with full memory instead of fitting their
-    sum-of-exponentials kernels, so the check runs every test of the spec without the fit
-    and its scipy import, about 0.3 s of each `fosmc-link run` (issue 7). Nothing is lost:
-    the fit's tolerance and horizon are fixed, and it succeeds for every valid beta
-    (tests/test_fractional.py). Such a controller is for the check only, not for flying."""
+def controller_settings(spec: dict[str, Any]) -> ControllerSettings:
+    """Check a controller spec and resolve its gains; builds no controller and reads no
+    file (the model overrides are checked where the model is built: `model_from_spec`)."""
     if not isinstance(spec, dict):
         raise SpecError("controller must be a table")
-    unknown = sorted(set(spec) - CONTROLLER_KEYS)
-    if unknown:
-        raise SpecError(f"controller: unknown key(s) {unknown}; expected any of "
-                        f"{sorted(CONTROLLER_KEYS)}")
     kind, preset_name = controller_label(spec)
-    if kind not in CONTROLLER_KINDS:
+    entry = CONTROLLERS.get(kind)
+    if entry is None:
         raise SpecError(f"controller.kind must be one of {CONTROLLER_KINDS}, got {kind!r}")
-    dt = 1.0 / control_hz
-    model = model_from_spec(spec.get("model"))
-    if kind == "pid":
-        from fosmc_link.control.pid import PidController, PidGains
+    keys = {"kind", "preset", "gains", "model"} | ({"position"} if entry.position else set())
+    unknown = sorted(set(spec) - keys)
+    if unknown:
+        raise SpecError(f"controller: unknown key(s) {unknown}; a {kind!r} controller takes "
+                        f"{sorted(keys)}")
+    if preset_name not in entry.presets:
+        raise SpecError(f"controller.preset must be one of {sorted(entry.presets)} for kind "
+                        f"{kind!r}, got {preset_name!r}")
+    gains = entry.gains(entry.presets[preset_name], spec.get("gains", {}), "controller.gains")
+    position = replace_dataclass(PositionGains(), spec.get("position", {}),
+                                 "controller.position") if entry.position else None
+    model = spec.get("model", {})
+    if not isinstance(model, dict):
+        raise SpecError("controller.model must be a table of overrides")
+    return ControllerSettings(kind, preset_name, gains, position, dict(model))
 
-        if preset_name != "default":
-            raise SpecError(f"controller.preset for pid must be 'default', got {preset_name!r}")
-        gains = _replace_dataclass(PidGains(), spec.get("gains", {}), "controller.gains")
-        return PidController(model, dt, gains)
-    if preset_name not in PRESETS:
-        raise SpecError(f"controller.preset must be one of {sorted(PRESETS)}, got "
-                        f"{preset_name!r}")
-    if kind == "smc" and preset_name != "smc":
-        raise SpecError("controller.kind 'smc' takes preset 'smc' (eta*sign(s)); "
-                        "use kind 'fosmc' for the other presets")
-    try:
-        gains = preset(preset_name).with_overrides(spec.get("gains", {}))
-    except (TypeError, ValueError) as exc:
-        raise SpecError(f"controller.gains: {exc}") from None
-    if gains.fractional_method not in FRACTIONAL_METHODS:
-        raise SpecError(f"controller.gains.fractional_method must be one of "
-                        f"{FRACTIONAL_METHODS}, got {gains.fractional_method!r}")
-    if not fit_kernels and gains.fractional_method == "soe":
-        gains = dataclasses.replace(gains, fractional_method="full")
-    position = _replace_dataclass(PositionGains(), spec.get("position", {}),
-                                  "controller.position")
-    return FosmcController(model, gains, dt, position, name=f"{kind}:{preset_name}")
+
+def build_controller(spec: dict[str, Any] | ControllerSettings, control_hz: int, *,
+                     model: QuadModel | None = None) -> Controller:
+    """A controller stepping at `control_hz` (Hz) from a spec or its checked settings;
+    `model` is the belief already built from the settings' model overrides, if any."""
+    s = spec if isinstance(spec, ControllerSettings) else controller_settings(spec)
+    entry = CONTROLLERS[s.kind]
+    belief = model if model is not None else model_from_spec(s.model)
+    return entry.build(belief, s.gains, s.position, 1.0 / control_hz, s.name)
 
 
 def build_trajectory(spec: dict[str, Any]) -> Trajectory:

@@ -1,0 +1,41 @@
+"""Classic sliding-mode control: the FOSMC structure with eta*sign(s) switching.
+
+The same sliding surfaces, equivalent control U_eq, position loop and mixer as FOSMC
+(`fosmc_link.control.fosmc`), with the fractional and adaptive parts removed: alpha =
+beta = 0, no fault or disturbance estimates, a pure sign switching term of gain eta per
+channel (z, phi, theta, psi), no boundary layer. The baseline the paper compares
+against (Shi et al. 2020, Figs. 4-5).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+from fosmc_link.control.fosmc.controller import FosmcController
+from fosmc_link.control.fosmc.law import CHANNELS, TUNED, FosmcGains
+from fosmc_link.control.model import QuadModel
+from fosmc_link.control.position_loop import PositionGains
+
+#: the switching gains eta of z (m/s^2), phi, theta, psi (rad/s^2)
+SMC_ETA = (3.0, 20.0, 20.0, 5.0)
+
+
+def classic_smc(g: FosmcGains, eta: tuple[float, float, float, float]) -> FosmcGains:
+    """eta*sign(s): alpha = beta = 0, no adaptation, same surfaces and U_eq as `g`."""
+    new = {}
+    for name, e in zip(CHANNELS, eta, strict=True):
+        ch = g.channel(name)
+        new[name] = replace(ch, lam=e, alpha=0.0, beta=0.0, l_fault=0.0, l_dist=0.0,
+                            boundary_layer=0.0, switching_limit=math.inf,
+                            estimate_limit=(0.0, 0.0))
+    return FosmcGains(**new)
+
+
+#: the one preset: TUNED's surfaces and U_eq with SMC_ETA
+PRESETS: dict[str, FosmcGains] = {"smc": classic_smc(TUNED, SMC_ETA)}
+
+
+def build_smc(model: QuadModel, gains: FosmcGains, position: PositionGains, dt_s: float,
+              name: str) -> FosmcController:
+    return FosmcController(model, gains, dt_s, position, name=name)
