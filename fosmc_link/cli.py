@@ -1,8 +1,9 @@
-"""Command line: `fosmc-link run | compare | control | hover-check`.
+"""Command line: `fosmc-link run | compare | missions | control | hover-check`.
 
     fosmc-link run                       # the built-in default: the paper's Example 2
     fosmc-link run missions/hover-motor-loss.toml --out runs/hover
-    fosmc-link compare missions/comparison.toml --controllers fosmc:tuned,smc,pid
+    fosmc-link compare missions/comparison.toml --controllers fosmc:tuned,smc,pid,pd
+    fosmc-link missions                  # the shipped missions, with their descriptions
     fosmc-link control --config controller.json --bridge 127.0.0.1:14560
 """
 
@@ -129,7 +130,7 @@ def _compare(args: argparse.Namespace) -> int:
     try:
         base = load_mission(args.mission or DEFAULT_MISSION)
         names = (args.controllers.split(",") if args.controllers
-                 else base.raw.get("compare", ["fosmc:tuned", "fosmc:tuned-beta0", "smc", "pid"]))
+                 else list(base.compare) or ["fosmc:tuned", "fosmc:tuned-beta0", "smc", "pid"])
         missions = [(n, base.with_controller(parse_controller(n))) for n in names]
     except MissionError as exc:
         print(f"fosmc-link: {exc}", file=sys.stderr)
@@ -182,9 +183,35 @@ def _compare(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _missions(args: argparse.Namespace) -> int:
+    from fosmc_link.experiment.spec import MissionError, describe, shipped_missions
+
+    shipped = shipped_missions()
+    width = max((len(n) for n in shipped), default=0)
+    for name, path in shipped.items():
+        try:
+            text = describe(path)
+        except MissionError as exc:
+            text = f"(unreadable: {exc})"
+        print(f"{name:<{width}}  {text}".rstrip())
+    return EXIT_OK
+
+
+def package_version() -> str:
+    """The installed distribution's version (importlib.metadata)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("fosmc-link")
+    except PackageNotFoundError:
+        return "unknown (not installed)"
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="fosmc-link", description=__doc__, allow_abbrev=False,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version",
+                        version=f"%(prog)s {package_version()}")
     sub = parser.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", allow_abbrev=False,
                          help="fly a mission end to end (bridge + controller)")
@@ -200,12 +227,15 @@ def main(argv: list[str] | None = None) -> int:
     cmp_ = sub.add_parser("compare", allow_abbrev=False,
                          help="fly one mission with several controllers")
     cmp_.add_argument("mission", nargs="?")
-    cmp_.add_argument("--controllers", help="comma list, e.g. fosmc:tuned,fosmc:paper,smc,pid")
+    cmp_.add_argument("--controllers", help="comma list, e.g. fosmc:tuned,fosmc:paper,smc,pid,pd")
     cmp_.add_argument("--out", type=Path)
     cmp_.add_argument("--in-process", action="store_true")
     cmp_.add_argument("--no-figures", action="store_true")
     cmp_.add_argument("--quiet", action="store_true")
     cmp_.set_defaults(func=_compare)
+    ms = sub.add_parser("missions", allow_abbrev=False,
+                        help="list the shipped missions, one per line, with their description")
+    ms.set_defaults(func=_missions)
     ctl = sub.add_parser("control", allow_abbrev=False,
                          help="the offboard controller process (flies a bridge)")
     from fosmc_link.offboard import add_arguments, control_main

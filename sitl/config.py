@@ -76,7 +76,8 @@ def _address(d: dict, key: str, where: str, default: Address) -> Address:
     return (v[0], v[1])
 
 
-FAULT_KEYS = {"target", "kind", "start_s", "end_s", "rho", "bias", "rate", "stuck_value"}
+#: the keys of a fault table: `Fault`'s fields, stated once there
+FAULT_KEYS = frozenset(f.name for f in dataclasses.fields(Fault))
 
 
 def fault_from_dict(d: dict, where: str) -> Fault:
@@ -146,12 +147,8 @@ class SimConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any], where: str = "sim config") -> SimConfig:
-        allowed = {"duration_s", "physics_hz", "control_hz", "mode", "speed_factor",
-                   "command_timeout_s", "peer_timeout_s", "faults", "disturbance",
-                   "wind_ned_m_s", "turbulence", "seed", "initial", "home",
-                   "terrain_below_home_m", "vehicle", "sim_bind", "gcs_bind", "gcs_target",
-                   "px4_sensors", "failure_injection_enabled", "link", "spin_wait_s"}
-        _check_keys(d, allowed, where)
+        """Check every key and value of `d` (sim.json) and name the bad one."""
+        _check_keys(d, ALLOWED_KEYS, where)
         duration = d.get("duration_s")
         if duration is not None:
             duration = _num(d, "duration_s", where, positive=True)
@@ -163,67 +160,25 @@ class SimConfig:
         mode = d.get("mode", "lockstep")
         if mode not in cls.MODES:
             raise ConfigError(f"{where}: key 'mode' must be one of {cls.MODES}, got {mode!r}")
-        faults_raw = d.get("faults", [])
-        if not isinstance(faults_raw, list):
-            raise ConfigError(f"{where}: key 'faults' must be a list of tables")
-        faults = tuple(fault_from_dict(f, f"{where}: faults[{i}]")
-                       for i, f in enumerate(faults_raw))
-        disturbance = d.get("disturbance", {"kind": "none"})
-        if not isinstance(disturbance, dict):
-            raise ConfigError(f"{where}: key 'disturbance' must be a table")
-        turb = d.get("turbulence", {})
-        if not isinstance(turb, dict):
-            raise ConfigError(f"{where}: key 'turbulence' must be a table")
-        _check_keys(turb, {"kind", "wind_at_20ft_m_s", "severity"}, f"{where}: turbulence")
-        turbulence = (str(turb.get("kind", "none")),
-                      _num(turb, "wind_at_20ft_m_s", f"{where}: turbulence", 0.0, low=0.0),
-                      _num(turb, "severity", f"{where}: turbulence", 3, low=0, integer=True))
-        ini = d.get("initial", {})
-        if not isinstance(ini, dict):
-            raise ConfigError(f"{where}: key 'initial' must be a table")
-        iw = f"{where}: initial"
-        _check_keys(ini, {"position_ned_m", "velocity_ned_m_s", "euler_frd_rad",
-                          "body_rate_frd_rad_s", "on_ground"}, iw)
-        initial = InitialState(
-            position_ned_m=_vec(ini, "position_ned_m", iw, 3, (0.0, 0.0, 0.0)),
-            velocity_ned_m_s=_vec(ini, "velocity_ned_m_s", iw, 3, (0.0, 0.0, 0.0)),
-            euler_frd_rad=_vec(ini, "euler_frd_rad", iw, 3, (0.0, 0.0, 0.0)),
-            body_rate_frd_rad_s=_vec(ini, "body_rate_frd_rad_s", iw, 3, (0.0, 0.0, 0.0)),
-            on_ground=bool(ini.get("on_ground", False)),
-        )
-        home_d = d.get("home", {})
-        hw = f"{where}: home"
-        _check_keys(home_d, {"latitude_deg", "longitude_deg", "altitude_m"}, hw)
-        dh = HomePosition()
-        home = HomePosition(_num(home_d, "latitude_deg", hw, dh.latitude_deg),
-                            _num(home_d, "longitude_deg", hw, dh.longitude_deg),
-                            _num(home_d, "altitude_m", hw, dh.altitude_m))
-        if not -90 < home.latitude_deg < 90 or not -180 <= home.longitude_deg <= 180:
-            raise ConfigError(f"{hw}: latitude must be in (-90, 90), longitude in [-180, 180]")
-        vehicle = d.get("vehicle", {})
-        if not isinstance(vehicle, dict):
-            raise ConfigError(f"{where}: key 'vehicle' must be a table")
+        disturbance = _table(d, "disturbance", where, {"kind": "none"})
+        ini = _table(d, "initial", where)
+        initial = _initial(ini, f"{where}: initial")
+        vehicle = _table(d, "vehicle", where)
         try:
             params = load_params().with_overrides(vehicle)
         except ValueError as exc:
             raise ConfigError(f"{where}: vehicle: {exc}") from None
         gcs_target = d.get("gcs_target", ["127.0.0.1", DEFAULT_GCS_TARGET_PORT])
-        link_d = d.get("link", {})
-        if not isinstance(link_d, dict):
-            raise ConfigError(f"{where}: key 'link' must be a table")
-        try:
-            link = ImpairmentConfig.from_dict(link_d, f"{where}: link")
-        except ValueError as exc:
-            raise ConfigError(str(exc)) from None
         cfg = cls(
             duration_s=duration, physics_hz=physics_hz, control_hz=control_hz, mode=mode,
             speed_factor=_num(d, "speed_factor", where, 1.0, positive=True),
             command_timeout_s=_num(d, "command_timeout_s", where, 0.5, positive=True),
             peer_timeout_s=_num(d, "peer_timeout_s", where, 10.0, positive=True),
-            faults=faults, disturbance=dict(disturbance),
+            faults=_faults(d, where), disturbance=dict(disturbance),
             wind_ned_m_s=_vec(d, "wind_ned_m_s", where, 3, (0.0, 0.0, 0.0)),
-            turbulence=turbulence, seed=_num(d, "seed", where, 0, low=0, integer=True),
-            initial=initial, home=home,
+            turbulence=_turbulence(d, where),
+            seed=_num(d, "seed", where, 0, low=0, integer=True),
+            initial=initial, home=_home(d, where),
             terrain_below_home_m=_num(d, "terrain_below_home_m", where, 0.0, low=0.0),
             vehicle=dict(vehicle),
             sim_bind=_address(d, "sim_bind", where, ("127.0.0.1", DEFAULT_SIM_PORT)),
@@ -233,24 +188,92 @@ class SimConfig:
                 ("127.0.0.1", DEFAULT_GCS_TARGET_PORT)),
             px4_sensors=bool(d.get("px4_sensors", True)),
             failure_injection_enabled=bool(d.get("failure_injection_enabled", False)),
-            link=link,
+            link=_link(d, where),
             spin_wait_s=_num(d, "spin_wait_s", where, 0.002, low=0.0),
         )
-        clearance = cfg.terrain_below_home_m - initial.position_ned_m[2] - params.contact_below_cg_m
-        if not initial.on_ground and clearance < 0 and "position_ned_m" not in ini \
-                and "on_ground" not in ini:
-            # nothing said: the origin is at ground level, so the vehicle rests there
-            cfg = dataclasses.replace(cfg, initial=dataclasses.replace(initial, on_ground=True))
-        elif not initial.on_ground and clearance < 0:
-            raise ConfigError(
-                f"{where}: initial: the vehicle's feet would start {-clearance:.3f} m below the "
-                f"ground (position_ned_m[2] = {initial.position_ned_m[2]:g}, terrain "
-                f"{cfg.terrain_below_home_m:g} m below home): raise it or set on_ground = true")
-        try:  # build the disturbance and turbulence once so their errors surface here
+        cfg = _on_the_ground(cfg, ini, params, where)
+        try:  # build the disturbance once so its errors surface here
             cfg.make_disturbance(params)
         except (TypeError, ValueError) as exc:
             raise ConfigError(f"{where}: disturbance: {exc}") from None
-        if turbulence[0] not in ("none", "dryden", "tustin"):
-            raise ConfigError(f"{where}: turbulence: kind must be none, dryden or tustin, "
-                              f"got {turbulence[0]!r}")
         return cfg
+
+
+ALLOWED_KEYS = {f.name for f in dataclasses.fields(SimConfig)}
+INITIAL_KEYS = {"position_ned_m", "velocity_ned_m_s", "euler_frd_rad", "body_rate_frd_rad_s",
+                "on_ground"}
+TURBULENCE_KINDS = ("none", "dryden", "tustin")
+
+
+def _table(d: dict, key: str, where: str, default: dict | None = None) -> dict:
+    v = d.get(key, {} if default is None else default)
+    if not isinstance(v, dict):
+        raise ConfigError(f"{where}: key '{key}' must be a table")
+    return v
+
+
+def _faults(d: dict, where: str) -> tuple[Fault, ...]:
+    faults_raw = d.get("faults", [])
+    if not isinstance(faults_raw, list):
+        raise ConfigError(f"{where}: key 'faults' must be a list of tables")
+    return tuple(fault_from_dict(f, f"{where}: faults[{i}]") for i, f in enumerate(faults_raw))
+
+
+def _turbulence(d: dict, where: str) -> tuple[str, float, int]:
+    turb = _table(d, "turbulence", where)
+    tw = f"{where}: turbulence"
+    _check_keys(turb, {"kind", "wind_at_20ft_m_s", "severity"}, tw)
+    kind = str(turb.get("kind", "none"))
+    wind = _num(turb, "wind_at_20ft_m_s", tw, 0.0, low=0.0)
+    severity = _num(turb, "severity", tw, 3, low=0, integer=True)
+    if kind not in TURBULENCE_KINDS:
+        raise ConfigError(f"{tw}: kind must be none, dryden or tustin, got {kind!r}")
+    return (kind, wind, severity)
+
+
+def _initial(ini: dict, iw: str) -> InitialState:
+    _check_keys(ini, INITIAL_KEYS, iw)
+    return InitialState(
+        position_ned_m=_vec(ini, "position_ned_m", iw, 3, (0.0, 0.0, 0.0)),
+        velocity_ned_m_s=_vec(ini, "velocity_ned_m_s", iw, 3, (0.0, 0.0, 0.0)),
+        euler_frd_rad=_vec(ini, "euler_frd_rad", iw, 3, (0.0, 0.0, 0.0)),
+        body_rate_frd_rad_s=_vec(ini, "body_rate_frd_rad_s", iw, 3, (0.0, 0.0, 0.0)),
+        on_ground=bool(ini.get("on_ground", False)),
+    )
+
+
+def _home(d: dict, where: str) -> HomePosition:
+    home_d = _table(d, "home", where)
+    hw = f"{where}: home"
+    _check_keys(home_d, {"latitude_deg", "longitude_deg", "altitude_m"}, hw)
+    dh = HomePosition()
+    home = HomePosition(_num(home_d, "latitude_deg", hw, dh.latitude_deg),
+                        _num(home_d, "longitude_deg", hw, dh.longitude_deg),
+                        _num(home_d, "altitude_m", hw, dh.altitude_m))
+    if not -90 < home.latitude_deg < 90 or not -180 <= home.longitude_deg <= 180:
+        raise ConfigError(f"{hw}: latitude must be in (-90, 90), longitude in [-180, 180]")
+    return home
+
+
+def _link(d: dict, where: str) -> ImpairmentConfig:
+    try:
+        return ImpairmentConfig.from_dict(_table(d, "link", where), f"{where}: link")
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
+
+
+def _on_the_ground(cfg: SimConfig, ini: dict, params: AircraftParams, where: str) -> SimConfig:
+    """`cfg` resting on the ground when nothing was said of the start and the origin is
+    below the ground; ConfigError for a start below the ground otherwise."""
+    initial = cfg.initial
+    clearance = cfg.terrain_below_home_m - initial.position_ned_m[2] - params.contact_below_cg_m
+    if not initial.on_ground and clearance < 0 and "position_ned_m" not in ini \
+            and "on_ground" not in ini:
+        # nothing said: the origin is at ground level, so the vehicle rests there
+        return dataclasses.replace(cfg, initial=dataclasses.replace(initial, on_ground=True))
+    if not initial.on_ground and clearance < 0:
+        raise ConfigError(
+            f"{where}: initial: the vehicle's feet would start {-clearance:.3f} m below the "
+            f"ground (position_ned_m[2] = {initial.position_ned_m[2]:g}, terrain "
+            f"{cfg.terrain_below_home_m:g} m below home): raise it or set on_ground = true")
+    return cfg

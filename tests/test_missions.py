@@ -61,7 +61,13 @@ BASE = {"name": "m", "duration_s": 5.0, "trajectory": {"kind": "hover"}}
      "faults\\[0\\].*target"),
     ({"faults": [{"target": "motor1", "kind": "melt", "start_s": 1.0}]}, "faults\\[0\\].*kind"),
     ({"sim": {"physics_hz": 1000, "control_hz": 300}}, "multiple of control_hz"),
-    ({"sim": {"mode": "fast"}}, "key 'mode' must be one of"),
+    ({"sim": {"mode": "fast"}}, "key 'sim.mode' must be one of"),
+    ({"faults": [{"target": "U1", "kind": "loss_of_effectiveness", "start_s": 1.0,
+                  "rho": 1.5}]}, "key 'faults\\[0\\].rho' must be in \\[0, 1\\]"),
+    ({"faults": [{"target": "U1", "kind": "off", "start_s": 1.0, "rh0": 1}]},
+     "key 'faults\\[0\\].rh0' is unknown"),
+    ({"controller": {"kind": "pid", "position": {"kp": 1.0}}}, "unknown key\\(s\\) \\['position'\\]"),
+    ({"controller": {"kind": "lqr"}}, "controller.kind must be one of"),
     ({"controller": {"kind": "fosmc", "preset": "best"}}, "controller.preset must be one of"),
     ({"controller": {"kind": "fosmc", "gains": {"lamda": 1}}}, "unknown gain 'lamda'"),
     ({"controller": {"kind": "fosmc", "gains": {"fractional_method": "fast"}}},
@@ -89,21 +95,41 @@ def test_bad_file_fails_before_any_process_starts(tmp_path):
     assert not (tmp_path / "run").exists()  # nothing was flown
 
 
-def test_checking_a_mission_fits_no_kernel(monkeypatch):
-    """The check builds the controller with full-memory operators: no SOE kernel at all, and
-    so no scipy import, in the process that only checks (issue 7); flying it needs one."""
-    from fosmc_link.control.fosmc import fractional
-    from fosmc_link.control.registry import build_controller
+def test_checking_a_mission_builds_nothing_and_reads_the_vehicle_twice(monkeypatch):
+    """The parent's one check builds no controller, no SimConfig and no vehicle; it reads
+    params.toml twice (the simulated vehicle, the controller's belief) and no more."""
+    import fosmc_aircraft
 
-    def no_kernel(*args):
-        raise AssertionError("a mission check asked for an SOE kernel")
+    from fosmc_link.control.fosmc.controller import FosmcController
+    from fosmc_link.control.pd import PdController
+    from fosmc_link.control.pid import PidController
+    from sitl.config import SimConfig
 
-    monkeypatch.setattr(fractional, "_soe_kernel", no_kernel)
-    monkeypatch.setattr(fractional, "_fit_soe_kernel", no_kernel)
-    mission = load_mission("paper-example-2")
-    assert mission.controller["preset"] == "tuned"
-    with pytest.raises(AssertionError, match="asked for an SOE kernel"):
-        build_controller(mission.controller, mission.control_hz)
+    def built(*args, **kwargs):
+        raise AssertionError("a mission check built a controller or a simulator")
+
+    for cls in (FosmcController, PidController, PdController):
+        monkeypatch.setattr(cls, "__init__", built)
+    monkeypatch.setattr(SimConfig, "from_dict", built)
+    monkeypatch.setattr(SimConfig, "build_vehicle", built)
+    reads = []
+    load_table = fosmc_aircraft.load_table
+    monkeypatch.setattr(fosmc_aircraft, "load_table", lambda *a: reads.append(a) or
+                        load_table(*a))
+    for name in MISSIONS:
+        for controller in ({"kind": "fosmc", "preset": "tuned"}, {"kind": "smc"},
+                           {"kind": "pid"}, {"kind": "pd"}):
+            reads.clear()
+            data = {**mission_from_dict_source(name), "controller": controller}
+            mission = mission_from_dict(data, name)
+            assert mission.controller.kind == controller["kind"]
+            assert len(reads) == 2
+
+
+def mission_from_dict_source(name):
+    import tomllib
+
+    return tomllib.loads(shipped_missions()[name].read_text())
 
 
 def test_missing_file_lists_the_shipped_missions(tmp_path):
@@ -125,3 +151,103 @@ def test_a_helix_flown_past_its_duration_gets_a_note():
                               trajectory={"kind": "paper_helix", "duration_s": 600.0})
     assert mission_notes(matched) == []
     assert mission_notes(prepare_mission("hover-motor-loss", duration_s=600.0)) == []
+
+
+@pytest.mark.parametrize("change, key", [
+    ({"trajectory": {"kind": "hover", "position_m": [0.0, 0.0, "2"]}}, "trajectory.position_m"),
+    ({"initial": {"position_ned_m": [0.0, 0.0, "-2"]}}, "initial.position_ned_m"),
+    ({"disturbance": {"kind": "wind", "wind_ned_m_s": ["1", 0.0, 0.0]}},
+     "disturbance.wind_ned_m_s"),
+    ({"disturbance": {"kind": "constant", "force_ned_n": [0.1, "0", 0]}},
+     "disturbance.force_ned_n"),
+    ({"vehicle": {"inertia_kg_m2": [0.01, "0.01", 0.02]}}, "vehicle.inertia_kg_m2"),
+    ({"controller": {"gains": {"estimate_limit": ["1", 2.0]}}},
+     "controller.gains.estimate_limit"),
+    ({"controller": {"model": {"inertia_kg_m2": [0.01, 0.01, True]}}},
+     "controller.model.inertia_kg_m2"),
+    ({"trajectory": {"kind": "waypoints", "points_m": [[0, 0, 2], [1, "0", 2]]}},
+     "trajectory.points_m"),
+])
+def test_every_vector_field_refuses_strings(change, key):
+    """One rule for every vector of a mission: a list of finite numbers, no strings or
+    booleans (a string used to pass in a trajectory and fail in [initial])."""
+    with pytest.raises(MissionError, match=f"key '{key}' must be a list of") as info:
+        mission_from_dict({**BASE, **change}, "missions/bad.toml")
+    assert "missions/bad.toml" in str(info.value)
+
+
+def test_with_changes_by_dotted_path():
+    m = load_mission("paper-example-2")
+    changed = m.with_changes({"faults[0].rho": 0.3, "vehicle.mass_kg": 0.6,
+                              "controller": {"kind": "pid"}, "sim.link.delay_s": 0.01,
+                              "trajectory.duration_s": 30.0})
+    assert changed.faults[0].rho == 0.3 and m.faults[0].rho == 0.7  # a new mission
+    assert changed.aircraft.mass_kg == 0.6 and changed.vehicle == {"mass_kg": 0.6}
+    assert changed.label() == ("pid", "default") and changed.controller.position is None
+    assert changed.sim.link.delay_s == 0.01
+    assert changed.trajectory.params == {"duration_s": 30.0}
+    assert changed.sim_config(sim_port=0, gcs_port=0, gcs_target=None)["faults"][0]["rho"] \
+        == 0.3
+    # a gain's own dotted key stays whole
+    tuned = m.with_changes({"controller.gains.phi.lam": 4.0})
+    assert tuned.controller.gains == {"phi.lam": 4.0}
+    assert tuned.settings.gains.phi.lam == 4.0 and tuned.settings.gains.theta.lam == 5.0
+    # the same errors as a bad file, naming the path
+    with pytest.raises(MissionError, match="key 'faults\\[0\\].rho' must be in"):
+        m.with_changes({"faults[0].rho": 1.5})
+    with pytest.raises(MissionError, match="'faults' has 1 entry, no \\[3\\]"):
+        m.with_changes({"faults[3].rho": 0.5})
+    with pytest.raises(MissionError, match="key 'sim.physic_hz' is unknown"):
+        m.with_changes({"sim.physic_hz": 500})
+    with pytest.raises(MissionError, match="key 'wrold.terrain_below_home_m' is unknown"):
+        m.with_changes({"wrold.terrain_below_home_m": 5.0})
+    with pytest.raises(MissionError, match="no 'expect' to index|'expect' has 0 entries"):
+        m.with_changes({"expect[0]": 1.0})
+
+
+@pytest.mark.parametrize("name", MISSIONS)
+def test_to_dict_round_trips_with_defaults_filled(name):
+    import json
+
+    m = load_mission(name)
+    d = json.loads(json.dumps(m.to_dict()))
+    assert mission_from_dict(d, m.source) == m
+    assert d["sim"]["physics_hz"] == 1000 and d["sim"]["link"]["loss_pct"] == 0.0
+    assert d["controller"]["preset"] == "tuned" and "home_latitude_deg" in d["world"]
+    assert set(d["faults"][0]) == {"target", "kind", "start_s", "end_s", "rho", "bias",
+                                   "rate", "stuck_value"} if d["faults"] else True
+
+
+def test_the_processes_get_the_resolved_spec():
+    """sim.json and controller.json hold the checked spec, every default written out: the
+    bridge's SimConfig is the one the spec describes."""
+    from sitl.config import SimConfig
+
+    m = load_mission("wind-turbulence")
+    sim = SimConfig.from_dict(m.sim_config(sim_port=0, gcs_port=0, gcs_target=None))
+    assert sim.turbulence == ("dryden", 3.0, 3) and sim.wind_ned_m_s == (2.1, 2.1, 0.0)
+    assert sim.initial.position_ned_m == (0.0, 0.0, -2.0) and not sim.initial.on_ground
+    ground = mission_from_dict(BASE, "m.toml")  # the origin, nothing said: on the ground
+    assert ground.sim_config(sim_port=0, gcs_port=0, gcs_target=None)["initial"][
+        "on_ground"] is True
+    cfg = m.controller_config()
+    assert cfg["controller"] == {"kind": "fosmc", "preset": "tuned", "gains": {},
+                                 "position": {}, "model": {}}
+    assert cfg["control_hz"] == 250 and cfg["peer_timeout_s"] == 10.0
+
+
+def test_cli_version_and_missions(capsys):
+    from importlib.metadata import version
+
+    from fosmc_link.cli import main
+
+    with pytest.raises(SystemExit) as info:
+        main(["--version"])
+    assert info.value.code == 0
+    assert capsys.readouterr().out.strip() == f"fosmc-link {version('fosmc-link')}"
+    assert main(["missions"]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert [line.split()[0] for line in lines] == MISSIONS
+    by_name = {line.split()[0]: line.split(None, 1)[1] for line in lines}
+    assert by_name["hover-motor-loss"] == ("Hover at 2 m; the front motor loses 50 % of its "
+                                           "effectiveness at t = 10 s.")

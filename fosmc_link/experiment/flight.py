@@ -19,6 +19,7 @@ summary.json and the figures.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -34,14 +35,13 @@ from typing import Any
 
 import numpy as np
 
-from fosmc_link.control.registry import build_controller, build_trajectory, model_from_spec
+from fosmc_link.control.registry import build_controller, build_trajectory
 from fosmc_link.experiment.plots import write_figures
 from fosmc_link.experiment.result import FlightResult
 from fosmc_link.experiment.spec import Mission, load_mission
 from fosmc_link.protocol.csvfloats import CsvError, read_log
 from fosmc_link.protocol.ids import EXIT_INTERRUPTED, EXIT_VEHICLE_LOST
 from fosmc_link.protocol.logs import BRIDGE_SERIES, BRIDGE_TEXT_COLUMNS, SERIES
-from sitl.aircraft import load_params
 
 #: how long a run waits for the bridge to end a flight its controller gave up, before it
 #: stops the bridge itself (the controller's MAV_CMD_DO_FLIGHTTERMINATION may be lost)
@@ -99,7 +99,7 @@ def merge_logs(controller_csv: Path, bridge_csv: Path, meta: dict[str, Any]) -> 
 # -- expectations ---------------------------------------------------------------------
 def evaluate(result: FlightResult, mission: Mission) -> tuple[dict[str, Any], list[str]]:
     """The figures of summary.json and the list of broken expectations (one line each)."""
-    e = mission.expect
+    e = mission.expect.to_dict()
     start = e.get("metrics_from_s", 5.0 if mission.duration_s > 10 else 0.0)
     metrics = result.metrics(start)
     failures: list[str] = []
@@ -134,8 +134,8 @@ def evaluate(result: FlightResult, mission: Mission) -> tuple[dict[str, Any], li
                             f"expected {e['recover_within_s']:g} s")
     if onsets:
         metrics.update(fault_estimate_figures(
-            result, onsets[0], true_mass_kg=load_params().with_overrides(mission.vehicle).mass_kg,
-            believed_mass_kg=model_from_spec(mission.controller.get("model")).mass_kg))
+            result, onsets[0], true_mass_kg=mission.aircraft.mass_kg,  # type: ignore[union-attr]
+            believed_mass_kg=mission.belief.mass_kg))  # type: ignore[union-attr]
         if "fault_estimate_rel_error" in e:
             within = metrics["fault_estimate_first_within_10pct_s"]
             limit = e.get("fault_estimate_within_s", math.inf)
@@ -177,8 +177,9 @@ def write_report(result: FlightResult, mission: Mission, out_dir: Path, *,
         "duration_s": mission.duration_s, "seed": mission.seed,
         "real_time_factor": result.meta.get("real_time_factor"),
         **metrics, "vehicle_lost": result.meta.get("vehicle_lost"),
-        "expect": mission.expect, "passed": not failures, "failures": failures,
-        "faults": mission.faults, "disturbance": mission.disturbance,
+        "expect": mission.expect.to_dict(), "passed": not failures, "failures": failures,
+        "faults": [dataclasses.asdict(f) for f in mission.faults],
+        "disturbance": mission.disturbance.to_dict(),
     }
     for k in ("bridge", "controller_process"):
         if k in result.meta:
@@ -236,8 +237,8 @@ def controller_command(mission: Mission, out_dir: Path, ports_file: Path) -> lis
            str(out_dir / "controller.json"), "--bridge-ports-file", str(ports_file),
            "--log", str(out_dir / "controller.csv"),
            "--summary", str(out_dir / "controller_summary.json"),
-           "--peer-timeout", str(mission.sim.get("peer_timeout_s", 10.0))]
-    if mission.sim.get("mode", "lockstep") == "realtime":
+           "--peer-timeout", str(mission.sim.peer_timeout_s)]
+    if mission.sim.mode == "realtime":
         # a state per tick of the wall clock: polling for 2 ms of each 4 ms tick would cost
         # half a core (the bridge does not poll in real time either), and the wake-up from
         # select, about 50 us, is nothing against the tick
@@ -245,78 +246,105 @@ def controller_command(mission: Mission, out_dir: Path, ports_file: Path) -> lis
     return cmd
 
 
-def fly_over_mavlink(mission: Mission, out_dir: Path, *, gcs_target: int | None = None,
-                     progress: Callable[[float], None] | None = None,
-                     timeout_s: float | None = None,
-                     signing_key: bytes | None = None) -> FlightResult:
+def write_inputs(mission: Mission, out_dir: Path, gcs_target: int | None) -> Path:
+    """sim.json and controller.json, the checked spec each process is given; returns the
+    path of the ports file the bridge will write."""
     out_dir.mkdir(parents=True, exist_ok=True)
     # port 0: the bridge lets the OS choose and reports what it got (no race for a port)
     (out_dir / "sim.json").write_text(json.dumps(
         mission.sim_config(sim_port=0, gcs_port=0, gcs_target=gcs_target), indent=2))
+    (out_dir / "controller.json").write_text(json.dumps(mission.controller_config(), indent=2))
     ports_file = out_dir / "ports.json"
     ports_file.unlink(missing_ok=True)
-    (out_dir / "controller.json").write_text(json.dumps(mission.controller_config(), indent=2))
-    py = sys.executable
-    bridge_cmd = [py, "-m", "sitl.bridge", "--config", str(out_dir / "sim.json"),
-                  "--tlog", str(out_dir / "flight.tlog"), "--csv", str(out_dir / "bridge.csv"),
-                  "--summary", str(out_dir / "bridge_summary.json"),
-                  "--ports-file", str(ports_file)]
-    limit = timeout_s if timeout_s is not None else 120.0 + 5.0 * mission.duration_s
+    return ports_file
+
+
+def bridge_command(out_dir: Path, ports_file: Path) -> list[str]:
+    """The bridge's command line for a flight in `out_dir` (its sim.json written)."""
+    return [sys.executable, "-m", "sitl.bridge", "--config", str(out_dir / "sim.json"),
+            "--tlog", str(out_dir / "flight.tlog"), "--csv", str(out_dir / "bridge.csv"),
+            "--summary", str(out_dir / "bridge_summary.json"), "--ports-file", str(ports_file)]
+
+
+def _raise_if_failed(bridge: subprocess.Popen, ctl: subprocess.Popen, out_dir: Path) -> None:
+    """A FlightError for a process that ended in error while the flight is running."""
+    for p, name in ((bridge, "bridge"), (ctl, "controller")):
+        code = p.poll()
+        if p is bridge and code == EXIT_VEHICLE_LOST:
+            continue  # told by the controller, which exits 5 in a moment
+        if code not in (None, 0):
+            raise FlightError(f"the {name} exited with code {code}: "
+                              f"{_tail(out_dir / (name + '.log'))}")
+
+
+def _watch(procs: list[subprocess.Popen], out_dir: Path, limit_s: float, duration_s: float,
+           progress: Callable[[float], None] | None) -> None:
+    """Wait for both processes to end (or the controller to lose the vehicle), within
+    `limit_s` of wall time; FlightError for a process that fails."""
+    bridge, ctl = procs
     wall0 = time.perf_counter()
-    procs: list[subprocess.Popen] = []
-    try:
-        procs.append(_spawn(bridge_cmd, out_dir / "bridge.log", signing_key))
-        # at once, not after the bridge has bound: the controller reads the port from the
-        # bridge's ports file once its own start-up is done, so the two start-ups overlap
-        procs.append(_spawn(controller_command(mission, out_dir, ports_file),
-                            out_dir / "controller.log", signing_key))
-        bridge, ctl = procs
-        while True:
-            codes = [p.poll() for p in procs]
-            if all(c is not None for c in codes):
-                break
-            if codes[1] == EXIT_VEHICLE_LOST:  # the flight is over: the controller told
-                try:                            # the bridge, which ends it too
-                    bridge.wait(BRIDGE_END_WAIT_S)
-                except subprocess.TimeoutExpired:  # the telling was lost: stop it
-                    _stop([bridge])
-                break
-            for p, name, log in ((bridge, "bridge", "bridge.log"),
-                                 (ctl, "controller", "controller.log")):
-                code = p.poll()
-                if p is bridge and code == EXIT_VEHICLE_LOST:
-                    continue  # told by the controller, which exits 5 in a moment
-                if code not in (None, 0):
-                    raise FlightError(f"the {name} exited with code {code}: "
-                                      f"{_tail(out_dir / log)}")
-            if time.perf_counter() - wall0 > limit:
-                raise FlightError(f"flight did not finish within {limit:g} s of wall time")
-            if progress is not None:
-                progress(_progress_of(out_dir / "controller.csv", mission.duration_s))
-            running = [p for p in procs if p.poll() is None]
-            if running:  # returns as soon as it exits: the wall time is not rounded up
-                try:
-                    running[-1].wait(timeout=0.1)
-                except subprocess.TimeoutExpired:
-                    pass
-    except KeyboardInterrupt:
-        _stop(procs)
-        raise
-    except BaseException:
-        _stop(procs)
-        raise
-    wall = time.perf_counter() - wall0
+    while True:
+        codes = [p.poll() for p in procs]
+        if all(c is not None for c in codes):
+            return
+        if codes[1] == EXIT_VEHICLE_LOST:  # the flight is over: the controller told
+            try:                            # the bridge, which ends it too
+                bridge.wait(BRIDGE_END_WAIT_S)
+            except subprocess.TimeoutExpired:  # the telling was lost: stop it
+                _stop([bridge])
+            return
+        _raise_if_failed(bridge, ctl, out_dir)
+        if time.perf_counter() - wall0 > limit_s:
+            raise FlightError(f"flight did not finish within {limit_s:g} s of wall time")
+        if progress is not None:
+            progress(_progress_of(out_dir / "controller.csv", duration_s))
+        running = [p for p in procs if p.poll() is None]
+        if running:  # returns as soon as it exits: the wall time is not rounded up
+            try:
+                running[-1].wait(timeout=0.1)
+            except subprocess.TimeoutExpired:
+                pass
+
+
+def _check_exits(procs: list[subprocess.Popen], out_dir: Path) -> bool:
+    """Whether the vehicle was lost; FlightError if a process ended otherwise than OK or
+    as a lost vehicle lets it."""
     lost = procs[1].returncode == EXIT_VEHICLE_LOST
     # after a lost vehicle, how each may end: the controller with its code, the bridge
     # told to end the flight, or stopped by _stop if the parent came first
     ends_when_lost = {"bridge": (EXIT_VEHICLE_LOST, EXIT_INTERRUPTED,
                                  -signal.SIGTERM),  # _stop's signal in the bridge's exit
                       "controller": (EXIT_VEHICLE_LOST,)}
-    for name in ("bridge", "controller"):
-        code = procs[0 if name == "bridge" else 1].returncode
+    for name, p in zip(("bridge", "controller"), procs, strict=True):
+        code = p.returncode
         if code != 0 and not (lost and code in ends_when_lost[name]):
             raise FlightError(f"the {name} exited with code {code}: "
                               f"{_tail(out_dir / (name + '.log'))}")
+    return lost
+
+
+def fly_over_mavlink(mission: Mission, out_dir: Path, *, gcs_target: int | None = None,
+                     progress: Callable[[float], None] | None = None,
+                     timeout_s: float | None = None,
+                     signing_key: bytes | None = None) -> FlightResult:
+    """Fly `mission` as two processes over UDP; the merged logs of both."""
+    ports_file = write_inputs(mission, out_dir, gcs_target)
+    limit = timeout_s if timeout_s is not None else 120.0 + 5.0 * mission.duration_s
+    wall0 = time.perf_counter()
+    procs: list[subprocess.Popen] = []
+    try:
+        procs.append(_spawn(bridge_command(out_dir, ports_file), out_dir / "bridge.log",
+                            signing_key))
+        # at once, not after the bridge has bound: the controller reads the port from the
+        # bridge's ports file once its own start-up is done, so the two start-ups overlap
+        procs.append(_spawn(controller_command(mission, out_dir, ports_file),
+                            out_dir / "controller.log", signing_key))
+        _watch(procs, out_dir, limit, mission.duration_s, progress)
+    except BaseException:  # Ctrl-C included: no child outlives the run
+        _stop(procs)
+        raise
+    wall = time.perf_counter() - wall0
+    lost = _check_exits(procs, out_dir)
     controller_summary = json.loads((out_dir / "controller_summary.json").read_text())
     meta = {"transport": "mavlink-udp", "wall_time_s": wall,
             "real_time_factor": (controller_summary["t_end_s"] if lost
@@ -345,8 +373,9 @@ def fly_in_process(mission: Mission,
 
     sim = SimConfig.from_dict(mission.sim_config(sim_port=0, gcs_port=0, gcs_target=None),
                               mission.source)
-    controller = build_controller(mission.controller, mission.control_hz)
-    return fly(sim, controller, build_trajectory(mission.trajectory), progress)
+    controller = build_controller(mission.settings or mission.controller.to_dict(),
+                                  mission.control_hz, model=mission.belief)
+    return fly(sim, controller, build_trajectory(mission.trajectory.to_dict()), progress)
 
 
 def default_out_dir(mission: Mission, root: Path = Path("runs")) -> Path:

@@ -1,12 +1,16 @@
 """Mission files (TOML): what to fly, on what, with which faults, and what must hold.
 
-`load_mission` validates the whole file before any process starts; every error
-names the file, the key and what was expected. README ("Mission files") is the
-reference for the keys.
+A mission is a typed spec (`Mission`, frozen dataclasses), checked once, in the parent,
+by `mission_from_dict`; every error names the file, the key path (`faults[0].rho`) and
+what was expected. The two processes get the checked spec as JSON (sim.json for the
+bridge, controller.json for the controller) and build from it without checking again.
+`Mission.with_changes({"faults[0].rho": 0.3})` is a campaign's way to vary one.
+README ("Mission files") is the reference for the keys.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -14,197 +18,298 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from fosmc_link.control.registry import (
-    SpecError,
-    build_controller,
-    build_trajectory,
-    controller_label,
-)
+from fosmc_link.control.model import QuadModel
+from fosmc_link.control.registry import ControllerSettings
+from fosmc_link.experiment import spec_check as check
+from fosmc_link.experiment.spec_check import MissionError
+from sitl.aircraft import AircraftParams
+from sitl.faults import Fault
+from sitl.impairment import ImpairmentConfig
+from sitl.plant import HomePosition
 
-TOP_KEYS = {"name", "description", "duration_s", "seed", "sim", "world", "vehicle", "initial",
-            "controller", "trajectory", "faults", "disturbance", "expect", "compare"}
-SIM_KEYS = {"physics_hz", "control_hz", "mode", "speed_factor", "command_timeout_s",
-            "peer_timeout_s", "px4_sensors", "failure_injection_enabled", "link"}
-WORLD_KEYS = {"home_latitude_deg", "home_longitude_deg", "home_altitude_m",
-              "terrain_below_home_m"}
-DISTURBANCE_KINDS = ("none", "sinusoid", "constant", "gust", "wind", "turbulence")
-EXPECT_KEYS = {
-    "rms_position_error_m", "max_position_error_m", "rms_attitude_error_rad",
-    "max_altitude_deviation_m", "max_chattering_u1_n_s", "metrics_from_s",
-    "max_position_error_after_s", "fault_estimate_rel_error", "fault_estimate_within_s",
-    "recover_within_m", "recover_within_s",
-}
+__all__ = ["DEFAULT_MISSION", "Mission", "MissionError", "load_mission", "mission_from_dict",
+           "mission_notes", "prepare_mission", "shipped_missions"]
+
 DEFAULT_MISSION = "paper-example-2"
+_HOME = HomePosition()
 
 
-class MissionError(ValueError):
-    """A mission file that cannot be flown: names the file, the key and what was expected."""
+@dataclass(frozen=True)
+class SimSpec:
+    """How the bridge runs: rates (Hz), clock mode, timeouts (s), link impairments."""
+
+    physics_hz: int = 1000
+    control_hz: int = 250
+    mode: str = "lockstep"
+    speed_factor: float = 1.0
+    command_timeout_s: float = 0.5
+    peer_timeout_s: float = 10.0
+    px4_sensors: bool = True
+    failure_injection_enabled: bool = False
+    link: ImpairmentConfig = ImpairmentConfig()
 
 
-def _where(path: str, key: str) -> str:
-    return f"{path}: key '{key}'"
+@dataclass(frozen=True)
+class WorldSpec:
+    """The NED origin (WGS84 degrees, metres AMSL) and the terrain below it (m)."""
+
+    home_latitude_deg: float = _HOME.latitude_deg
+    home_longitude_deg: float = _HOME.longitude_deg
+    home_altitude_m: float = _HOME.altitude_m
+    terrain_below_home_m: float = 0.0
 
 
-def _number(v: Any, path: str, key: str, *, positive: bool = False, low: float | None = None,
-            integer: bool = False) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise MissionError(f"{_where(path, key)} must be a finite number, got {v!r}")
-    if integer and int(v) != v:
-        raise MissionError(f"{_where(path, key)} must be an integer, got {v!r}")
-    if positive and v <= 0:
-        raise MissionError(f"{_where(path, key)} must be > 0, got {v!r}")
-    if low is not None and v < low:
-        raise MissionError(f"{_where(path, key)} must be >= {low}, got {v!r}")
-    return int(v) if integer else float(v)
+@dataclass(frozen=True)
+class InitialSpec:
+    """The start (NED/FRD). position None: the origin, resting on the ground if the ground
+    is there; on_ground None: resting there only then."""
+
+    position_ned_m: tuple[float, float, float] | None = None
+    velocity_ned_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    euler_frd_rad: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    body_rate_frd_rad_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    on_ground: bool | None = None
 
 
-def _table(d: dict, key: str, path: str, allowed: set[str] | None = None) -> dict:
-    v = d.get(key, {})
-    if not isinstance(v, dict):
-        raise MissionError(f"{_where(path, key)} must be a table, got {v!r}")
-    if allowed is not None:
-        unknown = sorted(set(v) - allowed)
-        if unknown:
-            raise MissionError(f"{_where(path, key + '.' + unknown[0])} is unknown; "
-                               f"[{key}] takes {sorted(allowed)}")
-    return v
+@dataclass(frozen=True)
+class ControllerSpec:
+    """Which controller flies (control.registry), its preset and its overrides."""
+
+    kind: str = "fosmc"
+    preset: str = "tuned"
+    gains: dict[str, Any] = field(default_factory=dict)
+    position: dict[str, Any] | None = field(default_factory=dict)  # None: the kind takes none
+    model: dict[str, Any] = field(default_factory=dict)  # the controller's belief (QuadModel)
+
+    def to_dict(self) -> dict[str, Any]:
+        d: dict[str, Any] = {"kind": self.kind, "preset": self.preset, "gains": self.gains}
+        if self.position is not None:
+            d["position"] = self.position
+        d["model"] = self.model
+        return check.plain(d)
+
+
+@dataclass(frozen=True)
+class TrajectorySpec:
+    """The reference (control.trajectories): its kind and its parameters as given."""
+
+    kind: str
+    params: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        return check.plain({"kind": self.kind, **self.params})
+
+
+@dataclass(frozen=True)
+class DisturbanceSpec:
+    """sitl.disturbances' kinds (sinusoid, constant, gust), or a steady wind (NED, m/s),
+    or a wind with JSBSim turbulence; `params` as the kind takes them, defaults filled."""
+
+    kind: str = "none"
+    params: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        return check.plain({"kind": self.kind, **self.params})
+
+
+@dataclass(frozen=True)
+class ExpectSpec:
+    """What must hold (flight.evaluate); None: not asked. Metres, radians, seconds."""
+
+    rms_position_error_m: float | None = None
+    max_position_error_m: float | None = None
+    rms_attitude_error_rad: float | None = None
+    max_altitude_deviation_m: float | None = None
+    max_chattering_u1_n_s: float | None = None
+    metrics_from_s: float | None = None
+    max_position_error_after_s: float | None = None
+    fault_estimate_rel_error: float | None = None
+    fault_estimate_within_s: float | None = None
+    recover_within_m: float | None = None
+    recover_within_s: float | None = None
+
+    def to_dict(self) -> dict[str, float]:
+        """The limits given, by key (summary.json's "expect")."""
+        return {k: v for k, v in dataclasses.asdict(self).items() if v is not None}
 
 
 @dataclass(frozen=True)
 class Mission:
+    """A checked mission. Build one with `mission_from_dict` or `load_mission`."""
+
     name: str
     duration_s: float
-    seed: int
-    sim: dict[str, Any]
-    world: dict[str, Any]
-    vehicle: dict[str, Any]
-    initial: dict[str, Any]
-    controller: dict[str, Any]
-    trajectory: dict[str, Any]
-    faults: list[dict[str, Any]]
-    disturbance: dict[str, Any]
-    expect: dict[str, float]
-    source: str = "<dict>"
+    trajectory: TrajectorySpec
+    seed: int = 0
     description: str = ""
-    raw: dict[str, Any] = field(default_factory=dict, repr=False)
+    sim: SimSpec = SimSpec()
+    world: WorldSpec = WorldSpec()
+    vehicle: dict[str, Any] = field(default_factory=dict)  # AircraftParams overrides (truth)
+    initial: InitialSpec = InitialSpec()
+    controller: ControllerSpec = ControllerSpec()
+    faults: tuple[Fault, ...] = ()
+    disturbance: DisturbanceSpec = DisturbanceSpec()
+    expect: ExpectSpec = ExpectSpec()
+    compare: tuple[str, ...] = ()  # `fosmc-link compare`'s default controllers
+    source: str = field(default="<dict>", compare=False)
+    #: what the check resolved, for the parent's own use (not part of the spec)
+    aircraft: AircraftParams | None = field(default=None, compare=False, repr=False)
+    belief: QuadModel | None = field(default=None, compare=False, repr=False)
+    settings: ControllerSettings | None = field(default=None, compare=False, repr=False)
 
     @property
     def control_hz(self) -> int:
-        return int(self.sim.get("control_hz", 250))
+        return self.sim.control_hz
 
     @property
     def physics_hz(self) -> int:
-        return int(self.sim.get("physics_hz", 1000))
+        return self.sim.physics_hz
 
     @property
     def fault_onsets_s(self) -> list[float]:
-        return sorted({float(f["start_s"]) for f in self.faults})
+        return sorted({float(f.start_s) for f in self.faults})
 
     def label(self) -> tuple[str, str]:
-        return controller_label(self.controller)
+        """(kind, preset) of the controller, as summary.json names it."""
+        return self.controller.kind, self.controller.preset
+
+    def to_dict(self) -> dict[str, Any]:
+        """The resolved spec (defaults filled) as plain JSON-able data;
+        `mission_from_dict(m.to_dict())` gives `m` back."""
+        return {
+            "name": self.name, "description": self.description,
+            "duration_s": self.duration_s, "seed": self.seed,
+            "sim": check.plain(dataclasses.asdict(self.sim)),
+            "world": dataclasses.asdict(self.world), "vehicle": check.plain(self.vehicle),
+            "initial": check.plain(dataclasses.asdict(self.initial)),
+            "controller": self.controller.to_dict(), "trajectory": self.trajectory.to_dict(),
+            "faults": [dataclasses.asdict(f) for f in self.faults],
+            "disturbance": self.disturbance.to_dict(), "expect": self.expect.to_dict(),
+            "compare": list(self.compare),
+        }
+
+    def with_changes(self, changes: dict[str, Any]) -> Mission:
+        """A new checked mission with values replaced by dotted path: {"faults[0].rho": 0.3,
+        "vehicle.mass_kg": 0.6, "controller": {...}}. A path into nothing raises
+        MissionError naming it; a bad value raises it as a bad file would."""
+        data = self.to_dict()
+        for path, value in changes.items():
+            check.set_path(data, path, value, self.source)
+        return mission_from_dict(data, self.source)
 
     def with_controller(self, spec: dict[str, Any]) -> Mission:
-        raw = dict(self.raw)
-        raw["controller"] = spec
-        return mission_from_dict(raw, self.source)
+        return self.with_changes({"controller": spec})
+
+    def resolved_initial(self) -> dict[str, Any]:
+        """`initial` with nothing left to decide: the origin and whether the vehicle rests
+        on the ground (it does when it says so, or when nothing is said and the origin is
+        below the ground), as sitl.plant.InitialState takes it."""
+        ini = dataclasses.asdict(self.initial)
+        on_ground = ini["on_ground"]
+        if ini["position_ned_m"] is None:
+            ini["position_ned_m"] = (0.0, 0.0, 0.0)
+            if on_ground is None:
+                on_ground = check.ground_clearance(
+                    self.source, self.aircraft or check.load_params(),
+                    self.world.terrain_below_home_m, None, None) < 0
+        ini["on_ground"] = bool(on_ground)
+        return check.plain(ini)
 
     def sim_config(self, *, sim_port: int, gcs_port: int, gcs_target: int | None) -> dict:
-        """The bridge's configuration (sitl.config.SimConfig.from_dict) for this mission."""
-        d = dict(self.disturbance)
-        kind = d.pop("kind", "none")
-        wind = (0.0, 0.0, 0.0)
+        """The bridge's configuration (sim.json; sitl.config.SimConfig.from_dict)."""
+        d = self.disturbance
+        wind = d.params["wind_ned_m_s"] if d.kind in ("wind", "turbulence") else (0.0,) * 3
         turbulence: dict[str, Any] = {}
         disturbance: dict[str, Any] = {"kind": "none"}
-        if kind == "wind":
-            wind = tuple(d.get("wind_ned_m_s", (0.0, 0.0, 0.0)))  # type: ignore[assignment]
-        elif kind == "turbulence":
-            wind = tuple(d.get("wind_ned_m_s", (0.0, 0.0, 0.0)))  # type: ignore[assignment]
-            turbulence = {"kind": d.get("model", "dryden"),
-                          "wind_at_20ft_m_s": d.get("wind_at_20ft_m_s", 5.0),
-                          "severity": d.get("severity", 3)}
-        elif kind != "none":
-            disturbance = {"kind": kind, **d}
+        if d.kind == "turbulence":
+            p = d.params
+            turbulence = {"kind": p["model"], "wind_at_20ft_m_s": p["wind_at_20ft_m_s"],
+                          "severity": p["severity"]}
+        elif d.kind not in ("none", "wind"):
+            disturbance = d.to_dict()
+        w = self.world
         return {
-            "duration_s": self.duration_s, **self.sim, "faults": self.faults,
-            "disturbance": disturbance, "wind_ned_m_s": list(wind), "turbulence": turbulence,
-            "seed": self.seed, "initial": self.initial,
-            "home": {k2: self.world[k1] for k1, k2 in (
-                ("home_latitude_deg", "latitude_deg"), ("home_longitude_deg", "longitude_deg"),
-                ("home_altitude_m", "altitude_m")) if k1 in self.world},
-            "terrain_below_home_m": self.world.get("terrain_below_home_m", 0.0),
-            "vehicle": self.vehicle,
+            "duration_s": self.duration_s, **check.plain(dataclasses.asdict(self.sim)),
+            "faults": [dataclasses.asdict(f) for f in self.faults],
+            "disturbance": disturbance, "wind_ned_m_s": [float(x) for x in wind],
+            "turbulence": turbulence, "seed": self.seed, "initial": self.resolved_initial(),
+            "home": {"latitude_deg": w.home_latitude_deg, "longitude_deg": w.home_longitude_deg,
+                     "altitude_m": w.home_altitude_m},
+            "terrain_below_home_m": w.terrain_below_home_m,
+            "vehicle": check.plain(self.vehicle),
             "sim_bind": ["127.0.0.1", sim_port], "gcs_bind": ["127.0.0.1", gcs_port],
             "gcs_target": None if gcs_target is None else ["127.0.0.1", gcs_target],
         }
 
     def controller_config(self) -> dict:
-        return {"controller": self.controller, "trajectory": self.trajectory,
-                "control_hz": self.control_hz,
-                "peer_timeout_s": float(self.sim.get("peer_timeout_s", 10.0))}
+        """The controller process's configuration (controller.json; offboard.load_config)."""
+        return {"controller": self.controller.to_dict(), "trajectory": self.trajectory.to_dict(),
+                "control_hz": self.control_hz, "peer_timeout_s": self.sim.peer_timeout_s}
+
+
+TOP_KEYS = {"name", "description", "duration_s", "seed", "sim", "world", "vehicle", "initial",
+            "controller", "trajectory", "faults", "disturbance", "expect", "compare"}
 
 
 def mission_from_dict(data: dict[str, Any], path: str = "<dict>") -> Mission:
+    """The one check of a mission: every key and value, every part resolved (no process,
+    no controller or vehicle built). Raises MissionError naming `path` and the key."""
+    if not isinstance(data, dict):
+        raise MissionError(f"{path}: a mission must be a table, got {data!r}")
     unknown = sorted(set(data) - TOP_KEYS)
     if unknown:
-        raise MissionError(f"{_where(path, unknown[0])} is unknown; a mission takes "
+        raise MissionError(f"{path}: key '{unknown[0]}' is unknown; a mission takes "
                            f"{sorted(TOP_KEYS)}")
     for key in ("name", "duration_s", "trajectory"):
         if key not in data:
             raise MissionError(f"{path}: missing key '{key}'")
     name = data["name"]
     if not isinstance(name, str) or not name or "/" in name:
-        raise MissionError(f"{_where(path, 'name')} must be a non-empty string without '/'")
-    duration = _number(data["duration_s"], path, "duration_s", positive=True)
-    seed = _number(data.get("seed", 0), path, "seed", low=0, integer=True)
-    sim = _table(data, "sim", path, SIM_KEYS)
-    world = _table(data, "world", path, WORLD_KEYS)
-    vehicle = _table(data, "vehicle", path)
-    initial = _table(data, "initial", path)
-    controller = _table(data, "controller", path)
-    trajectory = _table(data, "trajectory", path)
-    disturbance = _table(data, "disturbance", path) or {"kind": "none"}
-    expect = _table(data, "expect", path, EXPECT_KEYS)
-    faults = data.get("faults", [])
-    if not isinstance(faults, list) or not all(isinstance(f, dict) for f in faults):
-        raise MissionError(f"{_where(path, 'faults')} must be an array of tables ([[faults]])")
-    if disturbance.get("kind", "none") not in DISTURBANCE_KINDS:
-        raise MissionError(f"{_where(path, 'disturbance.kind')} must be one of "
-                           f"{DISTURBANCE_KINDS}, got {disturbance.get('kind')!r}")
-    for k, v in expect.items():
-        _number(v, path, f"expect.{k}", low=0.0)
-    mission = Mission(
-        name=name, duration_s=duration, seed=int(seed), sim=dict(sim), world=dict(world),
-        vehicle=dict(vehicle), initial=dict(initial), controller=dict(controller) or
-        {"kind": "fosmc", "preset": "tuned"}, trajectory=dict(trajectory),
-        faults=[dict(f) for f in faults], disturbance=dict(disturbance),
-        expect={k: float(v) for k, v in expect.items()}, source=path,
-        description=str(data.get("description", "")), raw=dict(data))
-    _validate_parts(mission)
-    return mission
-
-
-def _validate_parts(m: Mission) -> None:
-    """Build every part once (cheap, no processes) so errors surface before a flight."""
-    from sitl.config import ConfigError, SimConfig
-
-    try:
-        SimConfig.from_dict(m.sim_config(sim_port=1, gcs_port=2, gcs_target=None), m.source)
-    except ConfigError as exc:
-        raise MissionError(str(exc)) from None
-    try:
-        build_controller(m.controller, m.control_hz, fit_kernels=False)
-        build_trajectory(m.trajectory)
-    except SpecError as exc:
-        raise MissionError(f"{m.source}: {exc}") from None
+        raise MissionError(f"{path}: key 'name' must be a non-empty string without '/'")
+    description = data.get("description", "")
+    compare = data.get("compare", [])
+    if not isinstance(compare, (list, tuple)) or not all(isinstance(c, str) for c in compare):
+        raise MissionError(f"{path}: key 'compare' must be a list of controller names "
+                           f"('fosmc:tuned', 'pid', ...), got {compare!r}")
+    vehicle, aircraft = check.vehicle(check.table(data, "vehicle", path), path)
+    world = WorldSpec(**check.world(
+        check.table(data, "world", path, check.names(WorldSpec)), path))
+    initial = InitialSpec(**check.initial(
+        check.table(data, "initial", path, check.names(InitialSpec)), path))
+    check.ground_clearance(path, aircraft, world.terrain_below_home_m, initial.position_ned_m,
+                           initial.on_ground)
+    settings, belief = check.controller(check.table(data, "controller", path), path)
+    trajectory = data["trajectory"]
+    if not isinstance(trajectory, dict):
+        raise MissionError(f"{path}: key 'trajectory' must be a table, got {trajectory!r}")
+    disturbance = check.disturbance(check.table(data, "disturbance", path), path, aircraft)
+    return Mission(
+        name=name, description=str(description),
+        duration_s=check.number(data["duration_s"], path, "duration_s", positive=True),
+        seed=check.number(data.get("seed", 0), path, "seed", low=0, integer=True),
+        sim=SimSpec(**check.sim(check.table(data, "sim", path, check.names(SimSpec)), path)),
+        world=world, vehicle=vehicle, initial=initial,
+        controller=ControllerSpec(
+            settings.kind, settings.preset, check.plain(data.get("controller", {}).get(
+                "gains", {})), check.plain(data.get("controller", {}).get("position", {}))
+            if settings.position is not None else None, settings.model),
+        trajectory=TrajectorySpec(*check.trajectory(trajectory, path)),
+        faults=check.faults(data.get("faults", []), path),
+        disturbance=DisturbanceSpec(*disturbance),
+        expect=ExpectSpec(**check.expect(
+            check.table(data, "expect", path, check.names(ExpectSpec)), path)),
+        compare=tuple(compare), source=path, aircraft=aircraft, belief=belief,
+        settings=settings)
 
 
 def mission_notes(m: Mission) -> list[str]:
     """What a valid mission does that its author may not expect: printed before a flight,
     never refused."""
+    from fosmc_link.control.registry import build_trajectory
     from fosmc_link.control.trajectories import PaperHelix
 
     notes: list[str] = []
-    ref = build_trajectory(m.trajectory)
+    ref = build_trajectory(m.trajectory.to_dict())
     if isinstance(ref, PaperHelix) and m.duration_s > ref.duration_s:
         end = ref.update(m.duration_s).acceleration_m_s2
         notes.append(
@@ -225,24 +330,31 @@ def load_mission(path: str | Path) -> Mission:
             raise MissionError(f"mission file not found: {p} (shipped missions: "
                                f"{sorted(shipped_missions())})")
         p = shipped
+    return mission_from_dict(read_toml(p), str(p))
+
+
+def read_toml(p: Path) -> dict[str, Any]:
     try:
         with p.open("rb") as fh:
-            data = tomllib.load(fh)
+            return tomllib.load(fh)
     except tomllib.TOMLDecodeError as exc:
         raise MissionError(f"{p}: not valid TOML: {exc}") from None
-    return mission_from_dict(data, str(p))
 
 
 def prepare_mission(mission: str | Path | Mission, **changes: Any) -> Mission:
     """A mission (object, file or shipped name) with top-level changes (controller=...,
     duration_s=..., sim=...), checked again as a whole."""
     m = mission if isinstance(mission, Mission) else load_mission(mission)
-    if not changes:
-        return m
-    return mission_from_dict({**m.raw, **changes}, m.source)
+    return m.with_changes(changes) if changes else m
 
 
 def shipped_missions() -> dict[str, Path]:
     """Missions installed with the package (the repo's missions/ folder, `fosmc_missions`)."""
     root = Path(str(resources.files("fosmc_missions")))
     return {p.stem: p for p in sorted(root.glob("*.toml"))}
+
+
+def describe(p: Path) -> str:
+    """A mission file's `description` (empty if it has none)."""
+    return str(read_toml(p).get("description", ""))
+
