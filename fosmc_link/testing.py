@@ -6,7 +6,8 @@
         assert result.summary["max_altitude_deviation_m"] < 0.05
 
 `fly(mission, **changes)` loads a mission (file or shipped name), applies top-level
-changes (controller=..., duration_s=..., expect=...), flies it over MAVLink with
+changes (controller=..., duration_s=..., expect=...) and dotted ones
+(`changes={"faults[0].rho": 0.3}`, `Mission.with_changes`), flies it over MAVLink with
 two processes (or `transport="in-process"`) into a temporary folder, and returns
 the `MissionResult` (summary, time series, figures, pass/fail).
 """
@@ -30,8 +31,11 @@ def fly(tmp_path: Path) -> Callable[..., MissionResult]:
     counter = iter(range(1_000_000))
 
     def _fly(mission: str | Path | Mission, *, transport: str = "mavlink",
-             figures: bool = False, **changes: Any) -> MissionResult:
-        m = prepare_mission(mission, **changes)
+             figures: bool = False, changes: dict[str, Any] | None = None,
+             **top_level: Any) -> MissionResult:
+        m = prepare_mission(mission, **top_level)
+        if changes:
+            m = m.with_changes(changes)
         out = tmp_path / f"{m.name}-{next(counter)}"
         return fly_mission(m, out, transport=transport, figures=figures)
 

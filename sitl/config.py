@@ -117,6 +117,8 @@ class SimConfig:
     #: lockstep: poll the controller socket this long before blocking (a wake-up from a
     #: blocking read costs ~0.1 ms on a 2-core VM; polling burns the core meanwhile)
     spin_wait_s: float = 0.002
+    #: Table 1 with `vehicle`'s overrides, as from_dict resolved it (None: read when asked)
+    params: AircraftParams | None = field(default=None, compare=False, repr=False)
 
     MODES = ("lockstep", "realtime")
 
@@ -129,6 +131,9 @@ class SimConfig:
         return None if self.duration_s is None else round(self.duration_s * self.control_hz)
 
     def aircraft(self) -> AircraftParams:
+        """The simulated vehicle: params.toml with `vehicle`'s overrides (read once)."""
+        if self.params is not None:
+            return self.params
         return load_params().with_overrides(self.vehicle)
 
     def build_vehicle(self) -> SimulatedVehicle:
@@ -190,6 +195,7 @@ class SimConfig:
             failure_injection_enabled=bool(d.get("failure_injection_enabled", False)),
             link=_link(d, where),
             spin_wait_s=_num(d, "spin_wait_s", where, 0.002, low=0.0),
+            params=params,
         )
         cfg = _on_the_ground(cfg, ini, params, where)
         try:  # build the disturbance once so its errors surface here
@@ -199,7 +205,7 @@ class SimConfig:
         return cfg
 
 
-ALLOWED_KEYS = {f.name for f in dataclasses.fields(SimConfig)}
+ALLOWED_KEYS = {f.name for f in dataclasses.fields(SimConfig)} - {"params"}
 INITIAL_KEYS = {"position_ned_m", "velocity_ned_m_s", "euler_frd_rad", "body_rate_frd_rad_s",
                 "on_ground"}
 TURBULENCE_KINDS = ("none", "dryden", "tustin")

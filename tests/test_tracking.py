@@ -90,3 +90,35 @@ def test_fosmc_chatters_less_than_smc(example1, example2):
     # paper's 1 m initial error (5-8 s), and once recovered the two track equally (13 um)
     assert example1.rms_position_error_m(5.0) < 1e-3 and smc1.rms_position_error_m(5.0) < 1e-3
     assert example1.rms_position_error_m(10.0) <= 1.1 * smc1.rms_position_error_m(10.0)
+
+
+def test_the_pd_baseline_tracks_hover_and_helix():
+    """The PD attitude baseline (control/pd.py), flown from a mission's [controller]: a
+    hover held to a micrometre, the paper's helix to a few millimetres (no disturbance)."""
+    hover = fly_in_process(prepare_mission("hover-motor-loss", faults=[], duration_s=10.0,
+                                           controller={"kind": "pd"}))
+    assert hover.meta["controller"] == "pd"
+    assert hover.max_position_error_m(3.0) < 1e-5  # measured 2.4e-7 m
+    helix = fly_in_process(prepare_mission("paper-example-1", duration_s=20.0,
+                                           controller={"kind": "pd"}))
+    assert helix.rms_position_error_m(3.0) < 0.01  # measured 2.8 mm
+    assert helix.max_position_error_m(3.0) < 0.03  # measured 11 mm
+
+
+def test_compare_flies_the_pd_baseline(tmp_path):
+    import json
+
+    from fosmc_link.cli import main
+
+    path = tmp_path / "short.toml"
+    path.write_text('name = "short"\nduration_s = 3.0\n[initial]\n'
+                    'position_ned_m = [0.0, 0.0, -2.0]\n[trajectory]\nkind = "hover"\n'
+                    'position_m = [0.0, 0.0, 2.0]\n')
+    code = main(["compare", str(path), "--controllers", "fosmc:tuned,pd", "--in-process",
+                 "--no-figures", "--quiet", "--out", str(tmp_path / "cmp")])
+    assert code == 0
+    rows = json.loads((tmp_path / "cmp" / "comparison.json").read_text())
+    assert [r["controller"] for r in rows] == ["fosmc:tuned", "pd"]
+    assert all(r["max_position_error_m"] < 0.01 and r["flown_s"] > 2.9 for r in rows)
+    summary = json.loads((tmp_path / "cmp" / "pd" / "summary.json").read_text())
+    assert (summary["controller"], summary["preset"]) == ("pd", "default")

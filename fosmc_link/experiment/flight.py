@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import os
 import signal
 import subprocess
@@ -36,6 +35,7 @@ from typing import Any
 import numpy as np
 
 from fosmc_link.control.registry import build_controller, build_trajectory
+from fosmc_link.experiment.evaluate import evaluate
 from fosmc_link.experiment.plots import write_figures
 from fosmc_link.experiment.result import FlightResult
 from fosmc_link.experiment.spec import Mission, load_mission
@@ -94,77 +94,6 @@ def merge_logs(controller_csv: Path, bridge_csv: Path, meta: dict[str, Any]) -> 
         data[name] = picked[:, 0] if width == 1 else picked
     return FlightResult(data=data, meta=dict(meta),
                         active_faults=[row[0] for row in b_text[:n]])
-
-
-# -- expectations ---------------------------------------------------------------------
-def evaluate(result: FlightResult, mission: Mission) -> tuple[dict[str, Any], list[str]]:
-    """The figures of summary.json and the list of broken expectations (one line each)."""
-    e = mission.expect.to_dict()
-    start = e.get("metrics_from_s", 5.0 if mission.duration_s > 10 else 0.0)
-    metrics = result.metrics(start)
-    failures: list[str] = []
-    if "vehicle_lost" in result.meta:  # whatever [expect] says: the flight did not finish
-        failures.append(f"vehicle lost: {result.meta['vehicle_lost']}")
-
-    def check(name: str, value: float, limit_key: str, unit: str) -> None:
-        if limit_key in e and not (value <= e[limit_key]):
-            failures.append(f"{name} {value:.4g} {unit} > expected {e[limit_key]:.4g} {unit}")
-
-    check("RMS position error", metrics["rms_position_error_m"], "rms_position_error_m", "m")
-    check("max position error", metrics["max_position_error_m"], "max_position_error_m", "m")
-    check("RMS attitude error", metrics["rms_attitude_error_rad"], "rms_attitude_error_rad",
-          "rad")
-    onsets = mission.fault_onsets_s
-    after = e.get("max_position_error_after_s", onsets[0] if onsets else start)
-    metrics["max_position_error_after_fault_m"] = result.max_position_error_m(after)
-    dz = result.altitude_deviation_m(onsets[0] if onsets else start)
-    metrics["max_altitude_deviation_m"] = dz
-    check("max altitude deviation", dz, "max_altitude_deviation_m", "m")
-    check("chattering of U1", metrics["chattering_index"]["U1"], "max_chattering_u1_n_s", "N/s")
-    if "recover_within_m" in e and onsets:
-        band = e["recover_within_m"]
-        t = result.t_s
-        w = t >= onsets[0]
-        dzs = np.abs(result.position_m[w, 2] - result.ref_position_m[w, 2])
-        outside = np.nonzero(dzs > band)[0]
-        recovered_s = (t[w][outside[-1]] - onsets[0]) if len(outside) else 0.0
-        metrics["altitude_recovery_s"] = float(recovered_s)
-        if "recover_within_s" in e and recovered_s > e["recover_within_s"]:
-            failures.append(f"altitude back within {band:g} m after {recovered_s:.3g} s > "
-                            f"expected {e['recover_within_s']:g} s")
-    if onsets:
-        metrics.update(fault_estimate_figures(
-            result, onsets[0], true_mass_kg=mission.aircraft.mass_kg,  # type: ignore[union-attr]
-            believed_mass_kg=mission.belief.mass_kg))  # type: ignore[union-attr]
-        if "fault_estimate_rel_error" in e:
-            within = metrics["fault_estimate_first_within_10pct_s"]
-            limit = e.get("fault_estimate_within_s", math.inf)
-            if within is None or within > limit:
-                failures.append(f"f_hat_1 not within {e['fault_estimate_rel_error']:.0%} of the "
-                                f"injected f_1 within {limit:g} s (first: {within})")
-    return metrics, failures
-
-
-def fault_estimate_figures(result: FlightResult, onset_s: float, *, true_mass_kg: float,
-                           believed_mass_kg: float, rel: float = 0.1) -> dict[str, Any]:
-    """How fast f_hat_1 reaches the injected f_1, and the lumped thrust-channel estimate.
-
-    f_1 and d_z both enter z'' as accelerations and both estimates integrate s_z, so
-    only f_1/m + d_z is observable from z (docs/controller.md). We report both."""
-    t = result.t_s
-    w = t >= onset_s
-    f_true, f_hat = result.fault_true[w, 0], result.fault_hat[w, 0]
-    ok = (np.abs(f_true) > 1e-9) & (np.abs(f_hat - f_true) <= rel * np.abs(f_true))
-    first = float(t[w][np.argmax(ok)] - onset_s) if np.any(ok) else None
-    lumped_true = result.fault_true[w, 0] / true_mass_kg + result.dist_true[w, 2]
-    lumped_hat = result.fault_hat[w, 0] / believed_mass_kg + result.dist_hat[w, 0]
-    return {
-        "fault_estimate_first_within_10pct_s": first,
-        "fault_estimate_rel_error_final": float(abs(f_hat[-1] - f_true[-1]) / abs(f_true[-1]))
-        if len(f_true) and abs(f_true[-1]) > 1e-9 else None,
-        "lumped_z_estimate_rms_error_m_s2": float(np.sqrt(np.mean(
-            (lumped_hat - lumped_true) ** 2))) if len(lumped_true) else None,
-    }
 
 
 def write_report(result: FlightResult, mission: Mission, out_dir: Path, *,

@@ -114,7 +114,7 @@ class DisturbanceSpec:
 
 @dataclass(frozen=True)
 class ExpectSpec:
-    """What must hold (flight.evaluate); None: not asked. Metres, radians, seconds."""
+    """What must hold (experiment.evaluate); None: not asked. Metres, radians, seconds."""
 
     rms_position_error_m: float | None = None
     max_position_error_m: float | None = None
@@ -169,6 +169,16 @@ class Mission:
     def fault_onsets_s(self) -> list[float]:
         return sorted({float(f.start_s) for f in self.faults})
 
+    def truth(self) -> AircraftParams:
+        """The simulated vehicle: Table 1 with [vehicle]'s overrides (resolved by the check)."""
+        return self.aircraft if self.aircraft is not None else \
+            check.load_params().with_overrides(self.vehicle)
+
+    def believed(self) -> QuadModel:
+        """The controller's belief: Table 1 with [controller.model]'s overrides."""
+        return self.belief if self.belief is not None else \
+            check.model_from_spec(self.controller.model)
+
     def label(self) -> tuple[str, str]:
         """(kind, preset) of the controller, as summary.json names it."""
         return self.controller.kind, self.controller.preset
@@ -210,8 +220,7 @@ class Mission:
             ini["position_ned_m"] = (0.0, 0.0, 0.0)
             if on_ground is None:
                 on_ground = check.ground_clearance(
-                    self.source, self.aircraft or check.load_params(),
-                    self.world.terrain_below_home_m, None, None) < 0
+                    self.source, self.truth(), self.world.terrain_below_home_m, None, None) < 0
         ini["on_ground"] = bool(on_ground)
         return check.plain(ini)
 

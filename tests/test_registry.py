@@ -1,0 +1,65 @@
+"""The controller registry: one entry per kind, each flying under its logged name."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from fosmc_link.control.fosmc.law import PRESETS, TUNED
+from fosmc_link.control.frames import VehicleState
+from fosmc_link.control.pd import PdController, PdGains
+from fosmc_link.control.registry import (
+    CONTROLLERS,
+    SpecError,
+    build_controller,
+    controller_label,
+    controller_settings,
+)
+from fosmc_link.control.smc import PRESETS as SMC_PRESETS
+from fosmc_link.control.smc import SMC_ETA
+from fosmc_link.control.trajectories import Hover
+
+
+@pytest.mark.parametrize("spec, name, label", [
+    ({"kind": "fosmc"}, "fosmc:tuned", ("fosmc", "tuned")),
+    ({"kind": "fosmc", "preset": "tuned-beta0"}, "fosmc:tuned-beta0", ("fosmc", "tuned-beta0")),
+    ({"kind": "smc"}, "smc:smc", ("smc", "smc")),
+    ({"kind": "pid"}, "pid", ("pid", "default")),
+    ({"kind": "pd"}, "pd", ("pd", "default")),
+    ({}, "fosmc:tuned", ("fosmc", "tuned")),
+])
+def test_each_kind_builds_under_the_name_its_logs_use(spec, name, label):
+    assert controller_label(spec) == label
+    ctl = build_controller(spec, 250)
+    assert ctl.name == name and ctl.dt_s == 1.0 / 250
+    state = VehicleState(0.0, np.array([0.0, 0.0, 2.0]), np.zeros(3), np.zeros(3), np.zeros(3),
+                         np.zeros(3))
+    out = ctl.update(state, Hover((0.0, 0.0, 2.0)).update(0.0))
+    # at rest on the reference, every controller asks for about the hover thrust
+    assert out.u_demand[0] == pytest.approx(ctl.model.mass_kg * ctl.model.gravity_m_s2,
+                                            rel=0.02)
+
+
+def test_smc_is_tuned_with_eta_sign_s():
+    """smc: TUNED's surfaces and U_eq, alpha = beta = 0, eta = (3, 20, 20, 5), no
+    adaptation or boundary layer: the numbers the FOSMC preset 'smc' had."""
+    gains = SMC_PRESETS["smc"]
+    if "smc" in PRESETS:  # while the FOSMC presets still carry it: the same gains
+        assert gains == PRESETS["smc"]
+    for ch, eta in zip(("z", "phi", "theta", "psi"), SMC_ETA, strict=True):
+        g, t = gains.channel(ch), TUNED.channel(ch)
+        assert (g.lam, g.alpha, g.beta, g.l_fault, g.l_dist) == (eta, 0.0, 0.0, 0.0, 0.0)
+        assert (g.c, g.k, g.linear_gain) == (t.c, t.k, t.linear_gain)
+        assert g.boundary_layer == 0.0 and g.switching_limit == float("inf")
+
+
+def test_settings_check_without_building():
+    s = controller_settings({"kind": "pd", "gains": {"kp_att": 200.0},
+                             "position": {"kp": 4.0}})
+    assert s.gains == dataclasses.replace(PdGains(), kp_att=200.0) and s.position.kp == 4.0
+    assert isinstance(build_controller(s, 250), PdController)
+    with pytest.raises(SpecError, match="PD gain kd_z must be a finite number >= 0"):
+        controller_settings({"kind": "pd", "gains": {"kd_z": -1.0}})
+    with pytest.raises(SpecError, match="controller.preset must be one of \\['smc'\\]"):
+        controller_settings({"kind": "smc", "preset": "tuned"})
+    assert set(CONTROLLERS) == {"fosmc", "smc", "pid", "pd"}
