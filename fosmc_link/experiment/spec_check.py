@@ -16,7 +16,6 @@ from typing import Any
 
 from fosmc_link.control.model import QuadModel
 from fosmc_link.control.registry import (
-    CONTROLLERS,
     ControllerSettings,
     SpecError,
     build_trajectory,
@@ -253,10 +252,6 @@ def controller(d: dict[str, Any], path: str) -> tuple[ControllerSettings, QuadMo
         return settings, model_from_spec(settings.model)
     except SpecError as exc:
         raise MissionError(f"{path}: {exc}") from None
-
-
-def controller_takes_position(kind: str) -> bool:
-    return CONTROLLERS[kind].position
 
 
 def trajectory(d: dict[str, Any], path: str) -> tuple[str, dict[str, Any]]:
