@@ -96,9 +96,10 @@ def test_bad_file_fails_before_any_process_starts(tmp_path):
     assert not (tmp_path / "run").exists()  # nothing was flown
 
 
-def test_checking_a_mission_builds_nothing_and_reads_the_vehicle_twice(monkeypatch):
-    """The parent's one check builds no controller, no SimConfig and no vehicle; it reads
-    params.toml twice (the simulated vehicle, the controller's belief) and no more."""
+def test_checking_a_mission_builds_nothing_and_parses_the_vehicle_once(monkeypatch):
+    """The parent's one check builds no controller, no SimConfig and no vehicle; it asks
+    for the vehicle twice (the simulated vehicle, the controller's belief), and the shipped
+    params.toml behind both is parsed once."""
     import fosmc_aircraft
 
     from fosmc_link.control.fosmc.controller import FosmcController
@@ -113,18 +114,23 @@ def test_checking_a_mission_builds_nothing_and_reads_the_vehicle_twice(monkeypat
         monkeypatch.setattr(cls, "__init__", built)
     monkeypatch.setattr(SimConfig, "from_dict", built)
     monkeypatch.setattr(SimConfig, "build_vehicle", built)
-    reads = []
-    load_table = fosmc_aircraft.load_table
-    monkeypatch.setattr(fosmc_aircraft, "load_table", lambda *a: reads.append(a) or
-                        load_table(*a))
+    asks, parses = [], []
+    load_vehicle, parse_params = fosmc_aircraft.load_vehicle, fosmc_aircraft.parse_params
+    monkeypatch.setattr(fosmc_aircraft, "load_vehicle", lambda *a: asks.append(a) or
+                        load_vehicle(*a))
+    monkeypatch.setattr(fosmc_aircraft, "parse_params", lambda *a: parses.append(a) or
+                        parse_params(*a))
     for name in MISSIONS:
         for controller in ({"kind": "fosmc", "preset": "tuned"}, {"kind": "smc"},
                            {"kind": "pid"}, {"kind": "pd"}):
-            reads.clear()
+            asks.clear()
+            parses.clear()
+            fosmc_aircraft._shipped.cache_clear()
             data = {**mission_from_dict_source(name), "controller": controller}
             mission = mission_from_dict(data, name)
             assert mission.controller.kind == controller["kind"]
-            assert len(reads) == 2
+            assert len(asks) == 2
+            assert len(parses) == 1
 
 
 def mission_from_dict_source(name):
