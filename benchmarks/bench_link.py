@@ -74,7 +74,7 @@ from fosmc_link.transport.hil_mavlink import (
     CONTROLLER_SYSTEM_ID,
     HilMavlinkLink,
 )
-from sitl.bridge import ODOMETRY_TAIL
+from sitl.hil import ODOMETRY_TAIL
 
 BRIDGE_COMPONENT_ID = 1  # sitl.config.BRIDGE_COMPONENT_ID
 LOCALHOST = "127.0.0.1"
@@ -120,7 +120,7 @@ def state_messages(mav: mavlink2.MAVLink, time_usec: int) -> list:
 
 
 class StatePacker:
-    """The state datagram's frame as the bridge packs it (sitl.bridge.Bridge.state_frame)."""
+    """The state datagram's frame as the bridge packs it (sitl.hil.HilFrames.state_frame)."""
 
     def __init__(self, mav: mavlink2.MAVLink) -> None:
         self.odometry = Packer(mav, mavlink2.MAVLink_odometry_message).with_fixed_tail(

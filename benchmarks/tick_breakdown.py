@@ -8,7 +8,7 @@ with perf_counter stamps (one list append per stamp, a few microseconds per tick
 
 * bridge: MavlinkEndpoint.parse (the actuator datagram), Bridge.handle_sim,
   SimulatedVehicle.run_tick (faults, disturbance, JSBSim steps), JsbsimQuad.truth (the 13
-  values the controller needs), Bridge.state_frame (ODOMETRY), MavlinkEndpoint.send_frames
+  values the controller needs), HilFrames.state_frame (ODOMETRY), MavlinkEndpoint.send_frames
   (sendto + tlog);
 * controller: MavlinkEndpoint.parse (the state datagram), state_values_from_truth,
   FosmcController.command_values (the control step up to the motor commands; the offboard
@@ -69,16 +69,16 @@ wrap(link.MavlinkEndpoint, "send_frames", "send")
 wrap(link.MavlinkEndpoint, "receive", "recv")
 out, role = sys.argv[1], sys.argv[2]
 if role == "bridge":
-    from sitl import bridge, plant, vehicle
+    from sitl import bridge, bridge_log, gcs, hil, plant, vehicle
     wrap(bridge.Bridge, "handle_sim", "handle")
     wrap(vehicle.SimulatedVehicle, "run_tick", "advance")
     wrap(plant.JsbsimQuad, "truth", "truth")
-    wrap(bridge.Bridge, "state_frame", "frames")
+    wrap(hil.HilFrames, "state_frame", "frames")
     wrap(plant.JsbsimQuad, "state_values", "xstate")
     wrap(bridge.Bridge, "send_ground_truth", "xgt")
     wrap(vehicle.SimulatedVehicle, "tick_values", "xtick")
-    wrap(bridge.BridgeLog, "write", "xlog")
-    wrap(bridge.Bridge, "send_gcs", "xgcs")
+    wrap(bridge_log.BridgeLog, "write", "xlog")
+    wrap(gcs.GroundStation, "send_telemetry", "xgcs")
     wrap(vehicle.SimulatedVehicle, "prepare_tick", "xprep")
     from sitl.bridge import main
 else:

@@ -31,7 +31,7 @@ from typing import Any, NamedTuple, Protocol, runtime_checkable
 import numpy as np
 
 from sitl.aircraft import AircraftParams
-from sitl.plant import read_only_vector
+from sitl.state import read_only_vector
 
 PAPER_CHANNELS = ("x", "y", "z", "phi", "theta", "psi")
 DISTURBANCE_KINDS = ("none", "sinusoid", "constant", "gust")

@@ -22,6 +22,8 @@ Semantics:
     - ``stuck``: w' = stuck_value^2 (stuck_value is the command u, in [0, 1]); with
       stuck_value None, the w reaching the fault at the first `apply` call where it
       is active, remembered for that fault.
+  Each kind is one entry of `FAULT_KIND_TABLE`: its parameters, its per-step function,
+  its label and, where it has them, its MAVLink parameter and FAILURE_TYPE.
   w' is clipped to [0, 1] and u' = sqrt(w').
 * U-channel faults (targets ``U1``..``U4``: the paper's f_i in the i-th control
   channel) act on the virtual inputs: U_i' = rho * U_i (loss of effectiveness),
@@ -34,37 +36,25 @@ Semantics:
 * Input: four finite numbers; NaN, inf or a wrong shape raises `FaultError` and nothing
   is passed on. Finite values outside [0, 1] are clipped first, as the plant does; that
   is saturation of the command, not of a fault, and does not set `clipped`.
-* `FaultResult.clipped` is set when a fault asked for more than the motors can give
-  (or less than zero). `fault_u` = M (Omega'^2 - Omega^2) is computed from the output
-  actually delivered, so it includes the effect of that clipping.
-* Arrays in a `FaultResult` are read-only; with no active fault `u_actual` is the same
-  array as `u_commanded` and `fault_u` a shared array of zeros.
+* `clipped` is set when a fault asked for more than the motors can give (or less than
+  zero). `fault_u` = M (Omega'^2 - Omega^2) is computed from the output actually
+  delivered, so it includes the effect of that clipping.
+* Everything is floats (`FaultInjector.apply`, `applied_values`); the in-process runner's
+  record of a tick is built from them at the edge (`sitl.vehicle.tick_record`).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import NamedTuple
 
 import numpy as np
 
 from sitl.aircraft import AircraftParams
-from sitl.plant import read_only_vector
 
-FAULT_KINDS = ("bias", "drift", "loss_of_effectiveness", "off", "stuck")
 FAULT_TARGETS = ("motor1", "motor2", "motor3", "motor4", "U1", "U2", "U3", "U4")
-
-#: the parameters each kind uses; every other one must keep its default
-_KIND_PARAMS = {
-    "bias": ("bias",),
-    "drift": ("rate",),
-    "loss_of_effectiveness": ("rho",),
-    "off": (),
-    "stuck": ("stuck_value",),
-}
 _PARAM_DEFAULTS = {"rho": 1.0, "bias": 0.0, "rate": 0.0, "stuck_value": None}
 
 
@@ -97,7 +87,8 @@ class Fault:
     def __post_init__(self) -> None:
         if self.target not in FAULT_TARGETS:
             raise FaultError(f"Fault.target must be one of {FAULT_TARGETS}, got {self.target!r}")
-        if self.kind not in FAULT_KINDS:
+        kind = FAULT_KIND_TABLE.get(self.kind)
+        if kind is None:
             raise FaultError(f"Fault.kind must be one of {FAULT_KINDS}, got {self.kind!r}")
         _check_finite("start_s", self.start_s)
         if self.start_s < 0:
@@ -105,30 +96,22 @@ class Fault:
         if self.end_s is not None:
             _check_finite("end_s", self.end_s)
             if self.end_s <= self.start_s:
-                raise FaultError(
-                    f"Fault.end_s must be later than start_s ({self.start_s!r}), "
-                    f"got {self.end_s!r}"
-                )
+                raise FaultError(f"Fault.end_s must be later than start_s ({self.start_s!r}), "
+                                 f"got {self.end_s!r}")
         for name in ("rho", "bias", "rate"):
             _check_finite(name, getattr(self, name))
         if self.stuck_value is not None:
             _check_finite("stuck_value", self.stuck_value)
-        used = _KIND_PARAMS[self.kind]
+        used = kind.params
         for name, default in _PARAM_DEFAULTS.items():
             if name not in used and getattr(self, name) != default:
                 allowed = ", ".join(used) if used else "none"
-                raise FaultError(
-                    f"Fault.{name} does not apply to a {self.kind} fault "
-                    f"(its parameters: {allowed}); got {name}={getattr(self, name)!r}"
-                )
+                raise FaultError(f"Fault.{name} does not apply to a {self.kind} fault "
+                                 f"(its parameters: {allowed}); got {name}={getattr(self, name)!r}")
         if not 0.0 <= self.rho <= 1.0:
             raise FaultError(f"Fault.rho must be in [0, 1] (effectiveness kept), got {self.rho!r}")
-        if (self.kind == "stuck" and self.stuck_value is not None
-                and self.target.startswith("motor") and not 0.0 <= self.stuck_value <= 1.0):
-            raise FaultError(
-                f"Fault.stuck_value for a motor is the command u and must be in [0, 1], "
-                f"got {self.stuck_value!r}"
-            )
+        if kind.check is not None:
+            kind.check(self)
 
     def active(self, t_s: float) -> bool:
         """True for start_s <= t_s < end_s."""
@@ -136,26 +119,11 @@ class Fault:
 
     def label(self, onset_value: float | None = None) -> str:
         """Human-readable, e.g. ``motor1:loss_of_effectiveness(rho=0.5)``."""
-        k = self.kind
-        if k == "loss_of_effectiveness":
-            detail = f"(rho={self.rho:g})"
-        elif k == "bias":
-            detail = f"(bias={self.bias:g})"
-        elif k == "drift":
-            detail = f"(rate={self.rate:g}/s)"
-        elif k == "stuck":
-            if self.stuck_value is not None:
-                v = self.stuck_value
-                detail = f"(u={v:g})" if self.target.startswith("motor") else f"(value={v:g})"
-            elif onset_value is None:
-                detail = "(at onset)"
-            elif self.target.startswith("motor"):
-                detail = f"(at onset, u={math.sqrt(onset_value):.4g})"
-            else:
-                detail = f"(at onset, value={onset_value:.4g})"
-        else:
-            detail = ""
-        return f"{self.target}:{k}{detail}"
+        return f"{self.target}:{self.kind}{FAULT_KIND_TABLE[self.kind].detail(self, onset_value)}"
+
+
+#: Fault's fields, in order (a mission's fault table takes these keys)
+FAULT_FIELDS = tuple(f.name for f in dataclasses.fields(Fault))
 
 
 def _read_only(a: np.ndarray) -> np.ndarray:
@@ -166,37 +134,22 @@ def _read_only(a: np.ndarray) -> np.ndarray:
 _ZERO_VALUES4 = (0.0, 0.0, 0.0, 0.0)
 
 
-class FaultResult(NamedTuple):
-    """What `FaultInjector.apply` delivers. Arrays are read-only. A NamedTuple: immutable,
-    and a third of a frozen dataclass's construction cost (one per tick on the bridge)."""
-
-    motor_cmd: np.ndarray  # after faults, each in [0, 1]
-    u_commanded: np.ndarray  # M Omega^2 of the incoming command (4,)
-    u_actual: np.ndarray  # M Omega^2 of the outgoing command (4,)
-    fault_u: np.ndarray  # u_actual - u_commanded: f_1..f_4 of Eq. 9-10 (N, N*m)
-    active: tuple[str, ...]  # labels of the active faults
-    clipped: bool  # a fault asked for more than the motors can give (or < 0)
-
-
 def _mixer(params: AircraftParams) -> np.ndarray:
     """Eq. 1's M: [U_z, U_phi, U_theta, U_psi] = M @ Omega^2, paper frame."""
     b, d = params.thrust_coeff_n_s2, params.yaw_coeff_n_m_s2
     bl = b * params.arm_m
-    return np.array([
-        [b, b, b, b],
-        [0.0, -bl, 0.0, bl],
-        [-bl, 0.0, bl, 0.0],
-        [-d, d, -d, d],
-    ])
+    return np.array([[b, b, b, b], [0.0, -bl, 0.0, bl], [-bl, 0.0, bl, 0.0], [-d, d, -d, d]])
 
 
 class _Slot:
     """A registered fault and what it remembers (the stuck value at onset)."""
 
-    __slots__ = ("fault", "index", "is_motor", "onset", "label")
+    __slots__ = ("fault", "index", "is_motor", "onset", "label", "step")
 
     def __init__(self, fault: Fault) -> None:
         self.fault = fault
+        #: the kind's per-step function: slot, t_s, value -> the value under this fault
+        self.step = FAULT_KIND_TABLE[fault.kind].step
         self.is_motor = fault.target.startswith("motor")
         self.index = int(fault.target[-1]) - 1
         self.onset: float | None = None
@@ -266,7 +219,7 @@ class FaultInjector:
             f = slot.fault
             if t0_s < f.start_s < t1_s or (f.end_s is not None and t0_s < f.end_s < t1_s):
                 return False
-            if f.kind == "drift" and f.active(t0_s):
+            if FAULT_KIND_TABLE[f.kind].varies and f.active(t0_s):
                 return False
         return True
 
@@ -283,10 +236,6 @@ class FaultInjector:
         self._slots = kept
 
     # -- hot path -----------------------------------------------------------
-    def apply(self, t_s: float, motor_cmd: object) -> FaultResult:
-        """The command the actuators deliver at `t_s` for the commanded `motor_cmd`."""
-        return self.result(self.apply_floats(t_s, self.checked(motor_cmd)))
-
     def checked(self, motor_cmd: object) -> list[float]:
         """`motor_cmd` as four floats in [0, 1] (clamped); FaultError if it is not four finite
         numbers. Pure-Python checks: for four values they are cheaper than numpy's."""
@@ -310,10 +259,11 @@ class FaultInjector:
                 values[i] = 0.0 if v < 0.0 else 1.0
         return values
 
-    def apply_floats(self, t_s: float, values: list[float]) -> tuple:
-        """`apply` on a `checked` command, in floats and without arrays (the bridge's critical
-        path): (motor command after faults, U commanded, U actual, active slots, clipped).
-        `result` turns it into the FaultResult, once the physics has what it needs."""
+    def apply(self, t_s: float, values: list[float]) -> tuple:
+        """The command the actuators deliver at `t_s` for the `checked` command `values`, in
+        floats: (motor command after faults, U commanded, U actual (N, N*m, paper frame),
+        active slots, clipped). `applied_values` gives what is logged of it, once the
+        physics has what it needs."""
         if type(t_s) is not float and not _is_real(t_s) or not math.isfinite(t_s):
             raise FaultError(f"t_s must be a finite number, got {t_s!r}")
         v0, v1, v2, v3 = values
@@ -328,7 +278,7 @@ class FaultInjector:
         if u_slots:
             u = list(u_cmd)
             for s in u_slots:
-                u[s.index] = self._fault_value(s, t_s, u[s.index])
+                u[s.index] = s.step(s, t_s, u[s.index])
             w = [r0 * u[0] + r1 * u[1] + r2 * u[2] + r3 * u[3]
                  for r0, r1, r2, r3 in self._inv_rows]
             lo, hi = min(w), max(w)
@@ -338,31 +288,13 @@ class FaultInjector:
         for s in active:
             if s.is_motor:
                 i = s.index
-                wi = self._fault_value(s, t_s, w[i])
+                wi = s.step(s, t_s, w[i])
                 if wi < 0.0 or wi > 1.0:
                     wi = 0.0 if wi < 0.0 else 1.0
                     clipped = True
                 w[i] = wi
         cmd = [math.sqrt(x) for x in w]
         return cmd, u_cmd, self._virtual(*w), tuple(active), clipped
-
-    @staticmethod
-    def result(floats: tuple) -> FaultResult:
-        """The FaultResult of an `apply_floats` result (read-only arrays, fault labels)."""
-        _, u_cmd, u_act, _, _ = floats
-        cmd, fault_u, clipped, labels = FaultInjector.result_values(floats)
-        a = read_only_vector(*cmd, *u_cmd, *u_act, *fault_u)  # one buffer, four views
-        return FaultResult(a[0:4], a[4:8], a[8:12], a[12:16], labels, clipped)
-
-    @staticmethod
-    def result_values(floats: tuple) -> tuple:
-        """What the bridge's log takes of an `apply_floats` result, in floats: (motor command
-        after faults, fault_u, clipped, active labels), as `result` gives them."""
-        cmd, u_cmd, u_act, active, clipped = floats
-        if not active:
-            return cmd, _ZERO_VALUES4, False, ()
-        return (cmd, [x - c for x, c in zip(u_act, u_cmd, strict=True)], clipped,
-                tuple(s.label for s in active))
 
     def _virtual(self, w0: float, w1: float, w2: float, w3: float) -> tuple[float, ...]:
         """U = M Omega^2 for w = u^2, in scalars: cheaper than numpy for 4x4, and exact
@@ -371,24 +303,94 @@ class FaultInjector:
         return (bw * (w0 + w1 + w2 + w3), blw * (w3 - w1), blw * (w2 - w0),
                 dw * (w1 + w3 - w0 - w2))
 
-    @staticmethod
-    def _fault_value(slot: _Slot, t_s: float, x: float) -> float:
-        """One fault applied to one value (w for a motor, U_i for a channel)."""
-        f = slot.fault
-        k = f.kind
-        if k == "loss_of_effectiveness":
-            return f.rho * x
-        if k == "bias":
-            return x + f.bias
-        if k == "drift":
-            return x + f.rate * (t_s - f.start_s)
-        if k == "off":
-            return 0.0
-        # stuck
-        if f.stuck_value is not None:
-            return f.stuck_value * f.stuck_value if slot.is_motor else f.stuck_value
-        if slot.onset is None:
-            slot.onset = x
-            slot.label = f.label(x)
-        return slot.onset
 
+def applied_values(floats: tuple) -> tuple:
+    """What the logs take of a `FaultInjector.apply` result, in floats: (motor command after
+    faults, fault_u = U actual - U commanded (f_1..f_4 of Eq. 9-10, N and N*m), clipped,
+    the active faults' labels)."""
+    cmd, u_cmd, u_act, active, clipped = floats
+    if not active:
+        return cmd, _ZERO_VALUES4, False, ()
+    return (cmd, [x - c for x, c in zip(u_act, u_cmd, strict=True)], clipped,
+            tuple(s.label for s in active))
+
+
+# -- the kinds: adding one is one entry of FAULT_KIND_TABLE ------------------------------
+# Per-step functions take the slot, the time (s) and the value under the fault: w = u^2 of
+# a motor, or U_i of a channel (N, N*m); they return the value the fault makes of it.
+
+def _loss_step(slot: _Slot, t_s: float, x: float) -> float:
+    return slot.fault.rho * x
+
+
+def _bias_step(slot: _Slot, t_s: float, x: float) -> float:
+    return x + slot.fault.bias
+
+
+def _drift_step(slot: _Slot, t_s: float, x: float) -> float:
+    f = slot.fault
+    return x + f.rate * (t_s - f.start_s)
+
+
+def _off_step(slot: _Slot, t_s: float, x: float) -> float:
+    return 0.0
+
+
+def _stuck_step(slot: _Slot, t_s: float, x: float) -> float:
+    f = slot.fault
+    if f.stuck_value is not None:
+        return f.stuck_value * f.stuck_value if slot.is_motor else f.stuck_value
+    if slot.onset is None:
+        slot.onset = x
+        slot.label = f.label(x)
+    return slot.onset
+
+
+def _stuck_detail(f: Fault, onset_value: float | None) -> str:
+    motor = f.target.startswith("motor")
+    if f.stuck_value is not None:
+        return f"(u={f.stuck_value:g})" if motor else f"(value={f.stuck_value:g})"
+    if onset_value is None:
+        return "(at onset)"
+    return f"(at onset, u={math.sqrt(onset_value):.4g})" if motor else \
+        f"(at onset, value={onset_value:.4g})"
+
+
+def _stuck_check(f: Fault) -> None:
+    if f.stuck_value is not None and f.target.startswith("motor") \
+            and not 0.0 <= f.stuck_value <= 1.0:
+        raise FaultError(f"Fault.stuck_value for a motor is the command u and must be in "
+                         f"[0, 1], got {f.stuck_value!r}")
+
+
+@dataclass(frozen=True, slots=True)
+class FaultKind:
+    """One kind of fault: what a `Fault` of it takes, and what it does at each step."""
+
+    params: tuple[str, ...]  # the Fault fields it uses; every other one keeps its default
+    step: Callable[[_Slot, float, float], float]  # see above
+    detail: Callable[[Fault, float | None], str]  # the label's parenthesis (onset value or None)
+    varies: bool = False  # its value changes with time while it is active
+    check: Callable[[Fault], None] | None = None  # validation beyond finite parameters
+    #: MAVLink parameter FLT_<target>_<param>: a non-neutral value (not params[0]'s default)
+    #: starts this kind on the target with that value (sitl.gcs.FaultParameters)
+    param: str | None = None
+    #: MAVLink FAILURE_TYPE of MAV_CMD_INJECT_FAILURE that realises it on a motor, and its name
+    failure: tuple[int, str] | None = None
+    #: default of FLT_INJ_<param>: the params[0] an INJECT_FAILURE of this kind takes
+    inject: float | None = None
+
+
+#: in the order of the MAVLink parameters they give (FLT_<T>_RHO, _BIAS, _DRIFT)
+FAULT_KIND_TABLE: dict[str, FaultKind] = {
+    "loss_of_effectiveness": FaultKind(("rho",), _loss_step, lambda f, _: f"(rho={f.rho:g})",
+                                       param="RHO", failure=(5, "slow"), inject=0.5),
+    "bias": FaultKind(("bias",), _bias_step, lambda f, _: f"(bias={f.bias:g})",
+                      param="BIAS", failure=(4, "wrong"), inject=0.2),
+    "drift": FaultKind(("rate",), _drift_step, lambda f, _: f"(rate={f.rate:g}/s)",
+                       varies=True, param="DRIFT"),
+    "off": FaultKind((), _off_step, lambda f, _: "", failure=(1, "off")),
+    "stuck": FaultKind(("stuck_value",), _stuck_step, _stuck_detail, check=_stuck_check,
+                       failure=(2, "stuck")),
+}
+FAULT_KINDS = tuple(sorted(FAULT_KIND_TABLE))

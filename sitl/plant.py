@@ -4,52 +4,21 @@ Frames: position and velocity in the local NED frame of the home point, attitude
 as FRD body axes relative to NED (ZYX Euler and a w-x-y-z quaternion), body rates
 in FRD. All SI. The paper's z-up frame never appears here (docs/frames.md).
 
-JSBSim specifics handled here (NOTES 5): it prints nothing; the four integrators
-run Adams-Bashforth 2; gravity comes from a non-rotating sphere that gives Table
-1's g at home; commands set before `run()` k move the state from `run()` k+1 on,
+JSBSim is loaded by `sitl.fdm` (silent, Adams-Bashforth 2, the planet that gives Table
+1's g at home). Commands set before `run()` k move the state from `run()` k+1 on,
 because JSBSim propagates before it evaluates the forces.
 """
 
 from __future__ import annotations
 
 import math
-import struct
-import tempfile
 from dataclasses import dataclass
-from pathlib import Path
-from typing import Any, NamedTuple
 
-import jsbsim
 import numpy as np
 
-from sitl.aircraft import (
-    AIRCRAFT_NAME,
-    FT_M,
-    AircraftParams,
-    aircraft_root,
-    aircraft_xml,
-    load_params,
-    planet_xml,
-)
-
-_INTEGRATORS = (
-    "simulation/integrator/rate/rotational",
-    "simulation/integrator/rate/translational",
-    "simulation/integrator/position/rotational",
-    "simulation/integrator/position/translational",
-)
-ADAMS_BASHFORTH_2 = 3
-_IC_PROPERTIES = (
-    "ic/lat-geod-rad", "ic/long-gc-rad", "ic/h-sl-ft", "ic/phi-rad", "ic/theta-rad",
-    "ic/psi-true-rad", "ic/vn-fps", "ic/ve-fps", "ic/vd-fps", "ic/p-rad_sec", "ic/q-rad_sec",
-    "ic/r-rad_sec",
-)
-_ENVIRONMENT_PROPERTIES = (
-    "position/terrain-elevation-asl-ft", "atmosphere/wind-north-fps", "atmosphere/wind-east-fps",
-    "atmosphere/wind-down-fps", "atmosphere/turb-type",
-    "atmosphere/turbulence/milspec/windspeed_at_20ft_AGL-fps",
-    "atmosphere/turbulence/milspec/severity", "atmosphere/randomseed",
-)
+from sitl.aircraft import FT_M, AircraftParams, load_params
+from sitl.fdm import EXTRA_PROPERTIES, TRUTH_PROPERTIES, WRITTEN_PROPERTIES, load_fdm
+from sitl.state import PlantState, plant_state_from_values
 
 TURBULENCE_TYPES = {"none": 0, "dryden": 3, "tustin": 4}
 
@@ -79,66 +48,6 @@ class InitialState:
     #: motor commands held at start; None = hover thrust in the air, 0 on the ground
     motor_cmd: tuple[float, float, float, float] | None = None
     on_ground: bool = False
-
-
-_FLOAT64_STRUCTS = {n: struct.Struct(f"={n}d") for n in range(1, 27)}
-
-
-def read_only_vector(*values: float) -> np.ndarray:
-    """A read-only float64 vector of up to 26 values, backed by bytes: a third of the cost
-    of np.array plus clearing the writeable flag (the hot paths build many; slices of one
-    are read-only views, cheaper still than separate vectors)."""
-    return np.frombuffer(_FLOAT64_STRUCTS[len(values)].pack(*values))
-
-
-_STILL_AIR = np.frombuffer(bytes(24))  # read-only zeros
-
-
-class PlantState(NamedTuple):
-    """Ground truth at `t_s`. Arrays are read-only float64. A NamedTuple: immutable, and a
-    third of a frozen dataclass's construction cost (the bridge builds one per tick)."""
-
-    t_s: float
-    position_ned_m: np.ndarray
-    velocity_ned_m_s: np.ndarray
-    euler_frd_rad: np.ndarray  # roll, pitch, yaw (ZYX) of FRD relative to NED
-    quaternion_wxyz: np.ndarray  # FRD -> NED rotation
-    body_rate_frd_rad_s: np.ndarray
-    specific_force_frd_m_s2: np.ndarray  # what an accelerometer at the CG reads
-    rotor_omega_rad_s: np.ndarray
-    latitude_deg: float
-    longitude_deg: float
-    altitude_m: float
-    air_velocity_ned_m_s: np.ndarray = _STILL_AIR
-
-
-def _state_values_layout() -> dict[str, Any]:
-    sizes = {"position_ned_m": 3, "velocity_ned_m_s": 3, "euler_frd_rad": 3,
-             "quaternion_wxyz": 4, "body_rate_frd_rad_s": 3, "specific_force_frd_m_s2": 3,
-             "rotor_omega_rad_s": 4, "air_velocity_ned_m_s": 3}
-    layout: dict[str, Any] = {}
-    i = 0
-    for name in PlantState._fields:
-        n = sizes.get(name, 1)
-        layout[name] = i if n == 1 else slice(i, i + n)
-        i += n
-    return layout
-
-
-#: where each PlantState field sits in `JsbsimQuad.state_values` (an index, or a slice for
-#: the arrays): PlantState's fields in order, each array spread out, 30 floats in all
-STATE_VALUES = _state_values_layout()
-
-
-def plant_state_from_values(v: tuple[float, ...]) -> PlantState:
-    """The PlantState of `JsbsimQuad.state_values`' 30 floats (read-only array views of one
-    bytes-backed buffer: a fifth of the cost of eight np.array calls)."""
-    a = read_only_vector(*v[1:24], *v[27:30])
-    return PlantState(
-        t_s=v[0], position_ned_m=a[0:3], velocity_ned_m_s=a[3:6], euler_frd_rad=a[6:9],
-        quaternion_wxyz=a[9:13], body_rate_frd_rad_s=a[13:16],
-        specific_force_frd_m_s2=a[16:19], rotor_omega_rad_s=a[19:23], latitude_deg=v[24],
-        longitude_deg=v[25], altitude_m=v[26], air_velocity_ned_m_s=a[23:26])
 
 
 @dataclass(slots=True)
@@ -177,11 +86,9 @@ class JsbsimQuad:
         self.home = home
         self.terrain_below_home_m = float(terrain_below_home_m)
         self.counters = InputCounters()
-        # JSBSim reads the planet (and a rendered aircraft) at load and never again: the
-        # files live only as long as the loading, so that no process, however it ends
-        # (SIGKILL), leaves a directory behind
-        with tempfile.TemporaryDirectory(prefix="fosmc-jsbsim-") as tmp_name:
-            fdm = self._fdm = self._load(Path(tmp_name), rendered=self.params != default)
+        fdm, self.aircraft_file = load_fdm(self.params, home.altitude_m, self.dt_s,
+                                           rendered=self.params != default)
+        self._fdm = fdm
         pm = fdm.get_property_manager()
 
         def node(path: str):  # noqa: ANN202 - jsbsim's node type
@@ -194,31 +101,9 @@ class JsbsimQuad:
         self._disturbance_nodes = tuple(
             [node(f"disturbance/force-{a}-n") for a in ("north", "east", "down")]
             + [node(f"disturbance/moment-{a}-n_m") for a in ("roll", "pitch", "yaw")])
-        truth = [
-            "position/lat-geod-rad",
-            "position/long-gc-rad",
-            "position/h-sl-meters",
-            "velocities/v-north-fps",
-            "velocities/v-east-fps",
-            "velocities/v-down-fps",
-            "attitude/phi-rad",
-            "attitude/theta-rad",
-            "attitude/psi-rad",
-            "velocities/p-rad_sec",
-            "velocities/q-rad_sec",
-            "velocities/r-rad_sec",
-        ]
-        extra = [
-            "accelerations/a-pilot-x-ft_sec2",
-            "accelerations/a-pilot-y-ft_sec2",
-            "accelerations/a-pilot-z-ft_sec2",
-            "atmosphere/total-wind-north-fps",
-            "atmosphere/total-wind-east-fps",
-            "atmosphere/total-wind-down-fps",
-        ] + [f"propulsion/rotor[{i}]/omega-rad_s" for i in range(4)]
-        self._truth_nodes = [node(p) for p in truth]
-        self._extra_nodes = [node(p) for p in extra]
-        for name in (*_IC_PROPERTIES, *_ENVIRONMENT_PROPERTIES):
+        self._truth_nodes = [node(p) for p in TRUTH_PROPERTIES]
+        self._extra_nodes = [node(p) for p in EXTRA_PROPERTIES]
+        for name in WRITTEN_PROPERTIES:
             node(name)  # JSBSim creates a misspelt property silently: fail here instead
         self._last_cmd: list[float] = [0.0] * 4
         tau = self.params.motor_time_constant_s
@@ -226,38 +111,6 @@ class JsbsimQuad:
         self._lag_alpha = 1.0 - math.exp(-self.dt_s / tau) if tau > 0 else None
         self._lagged: list[float] = [0.0] * 4
         self.reset(initial)
-
-    # -- set-up ---------------------------------------------------------------
-    def _load(self, tmp: Path, *, rendered: bool):  # noqa: ANN202 - jsbsim's FGFDMExec
-        """JSBSim with the planet file written to `tmp` and the aircraft loaded: the shipped
-        one, or (`rendered`, a model-mismatch vehicle) this plant's params rendered there."""
-        if rendered:
-            root = tmp / "aircraft"
-            (root / AIRCRAFT_NAME).mkdir(parents=True)
-            (root / AIRCRAFT_NAME / f"{AIRCRAFT_NAME}.xml").write_text(aircraft_xml(self.params))
-        else:
-            root = aircraft_root()
-        #: the XML JSBSim loaded (a rendered one is gone once loaded, with the planet file)
-        self.aircraft_file = root / AIRCRAFT_NAME / f"{AIRCRAFT_NAME}.xml"
-        if not self.aircraft_file.is_file():
-            raise FileNotFoundError(f"JSBSim aircraft file not found: {self.aircraft_file}")
-        planet = tmp / "planet.xml"
-        planet.write_text(planet_xml(self.params.gravity_m_s2, self.home.altitude_m))
-
-        jsbsim.FGJSBBase().debug_lvl = 0  # must precede construction to silence the banner
-        fdm = jsbsim.FGFDMExec(str(tmp), None)
-        fdm.set_debug_level(0)
-        fdm.disable_output()
-        fdm.set_aircraft_path(str(root))
-        fdm.set_dt(self.dt_s)  # before load_model: FCS filters take dt when they are built
-        if not fdm.load_planet(str(planet), False):
-            raise RuntimeError(f"JSBSim refused the planet file {planet}")
-        if not fdm.load_model(AIRCRAFT_NAME):
-            raise RuntimeError(f"JSBSim could not load {self.aircraft_file}")
-        fdm.set_dt(self.dt_s)
-        for name in _INTEGRATORS:
-            fdm[name] = ADAMS_BASHFORTH_2
-        return fdm
 
     def reset(self, initial: InitialState = InitialState()) -> PlantState:
         """Put the vehicle at `initial` with time 0 and return its state."""
@@ -343,11 +196,7 @@ class JsbsimQuad:
             raise PlantInputError("disturbance force and moment must have 3 values each")
         if not (np.all(np.isfinite(f)) and np.all(np.isfinite(m))):
             raise PlantInputError(f"disturbance must be finite, got {f.tolist()} {m.tolist()}")
-        self.set_disturbance_values(f, m)
-
-    def set_disturbance_values(self, force_ned_n: np.ndarray, moment_frd_n_m: np.ndarray) -> None:
-        """`set_disturbance` for values already checked (the per-step hot path)."""
-        self.set_disturbance_floats((*force_ned_n.tolist(), *moment_frd_n_m.tolist()))
+        self.set_disturbance_floats((*f.tolist(), *m.tolist()))
 
     def set_disturbance_floats(self, values: tuple[float, ...]) -> None:
         """Force NED (N) then moment FRD (N*m) as six checked floats (per physics step)."""
@@ -406,8 +255,8 @@ class JsbsimQuad:
                       disturbance: list[tuple[float, ...]]) -> None:
         """One step per entry of `disturbance` (six floats each, as set_disturbance_floats
         takes them, set before its step), holding `motor_cmd` (four floats already checked
-        to be in [0, 1]): `step_checked` then `step(None)`s, in one call. The bridge's tick
-        (issue 7): the same physics, without a method call and its lookups per step."""
+        to be in [0, 1]): `step_checked` then `step(None)`s, in one call. The bridge's tick:
+        the same physics, without a method call and its lookups per step."""
         self._hold(motor_cmd)
         n0, n1, n2, n3, n4, n5 = self._disturbance_nodes
         run = self._fdm.run
@@ -476,14 +325,15 @@ class JsbsimQuad:
         """The 13 floats of the controller's state message, in ODOMETRY's wire order:
         position NED (m), quaternion w-x-y-z (FRD -> NED), velocity NED (m/s), body rates
         FRD (rad/s). The same numbers as `state()`, without its arrays and its other
-        readings: the bridge's critical path (issue 7)."""
+        readings: the bridge's critical path."""
         return self._kinematics()[:13]
 
     def state_values(self) -> tuple[float, ...]:
-        """`state()` as 30 floats: PlantState's fields in order, each array spread out
+        """The state as 30 floats: PlantState's fields in order, each array spread out
         (t_s, position 3, velocity 3, euler 3, quaternion 4, body rates 3, specific force 3,
-        rotor speeds 4, latitude_deg, longitude_deg, altitude_m, air velocity 3). The bridge
-        logs and sends these every tick without building the arrays (issue 7)."""
+        rotor speeds 4, latitude_deg, longitude_deg, altitude_m, air velocity 3; layout in
+        `sitl.state.STATE_VALUES`). The bridge logs and sends these every tick; `state()`
+        builds the record from them."""
         (north, east, down, qw, qx, qy, qz, vn, ve, vd, p, q, r, roll, pitch, yaw, lat, lon,
          h) = self._kinematics()
         ax, ay, az, wn, we, wd, o1, o2, o3, o4 = (n.get_double_value() for n in self._extra_nodes)
@@ -493,6 +343,7 @@ class JsbsimQuad:
                 vn - wn * FT_M, ve - we * FT_M, vd - wd * FT_M)
 
     def state(self) -> PlantState:
+        """`state_values` as a PlantState record (read-only arrays), for code that wants names."""
         return plant_state_from_values(self.state_values())
 
     def property(self, name: str) -> float:

@@ -1,8 +1,10 @@
 """The simulated vehicle between two control ticks: plant, faults, disturbance, wind.
 
 The SITL bridge and the in-process runner both advance the vehicle through
-`SimulatedVehicle.advance`, so a flight over MAVLink and a flight in one process
-see the same physics step for step (and can be compared to 1e-9 m).
+`SimulatedVehicle.run_tick`, so a flight over MAVLink and a flight in one process
+see the same physics step for step (and can be compared to 1e-9 m). What a tick did
+is floats (`tick_values`, which the bridge logs); the in-process runner gets the same
+numbers as a record (`advance`, `tick_record`).
 
 `truth_fields` is what the bridge puts on the wire for the controller: the
 ground-truth state rounded to float32, as ODOMETRY carries it. The in-process
@@ -20,8 +22,9 @@ import numpy as np
 from fosmc_link.protocol.state import StateSample
 from sitl.aircraft import AircraftParams
 from sitl.disturbances import Disturbance, NoDisturbance
-from sitl.faults import Fault, FaultInjector, FaultResult
-from sitl.plant import HomePosition, InitialState, JsbsimQuad, PlantState
+from sitl.faults import Fault, FaultInjector, applied_values
+from sitl.plant import HomePosition, InitialState, JsbsimQuad
+from sitl.state import PlantState, read_only_vector
 
 _FLOAT32_X13 = struct.Struct("<13f")
 
@@ -35,6 +38,15 @@ def truth_fields(state: PlantState) -> StateSample:
                        v[10:13])  # type: ignore[arg-type]
 
 
+class FaultResult(NamedTuple):
+    """What the faults delivered over a tick. Arrays are read-only."""
+
+    motor_cmd: np.ndarray  # (4,) after faults, each in [0, 1]
+    fault_u: np.ndarray  # (4,) f_1..f_4 of Eq. 9-10 (N, N*m), paper frame
+    active: tuple[str, ...]  # labels of the active faults
+    clipped: bool  # a fault asked for more than the motors can give (or < 0)
+
+
 class TickRecord(NamedTuple):
     """What happened over one control period (values at its first physics step). A
     NamedTuple: immutable, and a third of a frozen dataclass's construction cost."""
@@ -43,6 +55,15 @@ class TickRecord(NamedTuple):
     motor_cmd_in: np.ndarray
     fault: FaultResult
     disturbance_paper_accel: np.ndarray  # (6,) the truth of d_x..d_psi
+
+
+def tick_record(t_s: float, motor_cmd_in: object, values: tuple) -> TickRecord:
+    """The record of a tick from `SimulatedVehicle.tick_values`' floats (read-only views of
+    one buffer), with the tick's start `t_s` and the command held over it."""
+    cmd, fault_u, dist, clipped, labels = values
+    a = read_only_vector(*cmd, *fault_u, *dist)
+    return TickRecord(t_s, np.asarray(motor_cmd_in, dtype=float),
+                      FaultResult(a[0:4], a[4:8], labels, clipped), a[8:14])
 
 
 class SimulatedVehicle:
@@ -83,11 +104,12 @@ class SimulatedVehicle:
     def advance(self, motor_cmd: np.ndarray, n_steps: int) -> TickRecord:
         """Hold `motor_cmd` (before faults) for `n_steps` physics steps; the tick's record."""
         self.run_tick(motor_cmd, n_steps)
-        return self.tick_record()
+        t0, cmd_in, _ = self._tick
+        return tick_record(t0, cmd_in, self.tick_values())
 
     def run_tick(self, motor_cmd: object, n_steps: int) -> None:
-        """The physics of `advance` alone: `tick_record` gives its record afterwards, so the
-        bridge can send the new state first (issue 7).
+        """Hold `motor_cmd` (before faults) for `n_steps` physics steps; `tick_values` gives
+        what the tick did afterwards, so the bridge can send the new state first.
 
         Faults and the disturbance are evaluated at every physics step, except when
         they cannot change within the tick (then the first step's values are reused:
@@ -102,7 +124,7 @@ class SimulatedVehicle:
             and len(prepared[1]) == n_steps else None
         values = faults.checked(motor_cmd)
         if ahead is not None and faults_static:  # the bridge's usual tick: one plant call
-            fault = faults.apply_floats(t0, values)
+            fault = faults.apply(t0, values)
             self._tick = (t0, motor_cmd, fault)
             plant.run_disturbed(fault[0], ahead)
             return
@@ -115,7 +137,7 @@ class SimulatedVehicle:
             # a static fault gives the same command all tick: the plant holds it (step(None))
             new_fault = k == 0 or not faults_static
             if new_fault:
-                fault = faults.apply_floats(t, values)
+                fault = faults.apply(t, values)
                 if k == 0:
                     self._tick = (t0, motor_cmd, fault)
             if k == 0 or not dist_static:
@@ -126,7 +148,8 @@ class SimulatedVehicle:
                 else:
                     dist = disturbance.evaluate(t)
                     if dist is not self._last_dist:
-                        plant.set_disturbance_values(dist.force_ned_n, dist.moment_frd_n_m)
+                        plant.set_disturbance_floats((*dist.force_ned_n.tolist(),
+                                                      *dist.moment_frd_n_m.tolist()))
                         self._last_dist = dist
             if new_fault:  # the fault path gives checked floats in [0, 1]
                 plant.step_checked(fault[0])
@@ -136,7 +159,7 @@ class SimulatedVehicle:
     def prepare_tick(self, n_steps: int) -> None:
         """Evaluate the disturbance for the next `run_tick` of `n_steps` now: the bridge calls
         this after its send, while the controller works, which takes the evaluations off the
-        critical path (issue 7). The values are those run_tick would compute, at the same
+        critical path. The values are those run_tick would compute, at the same
         times; a run_tick that starts elsewhere ignores them."""
         values_at = getattr(self.disturbance, "sim_values", None)
         if values_at is None:
@@ -146,22 +169,15 @@ class SimulatedVehicle:
         self._prepared = (first, [values_at((first + k) * dt) for k in range(n_steps)])
 
     def tick_values(self) -> tuple:
-        """The last `run_tick` for the bridge's log, in floats: (motor command after faults,
-        f_1..f_4 of Eq. 9-10, the disturbance's paper_accel, clipped, active fault labels).
-        The same numbers as `tick_record`'s arrays, without them (issue 7)."""
+        """What the last `run_tick` did, in floats (values at its first physics step): (motor
+        command after faults, f_1..f_4 of Eq. 9-10 (N, N*m), the disturbance's paper_accel
+        (m/s^2, rad/s^2), clipped, active fault labels)."""
         t0, _, fault = self._tick
-        cmd, fault_u, clipped, labels = self.faults.result_values(fault)
+        cmd, fault_u, clipped, labels = applied_values(fault)
         paper = getattr(self.disturbance, "paper_values", None)
         dist = paper(t0) if paper is not None else \
             self.disturbance.evaluate(t0).paper_accel.tolist()
         return cmd, fault_u, dist, clipped, labels
-
-    def tick_record(self) -> TickRecord:
-        """The record of the last `run_tick` (values at its first physics step)."""
-        t0, motor_cmd, fault = self._tick
-        return TickRecord(t_s=t0, motor_cmd_in=np.asarray(motor_cmd, dtype=float),
-                          fault=self.faults.result(fault),
-                          disturbance_paper_accel=self.disturbance.evaluate(t0).paper_accel)
 
     def close(self) -> None:
         self.plant.close()

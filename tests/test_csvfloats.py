@@ -18,7 +18,7 @@ from fosmc_link.protocol.csvfloats import (
     read_log,
 )
 from fosmc_link.protocol.logs import BRIDGE_TEXT_COLUMNS, SERIES
-from sitl.bridge import BridgeLog
+from sitl.bridge_log import BridgeLog
 
 
 def random_doubles(n: int, seed: int = 7) -> list[float]:

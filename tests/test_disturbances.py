@@ -166,9 +166,9 @@ def _fly_ticks(prepare, disturbance=True, params=P, faults=()) -> np.ndarray:  #
 
 
 def test_prepared_tick_flies_the_same_numbers():
-    """The bridge evaluates the next tick's disturbance ahead (SimulatedVehicle.prepare_tick,
-    issue 7): the flight is bit-identical to evaluating it inside run_tick, and values
-    prepared for another tick are not used."""
+    """The bridge evaluates the next tick's disturbance ahead (SimulatedVehicle.prepare_tick):
+    the flight is bit-identical to evaluating it inside run_tick, and values prepared for
+    another tick are not used."""
     inline = _fly_ticks(lambda v, k: None)
     np.testing.assert_array_equal(_fly_ticks(lambda v, k: v.prepare_tick(4)), inline)
     # prepared for three steps, run for four: ignored, so still the same flight
@@ -208,9 +208,10 @@ def test_prepared_tick_with_lag_and_faults(case: str) -> None:
 
 
 @pytest.mark.parametrize("case", ["no fault", "loss of U1", "clipping bias", "gust"])
-def test_tick_values_are_the_tick_records_numbers(case: str) -> None:
-    """The bridge logs SimulatedVehicle.tick_values (floats) where the in-process runner
-    records tick_record (arrays): the same numbers, labels and flags."""
+def test_a_ticks_record_holds_its_values(case: str) -> None:
+    """The bridge logs SimulatedVehicle.tick_values (floats); the in-process runner gets
+    the same numbers as a record from `advance` (read-only arrays). Both name the active
+    faults, flag clipping, and carry the disturbance's paper_accel at the tick's start."""
     from sitl.disturbances import Gust
     from sitl.faults import Fault
     from sitl.vehicle import SimulatedVehicle
@@ -225,13 +226,17 @@ def test_tick_values_are_the_tick_records_numbers(case: str) -> None:
     seen_active = seen_clipped = False
     try:
         for _ in range(25):
-            v.run_tick([0.5, 0.52, 0.5, 0.48], 4)
+            t0 = v.t_s
+            rec = v.advance(np.array([0.5, 0.52, 0.5, 0.48]), 4)
             cmd, fault_u, paper, clipped, labels = v.tick_values()
-            rec = v.tick_record()
-            assert list(cmd) == rec.fault.motor_cmd.tolist()
-            assert list(fault_u) == rec.fault.fault_u.tolist()
-            assert list(paper) == rec.disturbance_paper_accel.tolist()
+            assert rec.t_s == t0 and rec.motor_cmd_in.tolist() == [0.5, 0.52, 0.5, 0.48]
+            assert rec.fault.motor_cmd.tolist() == list(cmd)
+            assert rec.fault.fault_u.tolist() == list(fault_u)
+            assert rec.disturbance_paper_accel.tolist() == list(paper) \
+                == dist.evaluate(t0).paper_accel.tolist()
             assert (clipped, labels) == (rec.fault.clipped, rec.fault.active)
+            assert not rec.fault.motor_cmd.flags.writeable  # records are safe to keep
+            assert (any(fault_u) or clipped) == bool(labels)
             seen_active |= bool(labels)
             seen_clipped |= clipped
     finally:

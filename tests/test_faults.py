@@ -1,12 +1,13 @@
 """Actuator faults of Eq. 8 (sitl.faults): numbers, timing, clipping, and the plant's response."""
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 import pytest
 
 from sitl.aircraft import load_params
-from sitl.faults import Fault, FaultError, FaultInjector
+from sitl.faults import Fault, FaultError, FaultInjector, applied_values
 from sitl.plant import InitialState, JsbsimQuad
 
 P = load_params()
@@ -21,22 +22,39 @@ def omega_sq(cmd):
     return (np.asarray(cmd) * OMAX) ** 2
 
 
+class Applied(NamedTuple):
+    motor_cmd: np.ndarray
+    u_commanded: np.ndarray
+    u_actual: np.ndarray
+    fault_u: np.ndarray
+    active: tuple[str, ...]
+    clipped: bool
+
+
+def apply(inj: FaultInjector, t_s: float, cmd) -> Applied:  # noqa: ANN001
+    """The injector's one path (`checked`, then `apply`) and what the logs take of it
+    (`applied_values`), as arrays for the assertions."""
+    floats = inj.apply(t_s, inj.checked(cmd))
+    motor, fault_u, clipped, labels = applied_values(floats)
+    return Applied(np.array(motor), np.array(floats[1]), np.array(floats[2]),
+                   np.array(fault_u), labels, clipped)
+
+
 def test_no_fault_passes_the_command_and_reports_zero_fault():
     inj = FaultInjector(P)
     cmd = np.array([0.4, 0.5, 0.6, 0.7])
-    r = inj.apply(0.0, cmd)
+    r = apply(inj, 0.0, cmd)
     np.testing.assert_array_equal(r.motor_cmd, cmd)
     np.testing.assert_allclose(r.u_commanded, M @ omega_sq(cmd), rtol=1e-12)
     np.testing.assert_array_equal(r.u_actual, r.u_commanded)
     np.testing.assert_array_equal(r.fault_u, np.zeros(4))
     assert r.active == () and not r.clipped
-    assert not r.motor_cmd.flags.writeable  # results are safe to keep
 
 
 def test_loss_of_effectiveness_on_motor2_halves_its_thrust_exactly():
     inj = FaultInjector(P, [Fault("motor2", "loss_of_effectiveness", 1.0, rho=0.5)])
     cmd = np.array([0.45, 0.5, 0.55, 0.6])
-    r = inj.apply(1.5, cmd)
+    r = apply(inj, 1.5, cmd)
     thrust_in, thrust_out = B * omega_sq(cmd), B * omega_sq(r.motor_cmd)
     assert thrust_out[1] == pytest.approx(0.5 * thrust_in[1], rel=1e-12)
     np.testing.assert_array_equal(r.motor_cmd[[0, 2, 3]], cmd[[0, 2, 3]])
@@ -49,27 +67,27 @@ def test_loss_of_effectiveness_on_motor2_halves_its_thrust_exactly():
 def test_bias_and_drift_add_fractions_of_max_thrust():
     inj = FaultInjector(P, [Fault("motor3", "bias", 0.0, bias=0.1),
                             Fault("motor1", "drift", 5.0, rate=0.02)])
-    r = inj.apply(7.0, HOVER)  # 2 s into the drift
+    r = apply(inj, 7.0, HOVER)  # 2 s into the drift
     w = r.motor_cmd**2
     assert w[2] == pytest.approx(UH**2 + 0.1, rel=1e-12)
     assert w[0] == pytest.approx(UH**2 + 0.02 * 2.0, rel=1e-12)
     assert r.fault_u[0] == pytest.approx(B * OMAX**2 * (0.1 + 0.04), rel=1e-9)
-    r0 = inj.apply(5.0, HOVER)  # drift starts from zero
+    r0 = apply(inj, 5.0, HOVER)  # drift starts from zero
     assert r0.motor_cmd[0] == pytest.approx(UH, rel=1e-12)
 
 
 def test_off_and_stuck_motor():
     inj = FaultInjector(P, [Fault("motor4", "off", 2.0), Fault("motor1", "stuck", 2.0)])
-    r = inj.apply(2.0, [0.62, 0.5, 0.5, 0.5])
+    r = apply(inj, 2.0, [0.62, 0.5, 0.5, 0.5])
     assert r.motor_cmd[3] == 0.0 and r.motor_cmd[0] == pytest.approx(0.62, rel=1e-12)
     assert r.fault_u[0] == pytest.approx(-B * OMAX**2 * 0.25, rel=1e-9)
     for later in (0.1, 0.9, 0.3):  # the stuck motor ignores new commands
-        r = inj.apply(3.0, [later, 0.5, 0.5, 0.5])
+        r = apply(inj, 3.0, [later, 0.5, 0.5, 0.5])
         assert r.motor_cmd[0] == pytest.approx(0.62, rel=1e-12)
         assert r.motor_cmd[3] == 0.0
     assert "motor1:stuck(at onset, u=0.62)" in r.active
     held = FaultInjector(P, [Fault("motor2", "stuck", 0.0, stuck_value=0.3)])
-    assert held.apply(0.0, HOVER).motor_cmd[1] == pytest.approx(0.3, rel=1e-12)
+    assert apply(held, 0.0, HOVER).motor_cmd[1] == pytest.approx(0.3, rel=1e-12)
 
 
 def test_start_and_end_times_are_honoured():
@@ -77,10 +95,10 @@ def test_start_and_end_times_are_honoured():
     assert [f.active(t) for t in (0.999, 1.0, 1.5, 1.999, 2.0, 5.0)] == [
         False, True, True, True, False, False]
     inj = FaultInjector(P, [f])
-    assert inj.apply(0.5, HOVER).motor_cmd[0] == pytest.approx(UH)
-    assert inj.apply(1.5, HOVER).motor_cmd[0] == 0.0
-    assert inj.apply(2.5, HOVER).motor_cmd[0] == pytest.approx(UH)
-    assert inj.apply(2.5, HOVER).active == ()
+    assert apply(inj, 0.5, HOVER).motor_cmd[0] == pytest.approx(UH)
+    assert apply(inj, 1.5, HOVER).motor_cmd[0] == 0.0
+    assert apply(inj, 2.5, HOVER).motor_cmd[0] == pytest.approx(UH)
+    assert apply(inj, 2.5, HOVER).active == ()
 
 
 def test_runtime_add_and_clear():
@@ -90,11 +108,11 @@ def test_runtime_add_and_clear():
     inj.add(Fault("motor2", "bias", 9.0, bias=0.1))  # not started at the clear below
     inj.clear("motor2", t_s=4.0)
     assert [f.end_s for f in inj.faults] == [4.0, None]
-    assert inj.apply(3.0, HOVER).motor_cmd[1] == 0.0
-    r = inj.apply(10.0, HOVER)
+    assert apply(inj, 3.0, HOVER).motor_cmd[1] == 0.0
+    r = apply(inj, 10.0, HOVER)
     assert r.motor_cmd[1] == pytest.approx(UH) and r.motor_cmd[2] == 0.0
     inj.clear()
-    assert inj.faults == () and inj.apply(10.0, HOVER).active == ()
+    assert inj.faults == () and apply(inj, 10.0, HOVER).active == ()
 
 
 def test_faults_on_one_target_compose_in_the_order_added():
@@ -103,14 +121,14 @@ def test_faults_on_one_target_compose_in_the_order_added():
     b = FaultInjector(P, [Fault("motor1", "bias", 0.0, bias=0.1),
                           Fault("motor1", "loss_of_effectiveness", 0.0, rho=0.5)])
     w = UH**2
-    assert a.apply(0.0, HOVER).motor_cmd[0] ** 2 == pytest.approx(0.5 * w + 0.1, rel=1e-12)
-    assert b.apply(0.0, HOVER).motor_cmd[0] ** 2 == pytest.approx(0.5 * (w + 0.1), rel=1e-12)
+    assert apply(a, 0.0, HOVER).motor_cmd[0] ** 2 == pytest.approx(0.5 * w + 0.1, rel=1e-12)
+    assert apply(b, 0.0, HOVER).motor_cmd[0] ** 2 == pytest.approx(0.5 * (w + 0.1), rel=1e-12)
 
 
 def test_u1_loss_of_effectiveness_is_paper_example_2():
     inj = FaultInjector(P, [Fault("U1", "loss_of_effectiveness", 10.0, rho=0.7)])
-    assert inj.apply(9.99, HOVER).active == ()
-    r = inj.apply(10.0, HOVER)
+    assert apply(inj, 9.99, HOVER).active == ()
+    r = apply(inj, 10.0, HOVER)
     u1 = P.hover_thrust_n
     assert r.u_commanded[0] == pytest.approx(u1, rel=1e-12)
     assert r.u_actual[0] == pytest.approx(0.7 * r.u_commanded[0], rel=1e-9)
@@ -123,33 +141,33 @@ def test_u1_loss_of_effectiveness_is_paper_example_2():
 def test_u_channel_bias_drift_stuck_in_newton_metres():
     inj = FaultInjector(P, [Fault("U3", "bias", 0.0, bias=0.01),
                             Fault("U2", "drift", 1.0, rate=-0.002)])
-    r = inj.apply(3.0, HOVER)
+    r = apply(inj, 3.0, HOVER)
     np.testing.assert_allclose(r.fault_u, [0.0, -0.004, 0.01, 0.0], atol=1e-12)
     stuck = FaultInjector(P, [Fault("U1", "stuck", 0.0)])
-    first = stuck.apply(0.0, HOVER)
-    r = stuck.apply(0.1, np.full(4, 0.8))
+    first = apply(stuck, 0.0, HOVER)
+    r = apply(stuck, 0.1, np.full(4, 0.8))
     assert r.u_actual[0] == pytest.approx(first.u_commanded[0], rel=1e-9)
     assert r.fault_u[0] == pytest.approx(first.u_commanded[0] - r.u_commanded[0], rel=1e-9)
 
 
 def test_clipping_is_flagged_and_outputs_stay_in_range():
     inj = FaultInjector(P, [Fault("motor1", "bias", 0.0, bias=0.5)])
-    r = inj.apply(0.0, [0.9, 0.5, 0.5, 0.5])
+    r = apply(inj, 0.0, [0.9, 0.5, 0.5, 0.5])
     assert r.clipped and r.motor_cmd[0] == 1.0
-    r = inj.apply(0.0, [0.5, 0.5, 0.5, 0.5])  # 0.25 + 0.5 fits
+    r = apply(inj, 0.0, [0.5, 0.5, 0.5, 0.5])  # 0.25 + 0.5 fits
     assert not r.clipped and r.motor_cmd[0] ** 2 == pytest.approx(0.75)
     neg = FaultInjector(P, [Fault("motor2", "bias", 0.0, bias=-0.5)])
-    r = neg.apply(0.0, HOVER)
+    r = apply(neg, 0.0, HOVER)
     assert r.clipped and r.motor_cmd[1] == 0.0
     big = FaultInjector(P, [Fault("U2", "bias", 0.0, bias=5.0)])  # far beyond b*l*Omega_max^2
-    r = big.apply(0.0, HOVER)
+    r = apply(big, 0.0, HOVER)
     assert r.clipped
     rng = np.random.default_rng(1)
     for cmd in rng.uniform(-0.2, 1.2, size=(50, 4)):
-        for res in (big.apply(0.0, cmd), inj.apply(0.0, cmd)):
+        for res in (apply(big, 0.0, cmd), apply(inj, 0.0, cmd)):
             assert np.all(res.motor_cmd >= 0.0) and np.all(res.motor_cmd <= 1.0)
     # out-of-range input is command saturation, clipped as the plant would, not a fault
-    r = FaultInjector(P).apply(0.0, [1.3, -0.1, 0.5, 0.5])
+    r = apply(FaultInjector(P), 0.0, [1.3, -0.1, 0.5, 0.5])
     np.testing.assert_array_equal(r.motor_cmd, [1.0, 0.0, 0.5, 0.5])
     assert not r.clipped
 
@@ -185,7 +203,7 @@ def test_invalid_faults_are_refused(kwargs, message):
 def test_bad_motor_commands_raise(cmd, message):
     inj = FaultInjector(P, [Fault("motor1", "off", 0.0)])
     with pytest.raises(FaultError, match=message):
-        inj.apply(1.0, cmd)
+        inj.checked(cmd)
     with pytest.raises(FaultError, match="clear"):
         inj.clear("motor9")
 
@@ -197,7 +215,7 @@ def fly(params, fault, n_steps):
     with JsbsimQuad(params, initial=InitialState(position_ned_m=(0, 0, -10))) as plant:
         out = []
         for _ in range(n_steps):
-            plant.step(inj.apply(plant.t_s, HOVER).motor_cmd)
+            plant.step(apply(inj, plant.t_s, HOVER).motor_cmd)
             out.append(plant.state())
     return out
 

@@ -13,8 +13,9 @@ from fosmc_link.protocol.envelope import implausibility, plausible
 from fosmc_link.protocol.mavlink_udp import MavlinkEndpoint
 from fosmc_link.transport.base import LinkLost, VehicleLost
 from fosmc_link.transport.hil_mavlink import HilMavlinkLink
-from sitl.bridge import ODOMETRY_TAIL
-from sitl.plant import STATE_VALUES, JsbsimQuad, PlantState
+from sitl.hil import ODOMETRY_TAIL
+from sitl.plant import JsbsimQuad
+from sitl.state import STATE_VALUES, PlantState
 
 NED, FRD = mavlink2.MAV_FRAME_LOCAL_NED, mavlink2.MAV_FRAME_BODY_FRD
 YAW_90 = (math.cos(math.pi / 4), 0.0, 0.0, math.sin(math.pi / 4))  # FRD -> NED, w first

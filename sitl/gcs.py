@@ -1,0 +1,285 @@
+"""The bridge's ground-station microservices: telemetry, parameters and commands.
+
+To ground stations (every peer that sent a HEARTBEAT, and `gcs_target`): HEARTBEAT,
+SYS_STATUS, ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT, ACTUATOR_OUTPUT_STATUS
+(motors after faults) at `GCS_PERIODS_S` in simulation time, and STATUSTEXT. From them:
+PARAM_REQUEST_LIST/READ and PARAM_SET (answered with PARAM_VALUE), and COMMAND_LONG
+MAV_CMD_INJECT_FAILURE (answered with COMMAND_ACK, gated by SYS_FAILURE_EN).
+
+The fault parameters and failure types come from `sitl.faults.FAULT_KIND_TABLE`: a kind
+with a `param` gets FLT_<T>_<param>, one with a `failure` answers that FAILURE_TYPE.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from fosmc_link.protocol.ids import BRIDGE_SYSTEM_ID
+from fosmc_link.protocol.mavlink_udp import MavlinkEndpoint
+from sitl.bridge_log import BridgeCounters, say
+from sitl.faults import FAULT_KIND_TABLE, Fault, FaultError
+from sitl.state import plant_state_from_values
+from sitl.vehicle import SimulatedVehicle
+
+Address = tuple[str, int]
+FAILURE_UNIT_MOTOR = 101  # FAILURE_UNIT_SYSTEM_MOTOR
+MAV_CMD_INJECT_FAILURE = 420
+#: FAILURE_TYPE -> the fault kind that realises it on a motor (0 = OK: none, faults end)
+_FAILURE_KINDS = {k.failure[0]: name for name, k in FAULT_KIND_TABLE.items() if k.failure}
+#: FAILURE_TYPE -> its name, as the events say (docs/mavlink.md)
+FAILURE_TYPES = dict(sorted({0: "ok", **{k.failure[0]: k.failure[1]
+                                         for k in FAULT_KIND_TABLE.values() if k.failure}}
+                            .items()))
+GCS_PERIODS_S = {  # ground-station message periods, in simulation time
+    "HEARTBEAT": 1.0, "SYS_STATUS": 1.0, "ATTITUDE": 0.02, "LOCAL_POSITION_NED": 1 / 30,
+    "GLOBAL_POSITION_INT": 0.1, "ACTUATOR_OUTPUT_STATUS": 0.1,
+}
+_FAULT_DEFAULTS = {f.name: f.default for f in dataclasses.fields(Fault)}
+
+
+def targets_us(m: Any) -> bool:
+    """A command or PARAM_SET addressed to the bridge (or to every system)."""
+    return m.target_system in (0, BRIDGE_SYSTEM_ID)
+
+
+def ack(link: MavlinkEndpoint, m: Any, result: int, addr: Address) -> None:
+    """COMMAND_ACK of command `m` with `result`, to its sender over `link`."""
+    link.send([link.mav.command_ack_encode(m.command, result, 0, 0, m.get_srcSystem(),
+                                           m.get_srcComponent())], addr)
+
+
+def _param_id(m: Any) -> str:
+    return (m.param_id if isinstance(m.param_id, str) else m.param_id.decode()).rstrip("\x00")
+
+
+class FaultParameters:
+    """MAVLink parameters that inject faults (so `param set` in MAVProxy does it).
+
+    FLT_<T>_RHO, FLT_<T>_BIAS, FLT_<T>_DRIFT for T in M1..M4 (motors) and U1..U4
+    (virtual channels): setting one to a non-neutral value starts that fault now
+    (replacing the previous parameter fault of that kind on T); the neutral value
+    (1, 0, 0) ends it. SYS_FAILURE_EN gates MAV_CMD_INJECT_FAILURE.
+    FLT_INJ_RHO and FLT_INJ_BIAS size the SLOW and WRONG failure types.
+    """
+
+    #: parameter suffix -> (fault kind, the Fault field it sets, that field's neutral value)
+    KINDS = {k.param: (name, k.params[0], _FAULT_DEFAULTS[k.params[0]])
+             for name, k in FAULT_KIND_TABLE.items() if k.param is not None}
+
+    def __init__(self, vehicle: SimulatedVehicle, failure_enabled: bool) -> None:
+        self.vehicle = vehicle
+        self.values: dict[str, float] = {"SYS_FAILURE_EN": 1.0 if failure_enabled else 0.0}
+        for k in FAULT_KIND_TABLE.values():
+            if k.inject is not None:
+                self.values[f"FLT_INJ_{k.param}"] = k.inject
+        for t in ("M1", "M2", "M3", "M4", "U1", "U2", "U3", "U4"):
+            for k, (_, _, neutral) in self.KINDS.items():
+                self.values[f"FLT_{t}_{k}"] = neutral
+        self._active: dict[str, Fault] = {}
+
+    @staticmethod
+    def target_name(t: str) -> str:
+        return f"motor{t[1]}" if t[0] == "M" else t
+
+    def set(self, name: str, value: float, t_s: float) -> str | None:
+        """Apply a PARAM_SET; returns an error text, or None when accepted."""
+        if name not in self.values:
+            return f"unknown parameter {name}"
+        if not math.isfinite(value):
+            return f"{name}: value must be finite"
+        if name == "SYS_FAILURE_EN":
+            if value not in (0.0, 1.0):
+                return "SYS_FAILURE_EN must be 0 or 1"
+        elif not name.startswith("FLT_INJ_"):
+            error = self._set_fault(name, value, t_s)
+            if error is not None:
+                return error
+        self.values[name] = float(value)
+        return None
+
+    def _set_fault(self, name: str, value: float, t_s: float) -> str | None:
+        _, t, k = name.split("_")
+        kind, attr, neutral = self.KINDS[k]
+        old = self._active.pop(name, None)
+        if old is not None:
+            self.vehicle.faults.end(old, t_s)
+        if value != neutral:
+            try:
+                fault = Fault(self.target_name(t), kind, t_s, **{attr: value})
+            except FaultError as exc:
+                return str(exc)
+            self.vehicle.faults.add(fault)
+            self._active[name] = fault
+        return None
+
+    def inject(self, ftype: int, motors: Sequence[int], t_s: float) -> None:
+        """MAV_CMD_INJECT_FAILURE of FAILURE_TYPE `ftype` on `motors` (1..4) at `t_s`: every
+        fault on each ends, then the type's kind starts (sized by FLT_INJ_<param>)."""
+        name = _FAILURE_KINDS.get(ftype)
+        kind = FAULT_KIND_TABLE[name] if name is not None else None
+        size = {} if kind is None or kind.inject is None else \
+            {kind.params[0]: self.values[f"FLT_INJ_{kind.param}"]}
+        faults = self.vehicle.faults
+        for i in motors:
+            target = f"motor{i}"
+            faults.clear(target, t_s)
+            if name is not None:
+                faults.add(Fault(target, name, t_s, **size))
+
+
+class GroundStation:
+    """The ground-station socket's services; events go to `event` (the bridge's log)."""
+
+    def __init__(self, link: MavlinkEndpoint, vehicle: SimulatedVehicle,
+                 counters: BridgeCounters, event: Callable[[str], None],
+                 target: Address | None, failure_enabled: bool) -> None:
+        self.link = link
+        self.vehicle = vehicle
+        self.counters = counters
+        self.event = event
+        self.peers: set[Address] = set()
+        if target is not None:
+            self.peers.add(target)
+        self.params = FaultParameters(vehicle, failure_enabled)
+        self._next = dict.fromkeys(GCS_PERIODS_S, 0.0)
+
+    def heartbeat_now(self) -> None:
+        """Send HEARTBEAT with the next telemetry, whatever its period says."""
+        self._next["HEARTBEAT"] = 0.0
+
+    # -- telemetry ---------------------------------------------------------------
+    def send_telemetry(self, v: tuple[float, ...], motors_out: Sequence[float],
+                       armed: bool) -> None:
+        """Telemetry that is due at the state `v` (JsbsimQuad.state_values' floats), with the
+        motors after faults and whether the motors run (armed, no failsafe)."""
+        if not self.peers:
+            return
+        t = v[0]
+        due = [k for k, nxt in self._next.items() if t + 1e-9 >= nxt]
+        if not due:
+            return
+        s = plant_state_from_values(v)
+        msgs = []
+        for k in due:
+            self._next[k] += GCS_PERIODS_S[k]
+            msgs.append(self._encode(k, t, s, motors_out, armed))
+        for peer in self.peers:
+            self.link.send(msgs, peer)
+
+    def _encode(self, k: str, t: float, s: Any, motors_out: Sequence[float],
+                armed: bool) -> Any:
+        """Telemetry message `k` at `t` (s) of the PlantState `s`."""
+        mav = self.link.mav
+        t_ms = round(t * 1000)
+        if k == "HEARTBEAT":
+            base = mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (
+                mavlink2.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
+            return mav.heartbeat_encode(mavlink2.MAV_TYPE_QUADROTOR,
+                                        mavlink2.MAV_AUTOPILOT_GENERIC, base, 0,
+                                        mavlink2.MAV_STATE_ACTIVE if armed
+                                        else mavlink2.MAV_STATE_STANDBY)
+        if k == "SYS_STATUS":
+            sensors = 0x20 | 0x8 | 0x1  # gps, absolute pressure, 3d gyro
+            return mav.sys_status_encode(sensors, sensors, sensors, 0, 12000, -1, -1,
+                                         0, 0, 0, 0, 0, 0)
+        if k == "ATTITUDE":
+            return mav.attitude_encode(t_ms, *s.euler_frd_rad, *s.body_rate_frd_rad_s)
+        if k == "LOCAL_POSITION_NED":
+            return mav.local_position_ned_encode(t_ms, *s.position_ned_m, *s.velocity_ned_m_s)
+        if k == "GLOBAL_POSITION_INT":
+            hdg = round((math.degrees(s.euler_frd_rad[2]) % 360) * 100)
+            return mav.global_position_int_encode(
+                t_ms, round(s.latitude_deg * 1e7), round(s.longitude_deg * 1e7),
+                round(s.altitude_m * 1000), round(-s.position_ned_m[2] * 1000),
+                *(max(-32767, min(32767, round(c * 100))) for c in s.velocity_ned_m_s), hdg)
+        # ACTUATOR_OUTPUT_STATUS
+        out = [float(x) for x in motors_out] + [0.0] * 28
+        return mav.actuator_output_status_encode(round(t * 1e6), 0b1111, out)
+
+    def statustext(self, text: str, severity: int = mavlink2.MAV_SEVERITY_INFO) -> None:
+        msg = self.link.mav.statustext_encode(severity, text.encode()[:50])
+        for peer in self.peers:
+            self.link.send([msg], peer)
+
+    # -- from ground stations ----------------------------------------------------
+    def handle(self, msgs: list, addr: Address) -> None:
+        for m in msgs:
+            try:
+                self._handle_message(m, addr)
+            except (ValueError, TypeError, OverflowError, UnicodeDecodeError, AttributeError):
+                self.counters.malformed_messages += 1
+
+    def _handle_message(self, m: Any, addr: Address) -> None:
+        kind = m.get_type()
+        if kind == "HEARTBEAT":
+            if addr not in self.peers:
+                self.peers.add(addr)
+                say(f"ground station at {addr[0]}:{addr[1]}")
+        elif kind == "PARAM_REQUEST_LIST":
+            self._send_params(addr)
+        elif kind == "PARAM_REQUEST_READ":
+            name = m.param_id if isinstance(m.param_id, str) else m.param_id.decode()
+            self._send_params(addr, only=name.rstrip("\x00"), index=m.param_index)
+        elif kind == "PARAM_SET":
+            self._param_set(m, addr)
+        elif kind == "COMMAND_LONG":
+            self._command(m, addr)
+        else:
+            self.counters.unknown_messages += 1
+
+    def _send_params(self, addr: Address, only: str | None = None, index: int = -1) -> None:
+        values = self.params.values
+        names = list(values)
+        msgs = []
+        for i, name in enumerate(names):
+            if only is not None and name != only and not (only == "" and i == index):
+                continue
+            msgs.append(self.link.mav.param_value_encode(
+                name.encode(), values[name], mavlink2.MAV_PARAM_TYPE_REAL32, len(names), i))
+        for start in range(0, len(msgs), 8):  # a few per datagram
+            self.link.send(msgs[start:start + 8], addr)
+
+    def _param_set(self, m: Any, addr: Address) -> None:
+        if not targets_us(m):
+            self.counters.wrong_system += 1
+            return
+        name = _param_id(m)
+        error = self.params.set(name, float(m.param_value), self.vehicle.t_s)
+        self.counters.params_set += 1
+        if error:
+            self.event(f"PARAM_SET {name} refused: {error}")
+            self.statustext(f"param {name}: {error}"[:50], mavlink2.MAV_SEVERITY_WARNING)
+        else:
+            self.event(f"PARAM_SET {name} = {float(m.param_value):g}")
+        self._send_params(addr, only=name)
+
+    def _command(self, m: Any, addr: Address) -> None:
+        self.counters.commands += 1
+        if not targets_us(m):
+            self.counters.wrong_system += 1
+            return
+        result = mavlink2.MAV_RESULT_UNSUPPORTED
+        if m.command == MAV_CMD_INJECT_FAILURE:
+            params = (m.param1, m.param2, m.param3)
+            if not all(math.isfinite(v) and v == int(v) for v in params):
+                result = mavlink2.MAV_RESULT_DENIED
+                self.counters.malformed_messages += 1
+            else:
+                result = self._inject_failure(*(int(v) for v in params))
+        ack(self.link, m, result, addr)
+
+    def _inject_failure(self, unit: int, ftype: int, instance: int) -> int:
+        if self.params.values["SYS_FAILURE_EN"] != 1.0:
+            self.event("INJECT_FAILURE denied: SYS_FAILURE_EN is 0")
+            return mavlink2.MAV_RESULT_DENIED
+        if unit != FAILURE_UNIT_MOTOR or ftype not in FAILURE_TYPES or not 0 <= instance <= 4:
+            return mavlink2.MAV_RESULT_UNSUPPORTED
+        self.params.inject(ftype, range(1, 5) if instance == 0 else [instance],
+                           self.vehicle.t_s)
+        self.event(f"INJECT_FAILURE motor {instance or 'all'}: {FAILURE_TYPES[ftype]}")
+        return mavlink2.MAV_RESULT_ACCEPTED

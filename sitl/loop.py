@@ -1,0 +1,173 @@
+"""The bridge's clock: the lockstep and the real-time loops.
+
+Lockstep (the default): the bridge is the clock master. It sends the state at sim time
+t, waits for the actuator message stamped t, then steps to the next tick; a state that
+got no answer within 0.2 s of wall time is sent again, and a controller silent for
+`peer_timeout_s` ends the flight (exit code 3).
+
+Real time: the bridge steps at the wall clock's pace (times `speed_factor`), holds the
+last command, and cuts the motors (failsafe) when no command arrived for
+`command_timeout_s`; commands that come back clear it.
+
+The loops drive a `Clocked` (sitl.bridge.Bridge): they own the time, it owns the
+sockets, the vehicle and the logs.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Protocol
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from fosmc_link.protocol.ids import EXIT_INTERRUPTED, EXIT_LINK_LOST, EXIT_OK, EXIT_VEHICLE_LOST
+from fosmc_link.protocol.mavlink_udp import MavlinkEndpoint
+from sitl.bridge_log import BridgeCounters, say
+from sitl.config import SimConfig
+from sitl.gcs import GroundStation
+from sitl.hil import ControlSample
+from sitl.vehicle import SimulatedVehicle
+
+RESEND_AFTER_S = 0.2  # wall time without an answer after which lockstep sends the state again
+
+
+class Clocked(Protocol):
+    """What the loops drive: the bridge's state and its per-tick work."""
+
+    config: SimConfig
+    counters: BridgeCounters
+    vehicle: SimulatedVehicle
+    sim: MavlinkEndpoint  # the controller's socket
+    station: GroundStation
+    controller_addr: tuple[str, int] | None
+    latest: ControlSample | None  # the controller's last accepted command
+    failsafe: bool
+    stopping: bool  # a signal, or the controller's termination: end at the next look
+    terminated: bool  # the controller sent MAV_CMD_DO_FLIGHTTERMINATION
+
+    def poll(self, timeout_s: float) -> None: ...
+
+    def command_now(self) -> tuple[tuple[float, ...], bool]: ...
+
+    def send_state(self, v: tuple[float, ...]) -> None: ...
+
+    def tick(self, state: tuple[float, ...], send_next: bool = False) -> tuple[float, ...]: ...
+
+    def event(self, text: str) -> None: ...
+
+    def finish(self, state: tuple[float, ...]) -> None: ...
+
+
+def wait_for_controller(b: Clocked) -> bool:
+    """Wait up to `peer_timeout_s` for the controller's first message; True once it came."""
+    say(f"waiting for a controller on udp {b.sim.address[0]}:{b.sim.address[1]} "
+        "(HEARTBEAT from system 1, component 191)")
+    start = time.monotonic()
+    next_hb = 0.0
+    while b.controller_addr is None and not b.stopping:
+        now = time.monotonic()
+        if now - start > b.config.peer_timeout_s:
+            return False
+        if now >= next_hb:  # let ground stations see the vehicle while we wait
+            next_hb = now + 1.0
+            b.station.heartbeat_now()
+            b.station.send_telemetry(b.vehicle.plant.state_values(), (0.0,) * 4,
+                                     b.command_now()[1])
+        b.poll(0.1)
+    return b.controller_addr is not None
+
+
+def _await_command(b: Clocked, t_usec: int, state: tuple[float, ...]) -> bool:
+    """Lockstep: poll until the command stamped `t_usec` came (True), the bridge stops
+    (True, with `stopping`), or the controller was silent too long (False)."""
+    waited = 0.0
+    last_send = time.monotonic()
+    while not b.stopping and (b.latest is None or b.latest.time_usec != t_usec):
+        before = b.latest
+        b.poll(0.05)
+        if b.latest is not before and b.latest is not None \
+                and b.latest.time_usec != t_usec:
+            b.counters.stale_controls += 1
+        now = time.monotonic()
+        if now - last_send > RESEND_AFTER_S:  # a datagram may be lost: send the state again
+            waited += now - last_send
+            last_send = now
+            b.counters.resent_states += 1
+            b.send_state(state)
+            if waited > b.config.peer_timeout_s:
+                b.event(f"controller silent for {waited:.1f} s: stopping")
+                return False
+    return True
+
+
+def run_lockstep(b: Clocked) -> int:
+    """Fly in lockstep until `n_ticks` (or forever); the process's exit code."""
+    cfg = b.config
+    if not wait_for_controller(b):
+        if b.stopping:  # a signal, or a termination, before the first tick
+            b.finish(b.vehicle.plant.state_values())
+            return EXIT_VEHICLE_LOST if b.terminated else EXIT_INTERRUPTED
+        say(f"no controller after {cfg.peer_timeout_s:g} s: giving up")
+        return EXIT_LINK_LOST
+    state = b.vehicle.plant.state_values()
+    k = 0
+    n_ticks = cfg.n_ticks
+    tick_usec = 1_000_000 // cfg.control_hz
+    b.send_state(state)
+    while (n_ticks is None or k < n_ticks) and not b.stopping:
+        if not _await_command(b, k * tick_usec, state):
+            return EXIT_LINK_LOST
+        if b.stopping:
+            break
+        last_tick = n_ticks is not None and k + 1 >= n_ticks
+        state = b.tick(state, send_next=not last_tick)
+        k += 1
+    b.finish(state)
+    if b.terminated:
+        return EXIT_VEHICLE_LOST
+    return EXIT_INTERRUPTED if b.stopping and n_ticks is not None and k < n_ticks \
+        else EXIT_OK
+
+
+def _wait_until(b: Clocked, deadline: float, last_cmd_wall: float) -> float:
+    """Real time: poll until the wall clock reaches `deadline`; the wall time of the last
+    command (a new one clears a failsafe)."""
+    while not b.stopping:
+        remaining = deadline - time.monotonic()
+        if remaining <= 0:
+            break
+        before = b.latest
+        b.poll(remaining)
+        if b.latest is not before:
+            last_cmd_wall = time.monotonic()
+            if b.failsafe and b.latest is not None:
+                b.failsafe = False
+                b.event("commands again: failsafe cleared")
+    return last_cmd_wall
+
+
+def run_realtime(b: Clocked) -> int:
+    """Fly at the wall clock's pace until `n_ticks` (or forever); the exit code."""
+    cfg = b.config
+    wait_for_controller(b)  # in real time we fly on (motors off) without one
+    state = b.vehicle.plant.state_values()
+    tick_s = 1.0 / cfg.control_hz / cfg.speed_factor
+    n_ticks = cfg.n_ticks
+    start = time.monotonic()
+    last_cmd_wall = start
+    k = 0
+    while (n_ticks is None or k < n_ticks) and not b.stopping:
+        b.send_state(state)
+        last_cmd_wall = _wait_until(b, start + (k + 1) * tick_s, last_cmd_wall)
+        silent = time.monotonic() - last_cmd_wall
+        if not b.failsafe and b.latest is not None and silent > cfg.command_timeout_s:
+            b.failsafe = True
+            b.counters.failsafes += 1
+            b.event(f"failsafe: no actuator command for {silent:.2f} s "
+                    f"(timeout {cfg.command_timeout_s:g} s): motors off")
+            b.station.statustext("failsafe: controller lost, motors off",
+                                 mavlink2.MAV_SEVERITY_CRITICAL)
+        state = b.tick(state)
+        k += 1
+    b.finish(state)
+    return EXIT_VEHICLE_LOST if b.terminated else EXIT_OK
