@@ -18,7 +18,10 @@ start_s); ``constant`` (a force and/or moment held over [start_s, end_s)); ``gus
 (a "1-cosine" discrete gust force F(t) = peak/2 * (1 - cos(2 pi (t - start_s) /
 duration)) along a NED direction for start_s <= t < start_s + duration).
 
-Arrays in a sample are read-only (samples may be shared).
+Each kind gives its values as floats (`sim_values`: force NED in N then moment FRD in
+N*m, the plant's input at every physics step; `paper_values`: d_x..d_psi, the log's truth);
+`evaluate` builds the `DisturbanceSample` record from them, for code that wants arrays.
+Arrays in a sample are read-only.
 """
 
 from __future__ import annotations
@@ -55,7 +58,26 @@ class DisturbanceSample(NamedTuple):
 
 @runtime_checkable
 class Disturbance(Protocol):
+    def sim_values(self, t_s: float) -> tuple[float, ...]: ...
+
+    def paper_values(self, t_s: float) -> tuple[float, ...]: ...
+
     def evaluate(self, t_s: float) -> DisturbanceSample: ...
+
+
+class _FromValues:
+    """`evaluate` for a disturbance that gives `sim_values` and `paper_values`: the record of
+    the floats (views of one read-only buffer)."""
+
+    def sim_values(self, t_s: float) -> tuple[float, ...]:
+        raise NotImplementedError
+
+    def paper_values(self, t_s: float) -> tuple[float, ...]:
+        raise NotImplementedError
+
+    def evaluate(self, t_s: float) -> DisturbanceSample:
+        a = read_only_vector(*self.sim_values(t_s), *self.paper_values(t_s))
+        return DisturbanceSample(a[0:3], a[3:6], a[6:12])
 
 
 def _check_number(name: str, value: object, *, minimum: float | None = None,
@@ -102,29 +124,21 @@ class _Scaling:
         self.to_sim = _FLIP * scale  # paper accel -> (force_ned, moment_frd)
         self.to_paper = _FLIP / scale
 
-    def from_paper(self, accel: np.ndarray) -> DisturbanceSample:
-        fm = accel * self.to_sim
-        return DisturbanceSample(_read_only(fm[:3]), _read_only(fm[3:]), _read_only(accel))
-
-    def from_sim(self, force: np.ndarray, moment: np.ndarray) -> DisturbanceSample:
-        fm = np.concatenate([force, moment])
-        return DisturbanceSample(_read_only(fm[:3]), _read_only(fm[3:]),
-                                 _read_only(fm * self.to_paper))
-
 
 _ZERO_VALUES = (0.0,) * 6
-_ZERO_SAMPLE = DisturbanceSample(_read_only(np.zeros(3)), _read_only(np.zeros(3)),
-                                 _read_only(np.zeros(6)))
 
 
-class NoDisturbance:
+class NoDisturbance(_FromValues):
     """Nothing: zero force and moment at all times."""
 
     def __init__(self, params: AircraftParams | None = None) -> None:
         self.params = params
 
-    def evaluate(self, t_s: float) -> DisturbanceSample:
-        return _ZERO_SAMPLE
+    def sim_values(self, t_s: float) -> tuple[float, ...]:
+        return _ZERO_VALUES
+
+    def paper_values(self, t_s: float) -> tuple[float, ...]:
+        return _ZERO_VALUES
 
     def static_between(self, t0_s: float, t1_s: float) -> bool:
         return True
@@ -133,7 +147,7 @@ class NoDisturbance:
         return "NoDisturbance()"
 
 
-class PaperSinusoid:
+class PaperSinusoid(_FromValues):
     """Example 2 of Shi et al.: d = amplitude * sin(omega (t - start_s) + phase_rad).
 
     Each listed channel of (d_x, d_y, d_z) in m/s^2 and (d_phi, d_theta, d_psi) in
@@ -174,24 +188,15 @@ class PaperSinusoid:
         self._mask_values = tuple(self._mask.tolist())
         self._sim_unit = tuple((self._mask * self._scaling.to_sim).tolist())
 
-    def evaluate(self, t_s: float) -> DisturbanceSample:
-        if t_s < self.start_s:
-            return _ZERO_SAMPLE
-        s = self._signal(t_s)
-        # views of one read-only buffer (the bridge builds one sample per tick)
-        a = read_only_vector(*self._scaled(s), *(m * s for m in self._mask_values))
-        return DisturbanceSample(a[0:3], a[3:6], a[6:12])
-
     def paper_values(self, t_s: float) -> tuple[float, ...]:
-        """`evaluate(t_s).paper_accel` as six floats (the bridge's log, every tick)."""
+        """d_x, d_y, d_z (m/s^2), d_phi, d_theta, d_psi (rad/s^2) at `t_s`."""
         if t_s < self.start_s:
             return _ZERO_VALUES
         s = self._signal(t_s)
         return tuple(m * s for m in self._mask_values)
 
     def sim_values(self, t_s: float) -> tuple[float, ...]:
-        """Force NED (N) and moment FRD (N*m) at `t_s` as six floats: the same numbers as
-        `evaluate`, without its arrays (called at every physics step)."""
+        """Force NED (N) and moment FRD (N*m) at `t_s` (called at every physics step)."""
         if t_s < self.start_s:
             return _ZERO_VALUES
         return self._scaled(self._signal(t_s))
@@ -209,7 +214,7 @@ class PaperSinusoid:
                 f"phase_rad={self.phase_rad:g})")
 
 
-class ConstantDisturbance:
+class ConstantDisturbance(_FromValues):
     """A force (NED, N) and/or moment (FRD, N*m) held for start_s <= t < end_s."""
 
     def __init__(
@@ -222,21 +227,27 @@ class ConstantDisturbance:
     ) -> None:
         scaling = _Scaling(params)
         self.start_s, self.end_s = _check_window(start_s, end_s)
-        self._sample = scaling.from_sim(_check_vector("force_ned_n", force_ned_n),
-                                        _check_vector("moment_frd_n_m", moment_frd_n_m))
+        fm = np.concatenate([_check_vector("force_ned_n", force_ned_n),
+                             _check_vector("moment_frd_n_m", moment_frd_n_m)])
+        self._sim = tuple(fm.tolist())
+        self._paper = tuple((fm * scaling.to_paper).tolist())
 
-    def evaluate(self, t_s: float) -> DisturbanceSample:
-        if t_s < self.start_s or (self.end_s is not None and t_s >= self.end_s):
-            return _ZERO_SAMPLE
-        return self._sample
+    def _on(self, t_s: float) -> bool:
+        return self.start_s <= t_s and (self.end_s is None or t_s < self.end_s)
+
+    def sim_values(self, t_s: float) -> tuple[float, ...]:
+        return self._sim if self._on(t_s) else _ZERO_VALUES
+
+    def paper_values(self, t_s: float) -> tuple[float, ...]:
+        return self._paper if self._on(t_s) else _ZERO_VALUES
 
     def __repr__(self) -> str:
-        return (f"ConstantDisturbance(force_ned_n={self._sample.force_ned_n.tolist()}, "
-                f"moment_frd_n_m={self._sample.moment_frd_n_m.tolist()}, "
+        return (f"ConstantDisturbance(force_ned_n={list(self._sim[:3])}, "
+                f"moment_frd_n_m={list(self._sim[3:])}, "
                 f"start_s={self.start_s:g}, end_s={self.end_s})")
 
 
-class Gust:
+class Gust(_FromValues):
     """A "1-cosine" discrete gust force at the CG.
 
     F(t) = peak_force_n / 2 * (1 - cos(2 pi (t - start_s) / duration_s)) along the unit
@@ -270,11 +281,19 @@ class Gust:
             return 0.0
         return 0.5 * self.peak_force_n * (1.0 - math.cos(2.0 * math.pi * tau / self.duration_s))
 
-    def evaluate(self, t_s: float) -> DisturbanceSample:
+    def _force_moment(self, t_s: float) -> np.ndarray | None:
         f = self.force_n(t_s)
         if f == 0.0:
-            return _ZERO_SAMPLE
-        return self._scaling.from_sim(self.direction_ned * f, self._zero_moment)
+            return None
+        return np.concatenate([self.direction_ned * f, self._zero_moment])
+
+    def sim_values(self, t_s: float) -> tuple[float, ...]:
+        fm = self._force_moment(t_s)
+        return _ZERO_VALUES if fm is None else tuple(fm.tolist())
+
+    def paper_values(self, t_s: float) -> tuple[float, ...]:
+        fm = self._force_moment(t_s)
+        return _ZERO_VALUES if fm is None else tuple((fm * self._scaling.to_paper).tolist())
 
     def __repr__(self) -> str:
         return (f"Gust(direction_ned={self.direction_ned.tolist()}, "

@@ -90,7 +90,6 @@ class SimulatedVehicle:
         self.plant.set_random_seed(seed)
         kind, speed, severity = turbulence
         self.plant.set_turbulence(kind, speed, severity)
-        self._last_dist: object = None  # the disturbance sample last written to the plant
         # prepare_tick's (first physics step, six disturbance floats per step)
         self._prepared: tuple[int, list[tuple[float, ...]]] | None = None
 
@@ -130,8 +129,7 @@ class SimulatedVehicle:
             return
         static = getattr(disturbance, "static_between", None)
         dist_static = static is not None and static(t0, t1)
-        # disturbances that offer it give their steps as six floats (no arrays)
-        values_at = getattr(disturbance, "sim_values", None)
+        values_at = disturbance.sim_values
         for k in range(n_steps):
             t = plant.t_s
             # a static fault gives the same command all tick: the plant holds it (step(None))
@@ -141,16 +139,7 @@ class SimulatedVehicle:
                 if k == 0:
                     self._tick = (t0, motor_cmd, fault)
             if k == 0 or not dist_static:
-                if ahead is not None:
-                    plant.set_disturbance_floats(ahead[k])
-                elif values_at is not None:
-                    plant.set_disturbance_floats(values_at(t))
-                else:
-                    dist = disturbance.evaluate(t)
-                    if dist is not self._last_dist:
-                        plant.set_disturbance_floats((*dist.force_ned_n.tolist(),
-                                                      *dist.moment_frd_n_m.tolist()))
-                        self._last_dist = dist
+                plant.set_disturbance_floats(ahead[k] if ahead is not None else values_at(t))
             if new_fault:  # the fault path gives checked floats in [0, 1]
                 plant.step_checked(fault[0])
             else:
@@ -161,10 +150,7 @@ class SimulatedVehicle:
         this after its send, while the controller works, which takes the evaluations off the
         critical path. The values are those run_tick would compute, at the same
         times; a run_tick that starts elsewhere ignores them."""
-        values_at = getattr(self.disturbance, "sim_values", None)
-        if values_at is None:
-            self._prepared = None
-            return
+        values_at = self.disturbance.sim_values
         first, dt = self.plant.steps, self.plant.dt_s
         self._prepared = (first, [values_at((first + k) * dt) for k in range(n_steps)])
 
@@ -174,10 +160,7 @@ class SimulatedVehicle:
         (m/s^2, rad/s^2), clipped, active fault labels)."""
         t0, _, fault = self._tick
         cmd, fault_u, clipped, labels = applied_values(fault)
-        paper = getattr(self.disturbance, "paper_values", None)
-        dist = paper(t0) if paper is not None else \
-            self.disturbance.evaluate(t0).paper_accel.tolist()
-        return cmd, fault_u, dist, clipped, labels
+        return cmd, fault_u, self.disturbance.paper_values(t0), clipped, labels
 
     def close(self) -> None:
         self.plant.close()
