@@ -7,7 +7,15 @@ import numpy as np
 import pytest
 
 from sitl.aircraft import load_params
-from sitl.faults import Fault, FaultError, FaultInjector, applied_values
+from sitl.faults import (
+    FAULT_FIELDS,
+    FAULT_KIND_TABLE,
+    FAULT_KINDS,
+    Fault,
+    FaultError,
+    FaultInjector,
+    applied_values,
+)
 from sitl.plant import InitialState, JsbsimQuad
 
 P = load_params()
@@ -206,6 +214,53 @@ def test_bad_motor_commands_raise(cmd, message):
         inj.checked(cmd)
     with pytest.raises(FaultError, match="clear"):
         inj.clear("motor9")
+
+
+def test_each_fault_kind_is_one_table_entry():
+    """Fault's checks, the MAVLink parameters and the failure types all read
+    FAULT_KIND_TABLE: what each gives is what the ground station documents (docs/mavlink.md)."""
+    from sitl.config import FAULT_KEYS
+    from sitl.gcs import FAILURE_TYPES, FaultParameters
+
+    assert FAULT_KINDS == ("bias", "drift", "loss_of_effectiveness", "off", "stuck")
+    assert set(FAULT_FIELDS) == FAULT_KEYS  # what a mission's fault table may hold
+    for name, kind in FAULT_KIND_TABLE.items():
+        assert set(kind.params) <= set(FAULT_FIELDS), name
+        assert Fault("U1", name, 0.0).label().startswith(f"U1:{name}")  # defaults are valid
+    assert FaultParameters.KINDS == {"RHO": ("loss_of_effectiveness", "rho", 1.0),
+                                     "BIAS": ("bias", "bias", 0.0),
+                                     "DRIFT": ("drift", "rate", 0.0)}
+    assert FAILURE_TYPES == {0: "ok", 1: "off", 2: "stuck", 4: "wrong", 5: "slow"}
+    values = FaultParameters(None, False).values  # type: ignore[arg-type]
+    assert list(values)[:6] == ["SYS_FAILURE_EN", "FLT_INJ_RHO", "FLT_INJ_BIAS", "FLT_M1_RHO",
+                                "FLT_M1_BIAS", "FLT_M1_DRIFT"]
+    assert (values["FLT_INJ_RHO"], values["FLT_INJ_BIAS"], len(values)) == (0.5, 0.2, 27)
+
+
+def test_fault_parameters_and_failure_types_start_and_end_faults():
+    """PARAM_SET FLT_<T>_<P> and MAV_CMD_INJECT_FAILURE as the bridge realises them."""
+    from types import SimpleNamespace
+
+    from sitl.gcs import FaultParameters
+
+    vehicle = SimpleNamespace(faults=FaultInjector(P))
+    params = FaultParameters(vehicle, True)  # type: ignore[arg-type]
+    assert params.set("FLT_M3_RHO", 0.6, 1.0) is None
+    assert params.set("FLT_U2_DRIFT", 2.0, 1.0) is None
+    assert "rho must be in [0, 1]" in params.set("FLT_M1_RHO", 1.5, 1.0)
+    assert vehicle.faults.faults == (Fault("motor3", "loss_of_effectiveness", 1.0, rho=0.6),
+                                     Fault("U2", "drift", 1.0, rate=2.0))
+    assert params.set("FLT_M3_RHO", 1.0, 2.0) is None  # the neutral value ends it
+    assert vehicle.faults.faults[0].end_s == 2.0
+    params.inject(5, [1], 3.0)  # SLOW: loss of effectiveness of FLT_INJ_RHO
+    params.inject(4, [2, 4], 3.0)  # WRONG: bias of FLT_INJ_BIAS
+    params.inject(2, [3], 3.0)  # STUCK at its onset
+    r = apply(vehicle.faults, 3.5, HOVER)
+    assert r.active == ("U2:drift(rate=2/s)", "motor1:loss_of_effectiveness(rho=0.5)",
+                        "motor2:bias(bias=0.2)", "motor4:bias(bias=0.2)",
+                        f"motor3:stuck(at onset, u={UH:.4g})")
+    params.inject(0, [1, 2, 3, 4], 4.0)  # OK: every motor fault ends
+    assert apply(vehicle.faults, 4.5, HOVER).active == ("U2:drift(rate=2/s)",)
 
 
 # -- on the JSBSim plant -------------------------------------------------------------
