@@ -10,7 +10,6 @@ from fosmc_link.control.fosmc.controller import FosmcController
 from fosmc_link.control.fosmc.law import (
     CHANNELS,
     PRESETS,
-    AttitudeReference,
     ChannelGains,
     FosmcLaw,
     preset,
@@ -44,10 +43,13 @@ def test_beta0_and_smc_presets_are_the_same_law_reconfigured():
     assert set(PRESETS) >= {"paper", "tuned", "paper-beta0", "tuned-beta0", "smc"}
 
 
-def ref_hover(z=2.0, euler=(0.0, 0.0, 0.0)):
-    return AttitudeReference(z_m=z, z_rate_m_s=0.0, z_accel_m_s2=0.0,
-                             euler_rad=np.array(euler), euler_rate_rad_s=np.zeros(3),
-                             euler_accel_rad_s2=np.zeros(3))
+HOVER_REF = ((2.0, 0.0, 0.0, 0.0), (0.0,) * 4, (0.0,) * 4)  # z, phi, theta, psi; rates; accels
+
+
+def step(law, y, y_rate=(0.0,) * 4, ref=HOVER_REF, omega_sum=0.0):
+    """law.step on the hover reference: (u, s, e1, switching) as arrays."""
+    out = law.step([float(v) for v in y], [float(v) for v in y_rate], *ref, float(omega_sum))
+    return tuple(np.array(v) for v in out)
 
 
 def test_equivalent_control_makes_sdot_zero_on_the_model():
@@ -55,13 +57,13 @@ def test_equivalent_control_makes_sdot_zero_on_the_model():
     gains = preset("paper").with_overrides({"lam": 0.0})
     law = FosmcLaw(MODEL, gains, 0.004)
     x = np.array([0.1, -0.2, 1.7, 0.05, -0.04, 0.3, 0.2, 0.1, -0.3, 0.4, -0.2, 0.1])
-    ref = ref_hover(euler=(0.01, 0.02, 0.25))
+    ref = ((2.0, 0.01, 0.02, 0.25), (0.0,) * 4, (0.0,) * 4)
     omega = np.full(4, 203.0)
     for _ in range(30):  # the gyroscopic term uses Omega: iterate to the consistent speeds
         law.reset()
-        out = law.update(x[[2, 3, 4, 5]], x[[8, 9, 10, 11]], ref,
-                         -omega[0] + omega[1] - omega[2] + omega[3])
-        omega_sq = Mixer(MODEL).omega_sq(out.u)
+        u, *_ = step(law, x[[2, 3, 4, 5]], x[[8, 9, 10, 11]], ref,
+                     -omega[0] + omega[1] - omega[2] + omega[3])
+        omega_sq = Mixer(MODEL).omega_sq(u)
         omega = np.sqrt(omega_sq)
     assert np.all(omega_sq > 0)
     dx = paper_dynamics(MODEL, x, np.sqrt(omega_sq))
@@ -73,47 +75,85 @@ def test_equivalent_control_makes_sdot_zero_on_the_model():
 def test_adaptive_estimates_integrate_their_rates():
     g = preset("tuned").with_overrides({"estimate_limit": [1e9, 1e9]})
     law = FosmcLaw(MODEL, g, 0.01)
-    y, rate = np.array([1.9, 0.0, 0.0, 0.0]), np.zeros(4)  # 10 cm low: s_z < 0
-    out = law.update(y, rate, ref_hover(), 0.0)
-    s_z = out.s[0]
+    _, s, e, _ = step(law, (1.9, 0.0, 0.0, 0.0))  # 10 cm low: s_z < 0
+    s_z = s[0]
+    assert e[0] == pytest.approx(-0.1)
     assert s_z == pytest.approx(-0.1 * (g.z.c + g.z.k))
-    assert out.fault_hat[0] == pytest.approx(0.01 * g.z.l_fault * s_z)  # cos = 1
-    assert out.dist_hat[0] == pytest.approx(0.01 * g.z.l_dist * s_z)
-    assert out.fault_hat[0] < 0  # a thrust deficit is believed: U_1 will rise
+    assert law.fault_hat_values[0] == pytest.approx(0.01 * g.z.l_fault * s_z)  # cos = 1
+    assert law.dist_hat_values[0] == pytest.approx(0.01 * g.z.l_dist * s_z)
+    assert law.fault_hat_values[0] < 0  # a thrust deficit is believed: U_1 will rise
+
+
+def test_estimates_stay_within_their_limits():
+    """The projection: a large, lasting error drives each estimate to its bound, no further."""
+    g = preset("tuned")
+    law = FosmcLaw(MODEL, g, 0.004)
+    for _ in range(2000):
+        step(law, (1.0, 0.3, -0.3, 0.3))  # 1 m low, every angle off: s > 0 or < 0 for good
+    for i, name in enumerate(CHANNELS):
+        f_lim, d_lim = g.channel(name).estimate_limit
+        assert abs(law.fault_hat_values[i]) <= f_lim
+        assert abs(law.dist_hat_values[i]) == pytest.approx(d_lim)  # l_dist > 0 everywhere
+
+
+def test_switching_term_is_limited_and_adds_the_linear_gain():
+    g = preset("tuned")
+    law = FosmcLaw(MODEL, g, 0.004)
+    _, s, _, switching = step(law, (1.0, 0.3, -0.3, 0.3))  # the first D^beta is h^-beta
+    for i, name in enumerate(CHANNELS):
+        ch = g.channel(name)
+        assert switching[i] == pytest.approx(math.copysign(ch.switching_limit, s[i])
+                                             + ch.linear_gain * s[i])
 
 
 def test_low_altitude_raises_thrust_and_signs_of_each_channel():
     law = FosmcLaw(MODEL, preset("tuned"), 0.004)
-    hover = law.update(np.array([2.0, 0, 0, 0]), np.zeros(4), ref_hover(), 0.0).u
+    hover = step(law, (2.0, 0, 0, 0))[0]
     law.reset()
-    low = law.update(np.array([1.9, 0, 0, 0]), np.zeros(4), ref_hover(), 0.0).u
+    low = step(law, (1.9, 0, 0, 0))[0]
     assert low[0] > hover[0]
     for axis in (1, 2, 3):
         law.reset()
         y = np.zeros(4)
         y[0] = 2.0
         y[axis] = 0.1  # angle above its reference: the torque must push back
-        assert law.update(y, np.zeros(4), ref_hover(), 0.0).u[axis] < 0
+        assert step(law, y)[0][axis] < 0
+
+
+def test_channels_with_different_betas_get_their_own_operator():
+    """One fractional operator per distinct beta; beta = 0 is the integer-order law, whose
+    D^0 sign(s) is sign(s) itself."""
+    g = preset("smc").with_overrides({"phi.beta": 0.4, "phi.alpha": 0.5})
+    law = FosmcLaw(MODEL, g, 0.004)
+    _, s, _, switching = step(law, (1.9, 0.05, 0.0, 0.1))
+    for i, ch in ((0, g.z), (3, g.psi)):
+        assert switching[i] == pytest.approx(ch.lam * math.copysign(1.0, s[i])
+                                             + ch.linear_gain * s[i])
+    # the first sample's D^beta of sign(s) is h^-beta sign(s)
+    assert s[1] > 0
+    assert switching[1] == pytest.approx(g.phi.lam * s[1] ** 0.5 * 0.004 ** -0.4
+                                         + g.phi.linear_gain * s[1])
+    assert switching[2] == 0.0  # s = 0: sign(0) = 0
 
 
 def test_cos_phi_cos_theta_near_zero_stays_finite():
     law = FosmcLaw(MODEL, preset("tuned"), 0.004)
-    out = law.update(np.array([2.0, math.pi / 2 - 1e-12, 0.0, 0.0]), np.zeros(4),
-                     ref_hover(), 0.0)
-    assert np.all(np.isfinite(out.u))
-    assert out.u[0] <= MODEL.mass_kg / 0.1 * 30  # bounded by the 0.1 floor on cos*cos
+    u = step(law, (2.0, math.pi / 2 - 1e-12, 0.0, 0.0))[0]
+    assert np.all(np.isfinite(u))
+    assert u[0] <= MODEL.mass_kg / 0.1 * 30  # bounded by the 0.1 floor on cos*cos
 
 
 def test_nan_state_raises_before_any_state_changes():
     ctl = FosmcController(MODEL, preset("tuned"), 0.004)
     good = VehicleState(0.0, np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3))
     ctl.update(good, Hover((0, 0, 0)).update(0.0))
-    before = (ctl.law.fault_hat.copy(), ctl.law.dist_hat.copy(), ctl.position.integral.copy())
+    before = (list(ctl.law.fault_hat_values), list(ctl.law.dist_hat_values),
+              ctl.position.integral.copy())
     bad = VehicleState(0.004, np.array([np.nan, 0, 0]), np.zeros(3), np.zeros(3), np.zeros(3),
                        np.zeros(3))
     with pytest.raises(NonFiniteStateError, match="non-finite"):
         ctl.update(bad, Hover((0, 0, 0)).update(0.004))
-    after = (ctl.law.fault_hat, ctl.law.dist_hat, ctl.position.integral)
+    after = (ctl.law.fault_hat_values, ctl.law.dist_hat_values, ctl.position.integral)
     for a, b in zip(before, after, strict=True):
         np.testing.assert_array_equal(a, b)
 

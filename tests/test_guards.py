@@ -139,28 +139,14 @@ def test_nan_in_a_mission_is_refused(change):
         mission_from_dict({**base, **change}, "missions/nan.toml")
 
 
-def test_command_then_last_output_is_update():
-    """The offboard fast path (motors first, record after) is the same step as update()."""
-    a = FosmcController(MODEL, preset("tuned"), 0.004)
-    b = FosmcController(MODEL, preset("tuned"), 0.004)
+def test_a_non_finite_state_on_the_float_path_raises():
+    ctl = FosmcController(MODEL, preset("tuned"), 0.004)
     ref = Hover((0.3, -0.2, 2.0)).update(0.0)
-    rng = np.random.default_rng(3)
-    for k in range(50):
-        s = VehicleState.from_ned(k * 0.004, rng.normal(0, 0.1, 3) + (0, 0, -2),
-                                  rng.normal(0, 0.1, 3), rng.normal(0, 0.05, 3),
-                                  rng.normal(0, 0.1, 3))
-        out = a.update(s, ref)
-        cmd = b.command(s, ref)
-        rec = b.last_output()
-        assert cmd == out.motor_cmd.tolist()
-        for name in ("motor_cmd", "u_demand", "u_achieved", "s", "fault_hat", "dist_hat",
-                     "attitude_ref_rad"):
-            np.testing.assert_array_equal(getattr(rec, name), getattr(out, name))
-        assert (rec.saturated, rec.tilt_limited, rec.t_s) == \
-            (out.saturated, out.tilt_limited, out.t_s)
     with pytest.raises(NonFiniteStateError):
-        b.command(VehicleState.from_ned(1.0, (0, 0, math.nan), (0, 0, 0), (0, 0, 0),
-                                        (0, 0, 0)), ref)
+        ctl.command_values((1.0, 0.0, 0.0, math.inf) + (0.0,) * 12, ref)
+    with pytest.raises(NonFiniteStateError):
+        ctl.update(VehicleState.from_ned(1.0, (0, 0, math.nan), (0, 0, 0), (0, 0, 0),
+                                         (0, 0, 0)), ref)
 
 
 def test_the_logged_floats_are_the_records():
@@ -175,8 +161,8 @@ def test_the_logged_floats_are_the_records():
         s = VehicleState.from_ned(k * 0.004, rng.normal(0, 0.3, 3) + (0, 0, -2),
                                   rng.normal(0, 0.3, 3), rng.normal(0, 0.2, 3),
                                   rng.normal(0, 0.5, 3))
-        ctl.command(s, ref)
-        values, rec = ctl.last_output_values(), ctl.last_output()
+        rec = ctl.update(s, ref)
+        values = ctl.last_output_values()
         assert values == output_values(rec)
         assert [type(v) for v in values] == [type(v) for v in output_values(rec)]
         for name, where in OUTPUT_VALUES.items():
@@ -204,11 +190,8 @@ def test_the_logged_floats_are_the_records():
 
 def test_state_floats_are_the_vehicle_state():
     """The offboard process steps the controller on state_values_from_truth's 16 floats and
-    builds the VehicleState after the send: the same numbers as VehicleState.from_ned, and
-    the same motor commands as command() on that record."""
-    a = FosmcController(MODEL, preset("tuned"), 0.004)
-    b = FosmcController(MODEL, preset("tuned"), 0.004)
-    ref = Hover((0.3, -0.2, 2.0)).update(0.0)
+    builds the VehicleState after the send: floats in VehicleState's field order, the
+    record's inverse, in the paper frame (y, z, pitch and yaw flipped)."""
     rng = np.random.default_rng(5)
     for k in range(50):
         q = rng.normal(0, 0.1, 4) + (1, 0, 0, 0)
@@ -219,11 +202,15 @@ def test_state_floats_are_the_vehicle_state():
                                          rates.tolist())
         assert len(values) == 16 and all(type(v) is float for v in values)
         state = vehicle_state_from_values(values)
-        expected = VehicleState.from_ned(k * 0.004, pos, vel, euler_from_quaternion(q), rates)
-        for name in VehicleState._fields:
-            np.testing.assert_allclose(getattr(state, name), getattr(expected, name),
-                                       rtol=1e-12, atol=1e-15)
+        assert state.t_s == pytest.approx(k * 0.004)
+        np.testing.assert_array_equal(state.position_m, pos * (1, -1, -1))
+        np.testing.assert_array_equal(state.velocity_m_s, vel * (1, -1, -1))
+        np.testing.assert_array_equal(state.body_rate_rad_s, rates * (1, -1, -1))
+        np.testing.assert_allclose(state.euler_rad, euler_from_quaternion(q) * (1, -1, -1),
+                                   rtol=1e-12, atol=1e-15)
         assert state_values(state) == values
-        assert b.command_values(values, ref) == a.command(state, ref)
-    with pytest.raises(NonFiniteStateError):
-        b.command_values((1.0, 0.0, 0.0, math.inf) + (0.0,) * 12, ref)
+    # a yaw of 30 degrees in NED (toward east) is -30 degrees in the paper's frame
+    yaw = math.radians(30.0)
+    values = state_values_from_truth(0, (0, 0, 0), (0, 0, 0),
+                                     (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)), (0, 0, 0))
+    assert values[7:10] == pytest.approx((0.0, 0.0, -yaw))

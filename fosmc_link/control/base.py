@@ -58,7 +58,7 @@ OUTPUT_VALUES = {"t_s": 0, "motor_cmd": slice(1, 5), "u_demand": slice(5, 9),
 def output_from_values(v: tuple) -> ControlOutput:
     """The ControlOutput of `output_values`' 30 values (its inverse, OUTPUT_VALUES' layout):
     the seven arrays are read-only views of one bytes-backed buffer, a third of the cost
-    of seven arrays (issue 7)."""
+    of seven arrays)."""
     a = read_only_vector(*v[1:13], *v[14:29])  # all but the two flags, in order
     return ControlOutput(
         t_s=v[0], motor_cmd=a[0:4], u_demand=a[4:8], u_achieved=a[8:12],

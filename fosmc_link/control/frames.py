@@ -5,6 +5,11 @@ The paper's world frame is (x north, y west, z up) and its body frame is
 keeps its sign and pitch and yaw change sign (docs/frames.md derives it and the
 tests fly a closed-loop step on each axis to check it). The flip is its own inverse,
 so each function below also converts back.
+
+The controller's state: `_paper_values` (floats) is the one implementation of the
+conversion, behind `state_values_from_ned` and `state_values_from_truth`; `VehicleState`
+records are built from its 16 floats, at the edge (`vehicle_state_from_values`). The numpy
+helpers convert single vectors for plots and tests.
 """
 
 from __future__ import annotations
@@ -77,16 +82,9 @@ class VehicleState(NamedTuple):
         euler_frd_rad: np.ndarray,
         body_rate_frd_rad_s: np.ndarray,
     ) -> VehicleState:
-        euler = euler_frd_to_paper(euler_frd_rad)
-        rates = frd_to_paper_body(body_rate_frd_rad_s)
-        return cls(
-            t_s=float(t_s),
-            position_m=ned_to_paper(position_ned_m),
-            velocity_m_s=ned_to_paper(velocity_ned_m_s),
-            euler_rad=euler,
-            euler_rate_rad_s=euler_rates(euler, rates),
-            body_rate_rad_s=rates,
-        )
+        """The record of `state_values_from_ned` (read-only arrays)."""
+        return vehicle_state_from_values(state_values_from_ned(
+            t_s, position_ned_m, velocity_ned_m_s, euler_frd_rad, body_rate_frd_rad_s))
 
     def is_finite(self) -> bool:
         """Time, position, velocity, attitude and body rates all finite (Eq. 5's rates follow
@@ -141,23 +139,44 @@ def read_only_vector(*values: float) -> np.ndarray:
     return np.frombuffer(_FLOAT64_STRUCTS[len(values)].pack(*values))
 
 
+def state_values_from_ned(t_s: float, position_ned_m, velocity_ned_m_s, euler_frd_rad,
+                          body_rate_frd_rad_s) -> tuple[float, ...]:
+    """The controller's view of a state in NED/FRD (position m, velocity m/s, ZYX Euler angles
+    of FRD in NED rad, body rates rad/s) as the 16 floats of `VehicleState` in field order:
+    time (s), then position, velocity, Euler angles, Euler rates (Eq. 5) and body rates, in
+    the paper's frame."""
+    n, e, d = position_ned_m
+    vn, ve, vd = velocity_ned_m_s
+    roll, pitch, yaw = euler_frd_rad
+    p, q, r = body_rate_frd_rad_s
+    return _paper_values(float(t_s), float(n), float(e), float(d), float(vn), float(ve),
+                         float(vd), float(roll), float(pitch), float(yaw), float(p), float(q),
+                         float(r))
+
+
 def state_values_from_truth(time_usec: int, position_ned_m, velocity_ned_m_s,
                             quaternion_wxyz, body_rate_frd_rad_s) -> tuple[float, ...]:
-    """The controller's view of a ground-truth sample as MAVLink carries it (NED/FRD), as the
-    16 floats of `VehicleState` in field order (time, then five 3-vectors, paper frame).
-
-    The same numbers as `VehicleState.from_ned` with `euler_from_quaternion`, on floats: the
-    offboard process hands them to the control step before it builds the record (issue 7;
-    numpy on 3-vectors costs more than the arithmetic)."""
+    """`state_values_from_ned` of a ground-truth sample as MAVLink carries it: time in us and
+    the attitude as a quaternion (FRD -> NED, w first, normalised here). The offboard
+    process runs this every tick."""
     n, e, d = position_ned_m
     vn, ve, vd = velocity_ned_m_s
     p, q, r = body_rate_frd_rad_s
     w, x, y, z = quaternion_wxyz
     roll, pitch, yaw = _euler_floats(float(w), float(x), float(y), float(z))
-    # FRD in NED -> paper: y and z flipped (pitch and yaw change sign)
-    theta, psi, p, q, r = -pitch, -yaw, float(p), -float(q), -float(r)
-    return (time_usec * 1e-6, float(n), -float(e), -float(d), float(vn), -float(ve),
-            -float(vd), roll, theta, psi, *_euler_rates(roll, theta, p, q, r), p, q, r)
+    return _paper_values(time_usec * 1e-6, float(n), float(e), float(d), float(vn), float(ve),
+                         float(vd), roll, pitch, yaw, float(p), float(q), float(r))
+
+
+def _paper_values(t_s: float, n: float, e: float, d: float, vn: float, ve: float, vd: float,
+                  roll: float, pitch: float, yaw: float, p: float, q: float,
+                  r: float) -> tuple[float, ...]:
+    """The one implementation of the NED/FRD -> paper state conversion, on floats (on
+    3-vectors numpy costs more than the arithmetic): y and z flipped, so pitch and yaw
+    change sign, and the Euler rates of Eq. 5."""
+    theta, psi, q, r = -pitch, -yaw, -q, -r
+    return (t_s, n, -e, -d, vn, -ve, -vd, roll, theta, psi, *_euler_rates(roll, theta, p, q, r),
+            p, q, r)
 
 
 def vehicle_state_from_values(values: tuple[float, ...]) -> VehicleState:
@@ -176,9 +195,6 @@ def state_values(state: VehicleState) -> tuple[float, ...]:
 
 def vehicle_state_from_truth(time_usec: int, position_ned_m, velocity_ned_m_s,
                              quaternion_wxyz, body_rate_frd_rad_s) -> VehicleState:
-    """The controller's view of a ground-truth sample as MAVLink carries it (NED/FRD).
-
-    The same numbers as `VehicleState.from_ned` with `euler_from_quaternion`, on floats (the
-    controller's hot path). The arrays are read-only."""
+    """The record of `state_values_from_truth` (read-only arrays)."""
     return vehicle_state_from_values(state_values_from_truth(
         time_usec, position_ned_m, velocity_ned_m_s, quaternion_wxyz, body_rate_frd_rad_s))

@@ -1,4 +1,4 @@
-"""The outer loop the paper leaves out (NOTES 2.7): x, y errors -> phi_r, theta_r.
+"""The outer loop the paper leaves out: x, y errors -> phi_r, theta_r.
 
 A PID on the horizontal position error, with the reference acceleration fed
 forward and the translational drag compensated, gives the horizontal acceleration
@@ -45,43 +45,31 @@ class PositionGains:
 
 
 class CommandFilter:
-    """x'' = w^2 (r - x) - 2 w x', integrated exactly over each step for a held input.
+    """x'' = w^2 (r - x) - 2 w x', integrated exactly over each step for a held input, for
+    the two channels phi_r, theta_r.
 
-    Floats per channel (lists): the controllers' hot path."""
+    One path, written out for the two channels on floats: the controllers' hot path."""
 
-    def __init__(self, omega_rad_s: float, dt_s: float, channels: int) -> None:
+    def __init__(self, omega_rad_s: float, dt_s: float) -> None:
         w, h = omega_rad_s, dt_s
         e = math.exp(-w * h)
         # state transition of the critically damped pair, and its input column
         self._a = ((e * (1 + w * h), e * h), (-w * w * h * e, e * (1 - w * h)))
         self._b = (1.0 - e * (1 + w * h), w * w * h * e)
         self._w = w
-        self._channels = channels
-        self.x = [0.0] * channels
-        self.v = [0.0] * channels
+        self.x = [0.0, 0.0]
+        self.v = [0.0, 0.0]
         self._started = False
 
     def reset(self, value: list[float] | None = None) -> None:
-        self.x = [0.0] * self._channels if value is None else [float(v) for v in value]
-        self.v = [0.0] * self._channels
+        """At rest at `value` (two floats), or at 0 and started by the first `update`'s target."""
+        self.x = [0.0, 0.0] if value is None else [float(v) for v in value]
+        self.v = [0.0, 0.0]
         self._started = value is not None
 
-    def update(self, target: list[float]) -> tuple[list[float], list[float], list[float]]:
-        """Advance one step toward `target`; returns (value, rate, acceleration)."""
-        if not self._started:
-            self.reset(target)
-        (a00, a01), (a10, a11) = self._a
-        b0, b1 = self._b
-        x = [a00 * xi + a01 * vi + b0 * t for xi, vi, t in zip(self.x, self.v, target, strict=True)]
-        v = [a10 * xi + a11 * vi + b1 * t for xi, vi, t in zip(self.x, self.v, target, strict=True)]
-        self.x, self.v = x, v  # new lists every step: returning them shares nothing mutable
-        w2, w = self._w**2, self._w
-        acc = [w2 * (t - xi) - 2 * w * vi for t, xi, vi in zip(target, x, v, strict=True)]
-        return x, v, acc
-
-    def update2(self, t0: float, t1: float) -> tuple[float, ...]:
-        """`update` for a two-channel filter, written out (the position loop's hot path):
-        the same numbers, as (x0, x1, v0, v1, a0, a1)."""
+    def update(self, t0: float, t1: float) -> tuple[float, ...]:
+        """Advance one step toward the targets (t0, t1); returns (x0, x1, v0, v1, a0, a1):
+        value, rate and acceleration of each channel."""
         if not self._started:
             self.reset([t0, t1])
         (a00, a01), (a10, a11) = self._a
@@ -112,7 +100,7 @@ class PositionLoop:
         self._model = model
         self._gains = gains
         self.dt_s = dt_s
-        self._filter = CommandFilter(gains.filter_omega_rad_s, dt_s, 2)
+        self._filter = CommandFilter(gains.filter_omega_rad_s, dt_s)
         # the gains and model terms each step reads, looked up once (both are frozen)
         kdx, kdy, _ = model.drag_coeff_n_s_m
         self._terms = (gains.kp, gains.kd, gains.ki, model.mass_kg, kdx, kdy,
@@ -151,7 +139,7 @@ class PositionLoop:
             g = self.gains
             bound = g.integral_limit_m_s2 / ki
             zone, h = g.integral_zone_m, self.dt_s
-            # clamps as conditional expressions: a seventh of min(max())'s cost (issue 7)
+            # clamps as conditional expressions: a seventh of min(max())'s cost
             ix += (ex if abs(ex) < zone else 0.0) * h
             iy += (ey if abs(ey) < zone else 0.0) * h
             ix = -bound if ix < -bound else bound if ix > bound else ix
@@ -179,7 +167,7 @@ class PositionLoop:
         sin_phi = a_side / thrust_acc
         phi_r = math.asin(-1.0 if sin_phi < -1.0 else 1.0 if sin_phi > 1.0 else sin_phi)
         theta_r = math.atan2(a_fwd, az)
-        phi_f, theta_f, dphi_f, dtheta_f, ddphi_f, ddtheta_f = self._filter.update2(phi_r,
+        phi_f, theta_f, dphi_f, dtheta_f, ddphi_f, ddtheta_f = self._filter.update(phi_r,
                                                                                    theta_r)
         return AttitudeCommand(
             euler_rad=(phi_f, theta_f, psi),

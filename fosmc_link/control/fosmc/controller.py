@@ -1,6 +1,10 @@
 """The FOSMC flight controller: position loop + adaptive FOSMC law (Eq. 37-40) + mixer,
 on the `Controller` interface of control.base (any preset: paper, tuned, their
-beta = 0 variants, classic eta*sign(s) SMC)."""
+beta = 0 variants, classic eta*sign(s) SMC).
+
+`command_values` on floats is the implementation; `last_output_values` gives the rest of
+its step as floats. `update` (the Controller protocol) builds the records from them.
+"""
 
 from __future__ import annotations
 
@@ -33,19 +37,16 @@ class FosmcController:
         self._rotor_speed_sum = 0.0  # Omega of the last command (gyroscopic terms)
 
     def update(self, state: VehicleState, ref: FlatOutput) -> ControlOutput:
-        self.command(state, ref)
-        return self.last_output()
-
-    def command(self, state: VehicleState, ref: FlatOutput) -> list[float]:
-        """`update` up to the motor commands (u_1..u_4 as floats): the offboard process sends
-        them first and asks `last_output` for the step's full record afterwards (issue 7)."""
-        return self.command_values(state_values(state), ref)
+        """The Controller protocol's step: the record of `command_values` on the state's floats."""
+        self.command_values(state_values(state), ref)
+        return output_from_values(self.last_output_values())
 
     def command_values(self, state: tuple[float, ...], ref: FlatOutput) -> list[float]:
-        """`command` on the state's 16 floats in VehicleState's field order (`state_values`,
-        `state_values_from_truth`): the offboard process builds the VehicleState record
-        after the send (issue 7)."""
-        # floats from here on (issue 7: numpy on 4-vectors cost more than the arithmetic)
+        """The step, up to the motor commands u_1..u_4 (floats in [0, 1]), on the state's 16
+        floats in VehicleState's field order (`frames.state_values`,
+        `frames.state_values_from_truth`): the offboard process sends them first and asks
+        `last_output_values` for the rest of the step afterwards, never building a record."""
+        # floats from here on: numpy on 4-vectors costs more than the arithmetic
         (t_s, x, y, z, vx, vy, vz, phi, theta, psi, dphi, dtheta, dpsi,
          p, q, r) = state
         pos, vel = [x, y, z], [vx, vy, vz]
@@ -68,13 +69,9 @@ class FosmcController:
         return cmd
 
     def last_output_values(self) -> tuple:
-        """The last `command`'s ControlOutput as `output_values` flattens it, without the
-        record: what the offboard process logs (issue 7)."""
+        """The last step's ControlOutput as `base.output_values` flattens it (30 values),
+        without the record: what the offboard process logs."""
         t_s, cmd, u, achieved, saturated, s, att = self._last
         law = self.law
         return (t_s, *cmd, *u, *achieved, saturated, *s, *law.fault_hat_values,
                 *law.dist_hat_values, *att.euler_rad, att.tilt_limited)
-
-    def last_output(self) -> ControlOutput:
-        """The ControlOutput of the last `command` (the same record `update` returns)."""
-        return output_from_values(self.last_output_values())

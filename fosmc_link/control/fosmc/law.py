@@ -5,8 +5,8 @@ Four channels, z, phi, theta, psi, in the paper's frame (z up). For each channel
     e1 = y - y_r,   s = de1/dt + (c + k) e1                                   (Eq. 11)
     U  = equivalent control - lambda |s|^alpha D^beta sign(s) - d_hat - f_hat (Eq. 37-40)
 
-with the adaptive estimates integrated from their rates (NOTES 2.1: Eq. 33-36 print
-the estimates, the Lyapunov proof needs the rates):
+with the adaptive estimates integrated from their rates (Eq. 33-36 print the estimates;
+the Lyapunov proof needs the rates):
 
     f1_hat' = l11 s_z cos(phi) cos(theta)     dz_hat'   = l12 s_z
     f2_hat' = (l21 / Ix) s_phi                dphi_hat' = l22 s_phi     (and theta, psi alike)
@@ -17,15 +17,17 @@ drag is K*rate*|rate|. Terms the paper lacks are named options that are zero in
 the "paper" preset:
 
 - `linear_gain`: a linear reaching term -k_s*s (without it, U_eq alone keeps s at
-  s(0) and the error at s(0)/(c+k), NOTES 2.6);
+  s(0) and the error at s(0)/(c+k));
 - `boundary_layer`: sat(s/phi) in place of sign(s) inside D^beta. At a 250 Hz
   control rate, sign(s) flips every tick once s is small, and D^beta of that
   flip-flop is amplified by about (2/h)^beta (12x at 4 ms): a period-2 chatter;
 - `switching_limit`: a bound on |lambda |s|^alpha D^beta sign(s)| (the first
-  sample's D^beta impulse is h^-beta, NOTES 2.6 and 3);
+  sample's D^beta impulse is h^-beta);
 - `estimate_limit`: bounds on f_hat and d_hat (projection; the proof has none).
 
-Pure: numbers in, numbers out. The caller supplies the time step.
+Pure: numbers in, numbers out. The caller supplies the time step. `FosmcLaw.step` on
+Python floats is the law's one implementation; records (ControlOutput) are built from its
+floats by the caller, at the edge.
 """
 
 from __future__ import annotations
@@ -181,28 +183,6 @@ def preset(name: str) -> FosmcGains:
             f"unknown FOSMC preset {name!r}; expected one of {sorted(PRESETS)}") from None
 
 
-@dataclass(frozen=True, slots=True)
-class AttitudeReference:
-    """What the inner law tracks: z and the three angles with two derivatives each."""
-
-    z_m: float
-    z_rate_m_s: float
-    z_accel_m_s2: float
-    euler_rad: np.ndarray  # phi_r, theta_r, psi_r
-    euler_rate_rad_s: np.ndarray
-    euler_accel_rad_s2: np.ndarray
-
-
-@dataclass(frozen=True, slots=True)
-class LawOutput:
-    u: np.ndarray  # U_1 (N), U_2..U_4 (N*m), paper frame
-    s: np.ndarray  # sliding variables z, phi, theta, psi
-    error: np.ndarray  # e1 per channel
-    switching: np.ndarray  # lambda |s|^alpha D^beta sign(s) per channel (acceleration units)
-    fault_hat: np.ndarray  # f_hat_1 (N), f_hat_2..4 (N*m)
-    dist_hat: np.ndarray  # d_hat_z (m/s^2), d_hat_phi.. (rad/s^2)
-
-
 def wrap_angle(a: float) -> float:
     return math.remainder(a, math.tau)
 
@@ -217,11 +197,14 @@ def _sign(x: float) -> float:
 
 @dataclass
 class FosmcLaw:
-    """Streaming adaptive FOSMC. Call `update` (arrays) or `step` (floats) once per control
-    period `dt_s`.
+    """Streaming adaptive FOSMC. Call `step` once per control period `dt_s`.
 
-    The arithmetic is on Python floats, channel by channel: on 4-element vectors numpy
-    spends more time dispatching than computing (a step took 60 us with arrays, issue 7)."""
+    `step` is the law's one implementation: Python floats, channel by channel, since on
+    4-element vectors numpy spends more time dispatching than computing (a step took 60 us
+    with arrays). Its pieces are the surfaces (Eq. 11), the switching term (Eq. 20 with the
+    options), the equivalent control (Eq. 37-40) and the adaptive estimates (Eq. 33-36 as
+    rates); each is written out for the four channels (z, phi, theta, psi), a third of the
+    cost of loops or comprehensions in CPython."""
 
     model: QuadModel
     gains: FosmcGains
@@ -232,26 +215,8 @@ class FosmcLaw:
         if not (math.isfinite(self.dt_s) and self.dt_s > 0):
             raise ValueError(f"dt_s must be > 0, got {self.dt_s!r}")
         g = [self.gains.channel(n) for n in CHANNELS]
-        self._c_plus_k = tuple(ch.c + ch.k for ch in g)
-        self._lam = tuple(float(ch.lam) for ch in g)
-        self._alpha = tuple(float(ch.alpha) for ch in g)
-        self._lin = tuple(float(ch.linear_gain) for ch in g)
-        # 0 marks a channel with sign(s), otherwise 1 / boundary layer
-        self._inv_layer = tuple(1.0 / ch.boundary_layer if ch.boundary_layer > 0 else 0.0
-                                for ch in g)
-        self._sw_lim = tuple(float(ch.switching_limit) for ch in g)
-        self._l_fault = tuple(float(ch.l_fault) for ch in g)
-        self._l_dist = tuple(float(ch.l_dist) for ch in g)
-        self._f_lim = tuple(float(ch.estimate_limit[0]) for ch in g)
-        self._d_lim = tuple(float(ch.estimate_limit[1]) for ch in g)
-        model = self.model
-        ix, iy, iz = model.inertia_kg_m2
-        self._fault_rate_scale = (1.0 / ix, 1.0 / iy, 1.0 / iz)
-        ir = model.gyroscopic_sign * model.rotor_inertia_kg_m2
-        # Eq. 37-40's model terms, with the coupling (c) and gyroscopic (g) factors ready
-        self._terms = (model.mass_kg, model.gravity_m_s2, ix, iy, iz, model.drag_coeff_n_s_m[2],
-                       *model.rot_drag_coeff_n_m_s2,
-                       -(iy - iz) / ix, ir / ix, -(iz - ix) / iy, ir / iy, -(ix - iy) / iz)
+        self._set_gain_terms(g)
+        self._set_model_terms(self.model)
         # one fractional operator per distinct beta, each over its channels
         by_beta: dict[float, list[int]] = {}
         for i, ch in enumerate(g):
@@ -264,6 +229,32 @@ class FosmcLaw:
         # the usual case, one beta for all four channels: one call, no reindexing
         self._single_op = self._groups[0][1] if len(self._groups) == 1 else None
         self.reset()
+
+    def _set_gain_terms(self, g: list[ChannelGains]) -> None:
+        """The gains `step` reads, per channel as tuples of floats, looked up once."""
+        self._c_plus_k = tuple(ch.c + ch.k for ch in g)
+        self._lam = tuple(float(ch.lam) for ch in g)
+        self._alpha = tuple(float(ch.alpha) for ch in g)
+        self._lin = tuple(float(ch.linear_gain) for ch in g)
+        # 0 marks a channel with sign(s), otherwise 1 / boundary layer
+        self._inv_layer = tuple(1.0 / ch.boundary_layer if ch.boundary_layer > 0 else 0.0
+                                for ch in g)
+        self._sw_lim = tuple(float(ch.switching_limit) for ch in g)
+        self._l_fault = tuple(float(ch.l_fault) for ch in g)
+        self._l_dist = tuple(float(ch.l_dist) for ch in g)
+        self._f_lim = tuple(float(ch.estimate_limit[0]) for ch in g)
+        self._d_lim = tuple(float(ch.estimate_limit[1]) for ch in g)
+
+    def _set_model_terms(self, model: QuadModel) -> None:
+        """The model terms of Eq. 33-40 `step` reads, with the coupling and gyroscopic
+        factors ready (SI units, paper frame)."""
+        ix, iy, iz = model.inertia_kg_m2
+        self._fault_rate_scale = (1.0 / ix, 1.0 / iy, 1.0 / iz)
+        ir = model.gyroscopic_sign * model.rotor_inertia_kg_m2
+        # Eq. 37-40's model terms, with the coupling (c) and gyroscopic (g) factors ready
+        self._terms = (model.mass_kg, model.gravity_m_s2, ix, iy, iz, model.drag_coeff_n_s_m[2],
+                       *model.rot_drag_coeff_n_m_s2,
+                       -(iy - iz) / ix, ir / ix, -(iz - ix) / iy, ir / iy, -(ix - iy) / iz)
 
     def reset(self) -> None:
         self._fault_hat = [0.0] * 4
@@ -291,39 +282,33 @@ class FosmcLaw:
         """d_hat_z (m/s^2), d_hat_phi.. (rad/s^2): a copy."""
         return np.array(self._dist_hat)
 
-    def update(self, y: np.ndarray, y_rate: np.ndarray, ref: AttitudeReference,
-               rotor_speed_sum_rad_s: float) -> LawOutput:
-        """One step. y = (z, phi, theta, psi), y_rate their rates (m, rad, paper frame);
-        `rotor_speed_sum_rad_s` is Omega of the gyroscopic terms (from the last command)."""
-        e = ref.euler_rad.tolist()
-        de = ref.euler_rate_rad_s.tolist()
-        dde = ref.euler_accel_rad_s2.tolist()
-        u, s, err, switching = self.step(
-            [float(v) for v in y], [float(v) for v in y_rate],
-            (float(ref.z_m), *e), (float(ref.z_rate_m_s), *de), (float(ref.z_accel_m_s2), *dde),
-            float(rotor_speed_sum_rad_s))
-        return LawOutput(u=np.array(u), s=np.array(s), error=np.array(err),
-                         switching=np.array(switching), fault_hat=np.array(self._fault_hat),
-                         dist_hat=np.array(self._dist_hat))
-
     def step(self, y: list[float], y_rate: list[float], ref: tuple[float, ...],
              ref_rate: tuple[float, ...], ref_accel: tuple[float, ...],
              rotor_speed_sum_rad_s: float) -> tuple[list[float], ...]:
-        """`update` on floats: y, y_rate and the reference's value, rate and acceleration are
-        4 floats each in channel order (z, phi, theta, psi). Returns lists (u, s, e1, switching);
-        the estimates after the step are `fault_hat`, `dist_hat`."""
-        m, g0, ix, iy, iz, kdz, kax, kay, kaz, cx, gx, cy, gy, cz = self._terms
-        om = rotor_speed_sum_rad_s
+        """One step. y = (z, phi, theta, psi) and y_rate their rates (m, rad, m/s, rad/s, paper
+        frame); the reference's value, rate and acceleration are 4 floats each in the same
+        channel order; `rotor_speed_sum_rad_s` is Omega of the gyroscopic terms (rad/s, from
+        the last command). Returns lists (u, s, e1, switching): U_1 (N), U_2..U_4 (N*m);
+        the estimates after the step are `fault_hat_values`, `dist_hat_values`."""
+        # the surfaces (Eq. 11) inline: a call of their own costs 2 % of the step
         z, phi, theta, psi = y
         dz, dphi, dtheta, dpsi = y_rate
-        # the four channels (z, phi, theta, psi) written out: a third of the cost of zips
-        # and comprehensions in CPython (issue 7); the arithmetic is term for term the same
         e0, e1, e2 = z - ref[0], phi - ref[1], theta - ref[2]
         e3 = wrap_angle(psi - ref[3])
-        d0, d1, d2, d3 = (dz - ref_rate[0], dphi - ref_rate[1], dtheta - ref_rate[2],
-                          dpsi - ref_rate[3])
+        d = [dz - ref_rate[0], dphi - ref_rate[1], dtheta - ref_rate[2], dpsi - ref_rate[3]]
+        d0, d1, d2, d3 = d
         c0, c1, c2, c3 = self._c_plus_k
-        s0, s1, s2, s3 = d0 + c0 * e0, d1 + c1 * e1, d2 + c2 * e2, d3 + c3 * e3
+        s = [d0 + c0 * e0, d1 + c1 * e1, d2 + c2 * e2, d3 + c3 * e3]
+        switching = self._switching(s)
+        u, cc = self._equivalent_control(y, y_rate, d, ref_accel, switching,
+                                         rotor_speed_sum_rad_s)
+        self._adapt(s, cc)
+        return u, s, [e0, e1, e2, e3], switching
+
+    def _switching(self, s: list[float]) -> list[float]:
+        """lambda |s|^alpha D^beta sign(s), limited, plus the linear reaching term (Eq. 20 and
+        the options), in the channel's acceleration units."""
+        s0, s1, s2, s3 = s
         # sign(s), or s / boundary layer clamped to [-1, 1] (clamps as conditional
         # expressions: min(max()) costs 7x as much)
         il0, il1, il2, il3 = self._inv_layer
@@ -332,35 +317,46 @@ class FosmcLaw:
                   _unit_clamp(s2 * il2) if il2 else _sign(s2),
                   _unit_clamp(s3 * il3) if il3 else _sign(s3)]
         op = self._single_op
-        if op is not None:
-            ds0, ds1, ds2, ds3 = op.step_floats(sign_s)
-        else:
-            dsign = [0.0] * 4
-            for idx, op in self._groups:
-                for i, v in zip(idx, op.step_floats([sign_s[i] for i in idx]), strict=True):
-                    dsign[i] = v
-            ds0, ds1, ds2, ds3 = dsign
-        # lambda |s|^alpha D^beta sign(s), limited, plus the linear reaching term
+        ds0, ds1, ds2, ds3 = (op.step_floats(sign_s) if op is not None
+                              else self._fractional_by_group(sign_s))
         lam0, lam1, lam2, lam3 = self._lam
         a0, a1, a2, a3 = self._alpha
         l0, l1, l2, l3 = self._sw_lim
         k0, k1, k2, k3 = self._lin
         x0, x1 = lam0 * abs(s0) ** a0 * ds0, lam1 * abs(s1) ** a1 * ds1
         x2, x3 = lam2 * abs(s2) ** a2 * ds2, lam3 * abs(s3) ** a3 * ds3
-        switching = [(-l0 if x0 < -l0 else l0 if x0 > l0 else x0) + k0 * s0,
-                     (-l1 if x1 < -l1 else l1 if x1 > l1 else x1) + k1 * s1,
-                     (-l2 if x2 < -l2 else l2 if x2 > l2 else x2) + k2 * s2,
-                     (-l3 if x3 < -l3 else l3 if x3 > l3 else x3) + k3 * s3]
+        return [(-l0 if x0 < -l0 else l0 if x0 > l0 else x0) + k0 * s0,
+                (-l1 if x1 < -l1 else l1 if x1 > l1 else x1) + k1 * s1,
+                (-l2 if x2 < -l2 else l2 if x2 > l2 else x2) + k2 * s2,
+                (-l3 if x3 < -l3 else l3 if x3 > l3 else x3) + k3 * s3]
+
+    def _fractional_by_group(self, sign_s: list[float]) -> list[float]:
+        """D^beta sign(s) when the channels' betas differ: one operator per beta."""
+        dsign = [0.0] * 4
+        for idx, op in self._groups:
+            for i, v in zip(idx, op.step_floats([sign_s[i] for i in idx]), strict=True):
+                dsign[i] = v
+        return dsign
+
+    def _equivalent_control(self, y: list[float], y_rate: list[float], d: list[float],
+                            ref_accel: tuple[float, ...], switching: list[float],
+                            om: float) -> tuple[list[float], float]:
+        """Eq. 37-40: U from the model terms, the bracketed acceleration each channel should
+        have, and the estimates before this step's update; also cos(phi) cos(theta)."""
+        m, g0, ix, iy, iz, kdz, kax, kay, kaz, cx, gx, cy, gy, cz = self._terms
+        phi, theta = y[1], y[2]
+        dz, dphi, dtheta, dpsi = y_rate
+        d0, d1, d2, d3 = d
+        c0, c1, c2, c3 = self._c_plus_k
         dh0, dh1, dh2, dh3 = self._dist_hat
         fh0, fh1, fh2, fh3 = self._fault_hat
-        # the bracketed terms of Eq. 37-40: acceleration each channel should have
         common0 = ref_accel[0] - c0 * d0 - switching[0] - dh0
         common1 = ref_accel[1] - c1 * d1 - switching[1] - dh1
         common2 = ref_accel[2] - c2 * d2 - switching[2] - dh2
         common3 = ref_accel[3] - c3 * d3 - switching[3] - dh3
         cc = math.cos(phi) * math.cos(theta)
         cc_safe = math.copysign(max(abs(cc), 0.1), cc) if cc != 0.0 else 0.1
-        u = [
+        return [
             m / cc_safe * (g0 + kdz * dz / m + common0) - fh0,
             ix * (cx * dtheta * dpsi + kax * dphi * abs(dphi) / ix
                   + gx * om * dtheta + common1) - fh1,
@@ -368,24 +364,31 @@ class FosmcLaw:
                   - gy * om * dphi + common2) - fh2,
             iz * (cz * dphi * dtheta + kaz * dpsi * abs(dpsi) / iz
                   + common3) - fh3,
-        ]
-        # adaptive laws as rates, explicit Euler over the control period
+        ], cc
+
+    def _adapt(self, s: list[float], cc: float) -> None:
+        """The adaptive laws as rates (Eq. 33-36, see the module docstring), explicit Euler
+        over the control period, then the projection onto `estimate_limit`."""
+        s0, s1, s2, s3 = s
         h = self.dt_s
+        # f_hat (the thrust and moment faults)
         sx, sy, sz = self._fault_rate_scale
         lf0, lf1, lf2, lf3 = self._l_fault
         fl0, fl1, fl2, fl3 = self._f_lim
+        fh0, fh1, fh2, fh3 = self._fault_hat
         f0, f1 = fh0 + h * (lf0 * s0 * cc), fh1 + h * (lf1 * s1 * sx)
         f2, f3 = fh2 + h * (lf2 * s2 * sy), fh3 + h * (lf3 * s3 * sz)
         self._fault_hat = [-fl0 if f0 < -fl0 else fl0 if f0 > fl0 else f0,
                            -fl1 if f1 < -fl1 else fl1 if f1 > fl1 else f1,
                            -fl2 if f2 < -fl2 else fl2 if f2 > fl2 else f2,
                            -fl3 if f3 < -fl3 else fl3 if f3 > fl3 else f3]
+        # d_hat (the lumped disturbance accelerations)
         ld0, ld1, ld2, ld3 = self._l_dist
         dl0, dl1, dl2, dl3 = self._d_lim
-        g0_, g1_ = dh0 + h * ld0 * s0, dh1 + h * ld1 * s1
-        g2_, g3_ = dh2 + h * ld2 * s2, dh3 + h * ld3 * s3
-        self._dist_hat = [-dl0 if g0_ < -dl0 else dl0 if g0_ > dl0 else g0_,
-                          -dl1 if g1_ < -dl1 else dl1 if g1_ > dl1 else g1_,
-                          -dl2 if g2_ < -dl2 else dl2 if g2_ > dl2 else g2_,
-                          -dl3 if g3_ < -dl3 else dl3 if g3_ > dl3 else g3_]
-        return u, [s0, s1, s2, s3], [e0, e1, e2, e3], switching
+        dh0, dh1, dh2, dh3 = self._dist_hat
+        g0, g1 = dh0 + h * ld0 * s0, dh1 + h * ld1 * s1
+        g2, g3 = dh2 + h * ld2 * s2, dh3 + h * ld3 * s3
+        self._dist_hat = [-dl0 if g0 < -dl0 else dl0 if g0 > dl0 else g0,
+                          -dl1 if g1 < -dl1 else dl1 if g1 > dl1 else g1,
+                          -dl2 if g2 < -dl2 else dl2 if g2 > dl2 else g2,
+                          -dl3 if g3 < -dl3 else dl3 if g3 > dl3 else g3]
