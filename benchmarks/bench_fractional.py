@@ -29,7 +29,7 @@ import numpy as np
 from scipy import special
 from scipy.signal import fftconvolve
 
-from fosmc_link.control.fosmc import fractional
+from fosmc_link.control.fosmc import soe_fit
 from fosmc_link.control.fosmc.fractional import FullMemoryGL, SoeGL, gl_increment_weights
 
 BETAS = (0.1, 0.2, 0.4, 0.6, 0.8, 0.9)
@@ -48,8 +48,8 @@ def construction_times() -> list[dict[str, float]]:
         fresh = []
         for _ in range(5):
             # a new process's first operator of this beta: a fit, or the shipped kernel
-            fractional._soe_kernel.cache_clear()
-            fractional._fit_soe_kernel.cache_clear()
+            soe_fit.soe_kernel.cache_clear()
+            soe_fit._fit_soe_kernel.cache_clear()
             start = time.perf_counter()
             operator = SoeGL(beta, 1e-3, CHANNELS)
             fresh.append(time.perf_counter() - start)
@@ -66,7 +66,7 @@ def construction_times() -> list[dict[str, float]]:
                 "n_exponentials": operator.n_exponentials,
                 "exact_lags": operator.exact_lags,
                 "kernel_rel_error": operator.kernel_rel_error,
-                "shipped": (beta, 1e-8, 10_000_000) in fractional.SHIPPED_KERNELS,
+                "shipped": (beta, 1e-8, 10_000_000) in soe_fit.SHIPPED_KERNELS,
             }
         )
     return rows

@@ -1,4 +1,4 @@
-"""Tests of fosmc_link.control.fosmc.fractional: GL accuracy, SOE accuracy, Lemma 3.1,
+"""Tests of fosmc_link.control.fosmc.fractional and soe_fit: GL accuracy, SOE accuracy, Lemma 3.1,
 Eq. 32, validation.
 
 Error metric used for SoeGL against the exact GL sum (stated once, used everywhere):
@@ -177,20 +177,20 @@ def test_soe_kernel_fit_tolerance_and_size() -> None:
 
 
 def test_the_shipped_kernels_are_fits_that_meet_their_tolerance() -> None:
-    """control/fosmc/kernels.py (written by `python -m fosmc_link.control.fosmc.fractional
+    """control/fosmc/kernels.py (written by `python -m fosmc_link.control.fosmc.soe_fit
     --write-kernels`) holds a fresh fit's numbers for every key of SHIPPED_KERNELS, each
     within its rel_tol of the exact weights, and SoeGL uses them."""
-    from fosmc_link.control.fosmc import fractional
+    from fosmc_link.control.fosmc import soe_fit
     from fosmc_link.control.fosmc.kernels import KERNELS
 
-    assert sorted(KERNELS) == sorted(fractional.SHIPPED_KERNELS)
+    assert sorted(KERNELS) == sorted(soe_fit.SHIPPED_KERNELS)
     for (beta, rel_tol, max_steps), (decay, weight, error) in KERNELS.items():
-        fresh = fractional._fit_soe_kernel(beta, rel_tol, max_steps)
+        fresh = soe_fit._fit_soe_kernel(beta, rel_tol, max_steps)
         np.testing.assert_allclose(decay, fresh.decay, rtol=1e-13, atol=0.0)
         np.testing.assert_allclose(weight, fresh.weight, rtol=1e-11, atol=0.0)
-        lags = fractional._check_lags(max_steps)
-        exact = fractional._weights_at(beta, lags)
-        measured = np.max(np.abs(fractional._soe_values(np.array(decay), np.array(weight), lags)
+        lags = soe_fit._check_lags(max_steps)
+        exact = soe_fit._weights_at(beta, lags)
+        measured = np.max(np.abs(soe_fit._soe_values(np.array(decay), np.array(weight), lags)
                                  / exact - 1.0))
         assert measured <= rel_tol and measured == pytest.approx(error, rel=1e-6)
         operator = SoeGL(beta, 1e-3, rel_tol=rel_tol, max_steps=max_steps)
@@ -203,11 +203,11 @@ def test_every_preset_flies_on_a_shipped_kernel_without_scipy() -> None:
     import subprocess
     import sys
 
-    from fosmc_link.control.fosmc import fractional
+    from fosmc_link.control.fosmc import soe_fit
     from fosmc_link.control.fosmc.law import PRESETS
 
     betas = {g.channel(n).beta for g in PRESETS.values() for n in ("z", "phi", "theta", "psi")}
-    assert {b for b in betas if b > 0} <= {k[0] for k in fractional.SHIPPED_KERNELS}
+    assert {b for b in betas if b > 0} <= {k[0] for k in soe_fit.SHIPPED_KERNELS}
     code = ("import sys\n"
             "from fosmc_link.control.registry import build_controller\n"
             "from fosmc_link.control.frames import state_values_from_truth\n"

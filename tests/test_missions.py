@@ -92,14 +92,14 @@ def test_bad_file_fails_before_any_process_starts(tmp_path):
 def test_checking_a_mission_fits_no_kernel(monkeypatch):
     """The check builds the controller with full-memory operators: no SOE kernel at all, and
     so no scipy import, in the process that only checks (issue 7); flying it needs one."""
-    from fosmc_link.control.fosmc import fractional
+    from fosmc_link.control.fosmc import fractional, soe_fit
     from fosmc_link.control.registry import build_controller
 
     def no_kernel(*args):
         raise AssertionError("a mission check asked for an SOE kernel")
 
-    monkeypatch.setattr(fractional, "_soe_kernel", no_kernel)
-    monkeypatch.setattr(fractional, "_fit_soe_kernel", no_kernel)
+    monkeypatch.setattr(fractional, "soe_kernel", no_kernel)
+    monkeypatch.setattr(soe_fit, "_fit_soe_kernel", no_kernel)
     mission = load_mission("paper-example-2")
     assert mission.controller["preset"] == "tuned"
     with pytest.raises(AssertionError, match="asked for an SOE kernel"):

@@ -125,7 +125,7 @@ def test_a_figure_broken_in_the_child_is_reported_and_the_rest_written(
     import os
     import time
 
-    from fosmc_link.experiment import plots
+    from fosmc_link.experiment import plots, plots_common
 
     parent = os.getpid()
 
@@ -159,7 +159,7 @@ def test_a_figure_broken_in_the_child_is_reported_and_the_rest_written(
     figures[7] = hangs
     hangs.__name__ = "_fig_sliding"
     monkeypatch.setattr(plots, "_SINGLE_FIGURES", tuple(figures))
-    monkeypatch.setattr(plots, "CHILD_TIMEOUT_S", 0.5)
+    monkeypatch.setattr(plots_common, "CHILD_TIMEOUT_S", 0.5)
     start = time.monotonic()
     paths = write_figures(flight, tmp_path / "c", workers=2)
     assert [p.name for p in paths] == SINGLE
@@ -171,10 +171,10 @@ def test_a_process_with_threads_draws_alone(monkeypatch) -> None:
     """Forking a process with other threads can copy a lock held: then no child."""
     import threading
 
-    from fosmc_link.experiment import plots
+    from fosmc_link.experiment import plots_common
 
-    monkeypatch.setattr(plots.os, "cpu_count", lambda: 2)
+    monkeypatch.setattr(plots_common.os, "cpu_count", lambda: 2)
     monkeypatch.setattr(threading, "active_count", lambda: 1)
-    assert plots._default_workers() == 2
+    assert plots_common._default_workers() == 2
     monkeypatch.setattr(threading, "active_count", lambda: 3)
-    assert plots._default_workers() == 1
+    assert plots_common._default_workers() == 1

@@ -478,7 +478,7 @@ def test_flat_output_copies_writeable_input_and_validates() -> None:
 
 @pytest.mark.parametrize("traj", ALL_TRAJECTORIES, ids=lambda tr: type(tr).__name__)
 def test_fast_constructor_equals_the_checking_one(traj: Trajectory) -> None:
-    """update() builds its FlatOutput without the checking constructor (issue 7): the same
+    """update() builds its FlatOutput without the checking constructor: the same
     fields, values and types as FlatOutput(...) gives for the same numbers."""
     for t in (0.0, 1.7, 12.3):
         out = traj.update(t)
@@ -489,7 +489,7 @@ def test_fast_constructor_equals_the_checking_one(traj: Trajectory) -> None:
 
 
 def test_fast_constructor_rejects_non_finite_values() -> None:
-    from fosmc_link.control.trajectories import _flat
+    from fosmc_link.control.trajectories.base import _flat
 
     good = [0.5] * 18
     assert _flat(*good).yaw_accel_rad_s2 == 0.5

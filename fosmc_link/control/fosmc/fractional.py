@@ -16,27 +16,29 @@ Two implementations with the same call shape:
 * :class:`FullMemoryGL` keeps every increment: exact GL sum, O(n) work per step (reference).
 * :class:`SoeGL` keeps the most recent 33 to 64 increments with their exact weights and
   represents all older weights by a sum of exponentials (SOE), b_k ~ sum_l c_l lambda_l^k,
-  so each step costs O(1). The b_k are completely monotone,
+  so each step costs O(1); `fosmc_link.control.fosmc.soe_fit` fits that kernel.
 
-      b_k = (sin(pi beta) / pi) int_0^1 t^k t^-beta (1 - t)^(beta - 1) dt,
-
-  and with t = exp(-e^x) a trapezoid rule in x gives positive weights c_l and nodes
-  lambda_l in (0, 1) (Beylkin-Monzon; Jiang et al., CiCP 2017). Nodes closer to t = 1 than
-  the fit horizon needs are merged by a 4-point Gauss rule of their discrete measure, and
-  nodes whose contribution at lag K0 is negligible are dropped. The fit is checked against
-  the exact b_k for K0 < k <= max_steps and cached per (beta, rel_tol, max_steps).
+`step` (an array) and `step_floats` (a list of floats: the control law's path) take one
+sample through the same update; `SoeGL.run` takes many at once.
 
 beta = 0 gives the identity (D^0 f = f) in both classes: the integer-order baseline.
 """
 
 from __future__ import annotations
 
-import math
-from functools import lru_cache
-from typing import NamedTuple
-
 import numpy as np
 import numpy.typing as npt
+
+from fosmc_link.control.fosmc.gl_checks import (
+    FloatArray,
+    check_beta,
+    check_channels,
+    check_step,
+    checked_floats,
+    coerce_batch,
+    coerce_sample,
+)
+from fosmc_link.control.fosmc.soe_fit import EXACT_LAGS, gl_increment_weights, soe_kernel
 
 __all__ = [
     "FullMemoryGL",
@@ -45,354 +47,23 @@ __all__ = [
     "gl_increment_weights",
 ]
 
-FloatArray = npt.NDArray[np.float64]
-
-#: K0 of :class:`SoeGL`: lags k <= K0 always use exact weights; the SOE is fitted for k > K0.
-EXACT_LAGS = 32
 #: Exponential states are advanced in blocks of this many steps; between two block updates
 #: the newest increments sit in a buffer with their exact weights, so lags up to
 #: EXACT_LAGS + ABSORB_BLOCK - 1 = 63 use exact weights part of the time.
 ABSORB_BLOCK = 32
-#: Gauss nodes that replace the trapezoid nodes with lambda closest to 1.
-_GAUSS_NODES = 4
-#: Below this index the weights come from the long-double recurrence, above it from
-#: scipy.special.poch (asymptotic branch, relative error ~1e-15).
-_RECURRENCE_LIMIT = 16384
-_MAX_FIT_ATTEMPTS = 4
 #: States smaller than this (in the units of the input) are set to 0 at each block update:
 #: decaying states would otherwise pass through float64 subnormals, which are ~100x slower.
 #: Their contribution to D^beta is below 1e-280 h^-beta [u] s^-beta.
 _FLUSH_BELOW = 1e-280
-#: Up to this many channels the finiteness of a sample is checked in Python (faster).
-_PYTHON_CHECK_CHANNELS = 16
-
-
-# ---------------------------------------------------------------------------------------------
-# Validation helpers
-# ---------------------------------------------------------------------------------------------
-
-
-def _check_beta(beta: float) -> float:
-    try:
-        order = float(beta)
-    except (TypeError, ValueError):
-        raise ValueError(f"beta must be a real number in [0, 1), got {beta!r}") from None
-    if not (0.0 <= order < 1.0):
-        raise ValueError(f"beta must be in [0, 1), got {beta!r}")
-    return order
-
-
-def _check_step(step_s: float) -> float:
-    try:
-        step = float(step_s)
-    except (TypeError, ValueError):
-        raise ValueError(f"step_s must be a positive number of seconds, got {step_s!r}") from None
-    if not (math.isfinite(step) and step > 0.0):
-        raise ValueError(f"step_s must be a finite positive number of seconds, got {step_s!r}")
-    return step
-
-
-def _check_channels(channels: int) -> int:
-    if isinstance(channels, bool) or not isinstance(channels, int | np.integer):
-        raise ValueError(f"channels must be an integer >= 1, got {channels!r}")
-    if channels < 1:
-        raise ValueError(f"channels must be an integer >= 1, got {channels!r}")
-    return int(channels)
-
-
-def _checked_floats(values: list[float], channels: int) -> list[float]:
-    """`values` if it holds `channels` finite real numbers, else ValueError."""
-    try:
-        ok = len(values) == channels and all(map(math.isfinite, values))
-    except TypeError:
-        ok = False
-    if not ok:
-        raise ValueError(f"values must be {channels} finite floats, got {values!r}")
-    return values
-
-
-def _coerce_sample(value: npt.ArrayLike, channels: int, scalar_buffer: FloatArray) -> FloatArray:
-    """Return ``value`` as a finite float64 array of shape (channels,), or raise ValueError.
-
-    A Python/NumPy scalar is accepted only when ``channels == 1``; it is written into
-    ``scalar_buffer`` to avoid an allocation. Arrays are not copied.
-    """
-    if channels == 1 and isinstance(value, float | int) and not isinstance(value, bool):
-        scalar = float(value)
-        if not math.isfinite(scalar):
-            raise ValueError(f"value must be finite, got {scalar!r}")
-        scalar_buffer[0] = scalar
-        return scalar_buffer
-    try:
-        sample = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(
-            f"value must be a float or an array of shape ({channels},), got {value!r}"
-        ) from None
-    if sample.shape != (channels,):
-        if channels == 1 and sample.shape == ():
-            sample = sample.reshape(1)
-        else:
-            raise ValueError(
-                f"value must have shape ({channels},) (one entry per channel), "
-                f"got shape {sample.shape}"
-            )
-    # For a few channels a Python-level check is ~4x cheaper than np.isfinite(x).all().
-    finite = (
-        all(map(math.isfinite, sample.tolist()))
-        if channels <= _PYTHON_CHECK_CHANNELS
-        else bool(np.isfinite(sample).all())
-    )
-    if not finite:
-        raise ValueError(f"value must be finite (no NaN or inf), got {sample!r}")
-    return sample
-
-
-def _coerce_batch(values: npt.ArrayLike, channels: int) -> FloatArray:
-    """Return ``values`` as a finite float64 array of shape (n, channels), or raise ValueError."""
-    try:
-        batch = np.asarray(values, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(
-            f"values must be an array of shape (n, {channels}), got {type(values).__name__}"
-        ) from None
-    if batch.ndim == 1 and channels == 1:
-        batch = batch.reshape(-1, 1)
-    if batch.ndim != 2 or batch.shape[1] != channels:
-        raise ValueError(f"values must have shape (n, {channels}), got shape {batch.shape}")
-    if not np.isfinite(batch).all():
-        raise ValueError("values must be finite (no NaN or inf)")
-    return batch
-
-
-# ---------------------------------------------------------------------------------------------
-# Weights
-# ---------------------------------------------------------------------------------------------
-
-
-def gl_increment_weights(beta: float, n: int) -> FloatArray:
-    """Increment weights b_0..b_{n-1} of the GL sum (dimensionless).
-
-    b_k = Gamma(k + 1 - beta) / (Gamma(1 - beta) k!): b_0 = 1, positive, decreasing,
-    b_k ~ k^-beta / Gamma(1 - beta). The first 16384 come from the recurrence
-    b_k = b_{k-1} (k - beta) / k in long double, the rest from ``scipy.special.poch``;
-    both are accurate to a few ulp. beta = 0 gives all ones.
-    """
-    order = _check_beta(beta)
-    if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 0:
-        raise ValueError(f"n must be a non-negative integer, got {n!r}")
-    count = int(n)
-    weights = np.empty(count, dtype=np.float64)
-    if count == 0:
-        return weights
-    head = min(count, _RECURRENCE_LIMIT)
-    lag = np.arange(1, head, dtype=np.longdouble)
-    weights[0] = 1.0
-    weights[1:head] = np.cumprod((lag - np.longdouble(order)) / lag)
-    if count > head:
-        from scipy import special  # here: importing scipy costs a process 0.2 s (issue 7)
-
-        far = np.arange(head, count, dtype=np.float64)
-        weights[head:] = special.poch(far + 1.0, -order) / special.gamma(1.0 - order)
-    return weights
-
-
-def _weights_at(beta: float, lags: npt.NDArray[np.int64]) -> FloatArray:
-    """b_k at arbitrary (possibly huge) lags k, same accuracy as gl_increment_weights."""
-    from scipy import special
-
-    head = gl_increment_weights(beta, _RECURRENCE_LIMIT)
-    out = np.empty(lags.shape, dtype=np.float64)
-    near = lags < _RECURRENCE_LIMIT
-    out[near] = head[lags[near]]
-    far = lags[~near].astype(np.float64)
-    out[~near] = special.poch(far + 1.0, -beta) / special.gamma(1.0 - beta)
-    return out
-
-
-class _SoeKernel(NamedTuple):
-    """b_k ~ sum_l weight_l * decay_l**k for lags k > EXACT_LAGS (all entries read-only)."""
-
-    decay: FloatArray  # lambda_l in (0, 1], dimensionless, per step
-    weight: FloatArray  # c_l > 0, dimensionless
-    max_rel_error: float  # max |b~_k / b_k - 1| seen on the check grid, K0 < k <= max_steps
-
-
-def _trapezoid_nodes(beta: float, spacing: float, x: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Trapezoid weight and rate mu = -ln(lambda) = e^x of the nodes x (t = exp(-e^x))."""
-    rate = np.exp(x)
-    # (sin(pi b)/pi) t^-b (1-t)^(b-1) |dt/dx| with t = exp(-mu), written to stay accurate
-    # for mu -> 0, where 1 - t = -expm1(-mu).
-    weight = (
-        spacing
-        * (math.sin(math.pi * beta) / math.pi)
-        * rate**beta
-        * np.exp(-(1.0 - beta) * rate)
-        * (rate / -np.expm1(-rate)) ** (1.0 - beta)
-    )
-    return weight, rate
-
-
-def _gauss_rule(rate: FloatArray, mass: FloatArray, nodes: int) -> tuple[FloatArray, FloatArray]:
-    """Gauss rule of the discrete positive measure sum_i mass_i delta(rate_i) (Stieltjes)."""
-    scale = float(rate.max())
-    x = rate / scale
-    alpha = np.zeros(nodes)
-    offdiag_sq = np.zeros(nodes)
-    p_prev = np.zeros_like(x)
-    p_curr = np.ones_like(x)
-    norm_prev = 1.0
-    for j in range(nodes):
-        norm = float(np.sum(mass * p_curr * p_curr))
-        alpha[j] = float(np.sum(mass * x * p_curr * p_curr)) / norm
-        if j > 0:
-            offdiag_sq[j] = norm / norm_prev
-        p_next = (x - alpha[j]) * p_curr - offdiag_sq[j] * p_prev
-        p_prev, p_curr, norm_prev = p_curr, p_next, norm
-    from scipy import linalg
-
-    eigval, eigvec = linalg.eigh_tridiagonal(alpha, np.sqrt(offdiag_sq[1:]))
-    return eigval * scale, float(mass.sum()) * eigvec[0] ** 2
-
-
-def _build_soe(beta: float, budget: float, horizon: int, spacing: float) -> tuple[FloatArray, ...]:
-    """SOE nodes (lambda) and weights (c) for b_k, K0 < k <= horizon, error budget ``budget``."""
-    gauss_degree = 2 * _GAUSS_NODES
-    # Rates below mu_c = u / horizon are merged into the Gauss rule; its error is about
-    # mass * (k mu_c)^(2G) / (2G)!, relative to b_k about u^(2G + beta) / (2G)!.
-    merge_ratio = min(1.0, (budget * math.factorial(gauss_degree)) ** (1.0 / (gauss_degree + beta)))
-    x_merge = math.log(merge_ratio / horizon)
-    # Trapezoid nodes above x_merge, up to where lambda^K0 underflows.
-    x_top = math.log(800.0 / EXACT_LAGS)
-    upper = np.arange(1, int(math.ceil((x_top - x_merge) / spacing)) + 2)
-    weight, rate = _trapezoid_nodes(beta, spacing, x_merge + upper * spacing)
-    # Drop the fastest nodes while their summed contribution at lag K0 stays below budget.
-    at_k0 = weight * np.exp(-EXACT_LAGS * rate)
-    tail_from_top = np.cumsum(at_k0[::-1])[::-1]
-    b_k0 = float(gl_increment_weights(beta, EXACT_LAGS + 1)[EXACT_LAGS])
-    keep = np.nonzero(tail_from_top > budget * b_k0)[0]
-    last = int(keep.max()) + 1 if keep.size else 0
-    weight, rate = weight[:last], rate[:last]
-    # Discrete measure of the nodes at and below x_merge: explicit atoms down to 50/spacing
-    # steps, then the geometric remainder (there weight = spacing sin(pi b)/pi mu^b exactly).
-    lower = np.arange(0, int(math.ceil(50.0 / spacing)))
-    low_weight, low_rate = _trapezoid_nodes(beta, spacing, x_merge - lower * spacing)
-    rem_rate = math.exp(x_merge - (lower[-1] + 1) * spacing)
-    rem_mass = (
-        spacing
-        * (math.sin(math.pi * beta) / math.pi)
-        * rem_rate**beta
-        / -math.expm1(-beta * spacing)
-    )
-    low_weight = np.append(low_weight, rem_mass)
-    low_rate = np.append(low_rate, rem_rate)
-    gauss_rate, gauss_weight = _gauss_rule(low_rate, low_weight, _GAUSS_NODES)
-    rates = np.concatenate([gauss_rate, rate])
-    weights = np.concatenate([gauss_weight, weight])
-    return np.exp(-rates), weights
-
-
-def _check_lags(horizon: int) -> npt.NDArray[np.int64]:
-    first = EXACT_LAGS + 1
-    dense = np.arange(first, min(horizon, 4096) + 1, dtype=np.int64)
-    sparse = np.unique(np.round(np.geomspace(first, max(horizon, first), 4000)).astype(np.int64))
-    return np.union1d(dense, sparse[sparse <= horizon])
-
-
-def _soe_values(decay: FloatArray, weight: FloatArray, lags: npt.NDArray[np.int64]) -> FloatArray:
-    """sum_l weight_l decay_l**k at the lags k, evaluated with the float64 decay values."""
-    return np.exp(np.outer(lags.astype(np.float64), np.log(decay))) @ weight
-
-
-@lru_cache(maxsize=32)
-def _soe_kernel(beta: float, rel_tol: float, max_steps: int) -> _SoeKernel:
-    """The kernel SoeGL uses: the shipped fit (`fosmc_link.control.fosmc.kernels`, generated by
-    `python -m fosmc_link.control.fosmc.fractional --write-kernels`) when there is one for
-    these three
-    arguments, else a fresh `_fit_soe_kernel`. Every FOSMC preset's beta is shipped: a
-    process that flies one never imports scipy, which was most of the controller's
-    start-up (issue 7). tests/test_fractional.py checks the shipped kernels against a
-    fresh fit and against the exact weights."""
-    from fosmc_link.control.fosmc.kernels import KERNELS
-
-    shipped = KERNELS.get((float(beta), float(rel_tol), int(max_steps)))
-    if shipped is None:
-        return _fit_soe_kernel(beta, rel_tol, max_steps)
-    decay, weight = np.array(shipped[0]), np.array(shipped[1])
-    decay.setflags(write=False)
-    weight.setflags(write=False)
-    return _SoeKernel(decay=decay, weight=weight, max_rel_error=shipped[2])
-
-
-#: the kernels shipped in fosmc_link/control/fosmc/kernels.py: every preset's beta, SoeGL's defaults
-SHIPPED_KERNELS = ((0.4, 1e-8, 10_000_000),)
-
-
-def kernels_module_text() -> str:
-    """fosmc_link/control/fosmc/kernels.py as `--write-kernels` writes it: fresh fits of
-    SHIPPED_KERNELS, every float in repr form (exact)."""
-    lines = ['"""Fitted SOE kernels of `fosmc_link.control.fosmc.fractional` (decay, weight,',
-             "max relative error) per (beta, rel_tol, max_steps). Generated by",
-             "`python -m fosmc_link.control.fosmc.fractional",
-             '--write-kernels`; do not edit."""', "", "KERNELS = {"]
-    for beta, rel_tol, max_steps in SHIPPED_KERNELS:
-        k = _fit_soe_kernel(beta, rel_tol, max_steps)
-        lines.append(f"    ({beta!r}, {rel_tol!r}, {max_steps!r}): (")
-        for name in ("decay", "weight"):
-            values = getattr(k, name).tolist()
-            lines.append(f"        (  # {name}")
-            lines += [f"            {v!r}," for v in values]
-            lines.append("        ),")
-        lines.append(f"        {k.max_rel_error!r},")
-        lines.append("    ),")
-    lines.append("}")
-    return "\n".join(lines) + "\n"
-
-
-@lru_cache(maxsize=32)
-def _fit_soe_kernel(beta: float, rel_tol: float, max_steps: int) -> _SoeKernel:
-    """Sum-of-exponentials fit of b_k, EXACT_LAGS < k <= max_steps, relative error <= rel_tol.
-
-    The error is measured against the exact b_k on all lags up to 4096 and 4000 log-spaced
-    lags up to max_steps, using the float64-rounded lambda_l. Raises ValueError when rel_tol
-    cannot be reached (float64 rounding of lambda_l near 1 limits it to roughly
-    max_steps * 1e-16).
-    """
-    horizon = max(int(max_steps), EXACT_LAGS + 1)
-    lags = _check_lags(horizon)
-    exact = _weights_at(beta, lags)
-    budget = rel_tol / 4.0
-    best_error = math.inf
-    for _ in range(_MAX_FIT_ATTEMPTS):
-        # Trapezoid error ~ exp(-pi^2 / spacing): strip of analyticity of half-width pi/2.
-        spacing = math.pi**2 / (math.log(1.0 / budget) + 3.0)
-        decay, weight = _build_soe(beta, budget, horizon, spacing)
-        error = float(np.max(np.abs(_soe_values(decay, weight, lags) / exact - 1.0)))
-        best_error = min(best_error, error)
-        if error <= rel_tol:
-            decay.setflags(write=False)
-            weight.setflags(write=False)
-            return _SoeKernel(decay=decay, weight=weight, max_rel_error=error)
-        budget /= 10.0
-    raise ValueError(
-        f"cannot fit the GL kernel for beta={beta} to rel_tol={rel_tol:g} over "
-        f"max_steps={max_steps} in float64 (best {best_error:.2e}); raise rel_tol or lower "
-        "max_steps"
-    )
-
-
-# ---------------------------------------------------------------------------------------------
-# Streaming operators
-# ---------------------------------------------------------------------------------------------
 
 
 class _StreamingGL:
     """What both evaluators share: the checked order, step and channel count."""
 
     def __init__(self, beta: float, step_s: float, channels: int) -> None:
-        self._beta = _check_beta(beta)
-        self._step_s = _check_step(step_s)
-        self._channels = _check_channels(channels)
+        self._beta = check_beta(beta)
+        self._step_s = check_step(step_s)
+        self._channels = check_channels(channels)
         self._identity = self._beta == 0.0
 
     @property
@@ -417,7 +88,7 @@ class _StreamingGL:
         """`step` for `channels` floats, as floats: the same numbers (the control law's
         path). ValueError, without changing the state, for a wrong count or a non-finite
         value."""
-        return self.step(np.array(_checked_floats(values, self._channels))).tolist()
+        return self.step(np.array(checked_floats(values, self._channels))).tolist()
 
 
 class FullMemoryGL(_StreamingGL):
@@ -469,7 +140,7 @@ class FullMemoryGL(_StreamingGL):
 
         Raises ValueError, without changing the state, for a wrong shape or a non-finite value.
         """
-        sample = _coerce_sample(value, self._channels, self._scalar_buffer)
+        sample = coerce_sample(value, self._channels, self._scalar_buffer)
         if self._identity:
             self._n += 1
             return sample.copy()
@@ -541,7 +212,7 @@ class SoeGL(_StreamingGL):
             decay = np.zeros(0)
             weight = np.zeros(0)
         else:
-            kernel = _soe_kernel(self._beta, self._rel_tol, self._max_steps)
+            kernel = soe_kernel(self._beta, self._rel_tol, self._max_steps)
             self._kernel_rel_error = kernel.max_rel_error
             decay, weight = kernel.decay, kernel.weight
         self._setup_tables(decay, weight)
@@ -624,7 +295,7 @@ class SoeGL(_StreamingGL):
 
         Raises ValueError, without changing the state, for a wrong shape or a non-finite value.
         """
-        sample = _coerce_sample(value, self._channels, self._scalar_buffer)
+        sample = coerce_sample(value, self._channels, self._scalar_buffer)
         self._n += 1
         if self._identity:
             return sample.copy()
@@ -632,9 +303,9 @@ class SoeGL(_StreamingGL):
 
     def step_floats(self, values: list[float]) -> list[float]:
         """`step` for `channels` floats, as floats: the same numbers without the array
-        checks and conversions, 2.5 us against 4 (the control law's path, issue 7).
+        checks and conversions, 2.5 us against 4 (the control law's path).
         ValueError, without changing the state, for a wrong count or a non-finite value."""
-        _checked_floats(values, self._channels)
+        checked_floats(values, self._channels)
         self._n += 1
         if self._identity:
             return [float(v) for v in values]
@@ -660,7 +331,7 @@ class SoeGL(_StreamingGL):
         float64 rounding (the same weights and states, summed by a matrix product instead of
         one dot product per step). Raises ValueError before any update if a value is bad.
         """
-        batch = _coerce_batch(values, self._channels)
+        batch = coerce_batch(values, self._channels)
         total = batch.shape[0]
         out = np.empty((total, self._channels))
         if total == 0:
@@ -704,24 +375,3 @@ def fractional_derivative(
     if method == "full":
         return FullMemoryGL(beta, step_s, channels)
     raise ValueError(f"method must be 'soe' or 'full', got {method!r}")
-
-
-def _main() -> None:
-    import argparse
-    from pathlib import Path
-
-    parser = argparse.ArgumentParser(description="Fit the shipped SOE kernels")
-    parser.add_argument("--write-kernels", action="store_true",
-                        help="overwrite fosmc_link/control/fosmc/kernels.py")
-    args = parser.parse_args()
-    text = kernels_module_text()
-    if args.write_kernels:
-        target = Path(__file__).with_name("kernels.py")
-        target.write_text(text)
-        print(f"wrote {target}")
-    else:
-        print(text, end="")
-
-
-if __name__ == "__main__":
-    _main()
