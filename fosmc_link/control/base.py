@@ -2,6 +2,10 @@
 
 All pure: the caller owns the clock, the transport and the log.
 
+The record `ControlOutput` and its flat form `output_values` are two views of one step:
+a controller with a float path (FosmcController.command_values, last_output_values) builds
+the record from its floats (`output_from_values`), never by a second computation.
+
 Bad input: a state with a NaN or an infinity raises `NonFiniteStateError` before
 any internal state changes, so the caller decides (the offboard process holds
 the last command and counts it; the in-process runner stops the flight).

@@ -23,6 +23,9 @@ gains act on angular acceleration (rad/s^2), so they are PX4's gains times the
 vehicle's angular-acceleration authority, and multiplying by the inertia gives the
 moments. No model terms beyond mass, inertia, g and the thrust range are used.
 
+One path: `PidController.update` on numpy 3-vectors is the implementation (it has no
+float twin; the offboard process flies it through `update` and logs its record).
+
 Frames and units: the paper's frame throughout (world x north, y west, z up; body
 x forward, y left, z up; Euler angles (phi, theta, psi) ZYX in that frame), SI units,
 angles in rad. Pure: the caller owns the clock, the transport and the log.

@@ -7,6 +7,9 @@ needs turns it into roll and pitch references. A critically damped second-order
 command filter then gives phi_r, theta_r with smooth first and second derivatives
 for Eq. 38-39 (never finite differences of a noisy signal).
 
+One path: `PositionLoop.update` and `CommandFilter.update` on Python floats are the
+implementation (the controllers' hot path); `AttitudeCommand` is their answer as a record.
+
 Paper frame throughout: world x north, y west, z up.
 """
 

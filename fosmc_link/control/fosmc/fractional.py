@@ -18,8 +18,10 @@ Two implementations with the same call shape:
   represents all older weights by a sum of exponentials (SOE), b_k ~ sum_l c_l lambda_l^k,
   so each step costs O(1); `fosmc_link.control.fosmc.soe_fit` fits that kernel.
 
-`step` (an array) and `step_floats` (a list of floats: the control law's path) take one
-sample through the same update; `SoeGL.run` takes many at once.
+SoeGL is what every preset flies; FullMemoryGL is the exact reference (the gain
+`fractional_method = "full"`, and the tests' yardstick). `step` (an array) and
+`step_floats` (a list of floats: the control law's path) take one sample through the same
+update; `SoeGL.run` takes many at once.
 
 beta = 0 gives the identity (D^0 f = f) in both classes: the integer-order baseline.
 """

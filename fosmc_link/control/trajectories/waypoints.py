@@ -88,16 +88,7 @@ class Waypoints:
             seg_T = durations
         elif n > 1:
             assert speed is not None
-            seg = []
-            for i in range(n - 1):
-                dist = math.dist(points[i], points[i + 1])
-                if dist == 0.0:
-                    raise ValueError(
-                        f"points_m[{i}] and points_m[{i + 1}] coincide; with speed_m_s "
-                        "consecutive waypoints must differ (use segment_durations_s)"
-                    )
-                seg.append(SEPTIC_PEAK_RATIO * dist / speed)
-            seg_T = tuple(seg)
+            seg_T = self._durations_at_speed(points, speed)
         else:
             seg_T = ()
 
@@ -160,6 +151,20 @@ class Waypoints:
                 f"got {len(yaws)} values"
             )
         return yaws
+
+    @staticmethod
+    def _durations_at_speed(points: tuple[Vec3, ...], speed: float) -> tuple[float, ...]:
+        """Segment durations [s] whose septic peaks at `speed` [m/s] mid-segment."""
+        seg = []
+        for i in range(len(points) - 1):
+            dist = math.dist(points[i], points[i + 1])
+            if dist == 0.0:
+                raise ValueError(
+                    f"points_m[{i}] and points_m[{i + 1}] coincide; with speed_m_s "
+                    "consecutive waypoints must differ (use segment_durations_s)"
+                )
+            seg.append(SEPTIC_PEAK_RATIO * dist / speed)
+        return tuple(seg)
 
     @staticmethod
     def _validate_durations(value: object, n: int) -> tuple[float, ...]:
