@@ -295,13 +295,13 @@ class FosmcLaw:
         dz, dphi, dtheta, dpsi = y_rate
         e0, e1, e2 = z - ref[0], phi - ref[1], theta - ref[2]
         e3 = wrap_angle(psi - ref[3])
-        d = [dz - ref_rate[0], dphi - ref_rate[1], dtheta - ref_rate[2], dpsi - ref_rate[3]]
+        d = (dz - ref_rate[0], dphi - ref_rate[1], dtheta - ref_rate[2], dpsi - ref_rate[3])
         d0, d1, d2, d3 = d
         c0, c1, c2, c3 = self._c_plus_k
         s = [d0 + c0 * e0, d1 + c1 * e1, d2 + c2 * e2, d3 + c3 * e3]
         switching = self._switching(s)
-        u, cc = self._equivalent_control(y, y_rate, d, ref_accel, switching,
-                                         rotor_speed_sum_rad_s)
+        cc = math.cos(phi) * math.cos(theta)
+        u = self._equivalent_control(y_rate, d, ref_accel, switching, rotor_speed_sum_rad_s, cc)
         self._adapt(s, cc)
         return u, s, [e0, e1, e2, e3], switching
 
@@ -338,13 +338,12 @@ class FosmcLaw:
                 dsign[i] = v
         return dsign
 
-    def _equivalent_control(self, y: list[float], y_rate: list[float], d: list[float],
-                            ref_accel: tuple[float, ...], switching: list[float],
-                            om: float) -> tuple[list[float], float]:
+    def _equivalent_control(self, y_rate: list[float], d: tuple[float, ...],
+                            ref_accel: tuple[float, ...], switching: list[float], om: float,
+                            cc: float) -> list[float]:
         """Eq. 37-40: U from the model terms, the bracketed acceleration each channel should
-        have, and the estimates before this step's update; also cos(phi) cos(theta)."""
+        have and the estimates before this step's update; `cc` = cos(phi) cos(theta)."""
         m, g0, ix, iy, iz, kdz, kax, kay, kaz, cx, gx, cy, gy, cz = self._terms
-        phi, theta = y[1], y[2]
         dz, dphi, dtheta, dpsi = y_rate
         d0, d1, d2, d3 = d
         c0, c1, c2, c3 = self._c_plus_k
@@ -354,7 +353,6 @@ class FosmcLaw:
         common1 = ref_accel[1] - c1 * d1 - switching[1] - dh1
         common2 = ref_accel[2] - c2 * d2 - switching[2] - dh2
         common3 = ref_accel[3] - c3 * d3 - switching[3] - dh3
-        cc = math.cos(phi) * math.cos(theta)
         cc_safe = math.copysign(max(abs(cc), 0.1), cc) if cc != 0.0 else 0.1
         return [
             m / cc_safe * (g0 + kdz * dz / m + common0) - fh0,
@@ -364,7 +362,7 @@ class FosmcLaw:
                   - gy * om * dphi + common2) - fh2,
             iz * (cz * dphi * dtheta + kaz * dpsi * abs(dpsi) / iz
                   + common3) - fh3,
-        ], cc
+        ]
 
     def _adapt(self, s: list[float], cc: float) -> None:
         """The adaptive laws as rates (Eq. 33-36, see the module docstring), explicit Euler
