@@ -2,6 +2,10 @@
 
 All pure: the caller owns the clock, the transport and the log.
 
+The record `ControlOutput` and its flat form `output_values` are two views of one step:
+a controller with a float path (FosmcController.command_values, last_output_values) builds
+the record from its floats (`output_from_values`), never by a second computation.
+
 Bad input: a state with a NaN or an infinity raises `NonFiniteStateError` before
 any internal state changes, so the caller decides (the offboard process holds
 the last command and counts it; the in-process runner stops the flight).
@@ -58,7 +62,7 @@ OUTPUT_VALUES = {"t_s": 0, "motor_cmd": slice(1, 5), "u_demand": slice(5, 9),
 def output_from_values(v: tuple) -> ControlOutput:
     """The ControlOutput of `output_values`' 30 values (its inverse, OUTPUT_VALUES' layout):
     the seven arrays are read-only views of one bytes-backed buffer, a third of the cost
-    of seven arrays (issue 7)."""
+    of seven arrays)."""
     a = read_only_vector(*v[1:13], *v[14:29])  # all but the two flags, in order
     return ControlOutput(
         t_s=v[0], motor_cmd=a[0:4], u_demand=a[4:8], u_achieved=a[8:12],
