@@ -18,7 +18,7 @@ Each figure is the median over repeats of a timed block (after one warm-up block
 vehicle is reset outside the timed region before every block so that it is always near
 hover (a held or perturbed command makes it drift away within seconds).
 
-Target (issue: plant throughput): wrapper `step(cmd)` >= 40,000 steps/s. The ratio column is
+Target (plant throughput): wrapper `step(cmd)` >= 40,000 steps/s. The ratio column is
 figure / limit for rates, so ratio >= 1 means the target is met; the bare rate is shown against
 the same limit for reference. There is no limit for state() and memory (ratio '-').
 The machine may be busy: the load average is printed first so a reader can judge.

@@ -117,7 +117,7 @@ class Offboard:
         armed = True
         bad_run = 0
         # lockstep makes the next state's time known: its reference is computed while the
-        # bridge steps the physics, off the critical path (issue 7)
+        # bridge steps the physics, off the critical path
         tick_usec = round(self.controller.dt_s * 1e6)
         next_usec: int | None = None
         next_ref: FlatOutput | None = None

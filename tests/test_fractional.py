@@ -168,7 +168,8 @@ def test_run_equals_repeated_step() -> None:
 
 def test_soe_kernel_fit_tolerance_and_size() -> None:
     """At the default tolerance and horizon the fit succeeds for every beta in (0, 1): a
-    mission's check relies on it and skips the fit (factory.build_controller)."""
+    mission's check accepts any such beta without fitting, so the flight's fit must not
+    fail."""
     for beta in (1e-6, 1e-3, *np.linspace(0.01, 0.99, 50), 0.999, 1.0 - 1e-6):
         operator = SoeGL(float(beta), 1e-3)
         assert operator.kernel_rel_error <= 1e-8

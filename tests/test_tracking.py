@@ -1,6 +1,6 @@
 """Closed-loop tracking on the JSBSim plant (physics 1 kHz, control 250 Hz), in process.
 
-These are the controller issue's goals; each flight takes a few seconds.
+These are the controller's tracking goals; each flight takes a few seconds.
 """
 
 import numpy as np
@@ -67,7 +67,7 @@ def test_takes_off_from_the_ground_when_the_origin_is_on_it():
 
 
 def test_paper_preset_does_not_track_as_the_notes_say():
-    """Shi et al.'s printed gains: lambda = 0.002 leaves s at s(0) (NOTES 2.6)."""
+    """Shi et al.'s printed gains: lambda = 0.002 leaves s at s(0) (docs/controller.md)."""
     r = fly_in_process(prepare_mission("paper-example-1",
                                        controller={"kind": "fosmc", "preset": "paper"}))
     rms = r.rms_position_error_m(5.0)

@@ -2,7 +2,7 @@
 
 Saturation keeps the thrust first, then roll and pitch, and gives up yaw first:
 yaw authority is tiny on this vehicle (d/b = 0.024 m), and a clipping mixer that
-honours a yaw demand drives two motors to zero (NOTES 2.6).
+honours a yaw demand drives two motors to zero (docs/controller.md).
 """
 
 from __future__ import annotations
@@ -73,7 +73,7 @@ class Mixer:
         if not math.isfinite(u1 + u2 + u3 + u4):
             raise ValueError(f"U must be 4 finite numbers, got {[u1, u2, u3, u4]!r}")
         upper = self._upper
-        # four motors written out: a third of the cost of zips and comprehensions (issue 7)
+        # four motors written out: a third of the cost of zips and comprehensions
         (a0, a1, a2, a3), (b0, b1, b2, b3), (d0, d1, d2, d3), (e0, e1, e2, e3) = self._columns
         thrust_part = [a0 * u1, a1 * u1, a2 * u1, a3 * u1]
         rp_part = [b0 * u2 + d0 * u3, b1 * u2 + d1 * u3, b2 * u2 + d2 * u3, b3 * u2 + d3 * u3]
@@ -99,7 +99,7 @@ class Mixer:
             base = [t + rp_scale * r for t, r in zip(thrust_part, rp_part, strict=True)]
             # strict priority: no yaw at all unless roll and pitch were met in full
             yaw_scale = _max_scale(base, yaw_part, upper) if rp_scale >= 1.0 else 0.0
-            # clamps as conditional expressions: a seventh of min(max())'s cost (issue 7)
+            # clamps as conditional expressions: a seventh of min(max())'s cost
             omega_sq = [0.0 if x < 0.0 else upper if x > upper else x
                         for b, y in zip(base, yaw_part, strict=True) for x in (b + yaw_scale * y,)]
         w0, w1, w2, w3 = omega_sq
