@@ -37,7 +37,6 @@ from sitl.aircraft import AircraftParams
 from sitl.state import read_only_vector
 
 PAPER_CHANNELS = ("x", "y", "z", "phi", "theta", "psi")
-DISTURBANCE_KINDS = ("none", "sinusoid", "constant", "gust")
 #: paper frame -> NED/FRD, per channel of (d_x, d_y, d_z, d_phi, d_theta, d_psi)
 _FLIP = np.array([1.0, -1.0, -1.0, 1.0, -1.0, -1.0])
 
@@ -307,6 +306,8 @@ _KINDS: dict[str, type] = {
     "constant": ConstantDisturbance,
     "gust": Gust,
 }
+#: the kinds `make_disturbance` builds: adding one is one class and one entry above
+DISTURBANCE_KINDS = tuple(_KINDS)
 
 
 def make_disturbance(kind: str, params: AircraftParams, **kw: Any) -> Disturbance:

@@ -24,13 +24,14 @@ from fosmc_link.control.registry import (
 )
 from sitl.aircraft import AircraftParams, load_params
 from sitl.config import FAULT_KEYS, SimConfig
+from sitl.disturbances import DISTURBANCE_KINDS as SITL_DISTURBANCE_KINDS
 from sitl.disturbances import make_disturbance
 from sitl.faults import Fault
 from sitl.impairment import ImpairmentConfig
 
 #: the mission's disturbance kinds: sitl.disturbances' and the two the bridge's JSBSim
 #: atmosphere makes (a steady wind, and a wind with turbulence)
-DISTURBANCE_KINDS = ("none", "sinusoid", "constant", "gust", "wind", "turbulence")
+DISTURBANCE_KINDS = (*SITL_DISTURBANCE_KINDS, "wind", "turbulence")
 WIND_KEYS = {"wind_ned_m_s"}
 TURBULENCE_DEFAULTS = {"model": "dryden", "wind_ned_m_s": (0.0, 0.0, 0.0),
                        "wind_at_20ft_m_s": 5.0, "severity": 3}
