@@ -44,8 +44,7 @@ def test_smc_is_tuned_with_eta_sign_s():
     """smc: TUNED's surfaces and U_eq, alpha = beta = 0, eta = (3, 20, 20, 5), no
     adaptation or boundary layer: the numbers the FOSMC preset 'smc' had."""
     gains = SMC_PRESETS["smc"]
-    if "smc" in PRESETS:  # while the FOSMC presets still carry it: the same gains
-        assert gains == PRESETS["smc"]
+    assert "smc" not in PRESETS  # one home: the smc kind, not a FOSMC preset
     for ch, eta in zip(("z", "phi", "theta", "psi"), SMC_ETA, strict=True):
         g, t = gains.channel(ch), TUNED.channel(ch)
         assert (g.lam, g.alpha, g.beta, g.l_fault, g.l_dist) == (eta, 0.0, 0.0, 0.0, 0.0)

@@ -13,7 +13,10 @@ the last command and counts it; the in-process runner stops the flight).
 
 from __future__ import annotations
 
-from typing import NamedTuple, Protocol
+import dataclasses
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
@@ -99,3 +102,44 @@ def require_finite(t_s: float, state_finite: bool, ref_position_m: list[float],
         raise NonFiniteStateError(f"non-finite vehicle state at t = {t_s}")
     if not all_finite(ref_yaw_rad, *ref_position_m):
         raise NonFiniteStateError(f"non-finite reference at t = {t_s}")
+
+
+# -- what the registry (control/registry.py) knows of a controller kind -------------------
+class SpecError(ValueError):
+    pass
+
+
+def replace_dataclass(obj: Any, overrides: dict[str, Any], where: str) -> Any:
+    """`obj` with the fields `overrides` names replaced (lists become tuples); its own
+    checks (__post_init__) run on the result."""
+    if not isinstance(overrides, dict):
+        raise SpecError(f"{where} must be a table of overrides")
+    names = {f.name for f in dataclasses.fields(obj)}
+    unknown = sorted(set(overrides) - names)
+    if unknown:
+        raise SpecError(f"{where}: unknown key(s) {unknown}; expected any of {sorted(names)}")
+    try:
+        return dataclasses.replace(obj, **{
+            k: tuple(v) if isinstance(v, list) else v for k, v in overrides.items()})
+    except (TypeError, ValueError) as exc:
+        raise SpecError(f"{where}: {exc}") from None
+
+
+@dataclass(frozen=True)
+class ControllerKind:
+    """What the registry knows of one controller kind."""
+
+    #: preset name -> its gains (a frozen dataclass); the first is the default
+    presets: Mapping[str, Any]
+    #: (model, gains, position gains or None, dt_s, name) -> the controller
+    build: Callable[..., Controller]
+    #: (preset gains, [controller.gains] table, where) -> the gains flown
+    gains: Callable[[Any, dict[str, Any], str], Any] = replace_dataclass
+    #: takes a [controller.position] table (the shared PositionLoop's gains)
+    position: bool = True
+    #: logs name it "kind:preset" (several presets) rather than "kind"
+    preset_in_name: bool = False
+
+    @property
+    def default_preset(self) -> str:
+        return next(iter(self.presets))

@@ -13,7 +13,8 @@ The cascade:
 Frames and units: the paper's frame (world x north, y west, z up; body x forward, y left,
 z up; Euler angles ZYX), SI units, angles in rad. Pure: numbers in, numbers out.
 
-A new controller is this file plus one line of `fosmc_link.control.registry.CONTROLLERS`.
+A new controller is this file (its `ENTRY` last) plus one line of
+`fosmc_link.control.registry.CONTROLLERS`.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from fosmc_link.control.base import ControlOutput, check_finite
+from fosmc_link.control.base import ControllerKind, ControlOutput, check_finite
 from fosmc_link.control.frames import VehicleState
 from fosmc_link.control.mixer import Mixer
 from fosmc_link.control.model import QuadModel
@@ -111,3 +112,6 @@ PRESETS: dict[str, PdGains] = {"default": PdGains()}
 def build_pd(model: QuadModel, gains: PdGains, position: PositionGains, dt_s: float,
              name: str) -> PdController:
     return PdController(model, dt_s, gains, position, name=name)
+
+
+ENTRY = ControllerKind(PRESETS, build_pd)

@@ -44,7 +44,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from fosmc_link.control.base import ControlOutput, check_finite
+from fosmc_link.control.base import Controller, ControllerKind, ControlOutput, check_finite
 from fosmc_link.control.frames import VehicleState
 from fosmc_link.control.mixer import Mixer, MixerOutput
 from fosmc_link.control.model import QuadModel
@@ -348,3 +348,11 @@ class PidController:
         self.rate_integral = np.clip(
             self.rate_integral + i_factor * self._rate_i * err * self.dt_s,
             -self._rate_i_lim, self._rate_i_lim)
+
+
+def build_pid(model: QuadModel, gains: PidGains, position: None, dt_s: float,
+               name: str) -> Controller:
+    return PidController(model, dt_s, gains, name=name)
+
+
+ENTRY = ControllerKind({"default": PidGains()}, build_pid, position=False)

@@ -12,94 +12,26 @@ Every bad key or value raises `SpecError` naming the key and what was expected.
 
 from __future__ import annotations
 
-import dataclasses
-from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from fosmc_link.control import pd, smc
-from fosmc_link.control.base import Controller
-from fosmc_link.control.fosmc.controller import FosmcController
-from fosmc_link.control.fosmc.law import PRESETS as FOSMC_PRESETS
-from fosmc_link.control.fosmc.law import FosmcGains
+from fosmc_link.control import fosmc, pd, pid, smc
+from fosmc_link.control.base import (  # noqa: F401 - SpecError, replace_dataclass: the API
+    Controller,
+    ControllerKind,
+    SpecError,
+    replace_dataclass,
+)
 from fosmc_link.control.model import QuadModel
-from fosmc_link.control.pid import PidController, PidGains
 from fosmc_link.control.position_loop import PositionGains
 from fosmc_link.control.trajectories import Trajectory, make_trajectory
 
-FRACTIONAL_METHODS = ("soe", "full")  # fosmc_link.control.fosmc.fractional.fractional_derivative's
-
-
-class SpecError(ValueError):
-    pass
-
-
-def replace_dataclass(obj: Any, overrides: dict[str, Any], where: str) -> Any:
-    """`obj` with the fields `overrides` names replaced (lists become tuples); its own
-    checks (__post_init__) run on the result."""
-    if not isinstance(overrides, dict):
-        raise SpecError(f"{where} must be a table of overrides")
-    names = {f.name for f in dataclasses.fields(obj)}
-    unknown = sorted(set(overrides) - names)
-    if unknown:
-        raise SpecError(f"{where}: unknown key(s) {unknown}; expected any of {sorted(names)}")
-    try:
-        return dataclasses.replace(obj, **{
-            k: tuple(v) if isinstance(v, list) else v for k, v in overrides.items()})
-    except (TypeError, ValueError) as exc:
-        raise SpecError(f"{where}: {exc}") from None
-
-
-def _fosmc_gains(base: FosmcGains, overrides: dict[str, Any], where: str) -> FosmcGains:
-    """Per-gain changes of a FOSMC gain set ({"lam": 3.0}, {"phi.lam": 3.0})."""
-    if not isinstance(overrides, dict):
-        raise SpecError(f"{where} must be a table of overrides")
-    try:
-        gains = base.with_overrides(overrides)
-    except (TypeError, ValueError) as exc:
-        raise SpecError(f"{where}: {exc}") from None
-    if gains.fractional_method not in FRACTIONAL_METHODS:
-        raise SpecError(f"{where}.fractional_method must be one of "
-                        f"{FRACTIONAL_METHODS}, got {gains.fractional_method!r}")
-    return gains
-
-
-def _build_fosmc(model: QuadModel, gains: FosmcGains, position: PositionGains, dt_s: float,
-                 name: str) -> Controller:
-    return FosmcController(model, gains, dt_s, position, name=name)
-
-
-def _build_pid(model: QuadModel, gains: PidGains, position: None, dt_s: float,
-               name: str) -> Controller:
-    return PidController(model, dt_s, gains, name=name)
-
-
-@dataclass(frozen=True)
-class ControllerKind:
-    """What the registry knows of one controller kind."""
-
-    #: preset name -> its gains (a frozen dataclass); the first is the default
-    presets: Mapping[str, Any]
-    #: (model, gains, position gains or None, dt_s, name) -> the controller
-    build: Callable[[QuadModel, Any, Any, float, str], Controller]
-    #: (preset gains, [controller.gains] table, where) -> the gains flown
-    gains: Callable[[Any, dict[str, Any], str], Any] = replace_dataclass
-    #: takes a [controller.position] table (the shared PositionLoop's gains)
-    position: bool = True
-    #: logs name it "kind:preset" (several presets) rather than "kind"
-    preset_in_name: bool = False
-
-    @property
-    def default_preset(self) -> str:
-        return next(iter(self.presets))
-
-
+#: every controller kind: its file's ENTRY (a new controller is one file and one line here)
 CONTROLLERS: dict[str, ControllerKind] = {
-    "fosmc": ControllerKind({"tuned": FOSMC_PRESETS["tuned"], **FOSMC_PRESETS}, _build_fosmc,
-                            _fosmc_gains, preset_in_name=True),
-    "smc": ControllerKind(smc.PRESETS, smc.build_smc, _fosmc_gains, preset_in_name=True),
-    "pid": ControllerKind({"default": PidGains()}, _build_pid, position=False),
-    "pd": ControllerKind(pd.PRESETS, pd.build_pd),
+    "fosmc": fosmc.ENTRY,
+    "smc": smc.ENTRY,
+    "pid": pid.ENTRY,
+    "pd": pd.ENTRY,
 }
 CONTROLLER_KINDS = tuple(CONTROLLERS)
 

@@ -12,10 +12,9 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 
-from fosmc_link.control.fosmc.controller import FosmcController
+from fosmc_link.control.base import ControllerKind
+from fosmc_link.control.fosmc import build_fosmc, fosmc_gains
 from fosmc_link.control.fosmc.law import CHANNELS, TUNED, FosmcGains
-from fosmc_link.control.model import QuadModel
-from fosmc_link.control.position_loop import PositionGains
 
 #: the switching gains eta of z (m/s^2), phi, theta, psi (rad/s^2)
 SMC_ETA = (3.0, 20.0, 20.0, 5.0)
@@ -36,6 +35,4 @@ def classic_smc(g: FosmcGains, eta: tuple[float, float, float, float]) -> FosmcG
 PRESETS: dict[str, FosmcGains] = {"smc": classic_smc(TUNED, SMC_ETA)}
 
 
-def build_smc(model: QuadModel, gains: FosmcGains, position: PositionGains, dt_s: float,
-              name: str) -> FosmcController:
-    return FosmcController(model, gains, dt_s, position, name=name)
+ENTRY = ControllerKind(PRESETS, build_fosmc, fosmc_gains, preset_in_name=True)

@@ -149,17 +149,6 @@ def _beta0(g: FosmcGains) -> FosmcGains:
     return g.with_overrides({"beta": 0.0})
 
 
-def _classic_smc(g: FosmcGains, eta: tuple[float, float, float, float]) -> FosmcGains:
-    """eta*sign(s): alpha = beta = 0, no adaptation, same surfaces and U_eq."""
-    new = {}
-    for name, e in zip(CHANNELS, eta, strict=True):
-        ch = g.channel(name)
-        new[name] = replace(ch, lam=e, alpha=0.0, beta=0.0, l_fault=0.0, l_dist=0.0,
-                            boundary_layer=0.0, switching_limit=math.inf,
-                            estimate_limit=(0.0, 0.0))
-    return FosmcGains(**new)
-
-
 #: TUNED with a slower attitude loop (c = k = 4, linear gain 6 on roll and pitch) for links
 #: with tens of milliseconds of latency: TUNED loses the hover at 20 ms each way.
 TUNED_SOFT = TUNED.with_overrides({"phi.c": 4.0, "phi.k": 4.0, "theta.c": 4.0, "theta.k": 4.0,
@@ -171,7 +160,6 @@ PRESETS: dict[str, FosmcGains] = {
     "tuned-soft": TUNED_SOFT,
     "paper-beta0": _beta0(PAPER),  # the paper's comparison: the same law, integer order
     "tuned-beta0": _beta0(TUNED),
-    "smc": _classic_smc(TUNED, (3.0, 20.0, 20.0, 5.0)),
 }
 
 
