@@ -311,12 +311,10 @@ def fly(duration_s: float | None, control_hz: int) -> dict[str, object]:
     from fosmc_link.experiment.flight import fly_mission
     from fosmc_link.experiment.spec import prepare_mission
 
-    base = prepare_mission(MISSION)
-    changes: dict[str, object] = {"sim": {**base.sim, "physics_hz": 1000,
-                                          "control_hz": control_hz}}
+    changes: dict[str, object] = {"sim.physics_hz": 1000, "sim.control_hz": control_hz}
     if duration_s is not None:
         changes["duration_s"] = duration_s
-    mission = prepare_mission(MISSION, **changes)
+    mission = prepare_mission(MISSION).with_changes(changes)
     with tempfile.TemporaryDirectory(prefix="bench-link-") as tmp:
         result = fly_mission(mission, Path(tmp) / "run", figures=False)
     meta = result.flight.meta

@@ -222,8 +222,8 @@ def main() -> None:
     load = os.getloadavg()
     print(f"load average (1, 5, 15 min): {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} on "
           f"{os.cpu_count()} CPUs")
-    base = prepare_mission("paper-example-2")
-    mission = prepare_mission("paper-example-2", sim={**base.sim, "control_hz": args.control_hz})
+    mission = prepare_mission("paper-example-2").with_changes(
+        {"sim.control_hz": args.control_hz})
     with tempfile.TemporaryDirectory(prefix="tick-breakdown-") as tmp:
         d = Path(tmp)
         (d / "sim.json").write_text(json.dumps(mission.sim_config(sim_port=0, gcs_port=0,

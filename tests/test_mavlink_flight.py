@@ -65,9 +65,8 @@ def test_the_merged_timeseries_holds_each_logs_own_numbers(tmp_path):
 def test_a_realtime_flight_does_not_poll(tmp_path):
     """In real time a state comes every 4 ms of the wall clock: the controller blocks in
     select instead of polling for 2 ms of each tick (half a core)."""
-    base = prepare_mission("paper-example-2")
-    mission = prepare_mission("paper-example-2", duration_s=1.0,
-                              sim={**base.sim, "mode": "realtime"})
+    mission = prepare_mission("paper-example-2").with_changes(
+        {"duration_s": 1.0, "sim.mode": "realtime"})
     r = fly_mission(mission, tmp_path, figures=False)
     ctl = r.flight.meta["controller_process"]
     assert ctl["spin_wait_s"] == 0.0
