@@ -36,7 +36,6 @@ import numpy as np
 
 from fosmc_link.control.registry import build_controller, build_trajectory
 from fosmc_link.experiment.evaluate import evaluate
-from fosmc_link.experiment.plots import write_figures
 from fosmc_link.experiment.result import FlightResult
 from fosmc_link.experiment.spec import Mission, load_mission
 from fosmc_link.protocol.csvfloats import CsvError, read_log
@@ -116,7 +115,11 @@ def write_report(result: FlightResult, mission: Mission, out_dir: Path, *,
     out_dir.mkdir(parents=True, exist_ok=True)
     result.write_csv(out_dir / "timeseries.csv")
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=_jsonable))
-    paths = write_figures(result, out_dir) if figures else []
+    paths: list[Path] = []
+    if figures:  # matplotlib is imported only by a run that draws: 1 s of every start-up
+        from fosmc_link.experiment.plots import write_figures
+
+        paths = write_figures(result, out_dir)
     return MissionResult(mission, result, summary, out_dir, failures, paths)
 
 
