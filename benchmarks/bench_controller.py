@@ -51,6 +51,7 @@ from fosmc_link.control.fosmc.law import preset
 from fosmc_link.control.frames import VehicleState
 from fosmc_link.control.model import QuadModel
 from fosmc_link.control.pid import PidController
+from fosmc_link.control.smc import PRESETS as SMC_PRESETS
 from fosmc_link.control.trajectories import Hover
 
 CONTROL_HZ = 250
@@ -98,7 +99,7 @@ def make(kind: str, model: QuadModel):
         gains = preset("tuned").with_overrides({"fractional_method": "full"})
         return FosmcController(model, gains, DT, name="fosmc:tuned-full")
     if kind == "smc":
-        return FosmcController(model, preset("smc"), DT, name="smc:smc")
+        return FosmcController(model, SMC_PRESETS["smc"], DT, name="smc:smc")
     if kind == "pid":
         return PidController(model, DT)
     raise ValueError(kind)

@@ -17,6 +17,7 @@ from fosmc_link.control.fosmc.law import (
 from fosmc_link.control.frames import VehicleState
 from fosmc_link.control.mixer import Mixer
 from fosmc_link.control.model import QuadModel, paper_dynamics
+from fosmc_link.control.smc import PRESETS as SMC_PRESETS
 from fosmc_link.control.trajectories import Hover
 
 MODEL = QuadModel.default()
@@ -36,11 +37,11 @@ def test_paper_preset_is_section_iv_exactly():
 
 def test_beta0_and_smc_presets_are_the_same_law_reconfigured():
     assert all(preset("tuned-beta0").channel(c).beta == 0 for c in CHANNELS)
-    smc = preset("smc")
+    smc = SMC_PRESETS["smc"]  # the smc kind's gains: the same law, reconfigured
     for c in CHANNELS:
         ch = smc.channel(c)
         assert ch.alpha == 0 and ch.beta == 0 and ch.l_fault == 0 and ch.l_dist == 0
-    assert set(PRESETS) >= {"paper", "tuned", "paper-beta0", "tuned-beta0", "smc"}
+    assert set(PRESETS) >= {"paper", "tuned", "paper-beta0", "tuned-beta0"}
 
 
 HOVER_REF = ((2.0, 0.0, 0.0, 0.0), (0.0,) * 4, (0.0,) * 4)  # z, phi, theta, psi; rates; accels
@@ -123,7 +124,7 @@ def test_low_altitude_raises_thrust_and_signs_of_each_channel():
 def test_channels_with_different_betas_get_their_own_operator():
     """One fractional operator per distinct beta; beta = 0 is the integer-order law, whose
     D^0 sign(s) is sign(s) itself."""
-    g = preset("smc").with_overrides({"phi.beta": 0.4, "phi.alpha": 0.5})
+    g = SMC_PRESETS["smc"].with_overrides({"phi.beta": 0.4, "phi.alpha": 0.5})
     law = FosmcLaw(MODEL, g, 0.004)
     _, s, _, switching = step(law, (1.9, 0.05, 0.0, 0.1))
     for i, ch in ((0, g.z), (3, g.psi)):
