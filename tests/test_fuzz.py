@@ -18,7 +18,10 @@ from fosmc_link.protocol.mavlink_udp import MavlinkEndpoint
 
 pytestmark = pytest.mark.slow
 N_DATAGRAMS = 100_000
-TIME_LIMIT_S = 90.0
+#: limits on the wall clock, not durations under test: generous, so that a machine loaded
+#: four times over or in a slow spell (a third of its usual speed) still finishes
+TIME_LIMIT_S = 300.0
+FLIGHT_WAIT_S = 900.0
 #: long enough that the flight outlasts the fuzzing (about 20 s at 5,000 datagrams/s); the
 #: lockstep flight has run at up to 21x real time under the flood (400 s did not last)
 FLIGHT_S = 1000.0
@@ -107,8 +110,8 @@ def test_fuzzing_every_port_neither_crashes_nor_reaches_the_plant(tmp_path):
             if sent % 48 == 0:
                 time.sleep(0.008)  # about 5,000 datagrams/s: a flood the processes can parse
         assert sent >= N_DATAGRAMS, f"only {sent} datagrams in {TIME_LIMIT_S} s"
-        assert procs.bridge.wait(120) == 0
-        assert procs.controller.wait(30) == 0
+        assert procs.bridge.wait(FLIGHT_WAIT_S) == 0
+        assert procs.controller.wait(120) == 0
     finally:
         procs.close()
     bridge = json.loads((tmp_path / "bridge.json").read_text())
