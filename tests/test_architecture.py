@@ -97,3 +97,11 @@ def test_an_in_process_flight_never_loads_mavlink():
                           timeout=120, cwd=ROOT)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == "[]", proc.stdout
+
+
+def test_no_product_module_over_400_lines():
+    """Small modules with one job each (CONTRIBUTING.md): a module past 400 lines is split."""
+    long = {str(p.relative_to(ROOT)): n for top in ("fosmc_link", "sitl", "aircraft")
+            for p in (ROOT / top).rglob("*.py")
+            if (n := len(p.read_text().splitlines())) > 400}
+    assert not long, long
