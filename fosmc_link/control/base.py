@@ -14,7 +14,8 @@ the last command and counts it; the in-process runner stops the flight).
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable, Mapping
+import math
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any, NamedTuple, Protocol
 
@@ -102,6 +103,17 @@ def require_finite(t_s: float, state_finite: bool, ref_position_m: list[float],
         raise NonFiniteStateError(f"non-finite vehicle state at t = {t_s}")
     if not all_finite(ref_yaw_rad, *ref_position_m):
         raise NonFiniteStateError(f"non-finite reference at t = {t_s}")
+
+
+def require_finite_nonnegative(record: Any, label: str,
+                               names: Iterable[str] | None = None) -> None:
+    """ValueError naming the first of `names` (default: every field of the dataclass
+    `record`) that is not a finite number >= 0; booleans are refused."""
+    for name in names if names is not None else (f.name for f in dataclasses.fields(record)):
+        v = getattr(record, name)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
+                or v < 0:
+            raise ValueError(f"{label} {name} must be a finite number >= 0, got {v!r}")
 
 
 # -- what the registry (control/registry.py) knows of a controller kind -------------------

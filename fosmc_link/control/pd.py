@@ -20,11 +20,16 @@ A new controller is this file (its `ENTRY` last) plus one line of
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
-from fosmc_link.control.base import ControllerKind, ControlOutput, check_finite
+from fosmc_link.control.base import (
+    ControllerKind,
+    ControlOutput,
+    check_finite,
+    require_finite_nonnegative,
+)
 from fosmc_link.control.frames import VehicleState
 from fosmc_link.control.mixer import Mixer
 from fosmc_link.control.model import QuadModel
@@ -45,11 +50,7 @@ class PdGains:
     max_tilt_cos: float = 0.5  # floor on cos(phi) cos(theta) in U_1's tilt compensation
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
-                    or v < 0:
-                raise ValueError(f"PD gain {f.name} must be a finite number >= 0, got {v!r}")
+        require_finite_nonnegative(self, "PD gain")
         if not 0 < self.max_tilt_cos <= 1:
             raise ValueError(f"PD gain max_tilt_cos must be in (0, 1], got {self.max_tilt_cos}")
 

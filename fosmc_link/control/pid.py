@@ -40,11 +40,17 @@ in the direction that would ask for more.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
-from fosmc_link.control.base import Controller, ControllerKind, ControlOutput, check_finite
+from fosmc_link.control.base import (
+    Controller,
+    ControllerKind,
+    ControlOutput,
+    check_finite,
+    require_finite_nonnegative,
+)
 from fosmc_link.control.frames import VehicleState
 from fosmc_link.control.mixer import Mixer, MixerOutput
 from fosmc_link.control.model import QuadModel
@@ -97,11 +103,7 @@ class PidGains:
     rate_d_cutoff_hz: float = 30.0  # Hz: low-pass on the measured angular acceleration
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
-                    or v < 0:
-                raise ValueError(f"PID gain {f.name} must be a finite number >= 0, got {v!r}")
+        require_finite_nonnegative(self, "PID gain")
         if not 0 < self.max_tilt_rad < math.pi / 2:
             raise ValueError(f"PID gain max_tilt_rad must be in (0, pi/2), got {self.max_tilt_rad}")
         if not self.thrust_min < self.thrust_max <= 1.0:

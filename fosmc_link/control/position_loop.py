@@ -21,6 +21,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from fosmc_link.control.base import require_finite_nonnegative
 from fosmc_link.control.model import QuadModel
 
 
@@ -35,12 +36,9 @@ class PositionGains:
     filter_omega_rad_s: float = 40.0  # natural frequency of the attitude command filter
 
     def __post_init__(self) -> None:
-        for name in ("kp", "kd", "ki", "integral_limit_m_s2", "integral_zone_m", "max_tilt_rad",
-                     "filter_omega_rad_s"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
-                    or v < 0:
-                raise ValueError(f"position gain {name} must be a finite number >= 0, got {v!r}")
+        require_finite_nonnegative(self, "position gain", (
+            "kp", "kd", "ki", "integral_limit_m_s2", "integral_zone_m", "max_tilt_rad",
+            "filter_omega_rad_s"))
         if not 0 < self.max_tilt_rad < math.pi / 2:
             raise ValueError("max_tilt_rad must be in (0, pi/2)")
         if self.filter_omega_rad_s <= 0:
