@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from fosmc_link.control import fosmc, pd, pid, smc
-from fosmc_link.control.base import (  # noqa: F401 - SpecError, replace_dataclass: the API
+from fosmc_link.control.base import (
     Controller,
     ControllerKind,
     SpecError,
