@@ -1,8 +1,9 @@
-"""Command line: `fosmc-link run | compare | missions | control | hover-check`.
+"""Command line: `fosmc-link run | compare | report | missions | control | hover-check`.
 
     fosmc-link run                       # the built-in default: the paper's Example 2
     fosmc-link run missions/hover-motor-loss.toml --out runs/hover
     fosmc-link compare missions/comparison.toml --controllers fosmc:tuned,smc,pid,pd
+    fosmc-link report runs/hover         # summary.json and the figures again, from the logs
     fosmc-link missions                  # the shipped missions, with their descriptions
     fosmc-link control --config controller.json --bridge 127.0.0.1:14560
 """
@@ -15,7 +16,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-EXIT_OK, EXIT_FAILED, EXIT_MISSION, EXIT_FLIGHT = 0, 1, 2, 3
+EXIT_OK, EXIT_FAILED, EXIT_MISSION, EXIT_FLIGHT, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 
 
 def _hover_check(args: argparse.Namespace) -> int:
@@ -77,6 +78,28 @@ def _print_summary(s: dict[str, Any], out: Path) -> None:
     print(f"  report: {out}")
 
 
+def _print_outcome(result: Any) -> int:
+    """The last line of `run` and `report`: PASSED, FAILED: ... or done; the exit code."""
+    na = result.summary.get("expect_not_applicable") or []
+    na_text = f" (n/a: {', '.join(na)})" if na else ""
+    if result.failures:
+        print(f"FAILED: {result.failures[0]}" + (f" (+{len(result.failures) - 1} more)"
+                                                 if len(result.failures) > 1 else ""))
+        return EXIT_FAILED
+    print(("PASSED" if result.mission.expect else "done (no [expect] block)") + na_text)
+    return EXIT_OK
+
+
+def _interrupted(exc: KeyboardInterrupt) -> int:
+    from fosmc_link.experiment.flight import ReportInterrupted
+
+    if isinstance(exc, ReportInterrupted):  # the flight is over and its logs are kept
+        print(f"fosmc-link: {exc}", file=sys.stderr)
+    else:
+        print("fosmc-link: interrupted; both processes stopped", file=sys.stderr)
+    return EXIT_INTERRUPTED
+
+
 def _run(args: argparse.Namespace) -> int:
     from fosmc_link.experiment.flight import FlightError, default_out_dir, fly_mission
     from fosmc_link.experiment.spec import (
@@ -103,18 +126,25 @@ def _run(args: argparse.Namespace) -> int:
         progress.done()
         print(f"fosmc-link: flight failed: {exc}", file=sys.stderr)
         return EXIT_FLIGHT
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         progress.done()
-        print("fosmc-link: interrupted; both processes stopped", file=sys.stderr)
-        return 130
+        return _interrupted(exc)
     progress.done()
     _print_summary(result.summary, out)
-    if result.failures:
-        print(f"FAILED: {result.failures[0]}" + (f" (+{len(result.failures) - 1} more)"
-                                                 if len(result.failures) > 1 else ""))
-        return EXIT_FAILED
-    print("PASSED" if result.mission.expect else "done (no [expect] block)")
-    return EXIT_OK
+    return _print_outcome(result)
+
+
+def _report(args: argparse.Namespace) -> int:
+    from fosmc_link.experiment.flight import rebuild_report
+    from fosmc_link.experiment.run_folder import RunFolderError
+
+    try:
+        result = rebuild_report(args.run_dir, figures=not args.no_figures)
+    except RunFolderError as exc:
+        print(f"fosmc-link: {exc}", file=sys.stderr)
+        return EXIT_MISSION
+    _print_summary(result.summary, args.run_dir)
+    return _print_outcome(result)
 
 
 def _compare(args: argparse.Namespace) -> int:
@@ -126,6 +156,7 @@ def _compare(args: argparse.Namespace) -> int:
         load_mission,
         mission_notes,
     )
+    from fosmc_link.experiment.verdict import PASS, verdict, verdict_line
 
     try:
         base = load_mission(args.mission or DEFAULT_MISSION)
@@ -149,9 +180,14 @@ def _compare(args: argparse.Namespace) -> int:
             progress.done()
             print(f"fosmc-link: {name}: flight failed: {exc}", file=sys.stderr)
             return EXIT_FLIGHT
+        except KeyboardInterrupt as exc:
+            progress.done()
+            return _interrupted(exc)
         progress.done()
         results.append((name, r))
-    rows = [{"controller": n, "rms_position_error_m": r.summary["rms_position_error_m"],
+    rows = [{"controller": n, "verdict": verdict(r.summary)[0], "reasons": verdict(r.summary)[1],
+             "not_applicable": r.summary["expect_not_applicable"],
+             "rms_position_error_m": r.summary["rms_position_error_m"],
              "max_position_error_m": r.summary["max_position_error_m"],
              "rms_attitude_error_rad": r.summary["rms_attitude_error_rad"],
              "chattering_U1_n_s": r.summary["chattering_index"]["U1"],
@@ -171,16 +207,21 @@ def _compare(args: argparse.Namespace) -> int:
                      f"{row['max_position_error_m']:.4g} | {row['rms_attitude_error_rad']:.4g} | "
                      f"{row['chattering_U1_n_s']:.4g} | {row['chattering_U2_n_m_s']:.4g} | "
                      f"{row['saturation_fraction']:.1%} |")
-    lost = [f"{row['controller']}: vehicle lost: {row['vehicle_lost']}"
-            for row in rows if row["vehicle_lost"]]
-    lines += [""] + lost if lost else []
+    width = max(len(n) for n, _ in results)
+    verdicts = [verdict_line(n, r.summary, width) for n, r in results]
     table = "\n".join(lines)
-    (out / "comparison.md").write_text(f"# {base.name}: controller comparison\n\n{table}\n")
+    (out / "comparison.md").write_text(f"# {base.name}: controller comparison\n\n{table}\n\n"
+                                       "## Verdicts\n\n" + "".join(f"- {v.strip()}\n"
+                                                                   for v in verdicts))
     if not args.no_figures:
         write_comparison([r.flight for _, r in results], [n for n, _ in results], out)
     print(table)
+    print("\n".join(["", *verdicts]))
     print(f"report: {out}")
-    return EXIT_OK
+    failed = [row["controller"] for row in rows if row["verdict"] != PASS]
+    print(f"{len(failed)} of {len(rows)} controllers failed: {', '.join(failed)}" if failed
+          else f"all {len(rows)} controllers passed")
+    return EXIT_FAILED if failed else EXIT_OK
 
 
 def _missions(args: argparse.Namespace) -> int:
@@ -199,12 +240,9 @@ def _missions(args: argparse.Namespace) -> int:
 
 def package_version() -> str:
     """The installed distribution's version (importlib.metadata)."""
-    from importlib.metadata import PackageNotFoundError, version
+    from fosmc_link.experiment.provenance import package_version as version_of
 
-    try:
-        return version("fosmc-link")
-    except PackageNotFoundError:
-        return "unknown (not installed)"
+    return version_of()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -233,6 +271,12 @@ def main(argv: list[str] | None = None) -> int:
     cmp_.add_argument("--no-figures", action="store_true")
     cmp_.add_argument("--quiet", action="store_true")
     cmp_.set_defaults(func=_compare)
+    rep = sub.add_parser("report", allow_abbrev=False,
+                         help="write a run folder's summary.json and figures again from its "
+                         "files (mission.toml, the logs, flight.json)")
+    rep.add_argument("run_dir", type=Path, help="a run folder written by run or compare")
+    rep.add_argument("--no-figures", action="store_true")
+    rep.set_defaults(func=_report)
     ms = sub.add_parser("missions", allow_abbrev=False,
                         help="list the shipped missions, one per line, with their description")
     ms.set_defaults(func=_missions)

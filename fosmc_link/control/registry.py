@@ -52,6 +52,12 @@ class ControllerSettings:
         entry = CONTROLLERS[self.kind]
         return f"{self.kind}:{self.preset}" if entry.preset_in_name else self.kind
 
+    @property
+    def estimates_thrust_fault(self) -> bool:
+        """Whether these gains estimate the thrust channel's fault f_1 (the kind's
+        capability, ControllerKind.estimates_thrust_fault)."""
+        return CONTROLLERS[self.kind].estimates_thrust_fault(self.gains)
+
 
 def model_from_spec(overrides: dict[str, Any] | None) -> QuadModel:
     """The controller's belief: Table 1 unless the mission says otherwise (mismatch tests)."""

@@ -7,8 +7,23 @@ from typing import Any
 
 import numpy as np
 
+from fosmc_link.control.registry import controller_settings
 from fosmc_link.experiment.result import FlightResult
 from fosmc_link.experiment.spec import Mission
+
+#: the expectations on f_hat_1, which only a controller that estimates f_1 can meet
+FAULT_ESTIMATE_KEYS = ("fault_estimate_rel_error", "fault_estimate_within_s")
+
+
+def not_applicable(mission: Mission) -> list[str]:
+    """The [expect] keys that do not apply to the mission's controller (summary.json's
+    "expect_not_applicable"): shown as n/a, never failed. The fault-estimate keys, for a
+    controller whose kind and gains estimate no f_1 (pid, pd, classic smc, fosmc with
+    l_11 = 0): decided by the kind's capability, not by its name."""
+    settings = mission.settings or controller_settings(mission.controller.to_dict())
+    if settings.estimates_thrust_fault:
+        return []
+    return [k for k in FAULT_ESTIMATE_KEYS if k in mission.expect.to_dict()]
 
 
 def evaluate(result: FlightResult, mission: Mission) -> tuple[dict[str, Any], list[str]]:
@@ -50,7 +65,8 @@ def evaluate(result: FlightResult, mission: Mission) -> tuple[dict[str, Any], li
         metrics.update(fault_estimate_figures(
             result, onsets[0], true_mass_kg=mission.truth().mass_kg,
             believed_mass_kg=mission.believed().mass_kg))
-        if "fault_estimate_rel_error" in e:
+        if "fault_estimate_rel_error" in e \
+                and "fault_estimate_rel_error" not in not_applicable(mission):
             within = metrics["fault_estimate_first_within_10pct_s"]
             limit = e.get("fault_estimate_within_s", math.inf)
             if within is None or within > limit:

@@ -10,11 +10,13 @@ controller (`fosmc-link control`) as two processes on free UDP ports of
 outlives it. `transport="in-process"` flies the same mission without sockets
 (fast tests); in lockstep both give the same trajectory bit for bit.
 
-The run folder holds: flight.tlog (everything the bridge sent and received),
-timeseries.csv (controller internals and bridge truth, one row per tick),
-bridge.csv and controller.csv (each side's own log), sim.json and
-controller.json (what each process was given), the processes' logs,
-summary.json and the figures.
+The run folder holds: mission.toml, gains.json and run.json (the resolved mission, the
+gains flown, the provenance: experiment/run_folder.py), flight.tlog (everything the
+bridge sent and received), timeseries.csv (controller internals and bridge truth, one
+row per tick) and flight.json (the flight's meta), bridge.csv and controller.csv (each
+side's own log), sim.json and controller.json (what each process was given), the
+processes' logs, summary.json and the figures. `rebuild_report` (`fosmc-link report`)
+writes summary.json and the figures again from the folder's files alone.
 """
 
 from __future__ import annotations
@@ -35,8 +37,15 @@ from typing import Any
 import numpy as np
 
 from fosmc_link.control.registry import build_controller, build_trajectory
-from fosmc_link.experiment.evaluate import evaluate
+from fosmc_link.experiment.evaluate import evaluate, not_applicable
 from fosmc_link.experiment.result import FlightResult
+from fosmc_link.experiment.run_folder import (
+    jsonable,
+    load_run,
+    run_info,
+    save_flight,
+    write_start_files,
+)
 from fosmc_link.experiment.spec import Mission, load_mission
 from fosmc_link.protocol.csvfloats import CsvError, read_log
 from fosmc_link.protocol.ids import EXIT_INTERRUPTED, EXIT_VEHICLE_LOST
@@ -48,6 +57,16 @@ BRIDGE_END_WAIT_S = 2.0
 
 class FlightError(RuntimeError):
     """A flight that could not be completed; the message says which process and why."""
+
+
+class ReportInterrupted(KeyboardInterrupt):
+    """Ctrl-C while the report was written: the flight's logs are in `out_dir`, and
+    `fosmc-link report out_dir` (`rebuild_report`) writes the report from them."""
+
+    def __init__(self, out_dir: Path) -> None:
+        super().__init__(f"interrupted while writing the report; the flight's logs are in "
+                         f"{out_dir}; rebuild with `fosmc-link report {out_dir}`")
+        self.out_dir = out_dir
 
 
 @dataclass
@@ -62,6 +81,10 @@ class MissionResult:
     @property
     def passed(self) -> bool:
         return not self.failures
+
+    def to_pandas(self) -> Any:
+        """The flight's time series as a pandas DataFrame (FlightResult.to_pandas)."""
+        return self.flight.to_pandas()
 
 
 # -- merging the two sides' logs ---------------------------------------------------
@@ -105,16 +128,18 @@ def write_report(result: FlightResult, mission: Mission, out_dir: Path, *,
         "duration_s": mission.duration_s, "seed": mission.seed,
         "real_time_factor": result.meta.get("real_time_factor"),
         **metrics, "vehicle_lost": result.meta.get("vehicle_lost"),
-        "expect": mission.expect.to_dict(), "passed": not failures, "failures": failures,
+        "expect": mission.expect.to_dict(), "expect_not_applicable": not_applicable(mission),
+        "passed": not failures, "failures": failures,
         "faults": [dataclasses.asdict(f) for f in mission.faults],
         "disturbance": mission.disturbance.to_dict(),
     }
     for k in ("bridge", "controller_process"):
         if k in result.meta:
             summary[k] = result.meta[k]
+    run = run_info(out_dir)
+    summary["provenance"] = run["provenance"] if run else None
     out_dir.mkdir(parents=True, exist_ok=True)
-    result.write_csv(out_dir / "timeseries.csv")
-    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=_jsonable))
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=jsonable))
     paths: list[Path] = []
     if figures:  # matplotlib is imported only by a run that draws: 1 s of every start-up
         from fosmc_link.experiment.plots import write_figures
@@ -123,12 +148,13 @@ def write_report(result: FlightResult, mission: Mission, out_dir: Path, *,
     return MissionResult(mission, result, summary, out_dir, failures, paths)
 
 
-def _jsonable(v: Any) -> Any:
-    if isinstance(v, np.ndarray):
-        return v.tolist()
-    if isinstance(v, (np.floating, np.integer)):
-        return v.item()
-    return str(v)
+def rebuild_report(run_dir: Path | str, *, figures: bool = True) -> MissionResult:
+    """summary.json and the figures of a run folder, again, from its files alone
+    (mission.toml, run.json, timeseries.csv, flight.json); RunFolderError for a folder
+    that lacks one. The same files give the same summary.json, byte for byte."""
+    run_dir = Path(run_dir)
+    mission, flight = load_run(run_dir)
+    return write_report(flight, mission, run_dir, figures=figures)
 
 
 # -- processes -----------------------------------------------------------------------
@@ -324,14 +350,19 @@ def fly_mission(mission: Mission | str | Path, out_dir: Path | str | None = None
     if not isinstance(mission, Mission):
         mission = load_mission(mission)
     out = Path(out_dir) if out_dir is not None else default_out_dir(mission)
+    if transport not in ("mavlink", "in-process"):
+        raise ValueError(f"transport must be 'mavlink' or 'in-process', got {transport!r}")
+    write_start_files(mission, out)
     if transport == "mavlink":
         result = fly_over_mavlink(mission, out, gcs_target=gcs_target, progress=progress,
                                   signing_key=signing_key)
-    elif transport == "in-process":
-        result = fly_in_process(mission, progress)
     else:
-        raise ValueError(f"transport must be 'mavlink' or 'in-process', got {transport!r}")
+        result = fly_in_process(mission, progress)
     kind, preset = mission.label()
     result.meta.update(mission=mission.name, controller=kind, preset=preset,
                        fault_onsets_s=mission.fault_onsets_s)
-    return write_report(result, mission, out, figures=figures)
+    save_flight(result, out)  # what the report needs, before the report
+    try:
+        return write_report(result, mission, out, figures=figures)
+    except KeyboardInterrupt:
+        raise ReportInterrupted(out) from None

@@ -7,6 +7,7 @@ y west, z up); U in the paper's frame; motor commands per rotor (1 front, 2 righ
 
 from __future__ import annotations
 
+import csv
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -14,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from fosmc_link.protocol.csvfloats import format_row, minimal
+from fosmc_link.protocol.csvfloats import CsvError, format_row, minimal, parse_rows
 from fosmc_link.protocol.logs import SERIES, column_names
 
 
@@ -113,9 +114,53 @@ class FlightResult:
             "metrics_window_s": [settle_s, t_end],
         }
 
-    # -- files ------------------------------------------------------------------
+    # -- files and tables ---------------------------------------------------------
     def csv_header(self) -> list[str]:
         return column_names(SERIES) + ["active_faults"]
+
+    def to_pandas(self) -> Any:
+        """The time series as a pandas DataFrame, one row per control tick, its columns
+        those of timeseries.csv (pandas is the optional extra `fosmc-link[pandas]`)."""
+        try:
+            import pandas as pd
+        except ImportError:
+            raise ImportError("to_pandas() needs pandas, an optional extra of fosmc-link: "
+                              "pip install 'fosmc-link[pandas]'") from None
+        n = len(self.data["t_s"])
+        table = np.hstack([self.data[k].reshape(n, -1) for k in SERIES])
+        frame = pd.DataFrame(table, columns=column_names(SERIES))
+        faults = self.active_faults
+        frame["active_faults"] = [faults[i] if i < len(faults) else "" for i in range(n)]
+        return frame
+
+    @classmethod
+    def read_csv(cls, path: Path, meta: dict[str, Any]) -> FlightResult:
+        """The FlightResult that `write_csv` wrote to `path` (every double back bit for
+        bit), with `meta`; CsvError naming the file and line for a log it cannot read."""
+        path = Path(path)
+        lines = path.read_bytes().split(b"\n")
+        lines.pop()  # after the last newline: empty, or a row cut short
+        header = lines[0].decode().split(",") if lines else []
+        if header != [*column_names(SERIES), "active_faults"]:
+            raise CsvError(f"{path}: not a timeseries.csv (its header is not "
+                           "FlightResult.csv_header())")
+        numbers, faults = [], []
+        for line in lines[1:]:
+            # the numbers hold no quote or comma of their own; the text field is last
+            if line.endswith(b'"'):
+                head, _, tail = line.partition(b',"')
+                faults.append(next(csv.reader(['"' + tail.decode()]))[0])
+            else:
+                head, _, tail = line.rpartition(b",")
+                faults.append(tail.decode())
+            numbers.append(head)
+        table = parse_rows(numbers, len(header) - 1, str(path))
+        data, col = {}, 0
+        for k, width in SERIES.items():
+            block = np.ascontiguousarray(table[:, col:col + width])
+            data[k] = block.reshape(len(table)) if width == 1 else block
+            col += width
+        return cls(data=data, meta=dict(meta), active_faults=faults)
 
     def write_csv(self, path: Path) -> Path:
         """All series, one row per control tick; every number exact (protocol.csvfloats)."""

@@ -1,0 +1,66 @@
+"""Where a run came from: the package, its git commit, the date, the interpreter and the
+libraries (run.json, and summary.json's "provenance").
+
+The git commit and whether the checkout had changes are read only when the package runs
+from a git checkout of this project (an editable install); otherwise, or when git is
+absent or fails, both are None. Nothing here fails a flight.
+"""
+
+from __future__ import annotations
+
+import platform
+import subprocess
+from datetime import UTC, datetime
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+from typing import Any
+
+#: a checkout's root holds the package here
+_PACKAGE_DIR = Path(__file__).resolve().parents[1]
+GIT_TIMEOUT_S = 5.0
+
+
+def package_version(name: str = "fosmc-link") -> str:
+    """An installed distribution's version (importlib.metadata)."""
+    try:
+        return version(name)
+    except PackageNotFoundError:
+        return "unknown (not installed)"
+
+
+def _git(root: Path, *args: str) -> str | None:
+    try:
+        proc = subprocess.run(["git", "-C", str(root), *args], capture_output=True, text=True,
+                              timeout=GIT_TIMEOUT_S, check=False)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return proc.stdout.strip() if proc.returncode == 0 else None
+
+
+def git_state(package_dir: Path = _PACKAGE_DIR) -> tuple[str | None, bool | None]:
+    """(commit, dirty) of the checkout the package runs from, or (None, None) when it
+    does not run from one. Dirty: a tracked file differs from the commit (files git does
+    not track, such as run folders, do not count)."""
+    root = package_dir.parent
+    top = _git(root, "rev-parse", "--show-toplevel")
+    # a package installed inside some other repository is not run from its own checkout
+    if top is None or Path(top).resolve() != root or not (root / "pyproject.toml").is_file():
+        return None, None
+    commit = _git(root, "rev-parse", "HEAD")
+    status = _git(root, "status", "--porcelain", "--untracked-files=no")
+    if commit is None:
+        return None, None
+    return commit, None if status is None else bool(status)
+
+
+def provenance() -> dict[str, Any]:
+    """The run's provenance, as run.json holds it."""
+    import numpy as np
+
+    commit, dirty = git_state()
+    return {
+        "package": "fosmc-link", "version": package_version(), "git_commit": commit,
+        "git_dirty": dirty, "date_utc": datetime.now(UTC).isoformat(timespec="seconds"),
+        "python": platform.python_version(), "jsbsim": package_version("jsbsim"),
+        "numpy": np.__version__, "platform": platform.platform(),
+    }
