@@ -40,16 +40,39 @@ def test_each_kind_builds_under_the_name_its_logs_use(spec, name, label):
                                             rel=0.02)
 
 
-def test_smc_is_tuned_with_eta_sign_s():
+def test_smc_is_the_classic_eta_sign_s_law():
     """smc: TUNED's surfaces and U_eq, alpha = beta = 0, eta = (3, 20, 20, 5), no
-    adaptation or boundary layer: the numbers the FOSMC preset 'smc' had."""
+    adaptation, boundary layer or linear term: U = U_eq - eta*sign(s). The linear reaching
+    term -k_s*s is the separate preset 'linear-reaching'."""
     gains = SMC_PRESETS["smc"]
+    assert next(iter(SMC_PRESETS)) == "smc"  # the kind's default
     assert "smc" not in PRESETS  # one home: the smc kind, not a FOSMC preset
+    linear = SMC_PRESETS["linear-reaching"]
     for ch, eta in zip(("z", "phi", "theta", "psi"), SMC_ETA, strict=True):
-        g, t = gains.channel(ch), TUNED.channel(ch)
+        g, t, lin = gains.channel(ch), TUNED.channel(ch), linear.channel(ch)
         assert (g.lam, g.alpha, g.beta, g.l_fault, g.l_dist) == (eta, 0.0, 0.0, 0.0, 0.0)
-        assert (g.c, g.k, g.linear_gain) == (t.c, t.k, t.linear_gain)
+        assert (g.c, g.k, g.linear_gain) == (t.c, t.k, 0.0)
         assert g.boundary_layer == 0.0 and g.switching_limit == float("inf")
+        assert t.linear_gain > 0 and lin.linear_gain == t.linear_gain
+        assert dataclasses.replace(lin, linear_gain=0.0) == g  # nothing else differs
+
+
+@pytest.mark.parametrize("spec, estimates", [
+    ({"kind": "fosmc"}, True),
+    ({"kind": "fosmc", "preset": "tuned-beta0"}, True),
+    ({"kind": "fosmc", "preset": "paper"}, False),  # the paper gives no l_ij: l_11 = 0
+    ({"kind": "fosmc", "gains": {"z.l_fault": 0.0}}, False),
+    ({"kind": "smc"}, False),
+    ({"kind": "smc", "preset": "linear-reaching"}, False),
+    ({"kind": "smc", "gains": {"z.l_fault": 10.0}}, True),  # the gains decide, not the name
+    ({"kind": "pid"}, False),
+    ({"kind": "pd"}, False),
+])
+def test_whether_a_controller_estimates_the_thrust_fault(spec, estimates):
+    settings = controller_settings(spec)
+    assert settings.estimates_thrust_fault is estimates
+    entry = CONTROLLERS[settings.kind]
+    assert entry.estimates_thrust_fault(settings.gains) is estimates
 
 
 def test_settings_check_without_building():
@@ -59,6 +82,7 @@ def test_settings_check_without_building():
     assert isinstance(build_controller(s, 250), PdController)
     with pytest.raises(SpecError, match="PD gain kd_z must be a finite number >= 0"):
         controller_settings({"kind": "pd", "gains": {"kd_z": -1.0}})
-    with pytest.raises(SpecError, match="controller.preset must be one of \\['smc'\\]"):
+    with pytest.raises(SpecError, match="controller.preset must be one of "
+                       "\\['linear-reaching', 'smc'\\]"):
         controller_settings({"kind": "smc", "preset": "tuned"})
     assert set(CONTROLLERS) == {"fosmc", "smc", "pid", "pd"}

@@ -300,15 +300,17 @@ def test_compare_says_which_controllers_lost_the_vehicle(tmp_path):
                            "--controllers", "fosmc:tuned,pid", "--in-process", "--no-figures",
                            "--quiet", "--out", str(tmp_path / "cmp")],
                           capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 0, proc.stderr
+    assert proc.returncode == 1, proc.stderr  # a lost vehicle fails the comparison
     rows = json.loads((tmp_path / "cmp" / "comparison.json").read_text())
     assert [r["controller"] for r in rows] == ["fosmc:tuned", "pid"]
+    assert [r["verdict"] for r in rows] == ["LOST", "LOST"]
     for r in rows:
         assert 1.0 < r["flown_s"] < 1.3 and r["vehicle_lost"].startswith("the vehicle left")
         assert r["passed"] is False
     table = (tmp_path / "cmp" / "comparison.md").read_text()
     assert table.count("s, vehicle lost |") == 2
-    assert "pid: vehicle lost: the vehicle left the envelope" in proc.stdout
+    assert "pid          LOST: vehicle lost: the vehicle left the envelope" in proc.stdout
+    assert "2 of 2 controllers failed: fosmc:tuned, pid" in proc.stdout
 
 
 def test_a_controller_started_before_its_bridge_waits_for_the_ports_file(tmp_path):

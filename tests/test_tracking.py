@@ -86,10 +86,11 @@ def test_fosmc_chatters_less_than_smc(example1, example2):
             assert c_fo[ch] < 0.01 * c_sm[ch], ch
     # under faults and disturbance FOSMC also tracks better
     assert example2.rms_position_error_m(5.0) < smc2.rms_position_error_m(5.0)
-    # on Example 1 both are far inside 1 cm; SMC's hard switching recovers faster from the
-    # paper's 1 m initial error (5-8 s), and once recovered the two track equally (13 um)
+    # on Example 1 both are inside 1 mm; once recovered from the paper's 1 m initial error,
+    # FOSMC's linear reaching term holds s near 0, where eta*sign(s) alone leaves a
+    # chattering residual (measured 13 um against 0.65 mm RMS over [10, 40] s)
     assert example1.rms_position_error_m(5.0) < 1e-3 and smc1.rms_position_error_m(5.0) < 1e-3
-    assert example1.rms_position_error_m(10.0) <= 1.1 * smc1.rms_position_error_m(10.0)
+    assert example1.rms_position_error_m(10.0) < 0.1 * smc1.rms_position_error_m(10.0)
 
 
 def test_the_pd_baseline_tracks_hover_and_helix():
