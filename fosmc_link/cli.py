@@ -211,8 +211,9 @@ def _compare(args: argparse.Namespace) -> int:
     verdicts = [verdict_line(n, r.summary, width) for n, r in results]
     table = "\n".join(lines)
     (out / "comparison.md").write_text(f"# {base.name}: controller comparison\n\n{table}\n\n"
-                                       "## Verdicts\n\n" + "".join(f"- {v.strip()}\n"
-                                                                   for v in verdicts))
+                                       "## Verdicts\n\n" + "".join(
+                                           f"- {verdict_line(n, r.summary)}\n"
+                                           for n, r in results))
     if not args.no_figures:
         write_comparison([r.flight for _, r in results], [n for n, _ in results], out)
     print(table)

@@ -54,7 +54,7 @@ def test_compare_exits_1_when_one_controller_fails_and_says_why(tmp_path, capsys
     assert any(line.startswith("smc          FAIL: chattering of U1") for line in lines)
     assert "1 of 2 controllers failed: smc" in out
     md = (tmp_path / "cmp" / "comparison.md").read_text()
-    assert "## Verdicts" in md and "- smc          FAIL: chattering of U1" in md
+    assert "## Verdicts" in md and "- smc  FAIL: chattering of U1" in md
 
 
 def test_compare_exits_0_only_when_every_controller_passes(tmp_path, capsys):
