@@ -178,3 +178,193 @@ def test_a_process_with_threads_draws_alone(monkeypatch) -> None:
     assert plots_common._default_workers() == 2
     monkeypatch.setattr(threading, "active_count", lambda: 3)
     assert plots_common._default_workers() == 1
+
+
+# -- figures that show the fault ------------------------------------------------------
+def _tuned_estimates() -> dict:
+    from fosmc_link.control.fosmc.estimates import describe_estimates
+    from fosmc_link.control.fosmc.law import TUNED
+    from fosmc_link.control.model import QuadModel
+
+    return describe_estimates(TUNED, QuadModel.default())
+
+
+def with_start_transient(r: FlightResult, meta: dict) -> FlightResult:
+    """`r` with a large start transient on U_2 and theta (gone by t = 1 s), d_hat_theta at
+    TUNED's bound of 20 over [0, 0.3) s and `meta`."""
+    t = r.data["t_s"]
+    burst = np.exp(-10.0 * t)
+    r.data["u_demand"][:, 1] += 0.5 * burst
+    r.data["u_achieved"][:, 1] += 0.5 * burst
+    r.data["euler_rad"][:, 1] += 0.6 * burst
+    r.data["dist_hat"][:, 2] = np.where(t < 0.3, -20.0, 0.1 * np.sin(t))
+    r.meta = meta
+    return r
+
+
+@pytest.fixture
+def drawn(monkeypatch) -> dict:
+    """The figures write_figures draws, by file name, kept (not cleared, not written: the
+    files are the other tests') for inspection; draw with workers=1."""
+    from fosmc_link.experiment import plots, plots_estimates
+
+    figures: dict = {}
+
+    def keep(fig, path):
+        figures[Path(path).name] = fig
+        return path
+
+    monkeypatch.setattr(plots, "_save", keep)
+    monkeypatch.setattr(plots_estimates, "_save", keep)
+    return figures
+
+
+def _texts(ax) -> list[str]:
+    return [t.get_text() for t in ax.texts]
+
+
+def test_the_estimates_each_preset_adapts() -> None:
+    from fosmc_link.control.fosmc.estimates import describe_estimates
+    from fosmc_link.control.fosmc.law import PRESETS
+    from fosmc_link.control.model import QuadModel
+
+    model = QuadModel.default()
+    tuned = describe_estimates(PRESETS["tuned"], model)
+    assert tuned["believed_mass_kg"] == model.mass_kg
+    f, d = tuned["fault_hat"], tuned["dist_hat"]
+    assert [e["name"] for e in f] == ["f_hat_1", "f_hat_2", "f_hat_3", "f_hat_4"]
+    assert [e["enabled"] for e in f] == [True, False, False, False]
+    assert [e["gain_name"] for e in f[1:]] == ["l_21", "l_31", "l_41"]
+    assert {e["off_because"] for e in f[1:]} == {"gain 0"}
+    assert [e["bound"] for e in f] == [5.0, 0.05, 0.05, 0.01]
+    assert all(e["enabled"] for e in d)
+    assert [e["bound"] for e in d] == [10.0, 20.0, 20.0, 10.0]
+    assert [e["gain"] for e in d] == [1.0, 20.0, 20.0, 5.0]
+    paper = describe_estimates(PRESETS["paper"], model)
+    for e in paper["fault_hat"] + paper["dist_hat"]:
+        assert (e["enabled"], e["off_because"], e["bound"]) == (False, "gain 0", None)
+    bounded = describe_estimates(PRESETS["tuned"].with_overrides(
+        {"psi.estimate_limit": [0.0, 10.0], "psi.l_fault": 1.0}), model)
+    assert bounded["fault_hat"][3]["off_because"] == "bound 0"
+
+
+def test_both_transports_describe_the_estimates_alike() -> None:
+    """The MAVLink path builds the description from the mission's settings; the in-process
+    runner asks the controller it flies. The same answer, and none for the PID and PD."""
+    from fosmc_link.control.registry import build_controller
+    from fosmc_link.experiment.flight import estimates_of
+    from fosmc_link.experiment.spec import load_mission
+
+    base = load_mission("paper-example-2")
+    for controller in ({"kind": "fosmc", "preset": "tuned"}, {"kind": "fosmc", "preset": "paper"},
+                       {"kind": "fosmc", "gains": {"phi.l_fault": 2.0}}, {"kind": "smc"},
+                       {"kind": "fosmc", "model": {"mass_kg": 0.6}}):
+        m = base.with_changes({"controller": controller})
+        built = build_controller(m.settings, m.control_hz, model=m.believed())
+        assert estimates_of(m) == built.estimate_description(), controller
+    assert estimates_of(base.with_changes(
+        {"controller": {"kind": "fosmc", "model": {"mass_kg": 0.6}}}))["believed_mass_kg"] == 0.6
+    for kind in ("pid", "pd"):
+        m = base.with_changes({"controller": {"kind": kind}})
+        assert estimates_of(m) is None
+        assert not hasattr(build_controller(m.settings, m.control_hz), "estimate_description")
+
+
+def test_a_fault_scales_the_axes_from_its_onset(drawn: dict, tmp_path: Path) -> None:
+    meta = {"fault_onsets_s": [4.0], "estimates": _tuned_estimates(), "true_mass_kg": 0.55}
+    r = with_start_transient(synthetic(), meta)
+    write_figures(r, tmp_path, workers=1)
+    u2 = drawn["control_inputs.png"].axes[1]
+    lo, hi = u2.get_ylim()
+    assert hi < 0.1  # the transient's 0.5 N*m peak is off scale ...
+    window = r.data["u_demand"][r.data["t_s"] >= 2.0, 1]  # ... from 2 s before the onset
+    assert lo <= window.min() and hi >= window.max()
+    assert any("start off scale" in s for s in _texts(u2))
+    assert any(ln.get_xdata()[0] == 4.0 for ln in u2.get_lines())  # the onset, marked
+    theta = drawn["attitude.png"].axes[1]
+    assert theta.get_ylim()[1] < np.degrees(0.3)
+    # without faults the same data keeps its whole range
+    drawn.clear()
+    r.meta = {**meta, "fault_onsets_s": []}
+    write_figures(r, tmp_path / "none", workers=1)
+    u2 = drawn["control_inputs.png"].axes[1]
+    assert u2.get_ylim()[1] >= 0.5
+    assert not any("off scale" in s for s in _texts(u2))
+
+
+def test_estimates_that_are_off_or_at_their_bound_are_marked(drawn: dict,
+                                                              tmp_path: Path) -> None:
+    meta = {"fault_onsets_s": [4.0], "estimates": _tuned_estimates(), "true_mass_kg": 0.55}
+    write_figures(with_start_transient(synthetic(), meta), tmp_path, workers=1)
+    fig = drawn["estimates.png"]
+    axes = np.array(fig.axes).reshape(4, 2)
+    for i in (1, 2, 3):
+        assert any(f"f_{i + 1}$: off (gain $l_{{{i + 1}1}}$ = 0)" in s
+                   for s in _texts(axes[i, 0])), i
+    assert not any(": off (" in s for s in _texts(axes[0, 0]))
+    d_theta = axes[2, 1]
+    assert len(d_theta.collections) == 1  # the shaded ticks at the bound
+    marks = [ln for ln in d_theta.get_lines() if ln.get_marker() == "v"]
+    assert len(marks) == 1 and marks[0].get_xdata()[0] == 0.0
+    assert [c for ax in axes.ravel() if ax is not d_theta for c in ax.collections] == []
+    legend = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert any("projection bound" in s for s in legend)
+    # no description: drawn as before, unmarked, and no thrust-channel figure
+    drawn.clear()
+    paths = write_figures(with_start_transient(synthetic(), {"fault_onsets_s": [4.0]}),
+                          tmp_path / "plain", workers=1)
+    assert "thrust_channel_estimate.png" not in {p.name for p in paths}
+    axes = np.array(drawn["estimates.png"].axes)
+    assert not any(": off (" in s for ax in axes for s in _texts(ax))
+    assert not any(ax.collections for ax in axes)
+
+
+def test_the_thrust_channel_figure_draws_the_observable_sum(drawn: dict,
+                                                            tmp_path: Path) -> None:
+    from fosmc_link.experiment.evaluate import fault_estimate_figures
+
+    est = _tuned_estimates()
+    meta = {"fault_onsets_s": [4.0], "estimates": est, "true_mass_kg": 0.6}
+    r = synthetic(meta=meta)
+    paths = write_figures(r, tmp_path, workers=1)
+    assert [p.name for p in paths] == [*SINGLE, "thrust_channel_estimate.png"]
+    ax0, ax1 = drawn["thrust_channel_estimate.png"].axes
+    true_line, hat_line = ax0.get_lines()[:2]
+    m_hat = est["believed_mass_kg"]
+    np.testing.assert_array_equal(true_line.get_ydata(),
+                                  r.fault_true[:, 0] / 0.6 + r.dist_true[:, 2])
+    np.testing.assert_array_equal(hat_line.get_ydata(),
+                                  r.fault_hat[:, 0] / m_hat + r.dist_hat[:, 0])
+    # its error after the onset is the figure summary.json reports
+    t, err = ax1.get_lines()[0].get_xdata(), ax1.get_lines()[0].get_ydata()
+    rms = math.sqrt(np.mean(err[t >= 4.0] ** 2))
+    want = fault_estimate_figures(r, 4.0, true_mass_kg=0.6, believed_mass_kg=m_hat)
+    assert rms == pytest.approx(want["lumped_z_estimate_rms_error_m_s2"], rel=1e-12)
+    assert rms > 0.1  # the synthetic d_hat_z is not d_z: an error the figure must show
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kind", ["fosmc", "pid"])
+def test_a_flight_with_a_fault_draws_the_marks(kind: str, drawn: dict, tmp_path: Path) -> None:
+    """paper-example-2 to 12 s in process: the tuned FOSMC's figures are scaled from the
+    onset and mark f_hat_2..4 off and d_hat_theta at its bound at the start; the PID, which
+    has no estimates, draws its figures unmarked."""
+    from fosmc_link.experiment.flight import fly_mission
+    from fosmc_link.experiment.spec import load_mission
+
+    m = load_mission("paper-example-2").with_changes({"duration_s": 12.0,
+                                                      "controller": {"kind": kind}})
+    r = fly_mission(m, tmp_path, transport="in-process", figures=False)
+    names = {p.name for p in write_figures(r.flight, tmp_path, workers=1)}
+    est_axes = np.array(drawn["estimates.png"].axes).reshape(4, 2)
+    u2 = drawn["control_inputs.png"].axes[1]
+    if kind == "pid":
+        assert "estimates" not in r.flight.meta and "thrust_channel_estimate.png" not in names
+        assert not any(": off (" in s for ax in est_axes.ravel() for s in _texts(ax))
+        return
+    assert "thrust_channel_estimate.png" in names
+    assert any("off (gain" in s for s in _texts(est_axes[1, 0]))
+    assert est_axes[2, 1].collections  # d_hat_theta at -20 in the first second
+    peak = np.abs(r.flight.u_demand[:, 1]).max()
+    assert u2.get_ylim()[1] < 0.1 * peak
+    assert any("start off scale" in s for s in _texts(u2))

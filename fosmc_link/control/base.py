@@ -81,7 +81,8 @@ class Controller(Protocol):
     `update` takes, on the state's 16 floats of `frames.state_values`) and
     `last_output_values()` (that step's ControlOutput as `output_values` gives it): the
     offboard process then sends the motors first and logs from floats, never building
-    the records (FosmcController does)."""
+    the records (FosmcController does). A controller with adaptive estimates may offer
+    `estimate_description()`: which are on and their bounds (`ControllerKind.estimates`)."""
 
     name: str
     dt_s: float
@@ -160,6 +161,8 @@ class ControllerKind:
     #: (its f_hat_1 in the logs); a fault-estimate expectation does not apply to one that
     #: does not (experiment/evaluate.py)
     estimates_thrust_fault: Callable[[Any], bool] = no_thrust_fault_estimate
+    #: (gains, model) -> what its adaptive estimates are (fosmc.estimates); None: it has none
+    estimates: Callable[[Any, Any], dict[str, Any]] | None = None
 
     @property
     def default_preset(self) -> str:

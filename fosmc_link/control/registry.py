@@ -107,6 +107,17 @@ def build_controller(spec: dict[str, Any] | ControllerSettings, control_hz: int,
     return entry.build(belief, s.gains, s.position, 1.0 / control_hz, s.name)
 
 
+def estimate_description(settings: ControllerSettings,
+                         model: QuadModel | None = None) -> dict[str, Any] | None:
+    """What the controller of `settings` makes of its adaptive estimates (which are on,
+    their bounds; `fosmc.estimates`), without building it; None for a kind that has none."""
+    describe = CONTROLLERS[settings.kind].estimates
+    if describe is None:
+        return None
+    return describe(settings.gains, model if model is not None else
+                    model_from_spec(settings.model))
+
+
 def build_trajectory(spec: dict[str, Any]) -> Trajectory:
     if not isinstance(spec, dict) or "kind" not in spec:
         raise SpecError("trajectory must be a table with a 'kind'")

@@ -21,6 +21,7 @@ from dataclasses import replace
 
 from fosmc_link.control.base import ControllerKind
 from fosmc_link.control.fosmc import build_fosmc, fosmc_gains, thrust_fault_estimated
+from fosmc_link.control.fosmc.estimates import describe_estimates
 from fosmc_link.control.fosmc.law import CHANNELS, TUNED, FosmcGains
 
 #: the switching gains eta of z (m/s^2), phi, theta, psi (rad/s^2)
@@ -48,5 +49,7 @@ PRESETS: dict[str, FosmcGains] = {
 }
 
 
+# estimates: its controller is a FosmcController with every estimate off; say so
 ENTRY = ControllerKind(PRESETS, build_fosmc, fosmc_gains, preset_in_name=True,
-                       estimates_thrust_fault=thrust_fault_estimated)
+                       estimates_thrust_fault=thrust_fault_estimated,
+                       estimates=describe_estimates)

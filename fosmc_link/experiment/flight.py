@@ -36,7 +36,12 @@ from typing import Any
 
 import numpy as np
 
-from fosmc_link.control.registry import build_controller, build_trajectory
+from fosmc_link.control.registry import (
+    build_controller,
+    build_trajectory,
+    controller_settings,
+    estimate_description,
+)
 from fosmc_link.experiment.evaluate import evaluate, not_applicable
 from fosmc_link.experiment.result import FlightResult
 from fosmc_link.experiment.run_folder import (
@@ -311,7 +316,17 @@ def fly_over_mavlink(mission: Mission, out_dir: Path, *, gcs_target: int | None 
             "controller_process": controller_summary}
     if lost:
         meta["vehicle_lost"] = controller_summary["exit"]
+    estimates = estimates_of(mission)
+    if estimates is not None:
+        meta["estimates"] = estimates
     return merge_logs(out_dir / "controller.csv", out_dir / "bridge.csv", meta)
+
+
+def estimates_of(mission: Mission) -> dict[str, Any] | None:
+    """The controller's estimates (which adapt, their bounds) from the mission's settings,
+    without building it: what the in-process runner asks the controller it flies."""
+    settings = mission.settings or controller_settings(mission.controller.to_dict())
+    return estimate_description(settings, mission.believed())
 
 
 def _progress_of(csv_path: Path, duration_s: float) -> float:
@@ -360,7 +375,8 @@ def fly_mission(mission: Mission | str | Path, out_dir: Path | str | None = None
         result = fly_in_process(mission, progress)
     kind, preset = mission.label()
     result.meta.update(mission=mission.name, controller=kind, preset=preset,
-                       fault_onsets_s=mission.fault_onsets_s)
+                       fault_onsets_s=mission.fault_onsets_s,
+                       true_mass_kg=mission.truth().mass_kg)  # f_1/m + d_z's truth
     save_flight(result, out)  # what the report needs, before the report
     try:
         return write_report(result, mission, out, figures=figures)

@@ -5,6 +5,11 @@ Matplotlib's object-oriented API on the Agg canvas: no pyplot state, no window, 
 every figure is released once written. Long flights are decimated per line (min/max
 per bucket, so spikes and chatter envelopes survive) to at most `MAX_POINTS` points.
 
+For a flight with faults, the y axes of the attitude, tracking-error, control-input and
+estimate figures are scaled from shortly before the first onset (`plots_common._scale_from`)
+so the start transient does not flatten the fault's response; the estimates' figures are
+drawn in `plots_estimates`.
+
 Frames and units follow `fosmc_link.experiment.result`: paper frame (x north, y west, z up);
 U_1 in N, U_2..U_4 in N*m; motor commands normalised to [0, 1].
 """
@@ -25,11 +30,11 @@ from fosmc_link.experiment.plots_common import (
     _U_LABELS,
     ACTUAL,
     DPI,
-    ESTIMATE,
     REFERENCE,
     ROTOR_COLOURS,
     ROTOR_NAMES,
     _aligned_yaw,
+    _fault_window_start,
     _fig_legend,
     _figure,
     _finish_time_axes,
@@ -41,6 +46,7 @@ from fosmc_link.experiment.plots_common import (
     _no_data,
     _onsets,
     _save,
+    _scale_from,
     _series,
     _setup_3d,
     _spans_decades,
@@ -51,6 +57,7 @@ from fosmc_link.experiment.plots_common import (
     _write_all,
 )
 from fosmc_link.experiment.plots_compare import write_comparison
+from fosmc_link.experiment.plots_estimates import _fig_estimates, _fig_thrust_channel
 from fosmc_link.experiment.result import FlightResult
 
 __all__ = ["write_comparison", "write_figures"]
@@ -109,6 +116,7 @@ def _fig_attitude(r: FlightResult, t, onsets, out_dir: Path) -> Path:
             _line(ax, t, np.degrees(ref[:, i]), color=REFERENCE, lw=1.0, ls="--",
                   label="inner-loop reference")
         ax.set_ylabel(f"{_ANGLE_NAMES[i]} (deg)")
+    _scale_from(axes[:, 0], _fault_window_start(t, onsets))
     h_on = _mark_onsets(axes[:, 0], onsets)
     _finish_time_axes(fig, axes, t)
     _fig_legend(fig, [*axes[0, 0].get_lines()[:2], h_on])
@@ -147,6 +155,7 @@ def _fig_control_inputs(r: FlightResult, t, onsets, out_dir: Path) -> Path:
         if ach is not None:
             _line(ax, t, ach[:, i], color=ACTUAL, lw=1.0, ls="--", label="achieved")
         ax.set_ylabel(_U_LABELS[i])
+    _scale_from(axes[:, 0], _fault_window_start(t, onsets))
     h_on = _mark_onsets(axes[:, 0], onsets)
     _finish_time_axes(fig, axes, t)
     _fig_legend(fig, [*axes[0, 0].get_lines()[:2], h_on])
@@ -171,6 +180,7 @@ def _fig_tracking_error(r: FlightResult, t, onsets, out_dir: Path) -> Path | Non
     if _use_log(norm):
         ax1.set_yscale("log")
     ax1.set_ylabel(r"$\|e\|$ (m)")
+    _scale_from(axes[:, 0], _fault_window_start(t, onsets))  # the log axis keeps its range
     h_on = _mark_onsets(axes[:, 0], onsets)
     _finish_time_axes(fig, axes, t)
     _fig_legend(fig, [*ax0.get_lines()[:3], *ax1.get_lines()[:1], h_on])
@@ -197,48 +207,6 @@ def _fig_motor_commands(r: FlightResult, t, onsets, out_dir: Path) -> Path:
     _fig_legend(fig, handles)
     fig.suptitle(_title(r.meta, "Motor commands (normalised)"))
     return _save(fig, out_dir / "motor_commands.png")
-
-
-def _fig_estimates(r: FlightResult, t, onsets, out_dir: Path) -> Path:
-    fh, ft = _series(r, "fault_hat", 4), _series(r, "fault_true", 4)
-    dh, dt = _series(r, "dist_hat", 4), _series(r, "dist_true", 6)
-    fig, axes = _figure(4, 2, size=(11.0, 8.0))
-    f_units = ("N", "N·m", "N·m", "N·m")
-    d_names = ("z", r"\phi", r"\theta", r"\psi")
-    d_units = ("m/s²", "rad/s²", "rad/s²", "rad/s²")
-    d_true_col = (2, 3, 4, 5)
-    for i in range(4):
-        ax = axes[i, 0]
-        shown = False
-        if ft is not None and len(_finite(ft[:, i])):
-            _line(ax, t, ft[:, i], color=REFERENCE, lw=1.0, ls="--", label="true")
-            shown = True
-        if fh is not None and len(_finite(fh[:, i])):
-            _line(ax, t, fh[:, i], color=ESTIMATE, lw=1.1, label="estimate")
-            shown = True
-        if not shown:
-            _no_data(ax)
-        ax.set_ylabel(f"$f_{i + 1}$ ({f_units[i]})")
-        ax = axes[i, 1]
-        shown = False
-        if dt is not None and len(_finite(dt[:, d_true_col[i]])):
-            _line(ax, t, dt[:, d_true_col[i]], color=REFERENCE, lw=1.0, ls="--", label="true")
-            shown = True
-        if dh is not None and len(_finite(dh[:, i])):
-            _line(ax, t, dh[:, i], color=ESTIMATE, lw=1.1, label="estimate")
-            shown = True
-        if not shown:
-            _no_data(ax)
-        ax.set_ylabel(f"$d_{{{d_names[i]}}}$ ({d_units[i]})")
-    axes[0, 0].set_title("actuator faults: $\\hat f$ vs $f$", fontsize="medium")
-    axes[0, 1].set_title("disturbances: $\\hat d$ vs $d$", fontsize="medium")
-    h_on = _mark_onsets(np.ravel(axes), onsets)
-    _finish_time_axes(fig, axes, t, min_span=1e-2)
-    handles = [Line2D([], [], color=ESTIMATE, lw=1.1, label="estimate"),
-               Line2D([], [], color=REFERENCE, lw=1.0, ls="--", label="true"), h_on]
-    _fig_legend(fig, handles)
-    fig.suptitle(_title(r.meta, "Fault and disturbance estimates"))
-    return _save(fig, out_dir / "estimates.png")
 
 
 def _fig_sliding(r: FlightResult, t, onsets, out_dir: Path) -> Path | None:
@@ -269,4 +237,5 @@ def _fig_sliding(r: FlightResult, t, onsets, out_dir: Path) -> Path | None:
 
 
 _SINGLE_FIGURES = (_fig_position, _fig_attitude, _fig_trajectory, _fig_control_inputs,
-                   _fig_tracking_error, _fig_motor_commands, _fig_estimates, _fig_sliding)
+                   _fig_tracking_error, _fig_motor_commands, _fig_estimates, _fig_sliding,
+                   _fig_thrust_channel)

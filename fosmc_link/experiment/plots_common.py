@@ -34,6 +34,10 @@ CHILD_TIMEOUT_S = 120.0
 #: at most this many points per plotted line
 MAX_POINTS = 20_000
 
+#: a flight with faults scales its y axes from this long before the first onset (at most a
+#: fifth of the time before it), so the start transient does not set the scale
+PRE_ONSET_S = 2.0
+
 ACTUAL = "tab:blue"
 REFERENCE = "black"
 ESTIMATE = "tab:red"
@@ -110,6 +114,60 @@ def _mark_onsets(axes: Iterable[Axes], onsets: Sequence[float]) -> Line2D | None
         for t0 in onsets:
             ax.axvline(t0, color=ONSET, linestyle="--", linewidth=1.2, zorder=0.5)
     return Line2D([], [], color=ONSET, linestyle="--", linewidth=1.2, label="fault onset")
+
+
+#: behind a note written over the data
+_NOTE_BOX = {"facecolor": "white", "edgecolor": "none", "alpha": 0.75, "pad": 1.5}
+
+
+def _fault_window_start(t: np.ndarray, onsets: Sequence[float]) -> float | None:
+    """Where a flight with faults starts its y limits: PRE_ONSET_S before the first onset
+    (at most a fifth of the time before it). None without faults, or for a fault at the
+    first sample."""
+    tf = _finite(t)
+    if not onsets or len(tf) < 2:
+        return None
+    t_start, t0 = float(tf.min()), float(onsets[0])
+    start = t0 - min(PRE_ONSET_S, 0.2 * (t0 - t_start))
+    return start if start > t_start else None
+
+
+def _data_lines(ax: Axes) -> list[Line2D]:
+    """The lines drawn in data coordinates (not the onset or bound lines across the axes)."""
+    return [ln for ln in ax.get_lines() if ln.get_transform() is ax.transData]
+
+
+def _scale_from(axes: Iterable[Axes], t_from: float | None, margin: float = 0.05) -> int:
+    """Y limits of each linear axes from its data at t >= `t_from` (the fault's window),
+    where the data before would widen them by more than a quarter (the start transient);
+    those axes say "start off scale". Returns how many axes were rescaled."""
+    if t_from is None:
+        return 0
+    rescaled = 0
+    for ax in axes:
+        if ax.get_yscale() != "linear":
+            continue
+        inside, every = [], []
+        for ln in _data_lines(ax):
+            x = np.asarray(ln.get_xdata(), dtype=float)
+            y = np.asarray(ln.get_ydata(), dtype=float)
+            ok = np.isfinite(x) & np.isfinite(y)
+            every.append(y[ok])
+            inside.append(y[ok & (x >= t_from)])
+        window, full = np.concatenate(inside or [[]]), np.concatenate(every or [[]])
+        if not len(window):
+            continue
+        lo, hi = float(window.min()), float(window.max())
+        span = hi - lo
+        if full.max() - full.min() <= 1.25 * span:
+            continue  # the start does not dominate: autoscale as without faults
+        pad = margin * span if span > 0 else max(abs(hi), 1e-9) * margin
+        ax.set_ylim(lo - pad, hi + pad)
+        ax.text(0.995, 0.97, f"scaled from t = {t_from:g} s; start off scale",
+                transform=ax.transAxes, ha="right", va="top", fontsize="x-small",
+                color="0.35", bbox=_NOTE_BOX)
+        rescaled += 1
+    return rescaled
 
 
 def _title(meta: dict[str, Any], what: str) -> str:

@@ -21,6 +21,7 @@ from fosmc_link.experiment.plots_common import (
     DPI,
     REFERENCE,
     _comparison_title,
+    _fault_window_start,
     _fig_legend,
     _figure,
     _finish_time_axes,
@@ -30,6 +31,7 @@ from fosmc_link.experiment.plots_common import (
     _mark_onsets,
     _onsets,
     _save,
+    _scale_from,
     _series,
     _setup_3d,
     _unwrap,
@@ -73,8 +75,11 @@ def _finish_comparison(fig: Figure, axes: np.ndarray, onset_axes, pairs, handles
                        what: str, path: Path) -> Path:
     """What every time-series comparison figure ends with: fault onsets, the shared time
     axis, one legend, the title, the file."""
-    h_on = _mark_onsets(onset_axes, _onsets(p[0] for p in pairs))
-    _finish_time_axes(fig, axes, _cmp_time_span(pairs))
+    onsets = _onsets(p[0] for p in pairs)
+    span = _cmp_time_span(pairs)
+    _scale_from(onset_axes, _fault_window_start(span, onsets))  # the start off scale
+    h_on = _mark_onsets(onset_axes, onsets)
+    _finish_time_axes(fig, axes, span)
     _fig_legend(fig, [*handles, h_on], ncol=min(len(handles) + 1, 5))
     fig.suptitle(_comparison_title([p[0] for p in pairs], what))
     return _save(fig, path)

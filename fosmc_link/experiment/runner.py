@@ -70,6 +70,9 @@ def fly(sim: SimConfig, controller: Controller, trajectory: Trajectory,
             "fault_onsets_s": sorted({f.start_s for f in sim.faults})}
     if lost:
         info["vehicle_lost"] = lost
+    describe = getattr(controller, "estimate_description", None)
+    if describe is not None:  # which estimates adapt, their bounds: for the figures
+        info["estimates"] = describe()
     return recorder.finish({**info, **(meta or {})})
 
 

@@ -10,6 +10,7 @@ from typing import Any
 
 from fosmc_link.control.base import Controller, ControllerKind, SpecError
 from fosmc_link.control.fosmc.controller import FosmcController
+from fosmc_link.control.fosmc.estimates import describe_estimates
 from fosmc_link.control.fosmc.law import PRESETS, FosmcGains
 from fosmc_link.control.model import QuadModel
 from fosmc_link.control.position_loop import PositionGains
@@ -42,4 +43,5 @@ def build_fosmc(model: QuadModel, gains: FosmcGains, position: PositionGains, dt
 
 
 ENTRY = ControllerKind({"tuned": PRESETS["tuned"], **PRESETS}, build_fosmc, fosmc_gains,
-                       preset_in_name=True, estimates_thrust_fault=thrust_fault_estimated)
+                       preset_in_name=True, estimates_thrust_fault=thrust_fault_estimated,
+                       estimates=describe_estimates)

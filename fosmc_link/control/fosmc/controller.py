@@ -9,6 +9,7 @@ its step as floats. `update` (the Controller protocol) builds the records from t
 from __future__ import annotations
 
 from fosmc_link.control.base import ControlOutput, output_from_values, require_finite
+from fosmc_link.control.fosmc.estimates import describe_estimates
 from fosmc_link.control.fosmc.law import FosmcGains, FosmcLaw
 from fosmc_link.control.frames import VehicleState, all_finite, state_values
 from fosmc_link.control.mixer import Mixer
@@ -35,6 +36,10 @@ class FosmcController:
         self.law.reset()
         self.position.reset()
         self._rotor_speed_sum = 0.0  # Omega of the last command (gyroscopic terms)
+
+    def estimate_description(self) -> dict:
+        """Which of f_hat, d_hat adapt and their projection bounds (fosmc.estimates)."""
+        return describe_estimates(self.gains, self.model)
 
     def update(self, state: VehicleState, ref: FlatOutput) -> ControlOutput:
         """The Controller protocol's step: the record of `command_values` on the state's floats."""
