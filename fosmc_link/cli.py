@@ -171,7 +171,9 @@ def _compare(args: argparse.Namespace) -> int:
                      f"{row['max_position_error_m']:.4g} | {row['rms_attitude_error_rad']:.4g} | "
                      f"{row['chattering_U1_n_s']:.4g} | {row['chattering_U2_n_m_s']:.4g} | "
                      f"{row['saturation_fraction']:.1%} |")
-    lost = [f"{row['controller']}: vehicle lost: {row['vehicle_lost']}"
+    from fosmc_link.protocol.loss import loss_line
+
+    lost = [f"{row['controller']}: {loss_line(row['vehicle_lost'])}"
             for row in rows if row["vehicle_lost"]]
     lines += [""] + lost if lost else []
     table = "\n".join(lines)

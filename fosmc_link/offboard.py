@@ -8,8 +8,10 @@ is deterministic. It logs its internals per tick (CSV) and prints a summary at t
 end of the flight and on Ctrl-C.
 
 Exit codes: 0 flight complete; 2 bad configuration; 3 the bridge went silent;
-4 too many non-finite states; 5 the vehicle left the link's envelope (the bridge is told
-to end the flight, MAV_CMD_DO_FLIGHTTERMINATION); 130 interrupted.
+4 too many non-finite states; 5 the vehicle is lost: it left the link's envelope, or a
+rule of its loss monitor held after a tick (crash, flip, flyaway;
+fosmc_link.protocol.loss); the bridge is told to end the flight,
+MAV_CMD_DO_FLIGHTTERMINATION; 130 interrupted.
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ from fosmc_link.protocol.ids import (
     EXIT_VEHICLE_LOST,
 )
 from fosmc_link.protocol.logs import CONTROLLER_COLUMNS, column_names
+from fosmc_link.protocol.loss import LossMonitor, loss_line, loss_record, monitor_from_config
 from fosmc_link.protocol.mavlink_udp import LinkError, peak_rss_mib, read_signing_key
 from fosmc_link.protocol.state import float32_command
 from fosmc_link.transport.base import LinkLost, VehicleLink, VehicleLost
@@ -82,6 +85,7 @@ class OffboardStats:
     max_position_error_m: float = 0.0
     sum_sq_error: float = 0.0
     exit_reason: str = ""
+    vehicle_lost: dict[str, Any] | None = None  # the loss record (protocol.loss)
 
     def summary(self) -> dict[str, Any]:
         rms = (self.sum_sq_error / self.ticks) ** 0.5 if self.ticks else float("nan")
@@ -89,13 +93,16 @@ class OffboardStats:
                 "real_time_factor": self.t_end_s / self.wall_s if self.wall_s else None,
                 "rms_position_error_m": rms, "max_position_error_m": self.max_position_error_m,
                 "saturated_ticks": self.saturated_ticks, "resent_states": self.resent_states,
-                "nonfinite_states": self.nonfinite_states, "exit": self.exit_reason}
+                "nonfinite_states": self.nonfinite_states, "exit": self.exit_reason,
+                "vehicle_lost": self.vehicle_lost}
 
 
 class Offboard:
     def __init__(self, controller: Controller, trajectory: Trajectory, link: VehicleLink,
-                 log: BinaryIO | None = None, peer_timeout_s: float = 5.0) -> None:
+                 log: BinaryIO | None = None, peer_timeout_s: float = 5.0,
+                 loss: LossMonitor | None = None) -> None:
         self.controller = controller
+        self.loss = loss
         self.trajectory = trajectory
         self.link = link
         self.log = log
@@ -108,6 +115,17 @@ class Offboard:
 
     def stop(self, *_: object) -> None:
         self._stop = True
+
+    def _lose(self, record: dict[str, Any]) -> int:
+        """End a flight whose vehicle is lost: say why, and tell the bridge (it need not
+        wait for its peer timeout)."""
+        self.stats.vehicle_lost = record
+        self.stats.exit_reason = loss_line(record)
+        _say(self.stats.exit_reason)
+        terminate = getattr(self.link, "terminate_flight", None)
+        if terminate is not None:
+            terminate()
+        return EXIT_VEHICLE_LOST
 
     def run(self) -> int:
         stats = self.stats
@@ -125,6 +143,9 @@ class Offboard:
         command = getattr(self.controller, "command_values", None)
         if command is not None and not hasattr(self.controller, "last_output_values"):
             command = None
+        monitor = self.loss
+        if monitor is not None:
+            monitor.reset()
         start = time.perf_counter()
         try:
             self.link.wait_for_vehicle(self.peer_timeout_s)
@@ -176,6 +197,11 @@ class Offboard:
                 if self.log is not None:
                     self.log.write(format_row(controller_row_values(  # exact numbers
                         values, ref_position, float(ref.yaw_rad), out)) + b"\n")
+                if monitor is not None:  # after the row: the log holds the tick it saw
+                    lost = monitor.update(values[0], values[1:4], values[4:7], values[7:10],
+                                          ref_position)
+                    if lost is not None:
+                        return self._lose(lost)
                 next_usec = sample.time_usec + tick_usec
                 next_ref = self.trajectory.update(next_usec * 1e-6)
             stats.exit_reason = "interrupted"
@@ -185,12 +211,7 @@ class Offboard:
             _say(f"error: {exc}")
             return EXIT_LINK_LOST
         except VehicleLost as exc:
-            stats.exit_reason = str(exc)
-            _say(f"vehicle lost: {exc}")
-            terminate = getattr(self.link, "terminate_flight", None)
-            if terminate is not None:  # the bridge need not wait for its peer timeout
-                terminate()
-            return EXIT_VEHICLE_LOST
+            return self._lose(exc.record or loss_record("envelope", stats.t_end_s, str(exc)))
         finally:
             stats.wall_s = time.perf_counter() - start
             if self.log is not None:
@@ -204,7 +225,8 @@ def load_config(path: Path | None, overrides: dict[str, Any]) -> dict[str, Any]:
     if path is not None:
         cfg.update(json.loads(path.read_text()))
     cfg.update({k: v for k, v in overrides.items() if v is not None})
-    unknown = sorted(set(cfg) - {"controller", "trajectory", "control_hz", "peer_timeout_s"})
+    unknown = sorted(set(cfg) - {"controller", "trajectory", "control_hz", "peer_timeout_s",
+                                 "loss"})
     if unknown:
         raise SpecError(f"controller config: unknown key(s) {unknown}")
     return cfg
@@ -253,6 +275,8 @@ def control_main(args: argparse.Namespace) -> int:
         cfg = load_config(args.config, {"control_hz": args.control_hz})
         controller = build_controller(cfg["controller"], int(cfg["control_hz"]))
         trajectory = build_trajectory(cfg["trajectory"])
+        # a mission gives its monitor (or null); a config without one: no ground is known
+        loss = monitor_from_config(cfg.get("loss", {}), "controller config")
         if args.bridge_ports_file is not None:  # built first: the bridge starts meanwhile
             host, port = "127.0.0.1", bridge_port_from_file(args.bridge_ports_file,
                                                              args.peer_timeout)
@@ -269,7 +293,7 @@ def control_main(args: argparse.Namespace) -> int:
         _say(f"error: {exc}")
         return EXIT_CONFIG
     log = args.log.open("wb") if args.log else None
-    off = Offboard(controller, trajectory, link, log, args.peer_timeout)
+    off = Offboard(controller, trajectory, link, log, args.peer_timeout, loss)
     signal.signal(signal.SIGINT, off.stop)
     signal.signal(signal.SIGTERM, off.stop)
     code = off.run()

@@ -9,6 +9,8 @@ import numpy as np
 
 from fosmc_link.experiment.result import FlightResult
 from fosmc_link.experiment.spec import Mission
+from fosmc_link.experiment.vehicle_loss import loss_figures
+from fosmc_link.protocol.loss import loss_line
 
 
 def evaluate(result: FlightResult, mission: Mission) -> tuple[dict[str, Any], list[str]]:
@@ -17,8 +19,9 @@ def evaluate(result: FlightResult, mission: Mission) -> tuple[dict[str, Any], li
     start = e.get("metrics_from_s", 5.0 if mission.duration_s > 10 else 0.0)
     metrics = result.metrics(start)
     failures: list[str] = []
-    if "vehicle_lost" in result.meta:  # whatever [expect] says: the flight did not finish
-        failures.append(f"vehicle lost: {result.meta['vehicle_lost']}")
+    metrics.update(loss_figures(result, mission))
+    if metrics["vehicle_lost"] is not None:  # whatever [expect] says, or none: it failed
+        failures.append(loss_line(metrics["vehicle_lost"]))
 
     def check(name: str, value: float, limit_key: str, unit: str) -> None:
         if limit_key in e and not (value <= e[limit_key]):

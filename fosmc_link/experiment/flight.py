@@ -104,7 +104,7 @@ def write_report(result: FlightResult, mission: Mission, out_dir: Path, *,
         "preset": preset, "transport": result.meta.get("transport"),
         "duration_s": mission.duration_s, "seed": mission.seed,
         "real_time_factor": result.meta.get("real_time_factor"),
-        **metrics, "vehicle_lost": result.meta.get("vehicle_lost"),
+        **metrics,  # "vehicle_lost" and "spin" among them
         "expect": mission.expect.to_dict(), "passed": not failures, "failures": failures,
         "faults": [dataclasses.asdict(f) for f in mission.faults],
         "disturbance": mission.disturbance.to_dict(),
@@ -283,8 +283,8 @@ def fly_over_mavlink(mission: Mission, out_dir: Path, *, gcs_target: int | None 
                                  else mission.duration_s) / wall,
             "bridge": json.loads((out_dir / "bridge_summary.json").read_text()),
             "controller_process": controller_summary}
-    if lost:
-        meta["vehicle_lost"] = controller_summary["exit"]
+    if lost:  # the controller's loss record: its monitor's, or the link's envelope
+        meta["vehicle_lost"] = controller_summary["vehicle_lost"]
     return merge_logs(out_dir / "controller.csv", out_dir / "bridge.csv", meta)
 
 
@@ -301,13 +301,17 @@ def _progress_of(csv_path: Path, duration_s: float) -> float:
 def fly_in_process(mission: Mission,
                    progress: Callable[[float], None] | None = None) -> FlightResult:
     from fosmc_link.experiment.runner import fly
+    from fosmc_link.protocol.loss import monitor_from_config
     from sitl.config import SimConfig
 
     sim = SimConfig.from_dict(mission.sim_config(sim_port=0, gcs_port=0, gcs_target=None),
                               mission.source)
     controller = build_controller(mission.settings or mission.controller.to_dict(),
                                   mission.control_hz, model=mission.belief)
-    return fly(sim, controller, build_trajectory(mission.trajectory.to_dict()), progress)
+    loss = monitor_from_config(mission.loss.monitor_settings(
+        mission.world.terrain_below_home_m, mission.truth()), mission.source)
+    return fly(sim, controller, build_trajectory(mission.trajectory.to_dict()), progress,
+               loss=loss)
 
 
 def default_out_dir(mission: Mission, root: Path = Path("runs")) -> Path:

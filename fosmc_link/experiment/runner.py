@@ -18,10 +18,14 @@ from collections.abc import Callable
 import numpy as np
 
 from fosmc_link.control.base import Controller, ControlOutput
-from fosmc_link.control.frames import VehicleState, vehicle_state_from_truth
+from fosmc_link.control.frames import (
+    VehicleState,
+    state_values_from_truth,
+    vehicle_state_from_values,
+)
 from fosmc_link.control.trajectories import FlatOutput, Trajectory
 from fosmc_link.experiment.result import FlightRecorder, FlightResult
-from fosmc_link.protocol.envelope import envelope_breach
+from fosmc_link.protocol.loss import LossMonitor, envelope_loss
 from fosmc_link.protocol.state import float32_command
 from sitl.config import SimConfig
 from sitl.vehicle import TickRecord, truth_fields
@@ -29,8 +33,11 @@ from sitl.vehicle import TickRecord, truth_fields
 
 def fly(sim: SimConfig, controller: Controller, trajectory: Trajectory,
         progress: Callable[[float], None] | None = None,
-        meta: dict | None = None) -> FlightResult:
-    """Fly `sim` with `controller` along `trajectory`; one result row per control tick."""
+        meta: dict | None = None, loss: LossMonitor | None = None) -> FlightResult:
+    """Fly `sim` with `controller` along `trajectory`; one result row per control tick.
+    The flight ends where the controller process would end it: at a state beyond the
+    link's envelope (before its tick), or at the tick where `loss` finds the vehicle lost
+    (after its row); meta["vehicle_lost"] is then the loss record."""
     if sim.duration_s is None:
         raise ValueError("an in-process flight needs a duration_s")
     if abs(controller.dt_s - 1.0 / sim.control_hz) > 1e-12:
@@ -40,35 +47,43 @@ def fly(sim: SimConfig, controller: Controller, trajectory: Trajectory,
     recorder = FlightRecorder()
     controller.reset()
     n_ticks = sim.n_ticks or 0
-    lost = ""
+    lost = None
+    if loss is not None:
+        loss.reset()
     wall0 = time.perf_counter()
     try:
         for k in range(n_ticks):
             truth = truth_fields(vehicle.state())
             # where the MAVLink controller would refuse the state and end the flight
-            lost = envelope_breach(*truth)
-            if lost:
+            lost = envelope_loss(*truth)
+            if lost is not None:
                 break
-            state = vehicle_state_from_truth(truth.time_usec, truth.position_ned_m,
+            values = state_values_from_truth(truth.time_usec, truth.position_ned_m,
                                              truth.velocity_ned_m_s, truth.quaternion_wxyz,
                                              truth.body_rate_frd_rad_s)
+            state = vehicle_state_from_values(values)
             ref = trajectory.update(state.t_s)
             out = controller.update(state, ref)
             tick = vehicle.advance(np.array(float32_command(out.motor_cmd.tolist())),
                                    sim.steps_per_tick)
             record_tick(recorder, state, ref, out, tick)
+            if loss is not None:  # where the controller process would give the flight up
+                lost = loss.update(values[0], values[1:4], values[4:7], values[7:10],
+                                   ref.position_m.tolist())
+                if lost is not None:
+                    break
             if progress is not None and k % 250 == 0:
                 progress(k / n_ticks)
     finally:
         vehicle.close()
     wall = time.perf_counter() - wall0
     times = recorder.rows["t_s"]
-    flown_s = (times[-1] if times else 0.0) if lost else sim.duration_s
+    flown_s = (times[-1] if times else 0.0) if lost is not None else sim.duration_s
     info = {"controller": controller.name, "duration_s": sim.duration_s,
             "physics_hz": sim.physics_hz, "control_hz": sim.control_hz, "wall_time_s": wall,
             "real_time_factor": flown_s / wall, "transport": "in-process",
             "fault_onsets_s": sorted({f.start_s for f in sim.faults})}
-    if lost:
+    if lost is not None:
         info["vehicle_lost"] = lost
     return recorder.finish({**info, **(meta or {})})
 

@@ -22,6 +22,7 @@ from fosmc_link.control.model import QuadModel
 from fosmc_link.control.registry import ControllerSettings
 from fosmc_link.experiment import spec_check as check
 from fosmc_link.experiment.spec_check import MissionError
+from fosmc_link.experiment.spec_loss import LossSpec, loss_spec
 from sitl.aircraft import AircraftParams
 from sitl.faults import Fault
 from sitl.impairment import ImpairmentConfig
@@ -150,6 +151,7 @@ class Mission:
     faults: tuple[Fault, ...] = ()
     disturbance: DisturbanceSpec = DisturbanceSpec()
     expect: ExpectSpec = ExpectSpec()
+    loss: LossSpec = LossSpec()
     compare: tuple[str, ...] = ()  # `fosmc-link compare`'s default controllers
     source: str = field(default="<dict>", compare=False)
     #: what the check resolved, for the parent's own use (not part of the spec)
@@ -195,7 +197,7 @@ class Mission:
             "controller": self.controller.to_dict(), "trajectory": self.trajectory.to_dict(),
             "faults": [dataclasses.asdict(f) for f in self.faults],
             "disturbance": self.disturbance.to_dict(), "expect": self.expect.to_dict(),
-            "compare": list(self.compare),
+            "loss": self.loss.to_dict(), "compare": list(self.compare),
         }
 
     def with_changes(self, changes: dict[str, Any]) -> Mission:
@@ -253,11 +255,13 @@ class Mission:
     def controller_config(self) -> dict:
         """The controller process's configuration (controller.json; offboard.load_config)."""
         return {"controller": self.controller.to_dict(), "trajectory": self.trajectory.to_dict(),
-                "control_hz": self.control_hz, "peer_timeout_s": self.sim.peer_timeout_s}
+                "control_hz": self.control_hz, "peer_timeout_s": self.sim.peer_timeout_s,
+                "loss": self.loss.monitor_settings(self.world.terrain_below_home_m,
+                                                   self.truth())}
 
 
 TOP_KEYS = {"name", "description", "duration_s", "seed", "sim", "world", "vehicle", "initial",
-            "controller", "trajectory", "faults", "disturbance", "expect", "compare"}
+            "controller", "trajectory", "faults", "disturbance", "expect", "loss", "compare"}
 
 
 def mission_from_dict(data: dict[str, Any], path: str = "<dict>") -> Mission:
@@ -307,6 +311,7 @@ def mission_from_dict(data: dict[str, Any], path: str = "<dict>") -> Mission:
         disturbance=DisturbanceSpec(*disturbance),
         expect=ExpectSpec(**check.expect(
             check.table(data, "expect", path, check.names(ExpectSpec)), path)),
+        loss=loss_spec(check.table(data, "loss", path, check.names(LossSpec)), path),
         compare=tuple(compare), source=path, aircraft=aircraft, belief=belief,
         settings=settings)
 

@@ -23,7 +23,12 @@ class LinkLost(RuntimeError):
 
 class VehicleLost(RuntimeError):
     """The vehicle's state left the envelope the link believes (`plausible`) and stayed out:
-    a tumbling or runaway vehicle, whose flight is over. The message says which bound."""
+    a tumbling or runaway vehicle, whose flight is over. The message says which bound;
+    `record` is the same as a loss record (fosmc_link.protocol.loss), or None."""
+
+    def __init__(self, message: str, record: dict | None = None) -> None:
+        super().__init__(message)
+        self.record = record
 
 
 class VehicleLink(Protocol):

@@ -23,6 +23,7 @@ from fosmc_link.protocol.ids import (
     CONTROLLER_SYSTEM_ID,
     LOCKSTEP_FLAG,
 )
+from fosmc_link.protocol.loss import envelope_loss
 from fosmc_link.protocol.mavlink_udp import Address, LinkError, MavlinkEndpoint
 from fosmc_link.protocol.state import StateSample
 from fosmc_link.transport.base import LinkLost, VehicleLost
@@ -60,6 +61,7 @@ class HilMavlinkLink:
         # since when (monotonic) every state was refused as implausible, and the first one
         self._implausible_since: float | None = None
         self._implausible_first = ""
+        self._implausible_record: dict | None = None  # the same, as a loss record
         self._accepted_usec: int | None = None
         self._last_usec = 0
         self._pending: StateSample | None = None
@@ -107,6 +109,7 @@ class HilMavlinkLink:
             if self._implausible_since is None:
                 self._implausible_since = time.monotonic()
                 self._implausible_first = envelope_breach(t_usec, pos, vel, quat, rates)
+                self._implausible_record = envelope_loss(t_usec, pos, vel, quat, rates)
             return None
         if m.child_frame_id == mavlink2.MAV_FRAME_BODY_FRD:  # as older PX4 sends it: into NED
             vel = rotate_frd_to_ned(quat, vel)
@@ -163,8 +166,11 @@ class HilMavlinkLink:
                 return sample
             since = self._implausible_since
             if since is not None and time.monotonic() - since >= self.envelope_timeout_s:
-                raise VehicleLost(f"{self._implausible_first}; every state since was refused "
-                                  f"({self.envelope_timeout_s:g} s)")
+                waited = f"every state since was refused ({self.envelope_timeout_s:g} s)"
+                record = self._implausible_record
+                if record is not None:
+                    record = {**record, "detail": f"{record['detail']}; {waited}"}
+                raise VehicleLost(f"{self._implausible_first}; {waited}", record)
             if time.monotonic() >= next_hb:  # keep the bridge's view of us fresh
                 next_hb += 1.0
                 self._heartbeat_now()

@@ -1,0 +1,67 @@
+"""Whether a flight lost its vehicle, from its time series (the report's side of
+fosmc_link.protocol.loss), and whether it spun.
+
+The report runs the same `LossMonitor` over the logged rows that the controller ran
+online, so a report rebuilt from the logs gives the same record; the flight's meta adds
+what the logs cannot show (the link's envelope: a state that was refused has no row).
+A spin is not a loss: a vehicle may spin and hold its position.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from fosmc_link.experiment.result import FlightResult
+from fosmc_link.experiment.spec import Mission
+from fosmc_link.protocol.loss import monitor_from_config
+
+
+def monitored_loss(result: FlightResult, mission: Mission) -> dict[str, Any] | None:
+    """The first loss record the mission's monitor finds in the rows (None: none)."""
+    monitor = monitor_from_config(mission.loss.monitor_settings(
+        mission.world.terrain_below_home_m, mission.truth()), mission.source)
+    if monitor is None:
+        return None
+    d = result.data
+    for row in zip(d["t_s"].tolist(), d["position_m"].tolist(), d["velocity_m_s"].tolist(),
+                   d["euler_rad"].tolist(), d["ref_position_m"].tolist(), strict=True):
+        lost = monitor.update(*row)
+        if lost is not None:
+            return lost
+    return None
+
+
+def vehicle_loss(result: FlightResult, mission: Mission) -> dict[str, Any] | None:
+    """summary.json's "vehicle_lost": the earlier of the monitor's record over the rows and
+    the flight's own (meta["vehicle_lost"]: the link's envelope, or the online monitor's,
+    which is the same record)."""
+    found = [r for r in (result.meta.get("vehicle_lost"), monitored_loss(result, mission))
+             if r is not None]
+    return min(found, key=lambda r: r["t_s"]) if found else None
+
+
+def spin(result: FlightResult, yaw_rate_rad_s: float, hold_s: float) -> dict[str, Any] | None:
+    """summary.json's "spin": from when |yaw rate| stayed beyond `yaw_rate_rad_s` for
+    `hold_s` (s), and the largest |yaw rate| from then on (rad/s); None if it never did.
+    The yaw rate is the difference of the unwrapped logged yaw (the log has no body
+    rates), so it is dpsi/dt, which is r only when level."""
+    t = result.t_s
+    if len(t) < 2:
+        return None
+    rate = np.abs(np.diff(np.unwrap(result.euler_rad[:, 2])) / np.diff(t))
+    above = np.concatenate(([False], rate > yaw_rate_rad_s, [False]))
+    edges = np.flatnonzero(np.diff(above.astype(np.int8)))
+    for start, stop in zip(edges[::2], edges[1::2], strict=True):  # runs of rate[start:stop]
+        if t[stop] - t[start] >= hold_s - 1e-9:
+            return {"max_yaw_rate_rad_s": float(np.max(rate[start:])),
+                    "from_s": float(t[start])}
+    return None
+
+
+def loss_figures(result: FlightResult, mission: Mission) -> dict[str, Any]:
+    """The two summary fields: "vehicle_lost" and "spin"."""
+    spec = mission.loss
+    return {"vehicle_lost": vehicle_loss(result, mission),
+            "spin": spin(result, spec.spin_yaw_rate_rad_s, spec.spin_s)}
