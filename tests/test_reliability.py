@@ -211,12 +211,14 @@ def test_a_tumbling_vehicle_ends_the_flight_with_a_report_not_a_timeout(tmp_path
     assert wall < 10.0  # start-up, about 1.1 s of flight and the 1 s envelope timeout
     for r in (over_udp, in_process):
         assert not r.passed
-        assert r.failures[0].startswith("vehicle lost: the vehicle left the envelope the link "
-                                        "believes at t = 1.0")
-        assert "body rate p = " in r.failures[0] and "beyond +-100 rad/s" in r.failures[0]
+        assert r.failures[0].startswith("vehicle lost: envelope at t = 1.0")
+        assert "(body rate p = " in r.failures[0] and "beyond +-100 rad/s" in r.failures[0]
         summary = json.loads((r.out_dir / "summary.json").read_text())
-        assert summary["passed"] is False and summary["vehicle_lost"]
-    assert "every state since was refused (1 s)" in over_udp.failures[0]
+        assert summary["passed"] is False
+        assert summary["vehicle_lost"]["reason"] == "envelope"
+        assert summary["vehicle_lost"]["t_s"] == r.flight.t_s[-1] + 0.004  # the first refused
+    assert over_udp.failures[0].endswith("; every state since was refused (1 s))")
+    assert over_udp.summary["vehicle_lost"]["t_s"] == in_process.summary["vehicle_lost"]["t_s"]
     t_udp, t_in = over_udp.flight.t_s, in_process.flight.t_s
     assert 1.0 < t_udp[-1] < 1.2 and np.array_equal(t_udp, t_in)
     assert np.array_equal(over_udp.flight.position_m, in_process.flight.position_m)
@@ -304,11 +306,11 @@ def test_compare_says_which_controllers_lost_the_vehicle(tmp_path):
     rows = json.loads((tmp_path / "cmp" / "comparison.json").read_text())
     assert [r["controller"] for r in rows] == ["fosmc:tuned", "pid"]
     for r in rows:
-        assert 1.0 < r["flown_s"] < 1.3 and r["vehicle_lost"].startswith("the vehicle left")
+        assert 1.0 < r["flown_s"] < 1.3 and r["vehicle_lost"]["reason"] == "envelope"
         assert r["passed"] is False
     table = (tmp_path / "cmp" / "comparison.md").read_text()
     assert table.count("s, vehicle lost |") == 2
-    assert "pid: vehicle lost: the vehicle left the envelope" in proc.stdout
+    assert "pid: vehicle lost: envelope at t = 1.1" in proc.stdout
 
 
 def test_a_controller_started_before_its_bridge_waits_for_the_ports_file(tmp_path):

@@ -132,15 +132,20 @@ class LossMonitor:
         x, y, z = position_m
         phi, theta = euler_rad[0], euler_rad[1]
         cos_tilt = math.cos(phi) * math.cos(theta)
+        xr, yr, zr = ref_position_m
+        dx, dy, dz = x - xr, y - yr, z - zr
+        error_sq = dx * dx + dy * dy + dz * dz
         lost = None
+        # each rule's method only near its event: in flight, the comparisons alone
         if z <= self._near_ground_z:
             lost = self._crash(t_s, z, velocity_m_s[2], phi, theta, cos_tilt)
-        if lost is None:
+        if lost is None and (cos_tilt < 0.0 or self._inverted_s):
             lost = self._flip(t_s, cos_tilt)
         if lost is None:
-            xr, yr, zr = ref_position_m
-            dx, dy, dz = x - xr, y - yr, z - zr
-            lost = self._flyaway(t_s, dx * dx + dy * dy + dz * dz)
+            if self._armed and error_sq <= self._flyaway_sq:
+                self._beyond_since = None
+            else:
+                lost = self._flyaway(t_s, error_sq)
         self._t_prev = t_s
         self.lost = lost
         return lost
@@ -156,12 +161,12 @@ class LossMonitor:
             return None
         tilt = _tilt_deg(cos_tilt)
         if -vz > self.crash_descent_m_s:
-            return loss_record("crash", t_s, f"hit the ground descending at {-vz:.2f} m/s "
-                               f"(limit {self.crash_descent_m_s:g} m/s), tilt {tilt:.0f} deg")
+            return loss_record("crash", t_s, f"hit the ground descending at {-vz:.2f} m/s, "
+                               f"beyond {self.crash_descent_m_s:g} m/s; tilt {tilt:.0f} deg")
         if cos_tilt < self._cos_crash:
             how = "upside down" if cos_tilt < 0.0 else "tipped over"
-            return loss_record("crash", t_s, f"{how} on the ground: tilt {tilt:.0f} deg "
-                               f"(limit {self.crash_tilt_deg:g} deg)")
+            return loss_record("crash", t_s, f"{how} on the ground: tilt {tilt:.0f} deg, "
+                               f"beyond {self.crash_tilt_deg:g} deg")
         return None
 
     def _flip(self, t_s: float, cos_tilt: float) -> dict[str, Any] | None:
@@ -170,9 +175,9 @@ class LossMonitor:
             if self._t_prev is not None:
                 self._inverted_s += t_s - self._t_prev
             if self._inverted_s >= self.flip_s - _EPS_S:
-                return loss_record("flip", t_s, f"tilt {_tilt_deg(cos_tilt):.0f} deg, beyond "
-                                   f"90 deg for {self._inverted_s:.3g} s in all (limit "
-                                   f"{self.flip_s:g} s)")
+                return loss_record("flip", t_s, f"tilt {_tilt_deg(cos_tilt):.0f} deg; beyond "
+                                   f"90 deg for {self._inverted_s:.3g} s, limit "
+                                   f"{self.flip_s:g} s")
         elif self._inverted_s:
             if self._upright_since is None:
                 self._upright_since = t_s
