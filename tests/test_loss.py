@@ -120,12 +120,33 @@ def test_an_error_beyond_the_bound_for_the_time_is_a_flyaway():
 
     lost = feed(LossMonitor(), away(2.5, 1.0, 10.0))
     assert lost["reason"] == "flyaway" and lost["t_s"] == pytest.approx(3.0, abs=1e-9)
-    assert lost["detail"] == "position error 2.5 m, beyond 2 m for 2 s"
+    assert lost["detail"] == "position error 2.5 m, beyond 2 m for 2 s and not shrinking"
     assert feed(LossMonitor(), away(2.5, 1.0, 1.9)) is None  # back in time
     assert feed(LossMonitor(), away(1.9, 1.0, 10.0)) is None  # within the bound
     assert feed(LossMonitor(flyaway_error_m=3.0), away(2.5, 1.0, 10.0)) is None
     assert feed(LossMonitor(flyaway_s=1.0), away(2.5, 1.0, 10.0))["t_s"] == \
         pytest.approx(2.0, abs=1e-9)
+
+
+def test_an_overshoot_on_its_way_back_is_not_a_flyaway():
+    def error(x_of_t):
+        return [still(t, x=x_of_t(t)) for t in ticks(2000)]
+
+    def out_and_back(turn_s, hold_s=0.0):  # 3 m off at 1 s, away at 1 m/s, back at 1 m/s
+        def x(t):
+            if t < 1.0 - 1e-9:
+                return 0.0
+            peak = 3.0 + turn_s - 1.0
+            return 3.0 + t - 1.0 if t < turn_s else peak if t < turn_s + hold_s else \
+                peak - (t - turn_s - hold_s)
+        return error(x)
+
+    assert feed(LossMonitor(), out_and_back(2.5)) is None  # back before the 2 s are up
+    held = feed(LossMonitor(), out_and_back(2.5, hold_s=1.0))  # it stops shrinking
+    assert held["t_s"] == pytest.approx(3.0, abs=1e-9)
+    late = feed(LossMonitor(), out_and_back(4.0))  # still going away when the 2 s are up
+    assert late["t_s"] == pytest.approx(3.0, abs=1e-9)
+    assert late["detail"] == "position error 5 m, beyond 2 m for 2 s and not shrinking"
 
 
 def test_a_take_off_to_a_far_reference_is_not_a_flyaway_but_a_start_that_diverges_is():
@@ -136,6 +157,7 @@ def test_a_take_off_to_a_far_reference_is_not_a_flyaway_but_a_start_that_diverge
                for t in ticks(2000)]
     lost = feed(LossMonitor(), diverge)  # 3 m off at the start, then further: counts from 5 m
     assert lost["reason"] == "flyaway" and lost["t_s"] == pytest.approx(2.0 + 2.0, abs=0.01)
+    assert lost["detail"].endswith("for 2 s and not shrinking")
 
 
 def test_a_record_stays_and_reset_forgets_it():
@@ -313,8 +335,24 @@ def test_a_reference_the_vehicle_cannot_follow_is_a_flyaway(tmp_path):
                                           "center_m": [0.0, 0.0, 2.0]}}, "circle.toml")
     r = fly_mission(m, tmp_path, transport="in-process", figures=False)
     lost = r.summary["vehicle_lost"]
-    assert lost["reason"] == "flyaway" and 2.0 < lost["t_s"] < 4.0
-    assert r.flight.t_s[-1] == lost["t_s"]
+    assert lost["reason"] == "flyaway" and r.flight.t_s[-1] == lost["t_s"]
+    err = r.flight.position_error_m
+    beyond = r.flight.t_s[np.argmax(err > 2.0)]  # it never came back within 2 m since
+    assert np.all(err[r.flight.t_s >= beyond] > 2.0)
+    assert beyond + 2.0 - 1e-9 <= lost["t_s"] < beyond + 3.0
+
+
+@pytest.mark.slow
+def test_a_take_off_from_the_ground_that_overshoots_is_not_lost(tmp_path):
+    """From rest on the ground to a hover 20 m up: FOSMC overshoots to 37.6 m and comes
+    back. Neither the start on the ground nor the overshoot is a loss."""
+    m = mission_from_dict({"name": "take-off", "duration_s": 8.0,
+                           "trajectory": {"kind": "hover", "position_m": [0.0, 0.0, 20.0]}},
+                          "take-off.toml")
+    r = fly_mission(m, tmp_path, transport="in-process", figures=False)
+    assert r.summary["vehicle_lost"] is None and len(r.flight.t_s) == 2000
+    z = r.flight.position_m[:, 2]
+    assert z[0] < 0.05 and z.max() > 30.0 and abs(z[-1] - 20.0) < 0.01
 
 
 @pytest.mark.slow

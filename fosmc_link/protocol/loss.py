@@ -13,8 +13,9 @@ and keeps returning it. The rules, in the order they are tried:
 - **flip**: tilt beyond 90 deg for `flip_s` in all, with no `flip_s` upright between
   (a tumble that passes through upright every half turn is caught too).
 - **flyaway**: the position error beyond `flyaway_error_m` for `flyaway_s` without a
-  break. It counts once the vehicle has been within the bound (or drifted a bound further
-  than it started): a take-off towards a distant reference is not a flyaway.
+  break, and not shrinking at that tick (an overshoot on its way back is waited for). It
+  counts once the vehicle has been within the bound (or drifted a bound further than it
+  started): a take-off towards a distant reference is not a flyaway.
 
 The link's own envelope (`fosmc_link.protocol.envelope`) gives the fourth reason,
 "envelope", in the same record form (`envelope_loss`).
@@ -118,6 +119,7 @@ class LossMonitor:
         self._armed = False
         self._start_error_m: float | None = None
         self._beyond_since: float | None = None
+        self._error_sq_prev = math.inf
 
     def settings(self) -> dict[str, Any]:
         """The keyword arguments that build this monitor again."""
@@ -147,6 +149,7 @@ class LossMonitor:
             else:
                 lost = self._flyaway(t_s, error_sq)
         self._t_prev = t_s
+        self._error_sq_prev = error_sq
         self.lost = lost
         return lost
 
@@ -199,10 +202,11 @@ class LossMonitor:
             return None
         if self._beyond_since is None:
             self._beyond_since = t_s
-        if t_s - self._beyond_since >= self.flyaway_s - _EPS_S:
+        if t_s - self._beyond_since >= self.flyaway_s - _EPS_S and \
+                error_sq >= self._error_sq_prev:  # not on its way back
             return loss_record("flyaway", t_s, f"position error {math.sqrt(error_sq):.3g} m, "
                                f"beyond {self.flyaway_error_m:g} m for "
-                               f"{t_s - self._beyond_since:.3g} s")
+                               f"{t_s - self._beyond_since:.3g} s and not shrinking")
         return None
 
 
