@@ -48,7 +48,9 @@ def test_motors_saturated_for_six_seconds_then_recovery():
                               world={"terrain_below_home_m": 200.0},
                               faults=[{"target": "U1", "kind": "loss_of_effectiveness",
                                        "start_s": 2.0, "end_s": 8.0, "rho": 0.2}],
-                              expect={})
+                              # it falls 47 m and drifts 35 m off: a flyaway at 5.1 s by the
+                              # default [loss]; this test is about the law's wind-up after it
+                              expect={}, loss={"enabled": False})
     r = fly_in_process(mission)
     t = r.t_s
     during = (t > 3.0) & (t < 8.0)

@@ -107,7 +107,7 @@ class LossMonitor:
         self._flyaway_sq = flyaway_error_m * flyaway_error_m
         self._cos_crash = math.cos(math.radians(crash_tilt_deg))
         # no foot is ever deeper below the CG than arm + contact: above that, no contact
-        self._near_ground_z = -math.inf if ground_z_m is None else \
+        self._near_ground_z_m = -math.inf if ground_z_m is None else \
             ground_z_m + arm_m + contact_below_cg_m + contact_margin_m
         self.reset()
 
@@ -139,7 +139,7 @@ class LossMonitor:
         error_sq = dx * dx + dy * dy + dz * dz
         lost = None
         # each rule's method only near its event: in flight, the comparisons alone
-        if z <= self._near_ground_z:
+        if z <= self._near_ground_z_m:
             lost = self._crash(t_s, z, velocity_m_s[2], phi, theta, cos_tilt)
         if lost is None and (cos_tilt < 0.0 or self._inverted_s):
             lost = self._flip(t_s, cos_tilt)
