@@ -190,6 +190,63 @@ def test_the_record_and_its_line():
                    "detail": "body rate q = 150 rad/s, beyond +-100 rad/s"}
 
 
+# -- the controller process ----------------------------------------------------------
+class ScriptedLink:
+    """States that drift north at 1 m/s from a hover at 2 m; records what is sent."""
+
+    def __init__(self, n):
+        from fosmc_link.protocol.state import StateSample
+
+        self.samples = [StateSample(k * 4000, (k * 0.004, 0.0, -2.0), (1.0, 0.0, 0.0),
+                                    (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0)) for k in range(n)]
+        self.sent, self.terminated, self.finished = [], 0, False
+
+    def wait_for_vehicle(self, timeout_s):
+        pass
+
+    def receive_state(self, timeout_s):
+        return self.samples.pop(0) if self.samples else None
+
+    def send_motors(self, time_usec, motor_cmd, armed):
+        self.sent.append(time_usec)
+
+    def terminate_flight(self):
+        self.terminated += 1
+
+    def close(self):
+        pass
+
+
+def test_the_controller_process_ends_the_flight_at_the_lost_tick(tmp_path):
+    from fosmc_link.control.registry import build_controller, build_trajectory
+    from fosmc_link.offboard import Offboard, load_config
+    from fosmc_link.protocol.ids import EXIT_OK, EXIT_VEHICLE_LOST
+
+    cfg = load_config(None, {})  # no "loss" key: flip and flyaway, no ground
+    loss = monitor_from_config(cfg.get("loss", {}), "controller config")
+    assert loss.ground_z_m is None
+
+    def run(monitor, n=2000):
+        link = ScriptedLink(n)
+        with (tmp_path / "controller.csv").open("wb") as log:
+            off = Offboard(build_controller(cfg["controller"], 250),
+                           build_trajectory(cfg["trajectory"]), link, log, loss=monitor)
+            return off.run(), off.stats, link
+
+    code, stats, link = run(loss)
+    # 2 m off at 2 s (the 500th state), 2 s later it is a flyaway: the tick of 4.0 s
+    assert code == EXIT_VEHICLE_LOST and link.terminated == 1
+    assert stats.vehicle_lost["reason"] == "flyaway"
+    assert stats.vehicle_lost["t_s"] == pytest.approx(4.0, abs=0.005)
+    assert stats.summary()["vehicle_lost"] == stats.vehicle_lost
+    assert stats.exit_reason == loss_line(stats.vehicle_lost)
+    rows = (tmp_path / "controller.csv").read_text().splitlines()
+    assert float(rows[-1].split(",")[0]) == stats.vehicle_lost["t_s"]  # that tick is logged
+    assert len(rows) - 1 == len(link.sent) == stats.ticks
+    code, stats, link = run(None)  # no monitor: flown to the end of the script
+    assert code == EXIT_OK and stats.vehicle_lost is None and stats.ticks == 2000
+
+
 # -- the report's side ---------------------------------------------------------------
 def _series(t, yaw, position=None):
     n = len(t)
