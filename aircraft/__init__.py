@@ -13,7 +13,9 @@ import functools
 from pathlib import Path
 
 from fosmc_aircraft.params import (
+    AERO_FIELDS,
     ROTORS,
+    VARIANTS,
     AircraftError,
     Rotor,
     RotorConstants,
@@ -23,8 +25,9 @@ from fosmc_aircraft.params import (
     parse_params,
 )
 
-__all__ = ["AIRCRAFT_NAME", "ROOT", "ROTORS", "AircraftError", "Rotor", "RotorConstants",
-           "Vehicle", "hover_command", "load_vehicle", "mixer_rows", "params_path",
+__all__ = ["AERO_FIELDS", "AIRCRAFT_NAME", "ROOT", "ROTORS", "VARIANTS", "AircraftError",
+           "Rotor", "RotorConstants", "Vehicle", "hover_command", "load_vehicle", "mixer_rows",
+           "params_path",
            "parse_params"]
 
 AIRCRAFT_NAME = "fosmc_quad"

@@ -116,9 +116,19 @@ _SCHEMA: tuple[_Key, ...] = (
     _Key("ground", "static_friction", "static_friction", _NON_NEGATIVE),
     _Key("ground", "dynamic_friction", "dynamic_friction", _NON_NEGATIVE),
     _Key("conventions", "gyroscopic_sign", "gyroscopic_sign", _SIGN),
+    _Key("aero", "rotor_drag_xy_n_s2_m", "rotor_drag_xy_n_s2_m", _NON_NEGATIVE),
+    _Key("aero", "rotor_drag_z_n_s2_m", "rotor_drag_z_n_s2_m", _NON_NEGATIVE),
+    _Key("aero", "parasitic_drag_area_m2", "parasitic_drag_area_m2", _NON_NEGATIVE),
 )
-#: Tables params.toml may leave out, with the defaults of their keys.
-_OPTIONAL = {"conventions": {"gyroscopic_sign": 1.0}}
+#: The `Vehicle` fields of [aero]: what the "paper" variant leaves out.
+AERO_FIELDS = tuple(k.field for k in _SCHEMA if k.table == "aero")
+#: Tables params.toml may leave out, with the defaults of their keys (no [aero]: Table 1
+#: alone, the "paper" variant).
+_OPTIONAL = {"conventions": {"gyroscopic_sign": 1.0},
+             "aero": dict.fromkeys(AERO_FIELDS, 0.0)}
+#: `with_overrides`' "variant": "aero" (params.toml as written, the default) or "paper"
+#: (Table 1 alone: every [aero] term zero, the physics of Shi et al. 2020 exactly).
+VARIANTS = ("aero", "paper")
 
 
 def _check(k: _Key, name: str, value: float) -> None:
@@ -153,6 +163,13 @@ class Vehicle:
     #: +1 applies Eq. 7's gyroscopic torque as printed; -1 the opposite sign, which is
     #: what the rotor spin directions implied by Eq. 1's yaw row give (docs/frames.md).
     gyroscopic_sign: float = 1.0
+    #: [aero], not in the paper (0 = off). Rotor drag: F = -k * sum_i Omega_i * v_air on the
+    #: body axes, k_xy in the rotor plane (x, y), k_z along the rotor axis (N*s^2/m: N per
+    #: (rad/s of rotor speed) per (m/s of air-relative velocity)).
+    rotor_drag_xy_n_s2_m: float = 0.0
+    rotor_drag_z_n_s2_m: float = 0.0
+    #: C_d * A of the body (m^2): F = -1/2 rho C_d A |v_air| v_air.
+    parasitic_drag_area_m2: float = 0.0
 
     def __post_init__(self) -> None:
         for k in _SCHEMA:
@@ -178,15 +195,42 @@ class Vehicle:
         """M of Eq. 1 (see `mixer_rows`)."""
         return mixer_rows(self)
 
+    @property
+    def has_aero(self) -> bool:
+        """Whether any [aero] term acts (False: Table 1 alone)."""
+        return any(getattr(self, f) != 0.0 for f in AERO_FIELDS)
+
+    def paper_variant(self) -> Vehicle:
+        """Table 1 alone: this vehicle with every [aero] term zero."""
+        return dataclasses.replace(self, **dict.fromkeys(AERO_FIELDS, 0.0))
+
     def with_overrides(self, overrides: dict[str, Any]) -> Vehicle:
-        """A copy with fields replaced (a number for a triple sets all three axes);
+        """A copy with fields replaced (a number for a triple sets all three axes), after
+        `overrides["variant"]` if given (`VARIANTS`; "paper" refuses [aero] fields);
         unknown names raise `AircraftError`."""
+        overrides = dict(overrides)
+        base = self._variant(overrides.pop("variant", "aero"), overrides)
         fields = {f.name for f in dataclasses.fields(self)}
         unknown = sorted(set(overrides) - fields)
         if unknown:
             raise AircraftError(
-                f"unknown vehicle parameter(s) {unknown}; expected any of {sorted(fields)}"
+                f"unknown vehicle parameter(s) {unknown}; expected variant or any of "
+                f"{sorted(fields)}"
             )
+        return base._replaced(overrides)
+
+    def _variant(self, variant: Any, overrides: dict[str, Any]) -> Vehicle:
+        if variant not in VARIANTS:
+            raise AircraftError(f"variant must be one of {VARIANTS}, got {variant!r}", "variant")
+        if variant == "aero":
+            return self
+        clash = sorted(set(overrides) & set(AERO_FIELDS))
+        if clash:
+            raise AircraftError(f"variant 'paper' is Table 1 alone and takes no {clash}",
+                                "variant")
+        return self.paper_variant()
+
+    def _replaced(self, overrides: dict[str, Any]) -> Vehicle:
         cleaned: dict[str, Any] = {}
         for name, value in overrides.items():
             if isinstance(getattr(self, name), tuple):

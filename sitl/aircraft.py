@@ -61,6 +61,7 @@ def _g(x: float) -> str:
 
 _N_TO_LBF = 1.0 / LBF_N
 _NM_TO_FTLBF = 1.0 / FTLBF_NM
+_OMEGA_TOTAL = "propulsion/rotor-omega-total-rad_s"
 _AXES_XYZ = ("<x>1</x> <y>0</y> <z>0</z>", "<x>0</x> <y>1</y> <z>0</z>",
              "<x>0</x> <y>0</y> <z>1</z>")
 
@@ -160,12 +161,40 @@ def _motors(w: Callable[[str], None], p: AircraftParams, rotors: list[_Structura
     w("        </sum> </function>")
     w("        <output>propulsion/rotor-omega-sum-rad_s</output>")
     w("      </fcs_function>")
+    if p.rotor_drag_xy_n_s2_m or p.rotor_drag_z_n_s2_m:
+        w('      <fcs_function name="rotor-omega-total">')
+        w("        <description>sum Omega_i, the rotor drag's factor ([aero])</description>")
+        w("        <function> <sum>")
+        for i in range(4):
+            w(f"          <property>propulsion/rotor[{i}]/omega-rad_s</property>")
+        w("        </sum> </function>")
+        w(f"        <output>{_OMEGA_TOTAL}</output>")
+        w("      </fcs_function>")
     w("    </channel>")
     w("  </system>")
 
 
+def _aero_terms(w: Callable[[str], None], p: AircraftParams, rate: str, k_rotor: float,
+                sign: float) -> None:
+    """[aero] on one body axis (lbf, times `sign`), from the air-relative body velocity
+    `rate` ("u", "v", "w"): rotor drag -k sum(Omega) v_air and parasitic drag
+    -1/2 rho C_d A |v_air| v_air. Nothing for a zero coefficient: the "paper" variant's
+    XML is Table 1's alone."""
+    v_air = f"<property>velocities/{rate}-aero-fps</property>"
+    if k_rotor:
+        w(f"        <product> <value>{_g(-sign * k_rotor * FT_M * _N_TO_LBF)}</value>")
+        w(f"          <property>{_OMEGA_TOTAL}</property> {v_air} </product>")
+    if p.parasitic_drag_area_m2:
+        # slug/ft^3 * ft^2 * (ft/s)^2 = lbf
+        w(f"        <product> <value>{_g(-sign * 0.5 * p.parasitic_drag_area_m2 / FT_M**2)}"
+          "</value>")
+        w("          <property>atmosphere/rho-slugs_ft3</property>")
+        w(f"          <property>velocities/vt-fps</property> {v_air} </product>")
+
+
 def _forces(w: Callable[[str], None], p: AircraftParams, rotors: list[_StructuralRotor]) -> None:
-    """Rotor thrust (body), then translational drag and the disturbance force (local)."""
+    """Rotor thrust and the [aero] drag along body z, the [aero] drag along body x and y
+    (none in the "paper" variant), then Table 1's drag and the disturbance force (local)."""
     thrust = p.thrust_coeff_n_s2 * _N_TO_LBF  # lbf per (rad/s)^2
     w('    <force name="rotor-thrust" frame="BODY">')
     w("      <!-- Eq. 1 U_1: the four rotors' thrust, along body -z, at the CG; the moments of")
@@ -173,10 +202,25 @@ def _forces(w: Callable[[str], None], p: AircraftParams, rotors: list[_Structura
     w("      <function> <sum>")
     for i, *_ in rotors:
         _omega2(w, i, thrust, "        ")
+    # [aero] along body z, in this force's direction -z: the negative of F_z
+    _aero_terms(w, p, "w", p.rotor_drag_z_n_s2_m, -1.0)
     w("      </sum> </function>")
     w('      <location unit="M"> <x>0</x> <y>0</y> <z>0</z> </location>')
     w("      <direction> <x>0</x> <y>0</y> <z>-1</z> </direction>")
     w("    </force>")
+    if p.rotor_drag_xy_n_s2_m or p.parasitic_drag_area_m2:
+        for rate, direction in (("u", _AXES_XYZ[0]), ("v", _AXES_XYZ[1])):
+            w(f'    <force name="aero-drag-{"xy"["uv".index(rate)]}" frame="BODY">')
+            terms: list[str] = []
+            _aero_terms(terms.append, p, rate, p.rotor_drag_xy_n_s2_m, 1.0)
+            one = p.rotor_drag_xy_n_s2_m == 0.0 or p.parasitic_drag_area_m2 == 0.0
+            w("      <function>" if one else "      <function> <sum>")  # JSBSim: a sum of 2+
+            for line in terms:
+                w(line)
+            w("      </function>" if one else "      </sum> </function>")
+            w('      <location unit="M"> <x>0</x> <y>0</y> <z>0</z> </location>')
+            w(f"      <direction> {direction} </direction>")
+            w("    </force>")
     # Translational drag, Eq. 3, on the air-relative velocity in the local (NED) frame, and
     # the disturbance force d(t) (newtons, NED).
     for axis, coeff, direction in zip(("north", "east", "down"), p.drag_coeff_n_s_m,

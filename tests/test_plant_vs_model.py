@@ -1,7 +1,8 @@
 """JSBSim against Eq. 9-10: same initial state, same rotor speeds, open loop, dt = 1 ms.
 
 The paper's model runs in its z-up frame; JSBSim in NED/FRD. Comparing them checks
-the aircraft file, the unit conversions and every sign of docs/frames.md at once.
+the aircraft file, the unit conversions and every sign of docs/frames.md at once. The
+plant flies the "paper" variant (Table 1 alone, no [aero]), which is what Eq. 9-10 state.
 """
 
 import math
@@ -12,10 +13,12 @@ import pytest
 from fosmc_link.control.frames import VehicleState, euler_frd_to_paper, frd_to_paper_body
 from fosmc_link.control.mixer import Mixer, hover_command
 from fosmc_link.control.model import QuadModel, rk4_step
+from sitl.aircraft import load_params
 from sitl.plant import InitialState, JsbsimQuad
 
 DT = 0.001
 MODEL = QuadModel.default()
+PAPER = load_params().with_overrides({"variant": "paper"})
 OMEGA_HOVER = hover_command(MODEL) * MODEL.omega_max_rad_s
 
 
@@ -33,7 +36,7 @@ def fly_both(initial: InitialState, omega: np.ndarray, duration_s: float,
     initial = InitialState(**{**{f: getattr(initial, f) for f in initial.__slots__},
                               "motor_cmd": cmd})
     n = round(duration_s / DT)
-    with JsbsimQuad(initial=initial) as plant:
+    with JsbsimQuad(PAPER, initial=initial) as plant:
         plant.set_wind(np.array(wind_ned_m_s))
         s0 = plant.state()
         vs = VehicleState.from_ned(0.0, s0.position_ned_m, s0.velocity_ned_m_s,

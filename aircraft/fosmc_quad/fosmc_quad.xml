@@ -96,6 +96,16 @@
         </sum> </function>
         <output>propulsion/rotor-omega-sum-rad_s</output>
       </fcs_function>
+      <fcs_function name="rotor-omega-total">
+        <description>sum Omega_i, the rotor drag's factor ([aero])</description>
+        <function> <sum>
+          <property>propulsion/rotor[0]/omega-rad_s</property>
+          <property>propulsion/rotor[1]/omega-rad_s</property>
+          <property>propulsion/rotor[2]/omega-rad_s</property>
+          <property>propulsion/rotor[3]/omega-rad_s</property>
+        </sum> </function>
+        <output>propulsion/rotor-omega-total-rad_s</output>
+      </fcs_function>
     </channel>
   </system>
   <external_reactions>
@@ -121,9 +131,27 @@
         <product> <value>7.036519919020939e-06</value>
           <property>propulsion/rotor[3]/omega-rad_s</property>
           <property>propulsion/rotor[3]/omega-rad_s</property> </product>
+        <product> <value>1.5897049678775688e-05</value>
+          <property>propulsion/rotor-omega-total-rad_s</property> <property>velocities/w-aero-fps</property> </product>
       </sum> </function>
       <location unit="M"> <x>0</x> <y>0</y> <z>0</z> </location>
       <direction> <x>0</x> <y>0</y> <z>-1</z> </direction>
+    </force>
+    <force name="aero-drag-x" frame="BODY">
+      <function>
+        <product> <value>-8.15409013695822e-06</value>
+          <property>propulsion/rotor-omega-total-rad_s</property> <property>velocities/u-aero-fps</property> </product>
+      </function>
+      <location unit="M"> <x>0</x> <y>0</y> <z>0</z> </location>
+      <direction> <x>1</x> <y>0</y> <z>0</z> </direction>
+    </force>
+    <force name="aero-drag-y" frame="BODY">
+      <function>
+        <product> <value>-8.15409013695822e-06</value>
+          <property>propulsion/rotor-omega-total-rad_s</property> <property>velocities/v-aero-fps</property> </product>
+      </function>
+      <location unit="M"> <x>0</x> <y>0</y> <z>0</z> </location>
+      <direction> <x>0</x> <y>1</y> <z>0</z> </direction>
     </force>
     <force name="drag-and-disturbance-north" frame="LOCAL">
       <function> <sum>
