@@ -17,6 +17,7 @@ from sitl.disturbances import Disturbance, make_disturbance
 from sitl.faults import Fault
 from sitl.impairment import ImpairmentConfig
 from sitl.plant import HomePosition, InitialState
+from sitl.turbulence import TURBULENCE_KINDS, TurbulenceSettings
 from sitl.vehicle import SimulatedVehicle
 
 Address = tuple[str, int]
@@ -102,7 +103,7 @@ class SimConfig:
     faults: tuple[Fault, ...] = ()
     disturbance: dict = field(default_factory=lambda: {"kind": "none"})
     wind_ned_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    turbulence: tuple[str, float, int] = ("none", 0.0, 0)
+    turbulence: TurbulenceSettings = TurbulenceSettings()
     seed: int = 0
     initial: InitialState = InitialState()
     home: HomePosition = HomePosition()
@@ -208,7 +209,6 @@ class SimConfig:
 ALLOWED_KEYS = {f.name for f in dataclasses.fields(SimConfig)} - {"params"}
 INITIAL_KEYS = {"position_ned_m", "velocity_ned_m_s", "euler_frd_rad", "body_rate_frd_rad_s",
                 "on_ground"}
-TURBULENCE_KINDS = ("none", "dryden", "tustin")
 
 
 def _table(d: dict, key: str, where: str, default: dict | None = None) -> dict:
@@ -225,16 +225,21 @@ def _faults(d: dict, where: str) -> tuple[Fault, ...]:
     return tuple(fault_from_dict(f, f"{where}: faults[{i}]") for i, f in enumerate(faults_raw))
 
 
-def _turbulence(d: dict, where: str) -> tuple[str, float, int]:
+def _turbulence(d: dict, where: str) -> TurbulenceSettings:
+    """{kind, wind_at_20ft_m_s, severity, altitude_m} (sitl.turbulence.TurbulenceSettings)."""
     turb = _table(d, "turbulence", where)
     tw = f"{where}: turbulence"
-    _check_keys(turb, {"kind", "wind_at_20ft_m_s", "severity"}, tw)
+    _check_keys(turb, {"kind", "wind_at_20ft_m_s", "severity", "altitude_m"}, tw)
     kind = str(turb.get("kind", "none"))
-    wind = _num(turb, "wind_at_20ft_m_s", tw, 0.0, low=0.0)
-    severity = _num(turb, "severity", tw, 3, low=0, integer=True)
     if kind not in TURBULENCE_KINDS:
-        raise ConfigError(f"{tw}: kind must be none, dryden or tustin, got {kind!r}")
-    return (kind, wind, severity)
+        raise ConfigError(f"{tw}: kind must be one of {TURBULENCE_KINDS}, got {kind!r}")
+    try:
+        return TurbulenceSettings(
+            kind, _num(turb, "wind_at_20ft_m_s", tw, 0.0, low=0.0),
+            _num(turb, "severity", tw, 3, low=0, integer=True),
+            _num(turb, "altitude_m", tw, TurbulenceSettings.altitude_m, low=0.0))
+    except ValueError as exc:
+        raise ConfigError(f"{tw}: {exc}") from None
 
 
 def _initial(ini: dict, iw: str) -> InitialState:

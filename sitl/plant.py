@@ -19,8 +19,9 @@ import numpy as np
 from sitl.aircraft import FT_M, AircraftParams, load_params
 from sitl.fdm import EXTRA_PROPERTIES, TRUTH_PROPERTIES, WRITTEN_PROPERTIES, load_fdm
 from sitl.state import PlantState, plant_state_from_values
+from sitl.turbulence import GustSource, jsbsim_properties
 
-TURBULENCE_TYPES = {"none": 0, "dryden": 3, "tustin": 4}
+_M_TO_FT = 1.0 / FT_M
 
 
 class PlantInputError(ValueError):
@@ -103,6 +104,9 @@ class JsbsimQuad:
             + [node(f"disturbance/moment-{a}-n_m") for a in ("roll", "pitch", "yaw")])
         self._truth_nodes = [node(p) for p in TRUTH_PROPERTIES]
         self._extra_nodes = [node(p) for p in EXTRA_PROPERTIES]
+        self._gust_nodes = tuple(node(f"atmosphere/gust-{a}-fps")
+                                 for a in ("north", "east", "down"))
+        self._gusts: GustSource | None = None
         for name in WRITTEN_PROPERTIES:
             node(name)  # JSBSim creates a misspelt property silently: fail here instead
         self._last_cmd: list[float] = [0.0] * 4
@@ -156,6 +160,8 @@ class JsbsimQuad:
             raise RuntimeError("JSBSim run_ic failed")
         self._steps = 0
         self._kinematics_cache: tuple[int, tuple[float, ...]] = (-1, ())
+        if self._gusts is not None:
+            self._gusts.restart()
         return self.state()
 
     # -- inputs ---------------------------------------------------------------
@@ -219,20 +225,33 @@ class JsbsimQuad:
         fdm["atmosphere/wind-east-fps"] = w[1] / FT_M
         fdm["atmosphere/wind-down-fps"] = w[2] / FT_M
 
+    def set_gusts(self, source: GustSource | None) -> None:
+        """Add `source`'s gusts to the mean wind, one value before each physics step (the
+        process's value at that step's start), from the next step on; None: no gusts. A
+        reset restarts the source."""
+        self._gusts = source
+        if source is None:
+            for n in self._gust_nodes:
+                n.set_double_value(0.0)
+
+    def _write_gust(self, gust: tuple[float, float, float]) -> None:
+        gn, ge, gd = self._gust_nodes
+        gn.set_double_value(gust[0] * _M_TO_FT)
+        ge.set_double_value(gust[1] * _M_TO_FT)
+        gd.set_double_value(gust[2] * _M_TO_FT)
+
     def set_turbulence(self, kind: str, wind_at_20ft_m_s: float = 0.0, severity: int = 3) -> None:
-        """JSBSim's own turbulence: 'none', 'dryden' (MIL-F-8785C) or 'tustin'.
+        """JSBSim's own turbulence: 'none', 'jsbsim-dryden' (MIL-F-8785C) or 'jsbsim-tustin',
+        whose gusts scale with the airspeed (none in hover; `set_gusts` is the wind-driven
+        kind).
 
         `severity` is JSBSim's probability-of-exceedance index (1..7)."""
-        if kind not in TURBULENCE_TYPES:
-            raise PlantInputError(f"turbulence kind must be one of {sorted(TURBULENCE_TYPES)}")
-        if not (math.isfinite(wind_at_20ft_m_s) and wind_at_20ft_m_s >= 0):
-            raise PlantInputError("wind_at_20ft_m_s must be a finite number >= 0")
-        if not (isinstance(severity, int) and 0 <= severity <= 7):
-            raise PlantInputError("severity must be an integer in 0..7")
-        fdm = self._fdm
-        fdm["atmosphere/turb-type"] = TURBULENCE_TYPES[kind]
-        fdm["atmosphere/turbulence/milspec/windspeed_at_20ft_AGL-fps"] = wind_at_20ft_m_s / FT_M
-        fdm["atmosphere/turbulence/milspec/severity"] = severity
+        try:
+            properties = jsbsim_properties(kind, wind_at_20ft_m_s, severity)
+        except ValueError as exc:
+            raise PlantInputError(str(exc)) from None
+        for name, value in properties.items():
+            self._fdm[name] = value
 
     # -- stepping -------------------------------------------------------------
     def step(self, motor_cmd: np.ndarray | list[float] | None = None) -> None:
@@ -241,6 +260,8 @@ class JsbsimQuad:
             self._apply(motor_cmd)
         if self._lag_alpha is not None:
             self._advance_lag()
+        if self._gusts is not None:
+            self._write_gust(self._gusts.take(1)[0])
         self._fdm.run()
         self._steps += 1
 
@@ -258,6 +279,9 @@ class JsbsimQuad:
         to be in [0, 1]): `step_checked` then `step(None)`s, in one call. The bridge's tick:
         the same physics, without a method call and its lookups per step."""
         self._hold(motor_cmd)
+        if self._gusts is not None:
+            self._run_gusty(disturbance)
+            return
         n0, n1, n2, n3, n4, n5 = self._disturbance_nodes
         run = self._fdm.run
         lagged = self._lag_alpha is not None
@@ -272,6 +296,18 @@ class JsbsimQuad:
             if lagged:
                 self._advance_lag()
             run()
+            self._steps += 1
+
+    def _run_gusty(self, disturbance: list[tuple[float, ...]]) -> None:
+        """`run_disturbed`'s steps with a gust written before each (a separate loop, so that
+        the windless path pays nothing for it)."""
+        gusts = self._gusts.take(len(disturbance))  # type: ignore[union-attr]
+        for values, gust in zip(disturbance, gusts, strict=True):
+            self.set_disturbance_floats(values)
+            if self._lag_alpha is not None:
+                self._advance_lag()
+            self._write_gust(gust)
+            self._fdm.run()
             self._steps += 1
 
     def step_checked(self, motor_cmd: list[float]) -> None:

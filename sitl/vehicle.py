@@ -1,4 +1,5 @@
-"""The simulated vehicle between two control ticks: plant, faults, disturbance, wind.
+"""The simulated vehicle between two control ticks: plant, faults, disturbance, wind and
+turbulence (sitl.turbulence's, added to the wind JSBSim sees at every physics step).
 
 The SITL bridge and the in-process runner both advance the vehicle through
 `SimulatedVehicle.run_tick`, so a flight over MAVLink and a flight in one process
@@ -25,6 +26,7 @@ from sitl.disturbances import Disturbance, NoDisturbance
 from sitl.faults import Fault, FaultInjector, applied_values
 from sitl.plant import HomePosition, InitialState, JsbsimQuad
 from sitl.state import PlantState, read_only_vector
+from sitl.turbulence import DrydenTurbulence, TurbulenceSettings
 
 _FLOAT32_X13 = struct.Struct("<13f")
 
@@ -75,7 +77,7 @@ class SimulatedVehicle:
         faults: Sequence[Fault] = (),
         disturbance: Disturbance | None = None,
         wind_ned_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0),
-        turbulence: tuple[str, float, int] = ("none", 0.0, 0),
+        turbulence: TurbulenceSettings | None = None,
         seed: int = 0,
         initial: InitialState = InitialState(),
         home: HomePosition = HomePosition(),
@@ -88,8 +90,15 @@ class SimulatedVehicle:
         self.disturbance = disturbance if disturbance is not None else NoDisturbance()
         self.plant.set_wind(np.asarray(wind_ned_m_s, dtype=float))
         self.plant.set_random_seed(seed)
-        kind, speed, severity = turbulence
-        self.plant.set_turbulence(kind, speed, severity)
+        self.turbulence = turbulence = turbulence or TurbulenceSettings()
+        if turbulence.kind == "dryden":  # the mean wind's, added at every physics step
+            self.plant.set_turbulence("none", 0.0, turbulence.severity)
+            self.plant.set_gusts(DrydenTurbulence(
+                wind_ned_m_s, turbulence.wind_at_20ft_m_s, turbulence.altitude_m,
+                physics_dt_s, seed))
+        else:  # JSBSim's own, or none
+            self.plant.set_turbulence(turbulence.kind, turbulence.wind_at_20ft_m_s,
+                                      turbulence.severity)
         # prepare_tick's (first physics step, six disturbance floats per step)
         self._prepared: tuple[int, list[tuple[float, ...]]] | None = None
 

@@ -103,7 +103,8 @@ class TrajectorySpec:
 @dataclass(frozen=True)
 class DisturbanceSpec:
     """sitl.disturbances' kinds (sinusoid, constant, gust), or a steady wind (NED, m/s),
-    or a wind with JSBSim turbulence; `params` as the kind takes them, defaults filled."""
+    or a wind with turbulence (sitl.turbulence's Dryden, or JSBSim's own); `params` as the
+    kind takes them, defaults filled."""
 
     kind: str = "none"
     params: dict[str, Any] = field(default_factory=dict)
@@ -231,9 +232,8 @@ class Mission:
         turbulence: dict[str, Any] = {}
         disturbance: dict[str, Any] = {"kind": "none"}
         if d.kind == "turbulence":
-            p = d.params
-            turbulence = {"kind": p["model"], "wind_at_20ft_m_s": p["wind_at_20ft_m_s"],
-                          "severity": p["severity"]}
+            turbulence = {("kind" if k == "model" else k): v for k, v in d.params.items()
+                          if k != "wind_ned_m_s"}
         elif d.kind not in ("none", "wind"):
             disturbance = d.to_dict()
         w = self.world
@@ -291,7 +291,9 @@ def mission_from_dict(data: dict[str, Any], path: str = "<dict>") -> Mission:
     trajectory = data["trajectory"]
     if not isinstance(trajectory, dict):
         raise MissionError(f"{path}: key 'trajectory' must be a table, got {trajectory!r}")
-    disturbance = check.disturbance(check.table(data, "disturbance", path), path, aircraft)
+    disturbance = check.disturbance(
+        check.table(data, "disturbance", path), path, aircraft,
+        world.terrain_below_home_m - (initial.position_ned_m or (0.0, 0.0, 0.0))[2])
     return Mission(
         name=name, description=str(description),
         duration_s=check.number(data["duration_s"], path, "duration_s", positive=True),

@@ -28,14 +28,21 @@ from sitl.disturbances import DISTURBANCE_KINDS as SITL_DISTURBANCE_KINDS
 from sitl.disturbances import make_disturbance
 from sitl.faults import Fault
 from sitl.impairment import ImpairmentConfig
+from sitl.turbulence import MAX_ALTITUDE_M, TURBULENCE_KINDS
 
 #: the mission's disturbance kinds: sitl.disturbances' and the two the bridge's JSBSim
 #: atmosphere makes (a steady wind, and a wind with turbulence)
 DISTURBANCE_KINDS = (*SITL_DISTURBANCE_KINDS, "wind", "turbulence")
 WIND_KEYS = {"wind_ned_m_s"}
-TURBULENCE_DEFAULTS = {"model": "dryden", "wind_ned_m_s": (0.0, 0.0, 0.0),
-                       "wind_at_20ft_m_s": 5.0, "severity": 3}
-TURBULENCE_MODELS = ("none", "dryden", "tustin")
+#: "dryden": sitl.turbulence's, carried by the mean wind; "jsbsim-*": JSBSim's own, which
+#: scale with the airspeed (nothing in hover)
+TURBULENCE_MODELS = TURBULENCE_KINDS
+#: the keys of a turbulence by model; wind_at_20ft_m_s defaults to the mean wind's
+#: horizontal speed, altitude_m to the start's height above the terrain
+TURBULENCE_KEYS = {"none": {"model", "wind_ned_m_s", "wind_at_20ft_m_s"},
+                   "dryden": {"model", "wind_ned_m_s", "wind_at_20ft_m_s", "altitude_m"},
+                   "jsbsim-dryden": {"model", "wind_ned_m_s", "wind_at_20ft_m_s", "severity"},
+                   "jsbsim-tustin": {"model", "wind_ned_m_s", "wind_at_20ft_m_s", "severity"}}
 
 
 class MissionError(ValueError):
@@ -209,33 +216,57 @@ def faults(v: Any, path: str) -> tuple[Fault, ...]:
     return tuple(out)
 
 
-def disturbance(d: dict[str, Any], path: str,
-                aircraft: AircraftParams) -> tuple[str, dict[str, Any]]:
-    """[disturbance]: its kind and parameters, defaults filled for wind and turbulence."""
+def _turbulence(params: dict[str, Any], path: str, height_m: float) -> dict[str, Any]:
+    """[disturbance] of kind "turbulence": its model's keys, defaults filled."""
+    model = params.setdefault("model", "dryden")
+    if model not in TURBULENCE_MODELS:
+        raise MissionError(f"{_key(path, 'disturbance.model')} must be one of "
+                           f"{TURBULENCE_MODELS}, got {model!r}")
+    allowed = TURBULENCE_KEYS[model]
+    unknown = sorted(set(params) - allowed)
+    if unknown:
+        raise MissionError(f"{_key(path, 'disturbance.' + unknown[0])} is unknown; a "
+                           f"{model!r} turbulence takes {sorted(allowed)}")
+    wind = vector(params.get("wind_ned_m_s", (0.0,) * 3), path, "disturbance.wind_ned_m_s", 3)
+    out: dict[str, Any] = {"model": model, "wind_ned_m_s": wind}
+    out["wind_at_20ft_m_s"] = number(params.get("wind_at_20ft_m_s", math.hypot(*wind[:2])),
+                                     path, "disturbance.wind_at_20ft_m_s", low=0.0)
+    if "severity" in allowed:
+        out["severity"] = number(params.get("severity", 3), path, "disturbance.severity",
+                                 low=0, integer=True)
+        if out["severity"] > 7:
+            raise MissionError(f"{_key(path, 'disturbance.severity')} must be <= 7")
+    if "altitude_m" in allowed:
+        out["altitude_m"] = number(params.get("altitude_m", max(height_m, 0.0)), path,
+                                   "disturbance.altitude_m", low=0.0)
+        if out["altitude_m"] > MAX_ALTITUDE_M:
+            raise MissionError(
+                f"{_key(path, 'disturbance.altitude_m')} must be <= {MAX_ALTITUDE_M:g} m "
+                f"(MIL-F-8785C's low-altitude model holds to 1000 ft), got "
+                f"{out['altitude_m']:g}" + ("" if "altitude_m" in params else
+                                            ": the start's height; set altitude_m"))
+    return out
+
+
+def disturbance(d: dict[str, Any], path: str, aircraft: AircraftParams,
+                height_m: float = 0.0) -> tuple[str, dict[str, Any]]:
+    """[disturbance]: its kind and parameters, defaults filled for wind and turbulence
+    (`height_m`: the start's height above the terrain, a turbulence's default altitude)."""
     params = {k: v for k, v in d.items() if k != "kind"}
     kind = d.get("kind", "none")
     if kind not in DISTURBANCE_KINDS:
         raise MissionError(f"{_key(path, 'disturbance.kind')} must be one of "
                            f"{DISTURBANCE_KINDS}, got {kind!r}")
     numbers_in(params, path, "disturbance")
-    if kind in ("wind", "turbulence"):
-        defaults = TURBULENCE_DEFAULTS if kind == "turbulence" else {"wind_ned_m_s": (0.0,) * 3}
-        unknown = sorted(set(params) - set(defaults))
+    if kind == "turbulence":
+        return kind, _turbulence(params, path, height_m)
+    if kind == "wind":
+        unknown = sorted(set(params) - WIND_KEYS)
         if unknown:
             raise MissionError(f"{_key(path, 'disturbance.' + unknown[0])} is unknown; a "
-                               f"{kind} takes {sorted(defaults)}")
-        params = {**defaults, **params}
-        params["wind_ned_m_s"] = vector(params["wind_ned_m_s"], path,
-                                        "disturbance.wind_ned_m_s", 3)
-        if kind == "turbulence":
-            if params["model"] not in TURBULENCE_MODELS:
-                raise MissionError(f"{_key(path, 'disturbance.model')} must be one of "
-                                   f"{TURBULENCE_MODELS}, got {params['model']!r}")
-            params["wind_at_20ft_m_s"] = number(params["wind_at_20ft_m_s"], path,
-                                                "disturbance.wind_at_20ft_m_s", low=0.0)
-            params["severity"] = number(params["severity"], path, "disturbance.severity",
-                                        low=0, integer=True)
-        return kind, params
+                               f"wind takes {sorted(WIND_KEYS)}")
+        return kind, {"wind_ned_m_s": vector(params.get("wind_ned_m_s", (0.0,) * 3), path,
+                                             "disturbance.wind_ned_m_s", 3)}
     try:  # the disturbance's own checks, on the truth's parameters
         make_disturbance(kind, aircraft, **params)
     except (TypeError, ValueError) as exc:
