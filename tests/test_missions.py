@@ -17,7 +17,7 @@ MISSIONS = sorted(shipped_missions())
 
 def test_the_shipped_missions_are_there():
     assert {"paper-example-1", "paper-example-2", "hover-motor-loss", "bias-drift",
-            "wind-turbulence", "comparison"} <= set(MISSIONS)
+            "wind-turbulence", "comparison", "wind-hover", "wind-helix"} <= set(MISSIONS)
 
 
 @pytest.mark.slow
@@ -78,6 +78,19 @@ BASE = {"name": "m", "duration_s": 5.0, "trajectory": {"kind": "hover"}}
     ({"disturbance": {"kind": "storm"}}, "disturbance.kind"),
     ({"expect": {"rms_error": 0.1}}, "expect.rms_error"),
     ({"initial": {"position_ned_m": [0.0, 0.0, 0.0]}}, "feet would start 0.050 m below the"),
+    ({"vehicle": {"variant": "table1"}}, "key 'vehicle': variant must be one of"),
+    ({"vehicle": {"variant": "paper", "rotor_drag_xy_n_s2_m": 1e-4}},
+     "variant 'paper' is Table 1 alone and takes no \\['rotor_drag_xy_n_s2_m'\\]"),
+    ({"disturbance": {"kind": "turbulence", "model": "tustin"}}, "disturbance.model"),
+    ({"disturbance": {"kind": "turbulence", "model": "dryden", "severity": 3}},
+     "key 'disturbance.severity' is unknown; a 'dryden' turbulence takes"),
+    ({"disturbance": {"kind": "turbulence", "model": "jsbsim-dryden", "altitude_m": 3}},
+     "key 'disturbance.altitude_m' is unknown"),
+    ({"disturbance": {"kind": "turbulence", "altitude_m": 400.0}},
+     "key 'disturbance.altitude_m' must be <= 304.8 m"),
+    ({"disturbance": {"kind": "turbulence", "model": "jsbsim-tustin", "severity": 8}},
+     "key 'disturbance.severity' must be <= 7"),
+    ({"disturbance": {"kind": "wind", "severity": 8}}, "key 'disturbance.severity' is unknown"),
 ])
 def test_bad_mission_names_the_file_and_key(change, message):
     with pytest.raises(MissionError, match=message) as info:
@@ -189,7 +202,8 @@ def test_with_changes_by_dotted_path():
                               "controller": {"kind": "pid"}, "sim.link.delay_s": 0.01,
                               "trajectory.duration_s": 30.0})
     assert changed.faults[0].rho == 0.3 and m.faults[0].rho == 0.7  # a new mission
-    assert changed.aircraft.mass_kg == 0.6 and changed.vehicle == {"mass_kg": 0.6}
+    assert changed.aircraft.mass_kg == 0.6
+    assert changed.vehicle == {"variant": "paper", "mass_kg": 0.6} and not changed.aircraft.has_aero
     assert changed.label() == ("pid", "default") and changed.controller.position is None
     assert changed.sim.link.delay_s == 0.01
     assert changed.trajectory.params == {"duration_s": 30.0}
@@ -229,10 +243,12 @@ def test_the_processes_get_the_resolved_spec():
     """sim.json and controller.json hold the checked spec, every default written out: the
     bridge's SimConfig is the one the spec describes."""
     from sitl.config import SimConfig
+    from sitl.turbulence import TurbulenceSettings
 
     m = load_mission("wind-turbulence")
     sim = SimConfig.from_dict(m.sim_config(sim_port=0, gcs_port=0, gcs_target=None))
-    assert sim.turbulence == ("dryden", 3.0, 3) and sim.wind_ned_m_s == (2.1, 2.1, 0.0)
+    assert sim.turbulence == TurbulenceSettings("dryden", 3.0, 3, 2.0)  # altitude: the start's
+    assert sim.wind_ned_m_s == (2.1, 2.1, 0.0)
     assert sim.initial.position_ned_m == (0.0, 0.0, -2.0) and not sim.initial.on_ground
     ground = mission_from_dict(BASE, "m.toml")  # the origin, nothing said: on the ground
     assert ground.sim_config(sim_port=0, gcs_port=0, gcs_target=None)["initial"][
