@@ -230,22 +230,12 @@ class JsbsimQuad:
         process's value at that step's start), from the next step on; None: no gusts. A
         reset restarts the source."""
         self._gusts = source
-        if source is None:
-            for n in self._gust_nodes:
-                n.set_double_value(0.0)
-
-    def _write_gust(self, gust: tuple[float, float, float]) -> None:
-        gn, ge, gd = self._gust_nodes
-        gn.set_double_value(gust[0] * _M_TO_FT)
-        ge.set_double_value(gust[1] * _M_TO_FT)
-        gd.set_double_value(gust[2] * _M_TO_FT)
+        for n in self._gust_nodes if source is None else ():
+            n.set_double_value(0.0)
 
     def set_turbulence(self, kind: str, wind_at_20ft_m_s: float = 0.0, severity: int = 3) -> None:
-        """JSBSim's own turbulence: 'none', 'jsbsim-dryden' (MIL-F-8785C) or 'jsbsim-tustin',
-        whose gusts scale with the airspeed (none in hover; `set_gusts` is the wind-driven
-        kind).
-
-        `severity` is JSBSim's probability-of-exceedance index (1..7)."""
+        """JSBSim's own turbulence ('none', 'jsbsim-dryden', 'jsbsim-tustin'; `severity`: its
+        index 1..7), whose gusts scale with the airspeed: none in hover (`set_gusts`)."""
         try:
             properties = jsbsim_properties(kind, wind_at_20ft_m_s, severity)
         except ValueError as exc:
@@ -261,7 +251,8 @@ class JsbsimQuad:
         if self._lag_alpha is not None:
             self._advance_lag()
         if self._gusts is not None:
-            self._write_gust(self._gusts.take(1)[0])
+            for node, gust in zip(self._gust_nodes, self._gusts.take(1)[0], strict=True):
+                node.set_double_value(gust * _M_TO_FT)
         self._fdm.run()
         self._steps += 1
 
@@ -299,15 +290,26 @@ class JsbsimQuad:
             self._steps += 1
 
     def _run_gusty(self, disturbance: list[tuple[float, ...]]) -> None:
-        """`run_disturbed`'s steps with a gust written before each (a separate loop, so that
-        the windless path pays nothing for it)."""
+        """`run_disturbed`'s steps with a gust (m/s, NED) written before each: a loop of its
+        own, so that the windless one pays nothing for it."""
         gusts = self._gusts.take(len(disturbance))  # type: ignore[union-attr]
-        for values, gust in zip(disturbance, gusts, strict=True):
-            self.set_disturbance_floats(values)
-            if self._lag_alpha is not None:
+        n0, n1, n2, n3, n4, n5 = self._disturbance_nodes
+        g0, g1, g2 = self._gust_nodes
+        run, k = self._fdm.run, _M_TO_FT
+        lagged = self._lag_alpha is not None
+        for (fn, fe, fd, mr, mp, my), (gn, ge, gd) in zip(disturbance, gusts, strict=True):
+            n0.set_double_value(fn)
+            n1.set_double_value(fe)
+            n2.set_double_value(fd)
+            n3.set_double_value(mr)
+            n4.set_double_value(mp)
+            n5.set_double_value(my)
+            g0.set_double_value(gn * k)
+            g1.set_double_value(ge * k)
+            g2.set_double_value(gd * k)
+            if lagged:
                 self._advance_lag()
-            self._write_gust(gust)
-            self._fdm.run()
+            run()
             self._steps += 1
 
     def step_checked(self, motor_cmd: list[float]) -> None:

@@ -209,8 +209,12 @@ class DrydenTurbulence:
     def take(self, n: int) -> list[tuple[float, float, float]]:
         """The gusts (north, east, down, m/s) of the next `n` physics steps."""
         while len(self._buffer) - self._next < n:
-            block = (self.components(_BLOCK) @ self.axes_ned).tolist()
-            self._buffer = self._buffer[self._next:] + [tuple(row) for row in block]
+            u, v, w = self.components(_BLOCK).T
+            (cu, su, _), _, _ = self.axes_ned
+            # elementwise, not a matrix product: BLAS's threads would spin on the plant's core
+            block = zip((u * cu - v * su).tolist(), (u * su + v * cu).tolist(), w.tolist(),
+                        strict=True)
+            self._buffer = self._buffer[self._next:] + list(block)
             self._next = 0
         start = self._next
         self._next += n
