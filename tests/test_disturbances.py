@@ -18,6 +18,8 @@ from sitl.plant import InitialState, JsbsimQuad
 
 P = load_params()
 MASS = P.mass_kg
+#: Table 1 alone: no rotor drag to damp the motion a disturbance starts
+PAPER = P.with_overrides({"variant": "paper"})
 IX, IY, IZ = P.inertia_kg_m2
 
 
@@ -117,7 +119,7 @@ def test_constant_disturbance_on_the_plant_gives_d_z():
     # and the sinusoid's force is m*d in the same mapping
     s = PaperSinusoid(P, channels=("z",)).evaluate(10.0)
     assert s.force_ned_n[2] == pytest.approx(-MASS * s.paper_accel[2], rel=1e-12)
-    with JsbsimQuad(initial=InitialState(position_ned_m=(0, 0, -10))) as plant:
+    with JsbsimQuad(PAPER, initial=InitialState(position_ned_m=(0, 0, -10))) as plant:
         t, vz = [], []
         for _ in range(200):
             sample = dist.evaluate(plant.t_s)
@@ -133,7 +135,7 @@ def test_constant_disturbance_on_the_plant_gives_d_z():
 def test_roll_moment_on_the_plant_matches_d_phi():
     dist = ConstantDisturbance(P, moment_frd_n_m=(2e-3, 0.0, 0.0))
     d_phi = dist.evaluate(0.0).paper_accel[3]
-    with JsbsimQuad(initial=InitialState(position_ned_m=(0, 0, -10))) as plant:
+    with JsbsimQuad(PAPER, initial=InitialState(position_ned_m=(0, 0, -10))) as plant:
         sample = dist.evaluate(0.0)
         plant.set_disturbance(sample.force_ned_n, sample.moment_frd_n_m)
         rates = []

@@ -276,7 +276,9 @@ def fly(params, fault, n_steps):
 
 
 def test_u1_loss_sinks_the_vehicle_at_0_3_g():
-    states = fly(P, Fault("U1", "loss_of_effectiveness", 0.0, rho=0.7), 200)
+    # Table 1 alone: the [aero] rotor drag would damp the sink (k_z)
+    states = fly(P.with_overrides({"variant": "paper"}),
+                 Fault("U1", "loss_of_effectiveness", 0.0, rho=0.7), 200)
     t = np.array([s.t_s for s in states])
     vd = np.array([s.velocity_ned_m_s[2] for s in states])
     slope = np.polyfit(t[5:], vd[5:], 1)[0]  # skip JSBSim's first-step delay

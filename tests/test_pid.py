@@ -25,8 +25,10 @@ AT_2M = InitialState(position_ned_m=(0.0, 0.0, -2.0))
 
 
 def sim(duration_s: float, initial: InitialState = AT_2M, **kw) -> SimConfig:
-    # ground 100 m below the origin, as in the paper's flights (which start at z = 0)
-    return SimConfig(duration_s=duration_s, initial=initial, terrain_below_home_m=100.0, **kw)
+    # ground 100 m below the origin, as in the paper's flights (which start at z = 0), and
+    # the paper's vehicle (Table 1 alone), whose README figures these bounds quote
+    return SimConfig(duration_s=duration_s, initial=initial, terrain_below_home_m=100.0,
+                     vehicle={"variant": "paper"}, **kw)
 
 
 def fly_to(position_m, yaw_rad: float = 0.0, duration_s: float = 4.0):
