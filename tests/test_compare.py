@@ -104,3 +104,26 @@ def test_verdict_words(summary, word):
     got, reasons = verdict(summary)
     assert got == word and reasons == summary["failures"]
     assert verdict_line("c", summary).startswith(f"c  {word}")
+
+
+@pytest.mark.slow
+def test_the_fault_estimate_band_is_the_missions_own():
+    """fault_estimate_rel_error is the band f_hat_1 must reach, not a fixed 10 %."""
+    from fosmc_link.experiment.evaluate import evaluate
+    from fosmc_link.experiment.flight import fly_in_process
+    from fosmc_link.experiment.spec import prepare_mission
+
+    base = prepare_mission("paper-example-2", duration_s=13.0)
+    flight = fly_in_process(base)
+    firsts = {}
+    for band in (0.1, 0.5, 1e-6):
+        m = base.with_changes({"expect.fault_estimate_rel_error": band,
+                               "expect.fault_estimate_within_s": 2.5})
+        metrics, failures = evaluate(flight, m)
+        assert metrics["fault_estimate_band"] == band
+        firsts[band] = metrics["fault_estimate_first_within_s"]
+        broken = [f for f in failures if f.startswith("f_hat_1")]
+        assert bool(broken) == (firsts[band] is None or firsts[band] > 2.5), (band, failures)
+    assert firsts[0.5] is not None and firsts[0.1] is not None
+    assert firsts[0.5] < firsts[0.1]  # a wider band is reached sooner
+    assert firsts[1e-6] is None or firsts[1e-6] > firsts[0.1]

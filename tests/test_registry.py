@@ -14,6 +14,7 @@ from fosmc_link.control.registry import (
     build_controller,
     controller_label,
     controller_settings,
+    estimate_description,
 )
 from fosmc_link.control.smc import PRESETS as SMC_PRESETS
 from fosmc_link.control.smc import SMC_ETA
@@ -64,15 +65,22 @@ def test_smc_is_the_classic_eta_sign_s_law():
     ({"kind": "fosmc", "gains": {"z.l_fault": 0.0}}, False),
     ({"kind": "smc"}, False),
     ({"kind": "smc", "preset": "linear-reaching"}, False),
-    ({"kind": "smc", "gains": {"z.l_fault": 10.0}}, True),  # the gains decide, not the name
+    ({"kind": "smc", "gains": {"z.l_fault": 10.0}}, False),  # still held at its bound 0
+    ({"kind": "smc", "gains": {"z.l_fault": 10.0, "z.estimate_limit": [5.0, 0.0]}},
+     True),  # the gains decide, not the name
     ({"kind": "pid"}, False),
     ({"kind": "pd"}, False),
 ])
 def test_whether_a_controller_estimates_the_thrust_fault(spec, estimates):
     settings = controller_settings(spec)
     assert settings.estimates_thrust_fault is estimates
-    entry = CONTROLLERS[settings.kind]
-    assert entry.estimates_thrust_fault(settings.gains) is estimates
+    described = estimate_description(settings)  # the one statement the figures read too
+    assert (described is not None and described["fault_hat"][0]["enabled"]) is estimates
+
+
+def test_an_f1_estimate_bounded_at_zero_is_off():
+    settings = controller_settings({"kind": "fosmc", "gains": {"z.estimate_limit": [0.0, 5.0]}})
+    assert settings.estimates_thrust_fault is False
 
 
 def test_settings_check_without_building():

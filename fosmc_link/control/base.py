@@ -122,11 +122,6 @@ class SpecError(ValueError):
     pass
 
 
-def no_thrust_fault_estimate(gains: Any) -> bool:
-    """A controller kind without a fault estimate: its f_hat_1 is always zero."""
-    return False
-
-
 def replace_dataclass(obj: Any, overrides: dict[str, Any], where: str) -> Any:
     """`obj` with the fields `overrides` names replaced (lists become tuples); its own
     checks (__post_init__) run on the result."""
@@ -157,11 +152,9 @@ class ControllerKind:
     position: bool = True
     #: logs name it "kind:preset" (several presets) rather than "kind"
     preset_in_name: bool = False
-    #: (gains flown) -> whether the controller estimates the thrust channel's fault f_1
-    #: (its f_hat_1 in the logs); a fault-estimate expectation does not apply to one that
-    #: does not (experiment/evaluate.py)
-    estimates_thrust_fault: Callable[[Any], bool] = no_thrust_fault_estimate
-    #: (gains, model) -> what its adaptive estimates are (fosmc.estimates); None: it has none
+    #: (gains, model) -> what its adaptive estimates are (fosmc.estimates): which adapt, and
+    #: their bounds; None: it has none. The figures mark them from it, and a fault-estimate
+    #: expectation does not apply to a controller whose f_hat_1 is off (experiment/evaluate.py)
     estimates: Callable[[Any, Any], dict[str, Any]] | None = None
 
     @property

@@ -54,9 +54,12 @@ class ControllerSettings:
 
     @property
     def estimates_thrust_fault(self) -> bool:
-        """Whether these gains estimate the thrust channel's fault f_1 (the kind's
-        capability, ControllerKind.estimates_thrust_fault)."""
-        return CONTROLLERS[self.kind].estimates_thrust_fault(self.gains)
+        """Whether these gains estimate the thrust channel's fault f_1: the kind describes
+        its estimates (ControllerKind.estimates) and f_hat_1 is among those that adapt."""
+        describe = CONTROLLERS[self.kind].estimates
+        if describe is None:
+            return False
+        return bool(describe(self.gains, model_from_spec(self.model))["fault_hat"][0]["enabled"])
 
 
 def model_from_spec(overrides: dict[str, Any] | None) -> QuadModel:

@@ -20,7 +20,7 @@ import math
 from dataclasses import replace
 
 from fosmc_link.control.base import ControllerKind
-from fosmc_link.control.fosmc import build_fosmc, fosmc_gains, thrust_fault_estimated
+from fosmc_link.control.fosmc import build_fosmc, fosmc_gains
 from fosmc_link.control.fosmc.estimates import describe_estimates
 from fosmc_link.control.fosmc.law import CHANNELS, TUNED, FosmcGains
 
@@ -51,5 +51,4 @@ PRESETS: dict[str, FosmcGains] = {
 
 # estimates: its controller is a FosmcController with every estimate off; say so
 ENTRY = ControllerKind(PRESETS, build_fosmc, fosmc_gains, preset_in_name=True,
-                       estimates_thrust_fault=thrust_fault_estimated,
                        estimates=describe_estimates)

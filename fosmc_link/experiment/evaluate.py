@@ -67,10 +67,11 @@ def evaluate(result: FlightResult, mission: Mission) -> tuple[dict[str, Any], li
     if onsets:
         metrics.update(fault_estimate_figures(
             result, onsets[0], true_mass_kg=mission.truth().mass_kg,
-            believed_mass_kg=mission.believed().mass_kg))
+            believed_mass_kg=mission.believed().mass_kg,
+            rel=e.get("fault_estimate_rel_error", 0.1)))
         if "fault_estimate_rel_error" in e \
                 and "fault_estimate_rel_error" not in not_applicable(mission):
-            within = metrics["fault_estimate_first_within_10pct_s"]
+            within = metrics["fault_estimate_first_within_s"]
             limit = e.get("fault_estimate_within_s", math.inf)
             if within is None or within > limit:
                 failures.append(f"f_hat_1 not within {e['fault_estimate_rel_error']:.0%} of the "
@@ -80,7 +81,8 @@ def evaluate(result: FlightResult, mission: Mission) -> tuple[dict[str, Any], li
 
 def fault_estimate_figures(result: FlightResult, onset_s: float, *, true_mass_kg: float,
                            believed_mass_kg: float, rel: float = 0.1) -> dict[str, Any]:
-    """How fast f_hat_1 reaches the injected f_1, and the lumped thrust-channel estimate.
+    """How fast f_hat_1 comes within `rel` (the mission's fault_estimate_rel_error, 10 %
+    unless it says) of the injected f_1, and the lumped thrust-channel estimate.
 
     f_1 and d_z both enter z'' as accelerations and both estimates integrate s_z, so
     only f_1/m + d_z is observable from z (docs/controller.md). We report both."""
@@ -92,7 +94,8 @@ def fault_estimate_figures(result: FlightResult, onset_s: float, *, true_mass_kg
     lumped_true = result.fault_true[w, 0] / true_mass_kg + result.dist_true[w, 2]
     lumped_hat = result.fault_hat[w, 0] / believed_mass_kg + result.dist_hat[w, 0]
     return {
-        "fault_estimate_first_within_10pct_s": first,
+        "fault_estimate_band": rel,
+        "fault_estimate_first_within_s": first,
         "fault_estimate_rel_error_final": float(abs(f_hat[-1] - f_true[-1]) / abs(f_true[-1]))
         if len(f_true) and abs(f_true[-1]) > 1e-9 else None,
         "lumped_z_estimate_rms_error_m_s2": float(np.sqrt(np.mean(

@@ -32,16 +32,10 @@ def fosmc_gains(base: FosmcGains, overrides: dict[str, Any], where: str) -> Fosm
     return gains
 
 
-def thrust_fault_estimated(gains: FosmcGains) -> bool:
-    """Whether f_hat_1 moves: its rate gain l_11 (the z channel's l_fault) is > 0."""
-    return gains.z.l_fault > 0
-
-
 def build_fosmc(model: QuadModel, gains: FosmcGains, position: PositionGains, dt_s: float,
                  name: str) -> Controller:
     return FosmcController(model, gains, dt_s, position, name=name)
 
 
 ENTRY = ControllerKind({"tuned": PRESETS["tuned"], **PRESETS}, build_fosmc, fosmc_gains,
-                       preset_in_name=True, estimates_thrust_fault=thrust_fault_estimated,
-                       estimates=describe_estimates)
+                       preset_in_name=True, estimates=describe_estimates)
