@@ -350,15 +350,23 @@ def _fly_both(mission, tmp_path):
                          {})  # the logs alone, without the flight's own record
     assert vehicle_loss(rebuilt, mission) == udp.summary["vehicle_lost"]
     assert udp.flight.t_s[-1] == udp.summary["vehicle_lost"]["t_s"]  # ended on that tick
-    return udp.summary["vehicle_lost"]
+    return udp.summary["vehicle_lost"], udp.flight
+
+
+def _tilt_deg(flight):
+    roll, pitch = flight.euler_rad[:, 0], flight.euler_rad[:, 1]
+    return np.degrees(np.arccos(np.clip(np.cos(roll) * np.cos(pitch), -1.0, 1.0)))
 
 
 @pytest.mark.slow
 def test_a_dead_motor_in_hover_spins_and_flies_away(tmp_path):
-    lost = _fly_both(mission_from_dict(DEAD_MOTOR, "dead-motor.toml"), tmp_path)
+    lost, flight = _fly_both(mission_from_dict(DEAD_MOTOR, "dead-motor.toml"), tmp_path)
     # the motor dies at 1 s; the error passes 2 m, and 2 s later it is a flyaway
     assert lost["reason"] == "flyaway" and 3.0 < lost["t_s"] < 5.0
-    assert lost["t_s"] == pytest.approx(4.404, abs=1e-9)
+    t, err = flight.t_s, flight.position_error_m
+    window = t >= lost["t_s"] - 2.0  # beyond 2 m for the 2 s that ended on the loss's tick
+    assert np.all(err[window] > 2.0)
+    assert np.max(err[t < 1.0]) < 0.01  # held before the motor died
 
 
 @pytest.mark.slow
@@ -373,16 +381,26 @@ def test_every_controller_loses_the_vehicle_to_a_dead_motor(controller, tmp_path
 
 @pytest.mark.slow
 def test_a_tumble_is_a_flip(tmp_path):
-    lost = _fly_both(tumbling(), tmp_path)
-    assert lost["reason"] == "flip" and lost["t_s"] == pytest.approx(2.936, abs=1e-9)
+    lost, flight = _fly_both(tumbling(), tmp_path)
+    assert lost["reason"] == "flip"
+    tilt = _tilt_deg(flight)
+    over = flight.t_s[tilt > 90.0]
+    assert tilt[-1] > 90.0 and len(over) > 0  # upside down on the loss's tick
+    # 0.2 s upside down, counted in ticks of 4 ms, within the last half second
+    recent = np.sum(tilt[flight.t_s > lost["t_s"] - 0.5] > 90.0) * 0.004
+    assert 0.2 - 1e-9 <= recent + 0.004 and lost["t_s"] - over[0] >= 0.2 - 0.004
 
 
 @pytest.mark.slow
 def test_a_fall_is_a_crash(tmp_path):
-    lost = _fly_both(mission_from_dict(MOTORS_OFF, "motors-off.toml"), tmp_path)
-    # 1.9 m of free fall from 1 s takes 0.62 s, at 6.1 m/s
-    assert lost["reason"] == "crash" and lost["t_s"] == pytest.approx(1.624, abs=1e-9)
-    assert lost["detail"].startswith("hit the ground descending at 6.1")
+    lost, flight = _fly_both(mission_from_dict(MOTORS_OFF, "motors-off.toml"), tmp_path)
+    # the feet (5 cm below the CG at 2 m) come within the 5 cm contact margin after 1.9 m
+    # of free fall from 1 s: sqrt(2 h / g) later
+    fall_s = math.sqrt(2 * 1.9 / 9.81)
+    assert lost["reason"] == "crash"
+    assert lost["t_s"] == pytest.approx(1.0 + fall_s, abs=0.005)  # a tick's rounding
+    assert lost["detail"].startswith(f"hit the ground descending at {9.81 * fall_s:.1f}")
+    assert flight.position_m[-1, 2] < 0.1 and -flight.velocity_m_s[-1, 2] > 1.5
 
 
 @pytest.mark.slow
