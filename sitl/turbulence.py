@@ -40,8 +40,6 @@ from dataclasses import dataclass
 from typing import NamedTuple, Protocol
 
 import numpy as np
-from scipy.linalg import expm, solve_continuous_lyapunov
-from scipy.signal import lfilter
 
 FT_M = 0.3048
 #: MIL-F-8785C's low-altitude model holds from 10 ft to 1000 ft
@@ -137,6 +135,9 @@ def autocorrelation(component: int, sigma_m_s: float, time_constant_s: float,
 def _chain(component: int, sigma: float, t_s: float, dt_s: float):  # noqa: ANN202
     """(a, the two noise factors, c1, c2, the stationary factor) of one component's Jordan
     chain sampled at dt_s: x2 <- a x2 + e2, x1 <- a x1 + a dt x2 + e1, y = c1 x1 + c2 x2."""
+    # scipy only when turbulence is flown: importing scipy.signal costs every start-up a second
+    from scipy.linalg import expm, solve_continuous_lyapunov
+
     lam = 1.0 / t_s
     a_c = np.array([[-lam, 1.0], [0.0, -lam]])
     bb = np.array([[0.0, 0.0], [0.0, 1.0]])
@@ -179,6 +180,9 @@ class DrydenTurbulence:
         self._noise = np.array([c[1] for c in chains])  # (3, 2, 2)
         self._c = np.array([[c[2], c[3]] for c in chains])  # (3, 2)
         self._stationary = np.array([c[4] for c in chains])
+        from scipy.signal import lfilter  # as in _chain: only a flight with turbulence pays
+
+        self._lfilter = lfilter
         self.restart()
 
     def restart(self) -> None:
@@ -195,6 +199,7 @@ class DrydenTurbulence:
         e = np.einsum("cij,ncj->cin", self._noise, z)  # (3, 2, n): e1, e2 per component
         out = np.empty((3, n))
         dt = self.dt_s
+        lfilter = self._lfilter
         for c in range(3):
             a = self._a[c]
             x1_0, x2_0 = self._x[c]

@@ -85,14 +85,15 @@ def test_the_benchmarks_need_no_test_extras():
 
 def test_an_in_process_flight_never_loads_mavlink():
     """The in-process runner composes the controller and the simulator without the link,
-    and a flight without figures never imports matplotlib (a second of start-up)."""
+    and a flight without figures never imports matplotlib, nor one without turbulence scipy,
+    nor any flight pandas (each a second of start-up)."""
     code = ("import sys\n"
             "from fosmc_link.experiment.flight import fly_in_process\n"
             "from fosmc_link.experiment.spec import prepare_mission\n"
             "fly_in_process(prepare_mission('paper-example-2', duration_s=0.1))\n"
             "print(sorted(m for m in sys.modules if m.startswith(('pymavlink', "
             "'fosmc_link.transport', 'fosmc_link.offboard', 'fosmc_link.protocol.mavlink', "
-            "'matplotlib'))))\n")
+            "'matplotlib', 'scipy', 'pandas'))))\n")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=120, cwd=ROOT)
     assert proc.returncode == 0, proc.stderr
