@@ -1,8 +1,9 @@
-"""Command line: `fosmc-link run | compare | report | missions | control | hover-check`.
+"""Command line: `fosmc-link run | compare | campaign | report | missions | control | hover-check`.
 
     fosmc-link run                       # the built-in default: the paper's Example 2
     fosmc-link run missions/hover-motor-loss.toml --out runs/hover
     fosmc-link compare missions/comparison.toml --controllers fosmc:tuned,smc,pid,pd
+    fosmc-link campaign campaigns/fault-envelope.toml --workers 2 --out runs/envelope
     fosmc-link report runs/hover         # summary.json and the figures again, from the logs
     fosmc-link missions                  # the shipped missions, with their descriptions
     fosmc-link control --config controller.json --bridge 127.0.0.1:14560
@@ -56,15 +57,6 @@ class Progress:
     def done(self) -> None:
         if self.enabled:
             print(file=sys.stderr)
-
-
-def parse_controller(text: str) -> dict[str, Any]:
-    """'fosmc:tuned' -> {"kind": "fosmc", "preset": "tuned"}; 'smc', 'pid' -> their kind."""
-    kind, _, preset = text.strip().partition(":")
-    spec: dict[str, Any] = {"kind": kind}
-    if preset:
-        spec["preset"] = preset
-    return spec
 
 
 def _print_summary(s: dict[str, Any], out: Path) -> None:
@@ -155,6 +147,7 @@ def _compare(args: argparse.Namespace) -> int:
         MissionError,
         load_mission,
         mission_notes,
+        parse_controller,
     )
     from fosmc_link.experiment.verdict import PASS, verdict, verdict_line
 
@@ -225,6 +218,31 @@ def _compare(args: argparse.Namespace) -> int:
     return EXIT_FAILED if failed else EXIT_OK
 
 
+def _campaign(args: argparse.Namespace) -> int:
+    from fosmc_link.experiment.campaign import run_campaign
+    from fosmc_link.experiment.campaign_spec import CampaignError, load_campaign
+
+    try:
+        campaign = load_campaign(args.campaign, args.transport)
+        out = args.out or Path("runs") / f"{campaign.name}-campaign"
+        print(f"campaign {campaign.name}: {len(campaign)} flights over "
+              f"{', '.join(campaign.axes)} ({campaign.transport}); table: {out}",
+              file=sys.stderr)
+        r = run_campaign(campaign, out, scheduler=args.scheduler, workers=args.workers,
+                         keep_logs=args.keep_logs, progress=not args.quiet)
+    except CampaignError as exc:
+        print(f"fosmc-link: {exc}", file=sys.stderr)
+        return EXIT_MISSION
+    except KeyboardInterrupt:
+        print("fosmc-link: interrupted; the finished flights are kept: run the same command "
+              "again to fly the rest", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    print(f"{r.flights} flights ({r.flown} flown now): {r.passed} passed, {r.lost} vehicles "
+          f"lost, {r.errors} errors")
+    print(f"table: {r.table}")
+    return EXIT_FLIGHT if r.errors else EXIT_OK
+
+
 def _missions(args: argparse.Namespace) -> int:
     from fosmc_link.experiment.spec import MissionError, describe, shipped_missions
 
@@ -272,6 +290,21 @@ def main(argv: list[str] | None = None) -> int:
     cmp_.add_argument("--no-figures", action="store_true")
     cmp_.add_argument("--quiet", action="store_true")
     cmp_.set_defaults(func=_compare)
+    cam = sub.add_parser("campaign", allow_abbrev=False,
+                         help="fly a campaign (a mission over axes of its keys) on Dask")
+    cam.add_argument("campaign", type=Path, help="campaign file (TOML)")
+    cam.add_argument("--scheduler", help="a Dask scheduler, tcp://HOST:8786 (default: a "
+                     "LocalCluster on this machine)")
+    cam.add_argument("--workers", type=int, help="LocalCluster workers (default: one per "
+                     "core; 0 flies here, one after another, without Dask)")
+    cam.add_argument("--out", type=Path, help="folder of the table (default "
+                     "runs/<name>-campaign); a rerun into it flies only the missing rows")
+    cam.add_argument("--keep-logs", action="store_true", help="keep each flight's run "
+                     "folder under OUT/runs (default: its metrics only)")
+    cam.add_argument("--transport", choices=["in-process", "mavlink"],
+                     help="overrides the campaign's transport (default in-process)")
+    cam.add_argument("--quiet", action="store_true", help="no progress bar")
+    cam.set_defaults(func=_campaign)
     rep = sub.add_parser("report", allow_abbrev=False,
                          help="write a run folder's summary.json and figures again from its "
                          "files (mission.toml, the logs, flight.json)")

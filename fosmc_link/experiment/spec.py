@@ -364,6 +364,12 @@ def prepare_mission(mission: str | Path | Mission, **changes: Any) -> Mission:
     return m.with_changes(changes) if changes else m
 
 
+def parse_controller(text: str) -> dict[str, Any]:
+    """'fosmc:tuned' -> {"kind": "fosmc", "preset": "tuned"}; 'smc', 'pid' -> their kind."""
+    kind, _, preset = text.strip().partition(":")
+    return {"kind": kind, "preset": preset} if preset else {"kind": kind}
+
+
 def shipped_missions() -> dict[str, Path]:
     """Missions installed with the package (the repo's missions/ folder, `fosmc_missions`)."""
     root = Path(str(resources.files("fosmc_missions")))

@@ -1,0 +1,151 @@
+"""Fly a campaign on Dask (the Python API behind `fosmc-link campaign`).
+
+    from fosmc_link.experiment.campaign import run_campaign
+    from fosmc_link.experiment.campaign_spec import load_campaign
+    result = run_campaign(load_campaign("campaigns/fault-envelope.toml"), "runs/envelope")
+    result.table   # DIR/results.parquet: one row per flight, sorted by index
+
+The engine is `distributed`: a LocalCluster by default (one worker process per core, one
+thread each), or the scheduler at `scheduler` ("tcp://host:8786"); `workers=0` flies every
+flight here, one after another, without Dask. Each finished flight is written as one
+Parquet part at once, so a rerun into the same folder flies only the missing rows.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from fosmc_link.experiment.campaign_flight import fly_plan
+from fosmc_link.experiment.campaign_spec import Campaign, FlightPlan
+from fosmc_link.experiment.campaign_table import finished_rows, merge, write_part
+
+
+@dataclass
+class CampaignResult:
+    table: Path
+    flights: int  # rows in the table
+    flown: int  # flown by this run (the rest were in the folder already)
+    errors: int  # rows whose flight raised
+    lost: int  # rows whose vehicle was lost
+    passed: int
+
+
+def local_workers(campaign: Campaign, requested: int | None) -> int:
+    """A LocalCluster's worker count: one per core, and at most one MAVLink flight (two
+    processes of its own) per two cores."""
+    cores = os.cpu_count() or 1
+    limit = max(1, cores // 2) if any(p.transport == "mavlink" for p in campaign.plans) \
+        else cores
+    return min(requested or limit, limit)
+
+
+class _Bar:
+    """Counts, errors, lost vehicles and an ETA on stderr (tqdm); silent when disabled."""
+
+    def __init__(self, total: int, name: str, enabled: bool) -> None:
+        self.errors = self.lost = 0
+        self.bar = None
+        if enabled:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, desc=name, unit="flight", file=sys.stderr,
+                            dynamic_ncols=True)
+
+    def update(self, row: dict[str, Any]) -> None:
+        self.errors += row.get("error") is not None
+        self.lost += row.get("vehicle_lost_reason") is not None
+        if self.bar is not None:
+            self.bar.set_postfix(errors=self.errors, lost=self.lost, refresh=False)
+            self.bar.update(1)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _error_row(plan: FlightPlan, exc: BaseException) -> dict[str, Any]:
+    """A flight whose worker failed (not the flight: fly_plan catches those)."""
+    return {"index": plan.index, "flight_id": plan.flight_id, **plan.values,
+            "passed": False, "error": f"{type(exc).__name__}: {exc}"}
+
+
+def _fly_serial(plans: list[FlightPlan], keep: str | None,
+                done: Callable[[dict[str, Any]], None]) -> None:
+    for plan in plans:
+        done(fly_plan(plan, keep))
+
+
+def _fly_dask(plans: list[FlightPlan], keep: str | None, done: Callable[[dict[str, Any]], None],
+              client: Any) -> None:
+    from distributed import as_completed
+
+    futures = {client.submit(fly_plan, plan, keep, key=f"flight-{plan.index:06d}-"
+                             f"{plan.flight_id}", pure=False): plan for plan in plans}
+    for future in as_completed(futures):
+        plan = futures.pop(future)
+        try:
+            row = future.result()
+        except Exception as exc:  # noqa: BLE001 - a lost worker is that flight's error
+            row = _error_row(plan, exc)
+        future.release()
+        done(row)
+
+
+def _client(campaign: Campaign, scheduler: str | None, workers: int | None) -> Any:
+    from distributed import Client, LocalCluster
+
+    if scheduler:
+        return Client(scheduler, timeout="30s"), None
+    cluster = LocalCluster(n_workers=local_workers(campaign, workers), threads_per_worker=1,
+                           processes=True, dashboard_address=None, host="127.0.0.1")
+    return Client(cluster), cluster
+
+
+def run_campaign(campaign: Campaign, out_dir: Path | str, *, scheduler: str | None = None,
+                 workers: int | None = None, keep_logs: bool = False,
+                 progress: bool = False) -> CampaignResult:
+    """Fly every flight not yet in `out_dir` and write out_dir/results.parquet."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    have = finished_rows(out, campaign)  # refuses another campaign's folder before flying
+    (out / "campaign.json").write_text(json.dumps(
+        {"name": campaign.name, "source": campaign.source, "flights": len(campaign),
+         "transport": campaign.transport, "axes": list(campaign.axes)}, indent=2))
+    todo = [p for p in campaign.plans if p.index not in have]
+    keep = str(out / "runs") if keep_logs else None
+    axis_keys = list(campaign.axes)
+    bar = _Bar(len(todo), campaign.name, progress)
+    flown: list[dict[str, Any]] = []
+
+    def done(row: dict[str, Any]) -> None:
+        write_part(out, row, axis_keys)
+        flown.append(row)
+        bar.update(row)
+
+    try:
+        if not todo:
+            pass
+        elif workers == 0 and not scheduler:
+            _fly_serial(todo, keep, done)
+        else:
+            client, cluster = _client(campaign, scheduler, workers)
+            try:
+                _fly_dask(todo, keep, done, client)
+            finally:
+                client.close()
+                if cluster is not None:
+                    cluster.close()
+    finally:
+        bar.close()
+    table = merge(out, campaign)
+    rows = list(finished_rows(out, campaign).values())
+    return CampaignResult(table, len(rows), len(flown),
+                          sum(r.get("error") is not None for r in rows),
+                          sum(r.get("vehicle_lost_reason") is not None for r in rows),
+                          sum(bool(r.get("passed")) for r in rows))
