@@ -103,7 +103,10 @@ def _client(campaign: Campaign, scheduler: str | None, workers: int | None) -> A
     if scheduler:
         return Client(scheduler, timeout="30s"), None
     cluster = LocalCluster(n_workers=local_workers(campaign, workers), threads_per_worker=1,
-                           processes=True, dashboard_address=None, host="127.0.0.1")
+                           processes=True, host="127.0.0.1",
+                           # no dashboard on a fixed port: its HTTP routes on a free one
+                           dashboard_address="127.0.0.1:0",
+                           worker_dashboard_address="127.0.0.1:0")
     return Client(cluster), cluster
 
 

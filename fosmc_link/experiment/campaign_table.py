@@ -40,7 +40,7 @@ def to_table(rows: list[dict[str, Any]], axis_keys: list[str]) -> pa.Table:
     return pa.table({k: _column([r.get(k) for r in rows]) for k in names})
 
 
-def _write(table: pa.Table, path: Path) -> None:
+def write_atomic(table: pa.Table, path: Path) -> None:
     tmp = path.with_name(path.name + ".tmp")
     pq.write_table(table, tmp)
     os.replace(tmp, path)
@@ -50,7 +50,7 @@ def write_part(out_dir: Path, row: dict[str, Any], axis_keys: list[str]) -> Path
     parts = out_dir / PARTS
     parts.mkdir(parents=True, exist_ok=True)
     path = parts / f"{row['index']:06d}-{row['flight_id']}.parquet"
-    _write(to_table([row], axis_keys), path)
+    write_atomic(to_table([row], axis_keys), path)
     return path
 
 
@@ -80,7 +80,7 @@ def merge(out_dir: Path, campaign: Campaign) -> Path:
     """results.parquet from every finished row; the parts it holds are then deleted."""
     rows = finished_rows(out_dir, campaign)
     path = out_dir / TABLE
-    _write(to_table(list(rows.values()), list(campaign.axes)), path)
+    write_atomic(to_table(list(rows.values()), list(campaign.axes)), path)
     for part in (out_dir / PARTS).glob("*.parquet"):
         part.unlink()
     return path

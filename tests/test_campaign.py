@@ -1,0 +1,153 @@
+"""Campaign files: axes, the product, and every bad file refused before any flight."""
+
+import dataclasses
+import math
+from pathlib import Path
+
+import pytest
+
+from fosmc_link.experiment.campaign import run_campaign
+from fosmc_link.experiment.campaign_flight import fly_plan, same_metrics
+from fosmc_link.experiment.campaign_spec import CampaignError, load_campaign
+from fosmc_link.experiment.campaign_table import read_rows
+
+HEAD = """name = "t"
+mission = "hover-motor-loss"
+[set]
+duration_s = 2.0
+"faults[0].start_s" = 1.0
+"expect.metrics_from_s" = 0.5
+"""
+
+
+def write(tmp_path: Path, axes: str, head: str = HEAD) -> Path:
+    path = tmp_path / "c.toml"
+    path.write_text(head + "[axes]\n" + axes)
+    return path
+
+
+def test_a_grid_a_list_and_a_product_in_file_order(tmp_path):
+    c = load_campaign(write(tmp_path, '"faults[0].rho" = { start = 1.0, stop = 0.0, num = 3 }\n'
+                                      'controller = ["fosmc:tuned", "pid", { kind = "smc" }]\n'))
+    assert len(c) == 9
+    assert [p.values["faults[0].rho"] for p in c.plans] == [1.0] * 3 + [0.5] * 3 + [0.0] * 3
+    assert [p.values["controller"] for p in c.plans[:3]] == ["fosmc:tuned", "pid",
+                                                              '{"kind":"smc"}']
+    assert [p.mission["faults"][0]["rho"] for p in c.plans[::3]] == [1.0, 0.5, 0.0]
+    assert [p.mission["controller"]["kind"] for p in c.plans[:3]] == ["fosmc", "pid", "smc"]
+    assert all(p.mission["duration_s"] == 2.0 for p in c.plans)
+    assert len({p.flight_id for p in c.plans}) == 9
+    assert [p.index for p in c.plans] == list(range(9))
+
+
+def test_a_step_grid_reaches_its_stop(tmp_path):
+    c = load_campaign(write(tmp_path, '"faults[0].rho" = { start = 1.0, stop = 0.0, '
+                                      'step = -0.25 }\n'))
+    assert [p.values["faults[0].rho"] for p in c.plans] == [1.0, 0.75, 0.5, 0.25, 0.0]
+
+
+def test_seeded_samples_repeat_and_stay_in_their_bounds(tmp_path):
+    axes = ('"vehicle.mass_kg" = { uniform = [0.5, 0.7], n = 4, seed = 3 }\n'
+            '"faults[0].start_s" = { log_uniform = [0.5, 1.5], n = 2, seed = 1 }\n')
+    head = HEAD.replace('"faults[0].start_s" = 1.0\n', "")
+    a, b = load_campaign(write(tmp_path, axes, head)), load_campaign(write(tmp_path, axes, head))
+    masses = [p.values["vehicle.mass_kg"] for p in a.plans[::2]]
+    assert masses == [p.values["vehicle.mass_kg"] for p in b.plans[::2]]
+    assert len(set(masses)) == 4 and all(0.5 <= m < 0.7 for m in masses)
+    onsets = {p.values["faults[0].start_s"] for p in a.plans}
+    assert len(onsets) == 2 and all(0.5 <= t < 1.5 for t in onsets)
+    assert a.plans[0].mission["vehicle"]["mass_kg"] == masses[0]
+
+
+def test_zipped_axes_advance_together(tmp_path):
+    head = HEAD.replace("[set]", 'zip = [["faults[0].rho", "faults[0].target"]]\n[set]')
+    c = load_campaign(write(tmp_path, '"faults[0].rho" = [0.9, 0.8]\n'
+                                      'seed = [1, 2, 3]\n'
+                                      '"faults[0].target" = ["motor2", "motor3"]\n', head))
+    assert len(c) == 6
+    pairs = [(p.values["faults[0].rho"], p.values["faults[0].target"]) for p in c.plans]
+    assert pairs == [(0.9, "motor2")] * 3 + [(0.8, "motor3")] * 3
+    assert [p.mission["seed"] for p in c.plans[:3]] == [1, 2, 3]
+
+
+def test_vector_axes_and_a_base_mission_beside_the_campaign(tmp_path):
+    (tmp_path / "base.toml").write_text(
+        Path("missions/hover-motor-loss.toml").read_text().replace(
+            'name = "hover-motor-loss"', 'name = "base"'))
+    head = HEAD.replace('mission = "hover-motor-loss"', 'mission = "base.toml"') + \
+        'disturbance = { kind = "wind", wind_ned_m_s = [0.0, 0.0, 0.0] }\n'
+    c = load_campaign(write(tmp_path, '"disturbance.wind_ned_m_s" = [[1.0, 0.0, 0.0], '
+                                      '[0.0, 2.0, 0.0]]\n', head))
+    assert c.base.name == "base"
+    assert [p.mission["disturbance"]["wind_ned_m_s"] for p in c.plans] == [[1.0, 0.0, 0.0],
+                                                                             [0.0, 2.0, 0.0]]
+
+
+@pytest.mark.parametrize("axes, head, words", [
+    ('"vehicle.mass_kgg" = [0.5]\n', HEAD, ["vehicle.mass_kgg", "mass_kgg"]),
+    ('"faults[1].rho" = [0.5]\n', HEAD, ["faults[1].rho", "no [1]"]),
+    ('"faults[0].rho" = []\n', HEAD, ["axis 'faults[0].rho' is empty"]),
+    ('"faults[0].rho" = 0.5\n', HEAD, ["axis 'faults[0].rho' must be a list"]),
+    ('"faults[0].rho" = [0.5, "half"]\n', HEAD, ["faults[0].rho", "finite number"]),
+    ('"faults[0].rho" = [0.5, 2.0]\n', HEAD, ["faults[0].rho", "[0, 1]"]),
+    ('"faults[0].rho" = { start = 1.0, stop = 0.0, num = 0 }\n', HEAD, ["'num'"]),
+    ('"faults[0].rho" = { start = 1.0, stop = 0.0, step = 0.5 }\n', HEAD, ["never goes"]),
+    ('"faults[0].rho" = { start = 1.0, stop = 0.0 }\n', HEAD, ["one of num or step"]),
+    ('"vehicle.mass_kg" = { uniform = [0.7, 0.5], n = 2, seed = 1 }\n', HEAD, ["low < high"]),
+    ('"vehicle.mass_kg" = { log_uniform = [0.0, 0.5], n = 2, seed = 1 }\n', HEAD, ["low > 0"]),
+    ('"vehicle.mass_kg" = { uniform = [0.5, 0.7], n = 2 }\n', HEAD, ["seed"]),
+    ('controller = ["fosmc:nonesuch"]\n', HEAD, ["controller", "nonesuch"]),
+    ('seed = [1, 2]\n"faults[0].rho" = [0.5]\n', HEAD.replace("[set]", 'zip = [["seed", '
+     '"faults[0].rho"]]\n[set]'), ["equal lengths"]),
+    ('seed = [1]\n', HEAD.replace("[set]", 'zip = [["sed"]]\n[set]'), ["'sed'"]),
+    ('seed = [1]\n', HEAD.replace("[set]", 'seeds = 3\n[set]'), ["key 'seeds' is unknown"]),
+    ('seed = [1]\n', HEAD.replace('"hover-motor-loss"', '"nonesuch"'), ["'mission'",
+                                                                         "nonesuch"]),
+    ('seed = [1]\n', HEAD.replace("[set]", 'transport = "carrier-pigeon"\n[set]'),
+     ["'transport'"]),
+    ('duration_s = [1.0]\n', HEAD, ["'duration_s' is both in [set] and in [axes]"]),
+    ('', HEAD, ["'axes' is missing or empty"]),
+])
+def test_a_bad_campaign_names_the_file_and_the_key(tmp_path, axes, head, words):
+    path = write(tmp_path, axes, head)
+    with pytest.raises(CampaignError) as err:
+        load_campaign(path)
+    text = str(err.value)
+    assert str(path) in text
+    for word in words:
+        assert word in text
+
+
+def test_a_flight_that_raises_is_a_row_with_its_error(tmp_path):
+    c = load_campaign(write(tmp_path, 'seed = [1]\n'))
+    broken = dataclasses.replace(c.plans[0], mission={**c.plans[0].mission, "duration_s": -1})
+    row = fly_plan(broken)
+    assert row["index"] == 0 and row["seed"] == 1 and row["passed"] is False
+    assert "MissionError" in row["error"] and "duration_s" in row["error"]
+    assert row["worker"] == "local" and row["wall_time_s"] >= 0
+
+
+def test_rows_compare_their_figures_not_their_timing():
+    a = {"index": 0, "x": 1.0, "y": math.nan, "wall_time_s": 1.0, "worker": "a"}
+    assert same_metrics(a, {**a, "wall_time_s": 2.0, "worker": "b"})
+    assert not same_metrics(a, {**a, "x": 1.0 + 1e-15})
+    assert not same_metrics(a, {**a, "z": 0.0})
+
+
+@pytest.mark.slow
+def test_a_serial_campaign_keeps_going_past_a_failing_flight_and_resumes(tmp_path):
+    c = load_campaign(write(tmp_path, '"faults[0].rho" = [1.0, 0.5, 0.0]\n'))
+    plans = list(c.plans)
+    plans[1] = dataclasses.replace(plans[1], transport="carrier-pigeon")
+    broken = dataclasses.replace(c, plans=tuple(plans))
+    r = run_campaign(broken, tmp_path / "out", workers=0)
+    assert (r.flights, r.flown, r.errors) == (3, 3, 1)
+    rows = read_rows(r.table)
+    assert [row["index"] for row in rows] == [0, 1, 2]
+    assert [row["faults[0].rho"] for row in rows] == [1.0, 0.5, 0.0]
+    assert "carrier-pigeon" in rows[1]["error"] and rows[1]["max_position_error_m"] is None
+    assert rows[0]["error"] is None and rows[2]["error"] is None
+    # the fault acts: no loss holds the hover, a dead motor does not
+    assert rows[0]["max_position_error_m"] < 0.01 < rows[2]["max_position_error_m"]
+    again = run_campaign(broken, tmp_path / "out", workers=0)
+    assert (again.flights, again.flown) == (3, 0)
