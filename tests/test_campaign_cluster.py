@@ -34,7 +34,7 @@ controller = ["fosmc:tuned", "pid"]
 def _start(args: list[str], log: Path) -> subprocess.Popen:
     with log.open("w") as fh:
         return subprocess.Popen([sys.executable, "-m", *args], stdout=fh,
-                                stderr=subprocess.STDOUT, start_new_session=True)
+                                stderr=subprocess.STDOUT, process_group=0)
 
 
 def _stop(procs: list[subprocess.Popen]) -> None:
