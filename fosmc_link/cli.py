@@ -1,9 +1,11 @@
-"""Command line: `fosmc-link run | compare | campaign | report | missions | control | hover-check`.
+"""Command line: `fosmc-link run | compare | campaign | envelope | report | missions | control |
+hover-check`.
 
     fosmc-link run                       # the built-in default: the paper's Example 2
     fosmc-link run missions/hover-motor-loss.toml --out runs/hover
     fosmc-link compare missions/comparison.toml --controllers fosmc:tuned,smc,pid,pd
     fosmc-link campaign campaigns/fault-envelope.toml --workers 2 --out runs/envelope
+    fosmc-link envelope runs/envelope/results.parquet
     fosmc-link report runs/hover         # summary.json and the figures again, from the logs
     fosmc-link missions                  # the shipped missions, with their descriptions
     fosmc-link control --config controller.json --bridge 127.0.0.1:14560
@@ -243,6 +245,22 @@ def _campaign(args: argparse.Namespace) -> int:
     return EXIT_FLIGHT if r.errors else EXIT_OK
 
 
+def _envelope(args: argparse.Namespace) -> int:
+    from fosmc_link.experiment.plots_envelope import EnvelopeError, write_envelope
+
+    if not args.table.is_file():
+        print(f"fosmc-link: campaign table not found: {args.table}", file=sys.stderr)
+        return EXIT_MISSION
+    try:
+        paths = write_envelope(args.table, args.out)
+    except EnvelopeError as exc:
+        print(f"fosmc-link: {exc}", file=sys.stderr)
+        return EXIT_MISSION
+    print(paths[-1].read_text())
+    print("figures: " + ", ".join(str(p) for p in paths[:-1]))
+    return EXIT_OK
+
+
 def _missions(args: argparse.Namespace) -> int:
     from fosmc_link.experiment.spec import MissionError, describe, shipped_missions
 
@@ -305,6 +323,12 @@ def main(argv: list[str] | None = None) -> int:
                      help="overrides the campaign's transport (default in-process)")
     cam.add_argument("--quiet", action="store_true", help="no progress bar")
     cam.set_defaults(func=_campaign)
+    env = sub.add_parser("envelope", allow_abbrev=False,
+                         help="a fault campaign's envelope: max error over (rho, target) per "
+                         "controller, and the smallest rho each survived")
+    env.add_argument("table", type=Path, help="a campaign's results.parquet")
+    env.add_argument("--out", type=Path, help="folder of the figures (default: the table's)")
+    env.set_defaults(func=_envelope)
     rep = sub.add_parser("report", allow_abbrev=False,
                          help="write a run folder's summary.json and figures again from its "
                          "files (mission.toml, the logs, flight.json)")

@@ -151,3 +151,46 @@ def test_a_serial_campaign_keeps_going_past_a_failing_flight_and_resumes(tmp_pat
     assert rows[0]["max_position_error_m"] < 0.01 < rows[2]["max_position_error_m"]
     again = run_campaign(broken, tmp_path / "out", workers=0)
     assert (again.flights, again.flown) == (3, 0)
+
+
+def _fault_row(i: int, ctl: str, target: str, rho: float, error_m: float,
+               lost: str | None = None) -> dict:
+    return {"index": i, "flight_id": f"id{i}", "controller": ctl, "faults[0].target": target,
+            "faults[0].rho": rho, "controller_kind": ctl, "controller_preset": "default",
+            "passed": lost is None, "failures": "", "vehicle_lost_reason": lost, "error": None,
+            "max_position_error_after_fault_m": error_m, "wall_time_s": 0.1, "worker": "w"}
+
+
+def test_the_envelope_finds_the_smallest_rho_each_controller_survived(tmp_path):
+    from fosmc_link.experiment.campaign_table import to_table, write_atomic
+    from fosmc_link.experiment.plots_envelope import (
+        EnvelopeError,
+        envelope,
+        smallest_rho_survived,
+        write_envelope,
+    )
+
+    # a table as a campaign writes it; the figures are made up, the envelope's rule is not
+    rows, i = [], 0
+    for ctl, limit in (("pid", 0.5), ("pd", 0.8)):
+        for target in ("motor1", "motor2"):
+            for rho in (1.0, 0.8, 0.5, 0.2):
+                lost = None if rho >= limit else "flyaway"
+                rows.append(_fault_row(i, ctl, target, rho, 0.01 / max(rho, 0.1), lost))
+                i += 1
+    rows[3]["vehicle_lost_reason"], rows[3]["error"] = None, "RuntimeError: boom"
+    table = tmp_path / "results.parquet"
+    write_atomic(to_table(rows, ["controller", "faults[0].target", "faults[0].rho"]), table)
+    cells = envelope(rows, "faults[0].rho", "faults[0].target", [])[()]
+    assert smallest_rho_survived(cells["pid"], "motor1") == 0.5  # 0.2 raised: not survived
+    assert smallest_rho_survived(cells["pd"], "motor2") == 0.8
+    paths = write_envelope(table, tmp_path / "fig")
+    assert [p.name for p in paths] == ["envelope-0.png", "survival-0.png", "envelope.md"]
+    assert all(p.stat().st_size > 1000 for p in paths[:2])
+    assert "| pid | 0.5 | 0.5 |" in paths[-1].read_text()
+    assert "| pd | 0.8 | 0.8 |" in paths[-1].read_text()
+    plain = tmp_path / "plain.parquet"
+    write_atomic(to_table([{k: v for k, v in r.items() if k != "faults[0].rho"} for r in rows],
+                          ["controller"]), plain)
+    with pytest.raises(EnvelopeError, match="faults"):
+        write_envelope(plain)

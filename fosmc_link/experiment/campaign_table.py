@@ -22,6 +22,7 @@ from fosmc_link.experiment.campaign_spec import Campaign, CampaignError
 
 TABLE = "results.parquet"
 PARTS = "parts"
+AXES_META = "fosmc_link.campaign.axes"  # the table's axis columns, in its Parquet metadata
 
 
 def _column(values: list[Any]) -> pa.Array:
@@ -37,7 +38,14 @@ def to_table(rows: list[dict[str, Any]], axis_keys: list[str]) -> pa.Table:
     names: dict[str, None] = dict.fromkeys([*ROW_KEYS[:2], *axis_keys, *ROW_KEYS[2:]])
     metrics = sorted({k for r in rows for k in r} - set(names))
     names.update(dict.fromkeys(metrics))
-    return pa.table({k: _column([r.get(k) for r in rows]) for k in names})
+    table = pa.table({k: _column([r.get(k) for r in rows]) for k in names})
+    return table.replace_schema_metadata({AXES_META: json.dumps(axis_keys)})
+
+
+def axis_keys_of(path: Path) -> list[str]:
+    """The axis columns of a campaign table (its Parquet metadata)."""
+    meta = pq.read_schema(path).metadata or {}
+    return list(json.loads(meta.get(AXES_META.encode(), b"[]")))
 
 
 def write_atomic(table: pa.Table, path: Path) -> None:
