@@ -194,3 +194,13 @@ def test_the_envelope_finds_the_smallest_rho_each_controller_survived(tmp_path):
                           ["controller"]), plain)
     with pytest.raises(EnvelopeError, match="faults"):
         write_envelope(plain)
+
+
+def test_the_command_refuses_a_bad_campaign_with_its_file_and_key(tmp_path, capsys):
+    from fosmc_link.cli import main
+
+    path = write(tmp_path, '"vehicle.mass_kgg" = [0.5]\n')
+    assert main(["campaign", str(path), "--out", str(tmp_path / "out"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert str(path) in err and "mass_kgg" in err
+    assert not (tmp_path / "out").exists()  # refused before any flight or folder

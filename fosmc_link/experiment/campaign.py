@@ -46,7 +46,8 @@ def local_workers(campaign: Campaign, requested: int | None) -> int:
 
 
 class _Bar:
-    """Counts, errors, lost vehicles and an ETA on stderr (tqdm); silent when disabled."""
+    """Counts, errors, lost vehicles and an ETA on stderr (tqdm); silent when disabled or
+    when stderr is not a terminal, as the other commands' bars are."""
 
     def __init__(self, total: int, name: str, enabled: bool) -> None:
         self.errors = self.lost = 0
@@ -55,7 +56,7 @@ class _Bar:
             from tqdm import tqdm
 
             self.bar = tqdm(total=total, desc=name, unit="flight", file=sys.stderr,
-                            dynamic_ncols=True)
+                            dynamic_ncols=True, disable=None)
 
     def update(self, row: dict[str, Any]) -> None:
         self.errors += row.get("error") is not None
