@@ -204,3 +204,28 @@ def test_the_command_refuses_a_bad_campaign_with_its_file_and_key(tmp_path, caps
     err = capsys.readouterr().err
     assert str(path) in err and "mass_kgg" in err
     assert not (tmp_path / "out").exists()  # refused before any flight or folder
+
+
+def test_a_local_cluster_flies_at_most_one_mavlink_flight_per_two_cores(tmp_path, monkeypatch):
+    from fosmc_link.experiment import campaign as engine
+
+    monkeypatch.setattr(engine.os, "cpu_count", lambda: 4)
+    path = write(tmp_path, 'seed = [1, 2]\n')
+    assert engine.local_workers(load_campaign(path), None) == 4
+    assert engine.local_workers(load_campaign(path), 3) == 3
+    mavlink = load_campaign(path, transport="mavlink")
+    assert engine.local_workers(mavlink, None) == 2 and engine.local_workers(mavlink, 4) == 2
+    assert {p.transport for p in mavlink.plans} == {"mavlink"}
+
+
+@pytest.mark.slow
+def test_mavlink_flights_give_the_rows_in_process_flights_give(tmp_path):
+    path = write(tmp_path, '"faults[0].rho" = [1.0, 0.3]\n')
+    rows = {}
+    for transport in ("in-process", "mavlink"):
+        c = load_campaign(path, transport=transport)
+        rows[transport] = read_rows(run_campaign(c, tmp_path / transport, workers=0).table)
+    for a, b in zip(rows["in-process"], rows["mavlink"], strict=True):
+        assert a["error"] is None and b["error"] is None
+        assert a["flight_id"] != b["flight_id"]  # the transport is part of the flight
+        assert same_metrics({**a, "flight_id": ""}, {**b, "flight_id": ""})
