@@ -1,0 +1,187 @@
+"""The in-process flight against its compute limit, in one run.
+
+Usage:
+    python benchmarks/bench_in_process.py [--rounds 5] [--duration-s 40] [--json F]
+    python benchmarks/bench_in_process.py --only flight|plant|controller --duration-s 8
+
+Example 2 (`paper-example-2`: 40 s, 250 Hz control, 1 kHz physics: 10,000 ticks, 40,000
+physics steps), three figures per round, the rounds interleaving them so that a slow spell
+of the machine falls on all three:
+
+* flight - `fly_in_process`'s loop (the vehicle's start-up excluded: the runner times its
+  loop and reports it as `wall_time_s`), per tick;
+* plant - what JSBSim must do for the same ticks: a fresh plant of the same mission, fed
+  the flight's commands after faults (`motor_cmd_applied`) and the disturbance's values at
+  every physics step, 4 steps per tick through `JsbsimQuad.run_disturbed` (six property
+  writes and one `run()` per step), per tick;
+* controller - what the control law must do: a fresh controller of the same mission fed
+  the states the flight saw (16 floats each) and the same references, through its float
+  path `command_values`, per tick.
+
+limit = plant + controller; the ratio limit / flight (1 would be a flight that costs no more
+than its physics and its control law). Medians over the rounds, the fastest beside them.
+
+Before timing, the replay is checked: the fresh plant driven by the recorded commands must
+give the flight's states bit for bit, and the fresh controller the flight's commands; the
+script refuses to time a replay that differs.
+
+`--only` runs one of the three once, for an instruction count that does not drift with the
+machine's speed:
+    valgrind --tool=callgrind --callgrind-out-file=/dev/null \\
+        python benchmarks/bench_in_process.py --only flight --duration-s 8
+(the same with --duration-s 4; the difference / 1,000 ticks is the count per tick).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+
+from fosmc_link.control.frames import state_values_from_truth
+from fosmc_link.control.registry import build_controller, build_trajectory
+from fosmc_link.experiment.flight import fly_in_process
+from fosmc_link.experiment.spec import Mission, load_mission
+from fosmc_link.protocol.state import float32_command
+from sitl.config import SimConfig
+from sitl.vehicle import truth_fields
+
+MISSION = "paper-example-2"
+
+
+def _mission(duration_s: float) -> Mission:
+    mission = load_mission(MISSION)
+    return mission if duration_s == mission.duration_s else \
+        mission.with_changes({"duration_s": duration_s})
+
+
+def _sim(mission: Mission) -> SimConfig:
+    return SimConfig.from_dict(mission.sim_config(sim_port=0, gcs_port=0, gcs_target=None),
+                               mission.source)
+
+
+def _controller(mission: Mission):  # noqa: ANN202 - any controller of the registry
+    return build_controller(mission.settings or mission.controller.to_dict(),
+                            mission.control_hz, model=mission.belief)
+
+
+class Replay:
+    """What the flight did, as the inputs of a fresh plant and a fresh controller."""
+
+    def __init__(self, mission: Mission) -> None:
+        self.mission = mission
+        result = fly_in_process(mission)
+        self.flight_s = result.meta["wall_time_s"]
+        self.n_ticks = n = len(result.data["t_s"])
+        self.commands = result.data["motor_cmd_applied"].tolist()
+        self.flight_cmd = result.data["motor_cmd"]
+        sim = _sim(mission)
+        self.steps_per_tick = sim.steps_per_tick
+        vehicle = sim.build_vehicle()
+        values_at, dt = vehicle.disturbance.sim_values, vehicle.plant.dt_s
+        self.disturbance = [[values_at((k * self.steps_per_tick + j) * dt)
+                             for j in range(self.steps_per_tick)] for k in range(n)]
+        # the states the flight saw, from a plant driven by the recorded inputs
+        self.states, positions = [], []
+        for k in range(n):
+            truth = truth_fields(vehicle.state())
+            values = state_values_from_truth(truth.time_usec, truth.position_ned_m,
+                                             truth.velocity_ned_m_s, truth.quaternion_wxyz,
+                                             truth.body_rate_frd_rad_s)
+            self.states.append(values)
+            positions.append(values[1:4])
+            vehicle.plant.run_disturbed(self.commands[k], self.disturbance[k])
+        vehicle.close()
+        if not np.array_equal(np.array(positions), result.data["position_m"]):
+            raise SystemExit("the plant replay does not give the flight's states: not timed")
+        trajectory = build_trajectory(mission.trajectory.to_dict())
+        self.refs = [trajectory.update(v[0]) for v in self.states]
+        controller = _controller(mission)
+        controller.reset()
+        cmds = [float32_command(controller.command_values(v, r))
+                for v, r in zip(self.states, self.refs, strict=True)]
+        if not np.array_equal(np.array(cmds), self.flight_cmd.astype(np.float32)):
+            raise SystemExit("the controller replay does not give the flight's commands")
+
+    def time_flight(self) -> float:
+        return fly_in_process(self.mission).meta["wall_time_s"] / self.n_ticks
+
+    def time_plant(self) -> float:
+        vehicle = _sim(self.mission).build_vehicle()
+        run = vehicle.plant.run_disturbed
+        commands, disturbance = self.commands, self.disturbance
+        t0 = time.perf_counter()
+        for k in range(self.n_ticks):
+            run(commands[k], disturbance[k])
+        dt = time.perf_counter() - t0
+        vehicle.close()
+        return dt / self.n_ticks
+
+    def time_controller(self) -> float:
+        controller = _controller(self.mission)
+        controller.reset()
+        command = controller.command_values
+        states, refs = self.states, self.refs
+        t0 = time.perf_counter()
+        for k in range(self.n_ticks):
+            command(states[k], refs[k])
+        return (time.perf_counter() - t0) / self.n_ticks
+
+
+def _only(which: str, mission: Mission) -> None:
+    if which == "flight":
+        fly_in_process(mission)
+        return
+    replay = Replay(mission)  # flies once; the instruction count then differs by its part
+    (replay.time_plant if which == "plant" else replay.time_controller)()
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--duration-s", type=float, default=40.0)
+    ap.add_argument("--only", choices=("flight", "plant", "controller"))
+    ap.add_argument("--json", type=Path)
+    args = ap.parse_args()
+    mission = _mission(args.duration_s)
+    if args.only:
+        _only(args.only, mission)
+        return
+    print(f"load average {os.getloadavg()}")
+    replay = Replay(mission)
+    print(f"{MISSION}, {args.duration_s:g} s: {replay.n_ticks} ticks, "
+          f"{replay.n_ticks * replay.steps_per_tick} physics steps; replay checked")
+    rows: dict[str, list[float]] = {"flight": [], "plant": [], "controller": []}
+    for i in range(args.rounds):
+        rows["flight"].append(replay.time_flight())
+        rows["plant"].append(replay.time_plant())
+        rows["controller"].append(replay.time_controller())
+        limit = rows["plant"][-1] + rows["controller"][-1]
+        print(f"round {i + 1}: flight {rows['flight'][-1] * 1e6:.1f} us/tick, plant "
+              f"{rows['plant'][-1] * 1e6:.1f}, controller {rows['controller'][-1] * 1e6:.1f}, "
+              f"limit / flight {limit / rows['flight'][-1]:.3f}")
+    ratios = [(p + c) / f for f, p, c in
+              zip(rows["flight"], rows["plant"], rows["controller"], strict=True)]
+    med = {k: statistics.median(v) for k, v in rows.items()}
+    fast = {k: min(v) for k, v in rows.items()}
+    print(f"median us/tick: flight {med['flight'] * 1e6:.1f} (fastest "
+          f"{fast['flight'] * 1e6:.1f}), plant {med['plant'] * 1e6:.1f} "
+          f"({fast['plant'] * 1e6:.1f}), controller {med['controller'] * 1e6:.1f} "
+          f"({fast['controller'] * 1e6:.1f})")
+    print(f"ratio limit / flight: median {statistics.median(ratios):.3f} "
+          f"(rounds {min(ratios):.3f}-{max(ratios):.3f}; fastest of each "
+          f"{(fast['plant'] + fast['controller']) / fast['flight']:.3f})")
+    print(f"load average {os.getloadavg()}")
+    if args.json:
+        args.json.write_text(json.dumps({"us_per_tick": {k: [x * 1e6 for x in v]
+                                                        for k, v in rows.items()},
+                                         "ratio": ratios}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
