@@ -33,10 +33,16 @@ _FLOAT32_X13 = struct.Struct("<13f")
 
 def truth_fields(state: PlantState) -> StateSample:
     """Round to float32 exactly as packing ODOMETRY's fields does (IEEE round to nearest)."""
-    v = _FLOAT32_X13.unpack(_FLOAT32_X13.pack(
-        *state.position_ned_m.tolist(), *state.velocity_ned_m_s.tolist(),
-        *state.quaternion_wxyz.tolist(), *state.body_rate_frd_rad_s.tolist()))
-    return StateSample(round(state.t_s * 1e6), v[0:3], v[3:6], v[6:10],  # type: ignore[arg-type]
+    return wire_sample(state.t_s, *state.position_ned_m.tolist(),
+                       *state.velocity_ned_m_s.tolist(), *state.quaternion_wxyz.tolist(),
+                       *state.body_rate_frd_rad_s.tolist())
+
+
+def wire_sample(t_s: float, *values: float) -> StateSample:
+    """The StateSample of a state's 13 floats (position NED, velocity NED, quaternion w-x-y-z,
+    body rates FRD) at `t_s`, rounded to float32 as ODOMETRY carries them."""
+    v = _FLOAT32_X13.unpack(_FLOAT32_X13.pack(*values))
+    return StateSample(round(t_s * 1e6), v[0:3], v[3:6], v[6:10],  # type: ignore[arg-type]
                        v[10:13])  # type: ignore[arg-type]
 
 
@@ -109,6 +115,12 @@ class SimulatedVehicle:
     def state(self) -> PlantState:
         return self.plant.state()
 
+    def truth_sample(self) -> StateSample:
+        """`truth_fields(self.state())` from the plant's 13 truth floats, without the record."""
+        plant = self.plant
+        n, e, d, qw, qx, qy, qz, vn, ve, vd, p, q, r = plant.truth()
+        return wire_sample(plant.t_s, n, e, d, vn, ve, vd, qw, qx, qy, qz, p, q, r)
+
     def advance(self, motor_cmd: np.ndarray, n_steps: int) -> TickRecord:
         """Hold `motor_cmd` (before faults) for `n_steps` physics steps; the tick's record."""
         self.run_tick(motor_cmd, n_steps)
@@ -121,7 +133,8 @@ class SimulatedVehicle:
 
         Faults and the disturbance are evaluated at every physics step, except when
         they cannot change within the tick (then the first step's values are reused:
-        the same numbers, computed once)."""
+        the same numbers, computed once); a fault that cannot change makes the tick one
+        `JsbsimQuad.run_disturbed` call."""
         plant, faults, disturbance = self.plant, self.faults, self.disturbance
         t0 = plant.t_s
         t1 = t0 + n_steps * plant.dt_s
@@ -131,28 +144,31 @@ class SimulatedVehicle:
         ahead = prepared[1] if prepared is not None and prepared[0] == plant.steps \
             and len(prepared[1]) == n_steps else None
         values = faults.checked(motor_cmd)
-        if ahead is not None and faults_static:  # the bridge's usual tick: one plant call
+        if faults_static:  # one command all tick: one plant call
             fault = faults.apply(t0, values)
             self._tick = (t0, motor_cmd, fault)
-            plant.run_disturbed(fault[0], ahead)
+            plant.run_disturbed(fault[0], ahead if ahead is not None
+                                else self._disturbance_steps(plant.steps, n_steps, t1))
             return
-        static = getattr(disturbance, "static_between", None)
-        dist_static = static is not None and static(t0, t1)
         values_at = disturbance.sim_values
         for k in range(n_steps):
             t = plant.t_s
-            # a static fault gives the same command all tick: the plant holds it (step(None))
-            new_fault = k == 0 or not faults_static
-            if new_fault:
-                fault = faults.apply(t, values)
-                if k == 0:
-                    self._tick = (t0, motor_cmd, fault)
-            if k == 0 or not dist_static:
-                plant.set_disturbance_floats(ahead[k] if ahead is not None else values_at(t))
-            if new_fault:  # the fault path gives checked floats in [0, 1]
-                plant.step_checked(fault[0])
-            else:
-                plant.step(None)
+            fault = faults.apply(t, values)
+            if k == 0:
+                self._tick = (t0, motor_cmd, fault)
+            plant.set_disturbance_floats(ahead[k] if ahead is not None else values_at(t))
+            plant.step_checked(fault[0])  # the fault path gives checked floats in [0, 1]
+
+    def _disturbance_steps(self, first: int, n_steps: int,
+                           t1: float) -> list[tuple[float, ...]]:
+        """The disturbance's six floats for each of `n_steps` physics steps from step `first`
+        (one evaluation when it cannot change before `t1`)."""
+        disturbance, dt = self.disturbance, self.plant.dt_s
+        values_at = disturbance.sim_values
+        static = getattr(disturbance, "static_between", None)
+        if static is not None and static(first * dt, t1):
+            return [values_at(first * dt)] * n_steps
+        return [values_at((first + k) * dt) for k in range(n_steps)]
 
     def prepare_tick(self, n_steps: int) -> None:
         """Evaluate the disturbance for the next `run_tick` of `n_steps` now: the bridge calls

@@ -18,27 +18,43 @@ import numpy as np
 from fosmc_link.protocol.csvfloats import CsvError, format_row, minimal, parse_rows
 from fosmc_link.protocol.logs import SERIES, column_names
 
+_ROW_WIDTH = sum(SERIES.values())
+
 
 @dataclass
 class FlightRecorder:
-    """Appends one row per control tick; `finish` freezes it into a `FlightResult`."""
+    """Appends one row per control tick (SERIES' floats in order, each series spread into
+    its values); `finish` builds the arrays once and freezes them into a `FlightResult`."""
 
-    rows: dict[str, list] = field(default_factory=lambda: {k: [] for k in SERIES})
+    rows: list[tuple[float, ...]] = field(default_factory=list)
     active_faults: list[str] = field(default_factory=list)
 
+    def append_row(self, row: tuple[float, ...]) -> None:
+        """One tick's floats, in SERIES' order (sum(SERIES.values()) of them)."""
+        self.rows.append(row)
+
     def append(self, **values: Any) -> None:
+        """One tick by series name (each a float or an array of its width): the row of
+        `append_row`, built from the names."""
         if values.keys() != SERIES.keys():
             missing = sorted(SERIES.keys() - values.keys())
             extra = sorted(values.keys() - SERIES.keys())
             raise KeyError(f"recorder row: missing {missing}, unexpected {extra}")
-        for k, v in values.items():
-            self.rows[k].append(v)
+        row: list[float] = []
+        for k, width in SERIES.items():
+            v = np.asarray(values[k], dtype=float)
+            if v.size != width:
+                raise ValueError(f"recorder row: {k} has {v.size} values, not {width}")
+            row += v.reshape(width).tolist()
+        self.rows.append(tuple(row))
 
     def finish(self, meta: dict[str, Any]) -> FlightResult:
-        data = {}
+        table = np.array(self.rows, dtype=float).reshape(len(self.rows), _ROW_WIDTH)
+        data, col = {}, 0
         for k, width in SERIES.items():
-            arr = np.asarray(self.rows[k], dtype=float)
-            data[k] = arr.reshape(len(arr), width) if width > 1 else arr.reshape(len(arr))
+            block = np.ascontiguousarray(table[:, col:col + width])
+            data[k] = block if width > 1 else block.reshape(len(table))
+            col += width
         return FlightResult(data=data, meta=dict(meta), active_faults=list(self.active_faults))
 
 

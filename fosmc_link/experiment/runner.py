@@ -15,20 +15,13 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 
-import numpy as np
-
-from fosmc_link.control.base import Controller, ControlOutput
-from fosmc_link.control.frames import (
-    VehicleState,
-    state_values_from_truth,
-    vehicle_state_from_values,
-)
+from fosmc_link.control.base import Controller, output_values
+from fosmc_link.control.frames import state_values_from_truth, vehicle_state_from_values
 from fosmc_link.control.trajectories import FlatOutput, Trajectory
 from fosmc_link.experiment.result import FlightRecorder, FlightResult
 from fosmc_link.protocol.loss import LossMonitor, envelope_loss
 from fosmc_link.protocol.state import float32_command
 from sitl.config import SimConfig
-from sitl.vehicle import TickRecord, truth_fields
 
 
 def fly(sim: SimConfig, controller: Controller, trajectory: Trajectory,
@@ -37,7 +30,12 @@ def fly(sim: SimConfig, controller: Controller, trajectory: Trajectory,
     """Fly `sim` with `controller` along `trajectory`; one result row per control tick.
     The flight ends where the controller process would end it: at a state beyond the
     link's envelope (before its tick), or at the tick where `loss` finds the vehicle lost
-    (after its row); meta["vehicle_lost"] is then the loss record."""
+    (after its row); meta["vehicle_lost"] is then the loss record.
+
+    Floats all the way, as the two processes pass them: the state as the wire carries it,
+    the controller's float path where it has one (`command_values`, `last_output_values`;
+    a record through `update` otherwise), the tick's values from the vehicle, and one row
+    of floats per tick for the recorder."""
     if sim.duration_s is None:
         raise ValueError("an in-process flight needs a duration_s")
     if abs(controller.dt_s - 1.0 / sim.control_hz) > 1e-12:
@@ -46,30 +44,35 @@ def fly(sim: SimConfig, controller: Controller, trajectory: Trajectory,
     vehicle = sim.build_vehicle()
     recorder = FlightRecorder()
     controller.reset()
+    step = controller_step(controller)
     n_ticks = sim.n_ticks or 0
+    steps_per_tick = sim.steps_per_tick
+    rows, labels = recorder.rows, recorder.active_faults
     lost = None
     if loss is not None:
         loss.reset()
     wall0 = time.perf_counter()
     try:
         for k in range(n_ticks):
-            truth = truth_fields(vehicle.state())
+            truth = vehicle.truth_sample()
             # where the MAVLink controller would refuse the state and end the flight
             lost = envelope_loss(*truth)
             if lost is not None:
                 break
-            values = state_values_from_truth(truth.time_usec, truth.position_ned_m,
-                                             truth.velocity_ned_m_s, truth.quaternion_wxyz,
-                                             truth.body_rate_frd_rad_s)
-            state = vehicle_state_from_values(values)
-            ref = trajectory.update(state.t_s)
-            out = controller.update(state, ref)
-            tick = vehicle.advance(np.array(float32_command(out.motor_cmd.tolist())),
-                                   sim.steps_per_tick)
-            record_tick(recorder, state, ref, out, tick)
+            values = state_values_from_truth(*truth)
+            ref = trajectory.update(values[0])
+            out = step(values, ref)
+            vehicle.run_tick(float32_command(out[1:5]), steps_per_tick)
+            ref_position = ref.position_m.tolist()
+            applied, fault_u, dist, clipped, active = vehicle.tick_values()
+            # SERIES' order (protocol.logs), out in output_values' (control.base)
+            rows.append((*values[:10], *ref_position, float(ref.yaw_rad), *out[26:29],
+                         *out[5:13], *out[1:5], *applied, float(out[13]), float(out[29]),
+                         *out[14:26], *fault_u, *dist, float(clipped)))
+            labels.append(";".join(active))
             if loss is not None:  # where the controller process would give the flight up
                 lost = loss.update(values[0], values[1:4], values[4:7], values[7:10],
-                                   ref.position_m.tolist())
+                                   ref_position)
                 if lost is not None:
                     break
             if progress is not None and k % 250 == 0:
@@ -77,8 +80,7 @@ def fly(sim: SimConfig, controller: Controller, trajectory: Trajectory,
     finally:
         vehicle.close()
     wall = time.perf_counter() - wall0
-    times = recorder.rows["t_s"]
-    flown_s = (times[-1] if times else 0.0) if lost is not None else sim.duration_s
+    flown_s = (rows[-1][0] if rows else 0.0) if lost is not None else sim.duration_s
     info = {"controller": controller.name, "duration_s": sim.duration_s,
             "physics_hz": sim.physics_hz, "control_hz": sim.control_hz, "wall_time_s": wall,
             "real_time_factor": flown_s / wall, "transport": "in-process",
@@ -91,17 +93,15 @@ def fly(sim: SimConfig, controller: Controller, trajectory: Trajectory,
     return recorder.finish({**info, **(meta or {})})
 
 
-def record_tick(recorder: FlightRecorder, state: VehicleState, ref: FlatOutput,
-                out: ControlOutput, tick: TickRecord) -> None:
-    """One row: the state the controller saw, its output, and what the vehicle did with it."""
-    recorder.append(
-        t_s=state.t_s, position_m=state.position_m, velocity_m_s=state.velocity_m_s,
-        euler_rad=state.euler_rad, ref_position_m=ref.position_m, ref_yaw_rad=ref.yaw_rad,
-        attitude_ref_rad=out.attitude_ref_rad, u_demand=out.u_demand,
-        u_achieved=out.u_achieved, motor_cmd=out.motor_cmd,
-        motor_cmd_applied=tick.fault.motor_cmd, saturated=float(out.saturated),
-        tilt_limited=float(out.tilt_limited), s=out.s, fault_hat=out.fault_hat,
-        dist_hat=out.dist_hat, fault_true=tick.fault.fault_u,
-        dist_true=tick.disturbance_paper_accel, fault_clipped=float(tick.fault.clipped),
-    )
-    recorder.active_faults.append(";".join(tick.fault.active))
+def controller_step(controller: Controller) -> Callable[[tuple, FlatOutput], tuple]:
+    """The controller's step from the state's 16 floats to its output's 30 floats
+    (`control.base.output_values`): its float path when it has one, else the records."""
+    command = getattr(controller, "command_values", None)
+    last = getattr(controller, "last_output_values", None)
+    if command is not None and last is not None:
+        def step(values: tuple, ref: FlatOutput) -> tuple:
+            command(values, ref)
+            return last()
+        return step
+    return lambda values, ref: output_values(
+        controller.update(vehicle_state_from_values(values), ref))
