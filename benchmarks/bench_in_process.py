@@ -29,7 +29,9 @@ script refuses to time a replay that differs.
 machine's speed:
     valgrind --tool=callgrind --callgrind-out-file=/dev/null \\
         python benchmarks/bench_in_process.py --only flight --duration-s 8
-(the same with --duration-s 4; the difference / 1,000 ticks is the count per tick).
+(the same with --duration-s 4; the difference / 1,000 ticks is the count per tick). `plant`
+and `controller` prepare the replay first (a flight and the replay's checks): subtract
+`--only replay`'s count at the same duration.
 """
 
 from __future__ import annotations
@@ -137,15 +139,16 @@ def _only(which: str, mission: Mission) -> None:
     if which == "flight":
         fly_in_process(mission)
         return
-    replay = Replay(mission)  # flies once; the instruction count then differs by its part
-    (replay.time_plant if which == "plant" else replay.time_controller)()
+    replay = Replay(mission)  # flies once: "replay" alone is what to subtract from the others
+    if which != "replay":
+        (replay.time_plant if which == "plant" else replay.time_controller)()
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--duration-s", type=float, default=40.0)
-    ap.add_argument("--only", choices=("flight", "plant", "controller"))
+    ap.add_argument("--only", choices=("flight", "replay", "plant", "controller"))
     ap.add_argument("--json", type=Path)
     args = ap.parse_args()
     mission = _mission(args.duration_s)

@@ -192,20 +192,19 @@ class PaperSinusoid(_FromValues):
         if t_s < self.start_s:
             return _ZERO_VALUES
         s = self._signal(t_s)
-        return tuple(m * s for m in self._mask_values)
+        a, b, c, d, e, f = self._mask_values
+        return (a * s, b * s, c * s, d * s, e * s, f * s)
 
     def sim_values(self, t_s: float) -> tuple[float, ...]:
         """Force NED (N) and moment FRD (N*m) at `t_s` (called at every physics step)."""
         if t_s < self.start_s:
             return _ZERO_VALUES
-        return self._scaled(self._signal(t_s))
+        s = self._signal(t_s)
+        a, b, c, d, e, f = self._sim_unit  # (force NED, moment FRD) per unit of the signal
+        return (a * s, b * s, c * s, d * s, e * s, f * s)
 
     def _signal(self, t_s: float) -> float:
         return self.amplitude * math.sin(self.omega_rad_s * (t_s - self.start_s) + self.phase_rad)
-
-    def _scaled(self, s: float) -> tuple[float, ...]:
-        a, b, c, d, e, f = self._sim_unit  # (force NED, moment FRD) per unit of the signal
-        return (a * s, b * s, c * s, d * s, e * s, f * s)
 
     def __repr__(self) -> str:
         return (f"PaperSinusoid(amplitude={self.amplitude:g}, omega_rad_s={self.omega_rad_s:g}, "

@@ -306,8 +306,9 @@ def applied_values(floats: tuple) -> tuple:
     cmd, u_cmd, u_act, active, clipped = floats
     if not active:
         return cmd, _ZERO_VALUES4, False, ()
-    return (cmd, [x - c for x, c in zip(u_act, u_cmd, strict=True)], clipped,
-            tuple(s.label for s in active))
+    a0, a1, a2, a3 = u_act
+    c0, c1, c2, c3 = u_cmd
+    return cmd, (a0 - c0, a1 - c1, a2 - c2, a3 - c3), clipped, tuple(s.label for s in active)
 
 
 # -- the kinds: adding one is one entry of FAULT_KIND_TABLE ------------------------------

@@ -102,10 +102,9 @@ class JsbsimQuad:
         self._disturbance_nodes = tuple(
             [node(f"disturbance/force-{a}-n") for a in ("north", "east", "down")]
             + [node(f"disturbance/moment-{a}-n_m") for a in ("roll", "pitch", "yaw")])
-        self._truth_nodes = [node(p) for p in TRUTH_PROPERTIES]
-        self._extra_nodes = [node(p) for p in EXTRA_PROPERTIES]
-        self._gust_nodes = tuple(node(f"atmosphere/gust-{a}-fps")
-                                 for a in ("north", "east", "down"))
+        self._truth_reads = tuple(node(p).get_double_value for p in TRUTH_PROPERTIES)
+        self._extra_reads = tuple(node(p).get_double_value for p in EXTRA_PROPERTIES)
+        self._gust_nodes = [node(f"atmosphere/gust-{a}-fps") for a in ("north", "east", "down")]
         self._gusts: GustSource | None = None
         for name in WRITTEN_PROPERTIES:
             node(name)  # JSBSim creates a misspelt property silently: fail here instead
@@ -344,8 +343,10 @@ class JsbsimQuad:
         cached = self._kinematics_cache
         if cached[0] == self._steps:  # nothing has moved since the last call
             return cached[1]
+        # the readers called one by one: a loop over the nodes costs twice as much
+        r0, r1, r2, r3, r4, r5, r6, r7, r8, r9, r10, r11 = self._truth_reads
         lat, lon, h, vn, ve, vd, roll, pitch, yaw, p, q, r = (
-            n.get_double_value() for n in self._truth_nodes)
+            r0(), r1(), r2(), r3(), r4(), r5(), r6(), r7(), r8(), r9(), r10(), r11())
         yaw = math.remainder(yaw, math.tau)  # JSBSim reports [0, 2 pi)
         cr, sr = math.cos(roll / 2), math.sin(roll / 2)
         cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
@@ -374,7 +375,7 @@ class JsbsimQuad:
         builds the record from them."""
         (north, east, down, qw, qx, qy, qz, vn, ve, vd, p, q, r, roll, pitch, yaw, lat, lon,
          h) = self._kinematics()
-        ax, ay, az, wn, we, wd, o1, o2, o3, o4 = (n.get_double_value() for n in self._extra_nodes)
+        ax, ay, az, wn, we, wd, o1, o2, o3, o4 = [read() for read in self._extra_reads]
         return (self._steps * self.dt_s, north, east, down, vn, ve, vd, roll, pitch, yaw,
                 qw, qx, qy, qz, p, q, r, ax * FT_M, ay * FT_M, az * FT_M, o1, o2, o3, o4,
                 math.degrees(lat), math.degrees(lon), h,
