@@ -78,6 +78,11 @@ class _FromValues:
         a = read_only_vector(*self.sim_values(t_s), *self.paper_values(t_s))
         return DisturbanceSample(a[0:3], a[3:6], a[6:12])
 
+    def static_between(self, t0_s: float, t1_s: float) -> bool:
+        """True when the values cannot change in [t0_s, t1_s) (the vehicle then evaluates
+        them once per tick); a disturbance that can say so overrides this."""
+        return False
+
 
 def _check_number(name: str, value: object, *, minimum: float | None = None,
                   strict: bool = False) -> float:

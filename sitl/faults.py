@@ -274,8 +274,8 @@ class FaultInjector:
             u = list(u_cmd)
             for s in u_slots:
                 u[s.index] = s.step(s, t_s, u[s.index])
-            w = [r0 * u[0] + r1 * u[1] + r2 * u[2] + r3 * u[3]
-                 for r0, r1, r2, r3 in self._inv_rows]
+            u0, u1, u2, u3 = u
+            w = [r0 * u0 + r1 * u1 + r2 * u2 + r3 * u3 for r0, r1, r2, r3 in self._inv_rows]
             lo, hi = min(w), max(w)
             if lo < 0.0 or hi > 1.0:
                 w = [min(max(x, 0.0), 1.0) for x in w]
@@ -288,8 +288,10 @@ class FaultInjector:
                     wi = 0.0 if wi < 0.0 else 1.0
                     clipped = True
                 w[i] = wi
-        cmd = [math.sqrt(x) for x in w]
-        return cmd, u_cmd, self._virtual(*w), tuple(active), clipped
+        w0, w1, w2, w3 = w
+        sqrt = math.sqrt
+        return ([sqrt(w0), sqrt(w1), sqrt(w2), sqrt(w3)], u_cmd, self._virtual(w0, w1, w2, w3),
+                tuple(active), clipped)
 
     def _virtual(self, w0: float, w1: float, w2: float, w3: float) -> tuple[float, ...]:
         """U = M Omega^2 for w = u^2, in scalars: cheaper than numpy for 4x4, and exact

@@ -165,7 +165,7 @@ class SimulatedVehicle:
         (one evaluation when it cannot change before `t1`)."""
         disturbance, dt = self.disturbance, self.plant.dt_s
         values_at = disturbance.sim_values
-        static = getattr(disturbance, "static_between", None)
+        static = getattr(disturbance, "static_between", None)  # optional for a Disturbance
         if static is not None and static(first * dt, t1):
             return [values_at(first * dt)] * n_steps
         return [values_at((first + k) * dt) for k in range(n_steps)]
