@@ -1,8 +1,8 @@
 """The in-process flight against its compute limit, in one run.
 
 Usage:
-    python benchmarks/bench_in_process.py [--rounds 5] [--duration-s 40] [--json F]
-    python benchmarks/bench_in_process.py --only flight|plant|controller --duration-s 8
+    python benchmarks/bench_in_process.py [--rounds 5] [--duration-s 40] [--parts] [--json F]
+    python benchmarks/bench_in_process.py --only flight|replay|plant|controller --duration-s 8
 
 Example 2 (`paper-example-2`: 40 s, 250 Hz control, 1 kHz physics: 10,000 ticks, 40,000
 physics steps), three figures per round, the rounds interleaving them so that a slow spell
@@ -18,8 +18,13 @@ of the machine falls on all three:
   the states the flight saw (16 floats each) and the same references, through its float
   path `command_values`, per tick.
 
+and, not in the limit, the two replays interleaved tick by tick in one loop: what any flight
+doing both in one thread pays at least (more than their sum: alternating them costs, most
+likely each one evicting the other's code and data from the caches).
+
 limit = plant + controller; the ratio limit / flight (1 would be a flight that costs no more
 than its physics and its control law). Medians over the rounds, the fastest beside them.
+`--parts` also times the flight's loop part by part (after the rounds, as many times).
 
 Before timing, the replay is checked: the fresh plant driven by the recorded commands must
 give the flight's states bit for bit, and the fresh controller the flight's commands; the
@@ -77,7 +82,7 @@ class Replay:
 
     def __init__(self, mission: Mission) -> None:
         self.mission = mission
-        result = fly_in_process(mission)
+        self.result = result = fly_in_process(mission)
         self.flight_s = result.meta["wall_time_s"]
         self.n_ticks = n = len(result.data["t_s"])
         self.commands = result.data["motor_cmd_applied"].tolist()
@@ -124,6 +129,23 @@ class Replay:
         vehicle.close()
         return dt / self.n_ticks
 
+    def time_interleaved(self) -> float:
+        """The plant's and the controller's replays tick by tick in one loop, nothing else."""
+        vehicle = _sim(self.mission).build_vehicle()
+        run = vehicle.plant.run_disturbed
+        controller = _controller(self.mission)
+        controller.reset()
+        command = controller.command_values
+        states, refs, commands, disturbance = self.states, self.refs, self.commands, \
+            self.disturbance
+        t0 = time.perf_counter()
+        for k in range(self.n_ticks):
+            command(states[k], refs[k])
+            run(commands[k], disturbance[k])
+        dt = time.perf_counter() - t0
+        vehicle.close()
+        return dt / self.n_ticks
+
     def time_controller(self) -> float:
         controller = _controller(self.mission)
         controller.reset()
@@ -133,6 +155,60 @@ class Replay:
         for k in range(self.n_ticks):
             command(states[k], refs[k])
         return (time.perf_counter() - t0) / self.n_ticks
+
+
+PARTS = ("truth", "envelope", "state values", "reference", "controller", "tick", "tick values",
+         "row", "loss monitor")
+
+
+def time_parts(replay: Replay) -> dict[str, float]:
+    """The flight's loop (`runner.fly`, written out with a clock stamp between its parts:
+    about 0.1 us each), per tick, per part; its rows must be the flight's, bit for bit."""
+    from fosmc_link.experiment.runner import controller_step
+    from fosmc_link.protocol.logs import SERIES
+    from fosmc_link.protocol.loss import envelope_loss, monitor_from_config
+
+    mission = replay.mission
+    sim, controller = _sim(mission), _controller(mission)
+    trajectory = build_trajectory(mission.trajectory.to_dict())
+    loss = monitor_from_config(mission.loss.monitor_settings(
+        mission.world.terrain_below_home_m, mission.truth()), mission.source)
+    vehicle = sim.build_vehicle()
+    controller.reset()
+    step, spent, rows, labels = controller_step(controller), [0.0] * len(PARTS), [], []
+    clock = time.perf_counter
+    for _ in range(replay.n_ticks):
+        t0 = clock()
+        truth = vehicle.truth_sample()
+        t1 = clock()
+        envelope_loss(*truth)
+        t2 = clock()
+        values = state_values_from_truth(*truth)
+        t3 = clock()
+        ref = trajectory.update(values[0])
+        t4 = clock()
+        out = step(values, ref)
+        t5 = clock()
+        vehicle.run_tick(float32_command(out[1:5]), sim.steps_per_tick)
+        t6 = clock()
+        applied, fault_u, dist, clipped, active = vehicle.tick_values()
+        t7 = clock()
+        ref_position = ref.position_m.tolist()
+        rows.append((*values[:10], *ref_position, float(ref.yaw_rad), *out[26:29],
+                     *out[5:13], *out[1:5], *applied, float(out[13]), float(out[29]),
+                     *out[14:26], *fault_u, *dist, float(clipped)))
+        labels.append(";".join(active))
+        t8 = clock()
+        loss.update(values[0], values[1:4], values[4:7], values[7:10], ref_position)
+        t9 = clock()
+        for i, (a, b) in enumerate(((t0, t1), (t1, t2), (t2, t3), (t3, t4), (t4, t5),
+                                    (t5, t6), (t6, t7), (t7, t8), (t8, t9))):
+            spent[i] += b - a
+    vehicle.close()
+    flown = np.hstack([replay.result.data[k].reshape(replay.n_ticks, -1) for k in SERIES])
+    if not np.array_equal(np.array(rows), flown):
+        raise SystemExit("the written-out loop does not give the flight's rows")
+    return {name: x / replay.n_ticks for name, x in zip(PARTS, spent, strict=True)}
 
 
 def _only(which: str, mission: Mission) -> None:
@@ -149,6 +225,8 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--duration-s", type=float, default=40.0)
     ap.add_argument("--only", choices=("flight", "replay", "plant", "controller"))
+    ap.add_argument("--parts", action="store_true",
+                    help="also time the flight's loop part by part (this build's runner only)")
     ap.add_argument("--json", type=Path)
     args = ap.parse_args()
     mission = _mission(args.duration_s)
@@ -159,15 +237,21 @@ def main() -> None:
     replay = Replay(mission)
     print(f"{MISSION}, {args.duration_s:g} s: {replay.n_ticks} ticks, "
           f"{replay.n_ticks * replay.steps_per_tick} physics steps; replay checked")
-    rows: dict[str, list[float]] = {"flight": [], "plant": [], "controller": []}
+    rows: dict[str, list[float]] = {"flight": [], "plant": [], "controller": [],
+                                    "interleaved": []}
     for i in range(args.rounds):
         rows["flight"].append(replay.time_flight())
         rows["plant"].append(replay.time_plant())
         rows["controller"].append(replay.time_controller())
+        rows["interleaved"].append(replay.time_interleaved())
         limit = rows["plant"][-1] + rows["controller"][-1]
         print(f"round {i + 1}: flight {rows['flight'][-1] * 1e6:.1f} us/tick, plant "
               f"{rows['plant'][-1] * 1e6:.1f}, controller {rows['controller'][-1] * 1e6:.1f}, "
               f"limit / flight {limit / rows['flight'][-1]:.3f}")
+    if args.parts:
+        parts = [time_parts(replay) for _ in range(args.rounds)]
+        print("the flight's loop by part, median us/tick: " + ", ".join(
+            f"{name} {statistics.median(p[name] for p in parts) * 1e6:.1f}" for name in PARTS))
     ratios = [(p + c) / f for f, p, c in
               zip(rows["flight"], rows["plant"], rows["controller"], strict=True)]
     med = {k: statistics.median(v) for k, v in rows.items()}
@@ -175,7 +259,8 @@ def main() -> None:
     print(f"median us/tick: flight {med['flight'] * 1e6:.1f} (fastest "
           f"{fast['flight'] * 1e6:.1f}), plant {med['plant'] * 1e6:.1f} "
           f"({fast['plant'] * 1e6:.1f}), controller {med['controller'] * 1e6:.1f} "
-          f"({fast['controller'] * 1e6:.1f})")
+          f"({fast['controller'] * 1e6:.1f}); both interleaved {med['interleaved'] * 1e6:.1f} "
+          f"({fast['interleaved'] * 1e6:.1f})")
     print(f"ratio limit / flight: median {statistics.median(ratios):.3f} "
           f"(rounds {min(ratios):.3f}-{max(ratios):.3f}; fastest of each "
           f"{(fast['plant'] + fast['controller']) / fast['flight']:.3f})")
