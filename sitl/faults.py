@@ -139,12 +139,13 @@ _ZERO_VALUES4 = (0.0, 0.0, 0.0, 0.0)
 class _Slot:
     """A registered fault and what it remembers (the stuck value at onset)."""
 
-    __slots__ = ("fault", "index", "is_motor", "onset", "label", "step")
+    __slots__ = ("fault", "index", "is_motor", "onset", "label", "step", "varies")
 
     def __init__(self, fault: Fault) -> None:
         self.fault = fault
         #: the kind's per-step function: slot, t_s, value -> the value under this fault
         self.step = FAULT_KIND_TABLE[fault.kind].step
+        self.varies = FAULT_KIND_TABLE[fault.kind].varies  # static_between asks every tick
         self.is_motor = fault.target.startswith("motor")
         self.index = int(fault.target[-1]) - 1
         self.onset: float | None = None
@@ -214,7 +215,7 @@ class FaultInjector:
             f = slot.fault
             if t0_s < f.start_s < t1_s or (f.end_s is not None and t0_s < f.end_s < t1_s):
                 return False
-            if FAULT_KIND_TABLE[f.kind].varies and f.active(t0_s):
+            if slot.varies and f.active(t0_s):
                 return False
         return True
 

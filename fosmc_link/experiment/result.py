@@ -30,7 +30,8 @@ class FlightRecorder:
     active_faults: list[str] = field(default_factory=list)
 
     def append_row(self, row: tuple[float, ...]) -> None:
-        """One tick's floats, in SERIES' order (sum(SERIES.values()) of them)."""
+        """One tick's floats, in SERIES' order (sum(SERIES.values()) of them; a flag may be a
+        bool: `finish` makes it 0.0 or 1.0)."""
         self.rows.append(row)
 
     def append(self, **values: Any) -> None:
