@@ -78,6 +78,11 @@ class _FromValues:
         a = read_only_vector(*self.sim_values(t_s), *self.paper_values(t_s))
         return DisturbanceSample(a[0:3], a[3:6], a[6:12])
 
+    def static_between(self, t0_s: float, t1_s: float) -> bool:
+        """True when the values cannot change in [t0_s, t1_s) (the vehicle then evaluates
+        them once per tick); a disturbance that can say so overrides this."""
+        return False
+
 
 def _check_number(name: str, value: object, *, minimum: float | None = None,
                   strict: bool = False) -> float:
@@ -192,20 +197,19 @@ class PaperSinusoid(_FromValues):
         if t_s < self.start_s:
             return _ZERO_VALUES
         s = self._signal(t_s)
-        return tuple(m * s for m in self._mask_values)
+        a, b, c, d, e, f = self._mask_values
+        return (a * s, b * s, c * s, d * s, e * s, f * s)
 
     def sim_values(self, t_s: float) -> tuple[float, ...]:
         """Force NED (N) and moment FRD (N*m) at `t_s` (called at every physics step)."""
         if t_s < self.start_s:
             return _ZERO_VALUES
-        return self._scaled(self._signal(t_s))
+        s = self._signal(t_s)
+        a, b, c, d, e, f = self._sim_unit  # (force NED, moment FRD) per unit of the signal
+        return (a * s, b * s, c * s, d * s, e * s, f * s)
 
     def _signal(self, t_s: float) -> float:
         return self.amplitude * math.sin(self.omega_rad_s * (t_s - self.start_s) + self.phase_rad)
-
-    def _scaled(self, s: float) -> tuple[float, ...]:
-        a, b, c, d, e, f = self._sim_unit  # (force NED, moment FRD) per unit of the signal
-        return (a * s, b * s, c * s, d * s, e * s, f * s)
 
     def __repr__(self) -> str:
         return (f"PaperSinusoid(amplitude={self.amplitude:g}, omega_rad_s={self.omega_rad_s:g}, "

@@ -139,12 +139,13 @@ _ZERO_VALUES4 = (0.0, 0.0, 0.0, 0.0)
 class _Slot:
     """A registered fault and what it remembers (the stuck value at onset)."""
 
-    __slots__ = ("fault", "index", "is_motor", "onset", "label", "step")
+    __slots__ = ("fault", "index", "is_motor", "onset", "label", "step", "varies")
 
     def __init__(self, fault: Fault) -> None:
         self.fault = fault
         #: the kind's per-step function: slot, t_s, value -> the value under this fault
         self.step = FAULT_KIND_TABLE[fault.kind].step
+        self.varies = FAULT_KIND_TABLE[fault.kind].varies  # static_between asks every tick
         self.is_motor = fault.target.startswith("motor")
         self.index = int(fault.target[-1]) - 1
         self.onset: float | None = None
@@ -214,7 +215,7 @@ class FaultInjector:
             f = slot.fault
             if t0_s < f.start_s < t1_s or (f.end_s is not None and t0_s < f.end_s < t1_s):
                 return False
-            if FAULT_KIND_TABLE[f.kind].varies and f.active(t0_s):
+            if slot.varies and f.active(t0_s):
                 return False
         return True
 
@@ -274,8 +275,8 @@ class FaultInjector:
             u = list(u_cmd)
             for s in u_slots:
                 u[s.index] = s.step(s, t_s, u[s.index])
-            w = [r0 * u[0] + r1 * u[1] + r2 * u[2] + r3 * u[3]
-                 for r0, r1, r2, r3 in self._inv_rows]
+            u0, u1, u2, u3 = u
+            w = [r0 * u0 + r1 * u1 + r2 * u2 + r3 * u3 for r0, r1, r2, r3 in self._inv_rows]
             lo, hi = min(w), max(w)
             if lo < 0.0 or hi > 1.0:
                 w = [min(max(x, 0.0), 1.0) for x in w]
@@ -288,8 +289,10 @@ class FaultInjector:
                     wi = 0.0 if wi < 0.0 else 1.0
                     clipped = True
                 w[i] = wi
-        cmd = [math.sqrt(x) for x in w]
-        return cmd, u_cmd, self._virtual(*w), tuple(active), clipped
+        w0, w1, w2, w3 = w
+        sqrt = math.sqrt
+        return ([sqrt(w0), sqrt(w1), sqrt(w2), sqrt(w3)], u_cmd, self._virtual(w0, w1, w2, w3),
+                tuple(active), clipped)
 
     def _virtual(self, w0: float, w1: float, w2: float, w3: float) -> tuple[float, ...]:
         """U = M Omega^2 for w = u^2, in scalars: cheaper than numpy for 4x4, and exact
@@ -306,8 +309,9 @@ def applied_values(floats: tuple) -> tuple:
     cmd, u_cmd, u_act, active, clipped = floats
     if not active:
         return cmd, _ZERO_VALUES4, False, ()
-    return (cmd, [x - c for x, c in zip(u_act, u_cmd, strict=True)], clipped,
-            tuple(s.label for s in active))
+    a0, a1, a2, a3 = u_act
+    c0, c1, c2, c3 = u_cmd
+    return cmd, (a0 - c0, a1 - c1, a2 - c2, a3 - c3), clipped, tuple(s.label for s in active)
 
 
 # -- the kinds: adding one is one entry of FAULT_KIND_TABLE ------------------------------
