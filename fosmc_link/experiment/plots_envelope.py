@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import math
 import re
+import textwrap
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
@@ -102,19 +103,21 @@ def _heatmaps(per_ctl, targets, rhos, title: str, path: Path) -> Path:
 
 
 def _survival_lines(per_ctl, targets, title: str, path: Path) -> Path:
-    fig, axes = _figure(1, 1, size=(5.5, 3.6))
+    fig, axes = _figure(1, 1, size=(7.0, 3.6))
     ax = axes[0][0]
-    for ctl, cells in per_ctl.items():
+    # each controller a little to the side of its target, so that equal values stay visible
+    shifts = np.linspace(-0.15, 0.15, len(per_ctl)) if len(per_ctl) > 1 else [0.0]
+    for (ctl, cells), dx in zip(per_ctl.items(), shifts, strict=True):
         ys = [smallest_rho_survived(cells, t) for t in targets]
-        ax.plot(range(len(targets)), [np.nan if y is None else y for y in ys], marker="o",
-                label=ctl)
+        ax.plot(np.arange(len(targets)) + dx, [np.nan if y is None else y for y in ys],
+                marker="o", label=ctl)
     ax.set_xticks(range(len(targets)), targets)
     ax.set_xlabel("fault target")
     ax.set_ylabel("smallest rho survived")
     ax.set_ylim(-0.05, 1.05)
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize="small")
-    ax.set_title(title, fontsize="small")
+    ax.legend(fontsize="small", loc="center left", bbox_to_anchor=(1.01, 0.5))  # off the data
+    ax.set_title(textwrap.fill(title, 70), fontsize="x-small")
     return _save(fig, path)
 
 
