@@ -229,3 +229,12 @@ def test_mavlink_flights_give_the_rows_in_process_flights_give(tmp_path):
         assert a["error"] is None and b["error"] is None
         assert a["flight_id"] != b["flight_id"]  # the transport is part of the flight
         assert same_metrics({**a, "flight_id": ""}, {**b, "flight_id": ""})
+
+
+def test_a_shipped_campaign_loads_by_name_and_an_unknown_name_lists_them():
+    from fosmc_link.experiment.campaign_spec import CampaignError, load_campaign
+
+    envelope = load_campaign("fault-envelope")
+    assert len(envelope) == 4 * 11 * 5 * 2  # motors x rho x controllers x references
+    with pytest.raises(CampaignError, match=r"shipped campaigns: \['fault-envelope'\]"):
+        load_campaign("no-such-campaign")

@@ -5,7 +5,8 @@ import tomllib
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-FOLDER_NAMES = {"fosmc_aircraft": "aircraft", "fosmc_missions": "missions"}
+FOLDER_NAMES = {"fosmc_aircraft": "aircraft", "fosmc_missions": "missions",
+                "fosmc_campaigns": "campaigns"}
 
 
 def test_every_package_of_the_tree_is_installed():

@@ -22,6 +22,7 @@ import itertools
 import json
 import math
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -254,12 +255,23 @@ def campaign_from_dict(data: dict[str, Any], path: Path,
 
 
 def load_campaign(path: str | Path, transport: str | None = None) -> Campaign:
-    """A campaign file, checked whole (every flight's mission) before anything flies."""
+    """A campaign file, or the name of a shipped one ('fault-envelope'), checked whole
+    (every flight's mission) before anything flies."""
     p = Path(path)
     if not p.is_file():
-        raise CampaignError(f"campaign file not found: {p}")
+        shipped = shipped_campaigns().get(str(path))
+        if shipped is None:
+            raise CampaignError(f"campaign file not found: {p} (shipped campaigns: "
+                                f"{sorted(shipped_campaigns())})")
+        p = shipped
     try:
         data = read_toml(p)
     except MissionError as exc:
         raise CampaignError(str(exc)) from None
     return campaign_from_dict(data, p, transport)
+
+
+def shipped_campaigns() -> dict[str, Path]:
+    """Campaigns installed with the package (the repo's campaigns/ folder, `fosmc_campaigns`)."""
+    root = Path(str(resources.files("fosmc_campaigns")))
+    return {p.stem: p for p in sorted(root.glob("*.toml"))}

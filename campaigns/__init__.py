@@ -1,0 +1,1 @@
+"""Shipped campaign files (installed as `fosmc_campaigns`): experiment/campaign_spec.py."""
