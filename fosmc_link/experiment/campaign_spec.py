@@ -22,7 +22,6 @@ import itertools
 import json
 import math
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +33,7 @@ from fosmc_link.experiment.spec import (
     load_mission,
     parse_controller,
     read_toml,
+    shipped_or_file,
 )
 
 TOP_KEYS = {"name", "description", "mission", "transport", "zip", "set", "axes"}
@@ -257,13 +257,7 @@ def campaign_from_dict(data: dict[str, Any], path: Path,
 def load_campaign(path: str | Path, transport: str | None = None) -> Campaign:
     """A campaign file, or the name of a shipped one ('fault-envelope'), checked whole
     (every flight's mission) before anything flies."""
-    p = Path(path)
-    if not p.is_file():
-        shipped = shipped_campaigns().get(str(path))
-        if shipped is None:
-            raise CampaignError(f"campaign file not found: {p} (shipped campaigns: "
-                                f"{sorted(shipped_campaigns())})")
-        p = shipped
+    p = shipped_or_file(path, "fosmc_campaigns", "campaign", CampaignError)
     try:
         data = read_toml(p)
     except MissionError as exc:
@@ -271,7 +265,3 @@ def load_campaign(path: str | Path, transport: str | None = None) -> Campaign:
     return campaign_from_dict(data, p, transport)
 
 
-def shipped_campaigns() -> dict[str, Path]:
-    """Campaigns installed with the package (the repo's campaigns/ folder, `fosmc_campaigns`)."""
-    root = Path(str(resources.files("fosmc_campaigns")))
-    return {p.stem: p for p in sorted(root.glob("*.toml"))}

@@ -339,13 +339,7 @@ def mission_notes(m: Mission) -> list[str]:
 
 def load_mission(path: str | Path) -> Mission:
     """A mission file, or the name of a shipped mission (e.g. 'paper-example-2')."""
-    p = Path(path)
-    if not p.is_file():
-        shipped = shipped_missions().get(str(path))
-        if shipped is None:
-            raise MissionError(f"mission file not found: {p} (shipped missions: "
-                               f"{sorted(shipped_missions())})")
-        p = shipped
+    p = shipped_or_file(path, "fosmc_missions", "mission", MissionError)
     return mission_from_dict(read_toml(p), str(p))
 
 
@@ -370,10 +364,28 @@ def parse_controller(text: str) -> dict[str, Any]:
     return {"kind": kind, "preset": preset} if preset else {"kind": kind}
 
 
+def shipped_files(package: str) -> dict[str, Path]:
+    """The TOML files installed as `package` (fosmc_missions, fosmc_campaigns), by name."""
+    root = Path(str(resources.files(package)))
+    return {p.stem: p for p in sorted(root.glob("*.toml"))}
+
+
 def shipped_missions() -> dict[str, Path]:
     """Missions installed with the package (the repo's missions/ folder, `fosmc_missions`)."""
-    root = Path(str(resources.files("fosmc_missions")))
-    return {p.stem: p for p in sorted(root.glob("*.toml"))}
+    return shipped_files("fosmc_missions")
+
+
+def shipped_or_file(path: str | Path, package: str, what: str,
+                    error: type[Exception]) -> Path:
+    """`path` if it is a file, else the shipped file of that name in `package`; `error`
+    naming both when neither is there."""
+    p = Path(path)
+    if p.is_file():
+        return p
+    shipped = shipped_files(package)
+    if str(path) not in shipped:
+        raise error(f"{what} file not found: {p} (shipped {what}s: {sorted(shipped)})")
+    return shipped[str(path)]
 
 
 def describe(p: Path) -> str:
