@@ -153,6 +153,38 @@ def test_a_serial_campaign_keeps_going_past_a_failing_flight_and_resumes(tmp_pat
     assert (again.flights, again.flown) == (3, 0)
 
 
+def test_the_journal_gives_back_each_row_exactly_and_names_a_bad_line(tmp_path):
+    from fosmc_link.experiment.campaign_table import JOURNAL, Journal, finished_rows
+
+    c = load_campaign(write(tmp_path, 'seed = [1, 2, 3]\n'))
+    rows = [{"index": p.index, "flight_id": p.flight_id, "seed": p.values["seed"],
+             "x": 0.1 + 0.2 * p.index, "tiny": 5e-324, "nan": math.nan, "inf": -math.inf,
+             "lost": None, "passed": True, "failures": "a; b"} for p in c.plans]
+    out = tmp_path / "out"
+    out.mkdir()
+    journal = Journal(out)
+    for row in rows[:2]:
+        journal.append(row)
+    journal.close()
+    back = finished_rows(out, c)
+    assert sorted(back) == [0, 1]
+    for row in rows[:2]:
+        got = back[row["index"]]
+        assert same_metrics(got, {k: v for k, v in row.items() if v is not None})
+        assert got["x"] == row["x"] and math.isinf(got["inf"]) and got["inf"] < 0
+    with (out / JOURNAL).open("a") as f:  # a kill in the middle of the third row's line
+        f.write('{"index": 2, "fli')
+    assert sorted(finished_rows(out, c)) == [0, 1]
+    journal = Journal(out)  # a rerun: its lines start after the last whole one
+    journal.append(rows[2])
+    journal.close()
+    assert sorted(finished_rows(out, c)) == [0, 1, 2]
+    text = (out / JOURNAL).read_text()
+    (out / JOURNAL).write_text(text.replace("\n", "\n{oops\n", 1))
+    with pytest.raises(CampaignError, match=r"flown\.jsonl:2: not a journal line"):
+        finished_rows(out, c)
+
+
 def _fault_row(i: int, ctl: str, target: str, rho: float, error_m: float,
                lost: str | None = None) -> dict:
     return {"index": i, "flight_id": f"id{i}", "controller": ctl, "faults[0].target": target,

@@ -14,7 +14,7 @@ import pytest
 from fosmc_link.experiment.campaign import run_campaign
 from fosmc_link.experiment.campaign_flight import same_metrics
 from fosmc_link.experiment.campaign_spec import load_campaign
-from fosmc_link.experiment.campaign_table import PARTS, TABLE, read_rows, to_table, write_atomic
+from fosmc_link.experiment.campaign_table import JOURNAL, TABLE, read_rows
 
 pytestmark = pytest.mark.slow
 
@@ -114,17 +114,22 @@ def test_a_scheduler_and_two_workers_fly_the_table_a_local_cluster_and_a_serial_
     assert {r["worker"] for r in serial} == {"local"}
 
 
+def _journal_lines(out: Path) -> int:
+    """Whole lines in a campaign folder's journal (a kill may leave a last one cut short)."""
+    path = out / JOURNAL
+    return path.read_text().count("\n") if path.is_file() else 0
+
+
 def test_a_rerun_flies_only_the_rows_a_kill_lost(scheduler, campaign_file, tmp_path):
     campaign = load_campaign(campaign_file)
     out = tmp_path / "resumed"
     full = read_rows(run_campaign(campaign, out, scheduler=scheduler).table)
-    # what a kill leaves: whole parts for some rows, no merged table
+    # what a kill leaves: the journal's whole lines for some rows, the last line cut short,
+    # no merged table
     (out / TABLE).unlink()
-    (out / PARTS).mkdir(exist_ok=True)
     kept = [r for r in full if r["index"] % 3 != 1]
-    for r in kept:
-        part = out / PARTS / f"{r['index']:06d}-x.parquet"
-        write_atomic(to_table([r], list(campaign.axes)), part)
+    cut = json.dumps(full[1])[:40]  # a row being written when the kill came
+    (out / JOURNAL).write_text("".join(json.dumps(r) + "\n" for r in kept) + cut)
     again = run_campaign(campaign, out, scheduler=scheduler)
     assert (again.flights, again.flown) == (12, 12 - len(kept))
     for a, b in zip(read_rows(again.table), full, strict=True):
@@ -139,13 +144,13 @@ def test_the_command_killed_mid_way_then_run_again_flies_the_rest(scheduler, cam
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         for _ in range(1200):  # bounded by count: kill once the first flight is written
-            if any((out / PARTS).glob("*.parquet")) or proc.poll() is not None:
+            if _journal_lines(out) or proc.poll() is not None:
                 break
             time.sleep(0.05)
         proc.kill()
     finally:
         proc.wait()
-    had = len(list((out / PARTS).glob("*.parquet"))) if not (out / TABLE).exists() else 12
+    had = _journal_lines(out) if not (out / TABLE).exists() else 12
     assert had >= 1
     rerun = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert rerun.returncode == 0, rerun.stderr

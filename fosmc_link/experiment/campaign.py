@@ -7,8 +7,8 @@
 
 The engine is `distributed`: a LocalCluster by default (one worker process per core, one
 thread each), or the scheduler at `scheduler` ("tcp://host:8786"); `workers=0` flies every
-flight here, one after another, without Dask. Each finished flight is written as one
-Parquet part at once, so a rerun into the same folder flies only the missing rows.
+flight here, one after another, without Dask. Each finished flight is appended at once to
+the folder's journal, so a rerun into the same folder flies only the missing rows.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from typing import Any
 
 from fosmc_link.experiment.campaign_flight import fly_plan
 from fosmc_link.experiment.campaign_spec import Campaign, FlightPlan
-from fosmc_link.experiment.campaign_table import finished_rows, merge, write_part
+from fosmc_link.experiment.campaign_table import Journal, finished_rows, merge
 
 
 @dataclass
@@ -98,11 +98,30 @@ def _fly_dask(plans: list[FlightPlan], keep: str | None, done: Callable[[dict[st
         done(row)
 
 
+#: Dask's own periodic work that a flight's worker pays for under the GIL, turned down for
+#: the LocalCluster a campaign starts: the statistical profiler samples every thread's stack
+#: 100 times a second and the event loop's health check runs 50 times a second; with them
+#: the worker's other threads took 7-10 % of its CPU beside the flight, without them 1 %.
+#: A cluster started by hand takes the same settings from the environment (README).
+QUIET_WORKERS = {"distributed.worker.profile.enabled": False,
+                 "distributed.admin.tick.interval": "1s",
+                 "distributed.admin.system-monitor.interval": "2s",
+                 "distributed.worker.memory.monitor-interval": "1s"}
+
+
 def _client(campaign: Campaign, scheduler: str | None, workers: int | None) -> Any:
-    from distributed import Client, LocalCluster
+    import dask
+    from distributed import Client
 
     if scheduler:
         return Client(scheduler, timeout="30s"), None
+    with dask.config.set(QUIET_WORKERS):  # read as the cluster and its workers start
+        return _local_client(campaign, workers)
+
+
+def _local_client(campaign: Campaign, workers: int | None) -> Any:
+    from distributed import Client, LocalCluster
+
     cluster = LocalCluster(n_workers=local_workers(campaign, workers), threads_per_worker=1,
                            processes=True, host="127.0.0.1",
                            # no dashboard on a fixed port: its HTTP routes on a free one
@@ -123,12 +142,12 @@ def run_campaign(campaign: Campaign, out_dir: Path | str, *, scheduler: str | No
          "transport": campaign.transport, "axes": list(campaign.axes)}, indent=2))
     todo = [p for p in campaign.plans if p.index not in have]
     keep = str(out / "runs") if keep_logs else None
-    axis_keys = list(campaign.axes)
     bar = _Bar(len(todo), campaign.name, progress)
+    journal = Journal(out)
     flown: list[dict[str, Any]] = []
 
     def done(row: dict[str, Any]) -> None:
-        write_part(out, row, axis_keys)
+        journal.append(row)
         flown.append(row)
         bar.update(row)
 
@@ -146,6 +165,7 @@ def run_campaign(campaign: Campaign, out_dir: Path | str, *, scheduler: str | No
                 if cluster is not None:
                     cluster.close()
     finally:
+        journal.close()
         bar.close()
     table = merge(out, campaign)
     rows = list(finished_rows(out, campaign).values())

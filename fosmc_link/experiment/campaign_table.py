@@ -1,10 +1,14 @@
-"""A campaign's table on disk: one Parquet part per finished flight, merged at the end.
+"""A campaign's table on disk: a journal of finished flights, merged at the end.
 
-    DIR/parts/000012-<flight id>.parquet    one finished row, written as the flight ends
-    DIR/results.parquet                     every row, sorted by index (the parts merged)
+    DIR/flown.jsonl        one JSON line per finished flight, appended as the flight ends
+    DIR/results.parquet    every row, sorted by index (the table and the journal merged)
 
-A part is written to a temporary name and renamed, so a kill leaves whole parts only;
-a rerun reads results.parquet and the parts and flies only the rows missing from both.
+A line is written whole and flushed at once; a kill can only cut the last line short, and
+a rerun skips that line (its flight is flown again). A rerun reads results.parquet and the
+journal and flies only the rows missing from both. JSON keeps every float exactly (its
+shortest repr; NaN and infinities as Python writes them), so a row read back is the row.
+One appended line costs the client a few microseconds where a Parquet file per flight
+cost milliseconds, and a campaign of 10,000 flights is one file, not 10,000.
 """
 
 from __future__ import annotations
@@ -21,7 +25,7 @@ from fosmc_link.experiment.campaign_flight import ROW_KEYS
 from fosmc_link.experiment.campaign_spec import Campaign, CampaignError
 
 TABLE = "results.parquet"
-PARTS = "parts"
+JOURNAL = "flown.jsonl"
 AXES_META = "fosmc_link.campaign.axes"  # the table's axis columns, in its Parquet metadata
 
 
@@ -54,26 +58,64 @@ def write_atomic(table: pa.Table, path: Path) -> None:
     os.replace(tmp, path)
 
 
-def write_part(out_dir: Path, row: dict[str, Any], axis_keys: list[str]) -> Path:
-    parts = out_dir / PARTS
-    parts.mkdir(parents=True, exist_ok=True)
-    path = parts / f"{row['index']:06d}-{row['flight_id']}.parquet"
-    write_atomic(to_table([row], axis_keys), path)
-    return path
+class Journal:
+    """DIR/flown.jsonl, open for appending: one line per finished flight."""
+
+    def __init__(self, out_dir: Path) -> None:
+        self.path = out_dir / JOURNAL
+        self._file = self.path.open("a+b")
+        self._drop_a_cut_line()
+
+    def _drop_a_cut_line(self) -> None:
+        """A last line a kill cut short is cut off, so that new lines start on their own."""
+        self._file.seek(0)
+        text = self._file.read()
+        if text and not text.endswith(b"\n"):
+            self._file.truncate(text.rfind(b"\n") + 1)  # 0 when the only line is cut
+
+    def append(self, row: dict[str, Any]) -> None:
+        self._file.write((json.dumps(row, separators=(",", ":")) + "\n").encode())
+        self._file.flush()
+
+    def close(self) -> None:
+        self._file.close()
+
+
+def _journal_rows(path: Path) -> list[dict[str, Any]]:
+    """The journal's whole lines; a last line cut short by a kill is left out."""
+    if not path.is_file():
+        return []
+    lines = path.read_text(encoding="utf-8").split("\n")
+    rows = []
+    for n, line in enumerate(lines, 1):
+        if not line:
+            continue
+        try:
+            rows.append(json.loads(line))
+        except json.JSONDecodeError:
+            if n == len(lines):  # the last line, with no newline: the write a kill cut
+                break
+            raise CampaignError(f"{path}:{n}: not a journal line (delete the file to fly "
+                                "its rows again)") from None
+    return rows
+
+
+def _table_rows(path: Path) -> list[dict[str, Any]]:
+    if not path.is_file():
+        return []
+    try:
+        return pq.read_table(path).to_pylist()
+    except (OSError, pa.ArrowInvalid) as exc:
+        raise CampaignError(f"{path}: not a readable Parquet file ({exc}); delete it to "
+                            "fly its rows again") from None
 
 
 def finished_rows(out_dir: Path, campaign: Campaign) -> dict[int, dict[str, Any]]:
     """The rows already in DIR, by index; CampaignError if DIR holds another campaign's."""
-    files = ([out_dir / TABLE] if (out_dir / TABLE).is_file() else []) + \
-        sorted((out_dir / PARTS).glob("*.parquet"))
     ids = {p.index: p.flight_id for p in campaign.plans}
     rows: dict[int, dict[str, Any]] = {}
-    for path in files:
-        try:
-            found = pq.read_table(path).to_pylist()
-        except (OSError, pa.ArrowInvalid) as exc:
-            raise CampaignError(f"{path}: not a readable Parquet file ({exc}); delete it to "
-                                "fly its rows again") from None
+    for path, found in ((out_dir / TABLE, _table_rows(out_dir / TABLE)),
+                        (out_dir / JOURNAL, _journal_rows(out_dir / JOURNAL))):
         for row in found:
             if ids.get(row["index"]) != row["flight_id"]:
                 raise CampaignError(
@@ -85,12 +127,11 @@ def finished_rows(out_dir: Path, campaign: Campaign) -> dict[int, dict[str, Any]
 
 
 def merge(out_dir: Path, campaign: Campaign) -> Path:
-    """results.parquet from every finished row; the parts it holds are then deleted."""
+    """results.parquet from every finished row; the journal is then deleted."""
     rows = finished_rows(out_dir, campaign)
     path = out_dir / TABLE
     write_atomic(to_table(list(rows.values()), list(campaign.axes)), path)
-    for part in (out_dir / PARTS).glob("*.parquet"):
-        part.unlink()
+    (out_dir / JOURNAL).unlink(missing_ok=True)
     return path
 
 
