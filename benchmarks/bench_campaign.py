@@ -12,7 +12,11 @@ interleaved so that a slow spell of the machine touches all four alike:
   without Dask);
 * 1 worker and 2 workers: `run_campaign` against a LocalCluster of that many one-thread
   worker processes, started (and warmed by one flight each) before the clock starts, so the
-  figure is the campaign's, not the cluster's start-up (printed apart).
+  figure is the campaign's, not the cluster's start-up (printed apart);
+* the machine's own ceiling, without Dask: the same bare flights split between two plain
+  processes (started and warmed before the clock) against all of them in one. What keeps
+  this under 2x is the machine (two flights beside each other on its two cores), and it
+  bounds what any engine could reach here.
 
 Beside each campaign's time: the flights' own wall time summed, over workers x the
 campaign's wall time (1.0: every worker flew all the time, no time lost to the machinery).
@@ -28,6 +32,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing
 import os
 import statistics
 import sys
@@ -35,7 +40,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from fosmc_link.experiment.campaign import run_campaign
+from fosmc_link.experiment.campaign import local_cluster, run_campaign
 from fosmc_link.experiment.campaign_spec import campaign_from_dict
 from fosmc_link.experiment.campaign_table import read_rows
 from fosmc_link.experiment.flight import fly_mission
@@ -55,11 +60,7 @@ def make_campaign(duration_s: float):
 
 
 def time_bare(campaign, tmp: Path) -> float:
-    start = time.perf_counter()
-    for plan in campaign.plans:
-        fly_mission(mission_from_dict(plan.mission, plan.source), tmp / f"bare-{plan.index}",
-                    transport="in-process", figures=False)
-    return time.perf_counter() - start
+    return time_bare_plans(campaign.plans, tmp)
 
 
 def time_campaign(campaign, out: Path, busy: list[float], **kwargs) -> float:
@@ -75,13 +76,30 @@ def time_campaign(campaign, out: Path, busy: list[float], **kwargs) -> float:
     return elapsed
 
 
-def start_cluster(n: int, campaign, tmp: Path):
-    from distributed import LocalCluster
+def fly_bare_plans(plans, out: str) -> float:
+    """In a plain process: fly these plans bare, one after another; their wall time."""
+    return time_bare_plans(plans, Path(out))
 
+
+def time_bare_plans(plans, tmp: Path) -> float:
     start = time.perf_counter()
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           host="127.0.0.1", dashboard_address="127.0.0.1:0",
-                           worker_dashboard_address="127.0.0.1:0")
+    for plan in plans:
+        fly_mission(mission_from_dict(plan.mission, plan.source), tmp / f"bare-{plan.index}",
+                    transport="in-process", figures=False)
+    return time.perf_counter() - start
+
+
+def time_processes(pool, campaign, tmp: Path, n: int) -> float:
+    """The bare flights dealt out to `n` of the pool's processes, flown at once."""
+    plans = list(campaign.plans)
+    start = time.perf_counter()
+    pool.starmap(fly_bare_plans, [(plans[i::n], str(tmp / f"p{n}-{i}")) for i in range(n)])
+    return time.perf_counter() - start
+
+
+def start_cluster(n: int, campaign, tmp: Path):
+    start = time.perf_counter()
+    cluster = local_cluster(n)  # the cluster run_campaign starts, kept across rounds
     up_s = time.perf_counter() - start
     warm = campaign_from_dict({"name": "warm", "mission": "hover-motor-loss",
                                "set": {"duration_s": 0.5},
@@ -100,14 +118,21 @@ def main() -> int:
     print(f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}; {os.cpu_count()} cores; "
           f"Python {sys.version.split()[0]}")
     campaign = make_campaign(args.duration)
-    times: dict[str, list[float]] = {"bare": [], "serial": [], "1 worker": [], "2 workers": []}
-    busy: dict[str, list[float]] = {k: [] for k in times if k != "bare"}
-    with tempfile.TemporaryDirectory(prefix="bench-campaign-") as tmp_name:
+    times: dict[str, list[float]] = {"bare": [], "serial": [], "1 worker": [], "2 workers": [],
+                                     "1 process": [], "2 processes": []}
+    busy: dict[str, list[float]] = {k: [] for k in ("serial", "1 worker", "2 workers")}
+    with tempfile.TemporaryDirectory(prefix="bench-campaign-") as tmp_name, \
+            multiprocessing.get_context("spawn").Pool(2) as pool:
         tmp = Path(tmp_name)
         clusters = {n: start_cluster(n, campaign, tmp) for n in (1, 2)}
+        pool.starmap(fly_bare_plans, [(campaign.plans[:1], str(tmp / f"warm-p{i}"))
+                                      for i in range(2)])
         try:
             for r in range(args.rounds):
                 times["bare"].append(time_bare(campaign, tmp / f"r{r}"))
+                for n in (1, 2):
+                    key = f"{n} process" + ("es" if n > 1 else "")
+                    times[key].append(time_processes(pool, campaign, tmp / f"r{r}", n))
                 times["serial"].append(time_campaign(campaign, tmp / f"serial-{r}",
                                                      busy["serial"], workers=0))
                 for n, (cluster, _) in clusters.items():
@@ -125,10 +150,13 @@ def main() -> int:
               (f"; flights' time / (workers x wall) {statistics.median(busy[k]):.2f}"
                if k in busy else ""))
     ratio = med["1 worker"] / med["2 workers"]
+    ceiling = med["1 process"] / med["2 processes"]
     over_serial = med["serial"] / med["bare"] - 1
     over_one = med["1 worker"] / med["bare"] - 1
     print(f"throughput 2 workers / 1 worker: {ratio:.2f}x (target >= {TARGET_RATIO}x; ratio "
           f"{ratio / TARGET_RATIO:.2f})")
+    print(f"the machine's ceiling, bare flights in 2 processes / in 1: {ceiling:.2f}x; "
+          f"2 workers reach {ratio / ceiling:.0%} of it")
     for label, over in (("serial", over_serial), ("1 worker", over_one)):
         print(f"overhead per flight, {label} vs bare: {over:+.1%} (target <= "
               f"{TARGET_OVERHEAD:.0%}; {(med[label] - med['bare']) / n * 1e3:+.1f} ms/flight)")
@@ -139,7 +167,7 @@ def main() -> int:
     if args.json:
         args.json.write_text(json.dumps({
             "benchmark": "campaign", "loadavg": load, "loadavg_end": end, "times_s": times,
-            "ratio_2_over_1": ratio, "overhead_serial": over_serial,
+            "ratio_2_over_1": ratio, "ceiling_2_over_1": ceiling, "overhead_serial": over_serial,
             "overhead_1_worker": over_one, "flight_duration_s": args.duration}, indent=2))
     return 0
 

@@ -242,23 +242,28 @@ def _campaign(args: argparse.Namespace) -> int:
     print(f"{r.flights} flights ({r.flown} flown now): {r.passed} passed, {r.lost} vehicles "
           f"lost, {r.errors} errors")
     print(f"table: {r.table}")
-    return EXIT_FLIGHT if r.errors else EXIT_OK
+    plotted = _write_envelope(r.table, None) if args.plot else EXIT_OK
+    return EXIT_FLIGHT if r.errors else plotted
 
 
-def _envelope(args: argparse.Namespace) -> int:
+def _write_envelope(table: Path, out: Path | None) -> int:
     from fosmc_link.experiment.plots_envelope import EnvelopeError, write_envelope
 
-    if not args.table.is_file():
-        print(f"fosmc-link: campaign table not found: {args.table}", file=sys.stderr)
-        return EXIT_MISSION
     try:
-        paths = write_envelope(args.table, args.out)
+        paths = write_envelope(table, out)
     except EnvelopeError as exc:
         print(f"fosmc-link: {exc}", file=sys.stderr)
         return EXIT_MISSION
     print(paths[-1].read_text())
     print("figures: " + ", ".join(str(p) for p in paths[:-1]))
     return EXIT_OK
+
+
+def _envelope(args: argparse.Namespace) -> int:
+    if not args.table.is_file():
+        print(f"fosmc-link: campaign table not found: {args.table}", file=sys.stderr)
+        return EXIT_MISSION
+    return _write_envelope(args.table, args.out)
 
 
 def _missions(args: argparse.Namespace) -> int:
@@ -322,6 +327,8 @@ def main(argv: list[str] | None = None) -> int:
     cam.add_argument("--transport", choices=["in-process", "mavlink"],
                      help="overrides the campaign's transport (default in-process)")
     cam.add_argument("--quiet", action="store_true", help="no progress bar")
+    cam.add_argument("--plot", action="store_true", help="then draw its envelope into OUT, "
+                     "as `fosmc-link envelope OUT/results.parquet` does")
     cam.set_defaults(func=_campaign)
     env = sub.add_parser("envelope", allow_abbrev=False,
                          help="a fault campaign's envelope: max error over (rho, target) per "

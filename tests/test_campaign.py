@@ -228,6 +228,23 @@ def test_the_envelope_finds_the_smallest_rho_each_controller_survived(tmp_path):
         write_envelope(plain)
 
 
+def test_the_command_with_plot_draws_the_envelope_beside_the_table(tmp_path, capsys):
+    from fosmc_link.cli import main
+
+    path = write(tmp_path, '"faults[0].rho" = [1.0, 0.0]\n"faults[0].target" = ["motor1"]\n')
+    out = tmp_path / "out"
+    assert main(["campaign", str(path), "--workers", "0", "--out", str(out), "--quiet",
+                 "--plot"]) == 0
+    assert (out / "envelope-0.png").stat().st_size > 1000
+    table = (out / "envelope.md").read_text()
+    assert "motor1" in table and table in capsys.readouterr().out
+    seeds = write(tmp_path, 'seed = [1]\n')  # no rho axis: no envelope to draw, said so
+    assert main(["campaign", str(seeds), "--workers", "0", "--out", str(tmp_path / "s"),
+                 "--quiet", "--plot"]) == 2
+    assert "faults" in capsys.readouterr().err
+    assert (tmp_path / "s" / "results.parquet").is_file()  # the flights are kept
+
+
 def test_the_command_refuses_a_bad_campaign_with_its_file_and_key(tmp_path, capsys):
     from fosmc_link.cli import main
 

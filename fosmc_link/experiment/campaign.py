@@ -109,24 +109,26 @@ QUIET_WORKERS = {"distributed.worker.profile.enabled": False,
                  "distributed.worker.memory.monitor-interval": "1s"}
 
 
-def _client(campaign: Campaign, scheduler: str | None, workers: int | None) -> Any:
+def local_cluster(n_workers: int) -> Any:
+    """The LocalCluster a campaign flies on: `n_workers` one-thread worker processes on
+    127.0.0.1, with QUIET_WORKERS."""
     import dask
+    from distributed import LocalCluster
+
+    with dask.config.set(QUIET_WORKERS):  # read as the cluster and its workers start
+        return LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
+                            host="127.0.0.1",
+                            # no dashboard on a fixed port: its HTTP routes on a free one
+                            dashboard_address="127.0.0.1:0",
+                            worker_dashboard_address="127.0.0.1:0")
+
+
+def _client(campaign: Campaign, scheduler: str | None, workers: int | None) -> Any:
     from distributed import Client
 
     if scheduler:
         return Client(scheduler, timeout="30s"), None
-    with dask.config.set(QUIET_WORKERS):  # read as the cluster and its workers start
-        return _local_client(campaign, workers)
-
-
-def _local_client(campaign: Campaign, workers: int | None) -> Any:
-    from distributed import Client, LocalCluster
-
-    cluster = LocalCluster(n_workers=local_workers(campaign, workers), threads_per_worker=1,
-                           processes=True, host="127.0.0.1",
-                           # no dashboard on a fixed port: its HTTP routes on a free one
-                           dashboard_address="127.0.0.1:0",
-                           worker_dashboard_address="127.0.0.1:0")
+    cluster = local_cluster(local_workers(campaign, workers))
     return Client(cluster), cluster
 
 
