@@ -269,15 +269,32 @@ def test_a_local_cluster_flies_at_most_one_mavlink_flight_per_two_cores(tmp_path
 
 @pytest.mark.slow
 def test_mavlink_flights_give_the_rows_in_process_flights_give(tmp_path):
-    path = write(tmp_path, '"faults[0].rho" = [1.0, 0.3]\n')
-    rows = {}
-    for transport in ("in-process", "mavlink"):
-        c = load_campaign(path, transport=transport)
-        rows[transport] = read_rows(run_campaign(c, tmp_path / transport, workers=0).table)
-    for a, b in zip(rows["in-process"], rows["mavlink"], strict=True):
+    path = write(tmp_path, '"faults[0].rho" = [1.0, 0.3]\ntransport = ["in-process", '
+                           '"mavlink"]\n')
+    c = load_campaign(path)
+    rows = read_rows(run_campaign(c, tmp_path / "out", workers=0).table)
+    assert [r["transport"] for r in rows] == ["in-process", "mavlink"] * 2
+    for a, b in zip(rows[::2], rows[1::2], strict=True):
         assert a["error"] is None and b["error"] is None
         assert a["flight_id"] != b["flight_id"]  # the transport is part of the flight
-        assert same_metrics({**a, "flight_id": ""}, {**b, "flight_id": ""})
+        blank = {"index": 0, "flight_id": "", "transport": ""}
+        assert same_metrics({**a, **blank}, {**b, **blank})
+
+
+def test_a_transport_axis_flies_each_flight_over_its_own_link(tmp_path, monkeypatch):
+    from fosmc_link.experiment import campaign as engine
+
+    monkeypatch.setattr(engine.os, "cpu_count", lambda: 4)
+    c = load_campaign(write(tmp_path, 'transport = ["in-process", "mavlink"]\n'))
+    assert [p.transport for p in c.plans] == ["in-process", "mavlink"]
+    assert [p.values for p in c.plans] == [{"transport": "in-process"},
+                                           {"transport": "mavlink"}]
+    assert c.plans[0].mission == c.plans[1].mission  # not a key of the mission
+    assert engine.local_workers(c, None) == 2  # one MAVLink flight in it: two cores each
+    with pytest.raises(CampaignError, match="axis 'transport' takes .*'udp'"):
+        load_campaign(write(tmp_path, 'transport = ["udp"]\n'))
+    with pytest.raises(CampaignError, match="'transport' is an axis"):
+        load_campaign(write(tmp_path, 'transport = ["mavlink"]\n'), transport="in-process")
 
 
 def test_a_shipped_campaign_loads_by_name_and_an_unknown_name_lists_them():

@@ -9,6 +9,7 @@
     "faults[0].target" = ["motor1", "motor2", "motor3", "motor4"]  # a list
     "vehicle.mass_kg" = { uniform = [0.5, 0.7], n = 4, seed = 1 }  # seeded samples
     controller = ["fosmc:tuned", "smc", { kind = "pid" }]           # kind[:preset] or tables
+    transport = ["in-process", "mavlink"]   # optional: each flight over its own link
 
 `load_campaign` checks every combination through the typed mission spec
 (`Mission.with_changes`) before anything flies: a bad file, key or value raises
@@ -218,6 +219,7 @@ def campaign_from_dict(data: dict[str, Any], path: Path,
     if "mission" not in data:
         raise CampaignError(f"{where}: missing key 'mission'")
     base = _base_mission(data["mission"], path)
+    transport_override = transport
     transport = transport or data.get("transport", "in-process")
     if transport not in TRANSPORTS:
         raise CampaignError(f"{where}: key 'transport' must be one of {TRANSPORTS}, "
@@ -233,25 +235,42 @@ def campaign_from_dict(data: dict[str, Any], path: Path,
     if both:
         raise CampaignError(f"{where}: '{both[0]}' is both in [set] and in [axes]")
     axes = {k: axis_values(k, v, where) for k, v in raw_axes.items()}
+    _check_transport_axis(axes, where, override=transport_override)
     try:
         base = base.with_changes({k: change_value(k, v) for k, v in fixed.items()})
     except MissionError as exc:
         raise CampaignError(f"{where}: [set]: {exc}") from None
     plans = []
     for i, values in enumerate(combinations(axes, _groups(axes, data.get("zip", []), where))):
+        flown_over = values.get("transport", transport)
         try:
-            m = base.with_changes({k: change_value(k, v) for k, v in values.items()})
+            m = base.with_changes({k: change_value(k, v) for k, v in values.items()
+                                   if k != "transport"})
         except MissionError as exc:
             shown = ", ".join(f"{k} = {label(v)!r}" for k, v in values.items())
             raise CampaignError(f"{where}: axes ({shown}): {exc}") from None
         d = m.to_dict()
-        plans.append(FlightPlan(i, flight_id(d, transport),
+        plans.append(FlightPlan(i, flight_id(d, flown_over),
                                 {k: label(v) for k, v in values.items()}, d, m.source,
-                                transport))
+                                flown_over))
     name = data.get("name", path.stem)
     if not isinstance(name, str) or not name:
         raise CampaignError(f"{where}: key 'name' must be a non-empty string, got {name!r}")
+    if "transport" in axes:
+        transport = "+".join(dict.fromkeys(axes["transport"]))
     return Campaign(name, where, base, axes, tuple(plans), transport)
+
+
+def _check_transport_axis(axes: dict[str, list[Any]], where: str, override: str | None) -> None:
+    """`transport` as an axis: each flight over its own link (not a mission key)."""
+    if "transport" not in axes:
+        return
+    if override:
+        raise CampaignError(f"{where}: 'transport' is an axis of this campaign, so a "
+                            f"transport of {override!r} for every flight cannot be applied")
+    bad = [v for v in axes["transport"] if v not in TRANSPORTS]
+    if bad:
+        raise CampaignError(f"{where}: axis 'transport' takes {TRANSPORTS}, got {bad[0]!r}")
 
 
 def load_campaign(path: str | Path, transport: str | None = None) -> Campaign:
