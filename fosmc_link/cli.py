@@ -96,6 +96,7 @@ def _interrupted(exc: KeyboardInterrupt) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     from fosmc_link.experiment.flight import FlightError, default_out_dir, fly_mission
+    from fosmc_link.experiment.out_dir import OutDirError
     from fosmc_link.experiment.spec import (
         DEFAULT_MISSION,
         MissionError,
@@ -120,6 +121,10 @@ def _run(args: argparse.Namespace) -> int:
         progress.done()
         print(f"fosmc-link: flight failed: {exc}", file=sys.stderr)
         return EXIT_FLIGHT
+    except OutDirError as exc:
+        progress.done()
+        print(f"fosmc-link: {exc}", file=sys.stderr)
+        return EXIT_MISSION
     except KeyboardInterrupt as exc:
         progress.done()
         return _interrupted(exc)
@@ -141,8 +146,33 @@ def _report(args: argparse.Namespace) -> int:
     return _print_outcome(result)
 
 
+def _fly_compared(missions: list[tuple[str, Any]], out: Path,
+                  args: argparse.Namespace) -> list[tuple[str, Any]] | int:
+    """Each controller's flight into OUT/<controller>; an exit code if one fails."""
+    from fosmc_link.experiment.flight import FlightError, fly_mission
+
+    results = []
+    for name, m in missions:
+        progress = Progress(name, None if not args.quiet else False)
+        try:
+            r = fly_mission(m, out / name.replace(":", "-"), figures=not args.no_figures,
+                            transport="in-process" if args.in_process else "mavlink",
+                            progress=progress)
+        except FlightError as exc:
+            progress.done()
+            print(f"fosmc-link: {name}: flight failed: {exc}", file=sys.stderr)
+            return EXIT_FLIGHT
+        except KeyboardInterrupt as exc:
+            progress.done()
+            return _interrupted(exc)
+        progress.done()
+        results.append((name, r))
+    return results
+
+
 def _compare(args: argparse.Namespace) -> int:
-    from fosmc_link.experiment.flight import FlightError, default_out_dir, fly_mission
+    from fosmc_link.experiment.flight import default_out_dir
+    from fosmc_link.experiment.out_dir import OutDirError, claimed
     from fosmc_link.experiment.plots import write_comparison
     from fosmc_link.experiment.spec import (
         DEFAULT_MISSION,
@@ -164,22 +194,14 @@ def _compare(args: argparse.Namespace) -> int:
     for note in mission_notes(base):
         print(f"fosmc-link: note: {note}", file=sys.stderr)
     out = args.out or default_out_dir(base).with_name(default_out_dir(base).name + "-compare")
-    results = []
-    for name, m in missions:
-        progress = Progress(name, None if not args.quiet else False)
-        try:
-            r = fly_mission(m, out / name.replace(":", "-"), figures=not args.no_figures,
-                            transport="in-process" if args.in_process else "mavlink",
-                            progress=progress)
-        except FlightError as exc:
-            progress.done()
-            print(f"fosmc-link: {name}: flight failed: {exc}", file=sys.stderr)
-            return EXIT_FLIGHT
-        except KeyboardInterrupt as exc:
-            progress.done()
-            return _interrupted(exc)
-        progress.done()
-        results.append((name, r))
+    try:
+        with claimed(out):  # a new or empty folder: one subfolder per controller
+            results = _fly_compared(missions, out, args)
+    except OutDirError as exc:
+        print(f"fosmc-link: {exc}", file=sys.stderr)
+        return EXIT_MISSION
+    if isinstance(results, int):
+        return results
     rows = [{"controller": n, "verdict": verdict(r.summary)[0], "reasons": verdict(r.summary)[1],
              "not_applicable": r.summary["expect_not_applicable"],
              "rms_position_error_m": r.summary["rms_position_error_m"],

@@ -261,13 +261,31 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--log", type=Path, help="write the controller's time series (CSV)")
     p.add_argument("--tlog", type=Path, help="write a MAVLink telemetry log")
     p.add_argument("--summary", type=Path, help="write the summary as JSON at exit")
-    p.add_argument("--peer-timeout", type=float, default=5.0,
+    p.add_argument("--peer-timeout", type=_seconds(low_s=0.0, zero=False), default=5.0,
                    help="seconds of bridge silence before giving up (default 5)")
     p.add_argument("--key-file", help="MAVLink 2 signing key file (or $FOSMC_MAVLINK_KEY)")
-    p.add_argument("--spin-wait", type=float, default=0.002,
+    p.add_argument("--spin-wait", type=_seconds(low_s=0.0, zero=True), default=0.002,
                    help="poll the socket this many seconds before blocking (default 0.002: "
                    "faster lockstep on small machines; polling stops by itself while the "
                    "bridge's states come slower than that, as in real time; 0: never poll)")
+
+
+def _seconds(*, low_s: float, zero: bool) -> Any:
+    """An argparse type: a finite number of seconds, above `low_s` (or equal if `zero`), at
+    most an hour; nan and inf (which float() takes) are refused with the bound."""
+
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not a number of seconds: {text!r}") from None
+        if not math.isfinite(v) or v < low_s or (v == low_s and not zero) or v > 3600.0:
+            bound = ">=" if zero else ">"
+            raise argparse.ArgumentTypeError(
+                f"must be {bound} {low_s:g} s and <= 3600 s, got {text!r}")
+        return v
+
+    return parse
 
 
 def control_main(args: argparse.Namespace) -> int:
@@ -285,7 +303,7 @@ def control_main(args: argparse.Namespace) -> int:
         key = read_signing_key(args.key_file)
         tlog = args.tlog.open("wb") if args.tlog else None
         link = HilMavlinkLink((host or "127.0.0.1", int(port)), signing_key=key, tlog=tlog,
-                              spin_wait_s=max(0.0, args.spin_wait))
+                              spin_wait_s=args.spin_wait)
     except LinkLost as exc:
         _say(f"error: {exc}")
         return EXIT_LINK_LOST

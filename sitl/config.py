@@ -32,6 +32,15 @@ class ConfigError(ValueError):
     """A configuration value that cannot be used; the message names the key."""
 
 
+#: the largest value each of these keys takes, and why: a flight longer than a day is a
+#: campaign of flights (a day is about 1.5 h of wall time in one process); JSBSim's step
+#: of 0.1 ms is ten times finer than the model needs; a speed factor or a timeout past
+#: these is a typo, and a flight that never ends
+UPPER_BOUNDS: dict[str, float] = {"duration_s": 86_400.0, "physics_hz": 10_000,
+                                  "control_hz": 10_000, "speed_factor": 1_000.0,
+                                  "command_timeout_s": 3_600.0, "peer_timeout_s": 3_600.0}
+
+
 def _num(d: dict, key: str, where: str, default: Any = None, *, low: float | None = None,
          positive: bool = False, integer: bool = False) -> Any:
     if key not in d:
@@ -47,6 +56,8 @@ def _num(d: dict, key: str, where: str, default: Any = None, *, low: float | Non
         raise ConfigError(f"{where}: key '{key}' must be > 0, got {v!r}")
     if low is not None and v < low:
         raise ConfigError(f"{where}: key '{key}' must be >= {low}, got {v!r}")
+    if key in UPPER_BOUNDS and v > UPPER_BOUNDS[key]:
+        raise ConfigError(f"{where}: key '{key}' must be <= {UPPER_BOUNDS[key]:g}, got {v!r}")
     return int(v) if integer else float(v)
 
 

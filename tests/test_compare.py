@@ -29,10 +29,11 @@ metrics_from_s = 0.0
 '''
 
 
-def _compare(tmp_path: Path, expect: str, controllers: str, capsys) -> tuple[int, list, str]:
+def _compare(tmp_path: Path, expect: str, controllers: str, capsys,
+             folder: str = "cmp") -> tuple[int, list, str]:
     path = tmp_path / "u1-loss.toml"
     path.write_text(HOVER_U1_LOSS + expect)
-    out = tmp_path / "cmp"
+    out = tmp_path / folder  # a new folder each time: no run writes over another
     code = main(["compare", str(path), "--controllers", controllers, "--in-process",
                  "--no-figures", "--quiet", "--out", str(out)])
     rows = json.loads((out / "comparison.json").read_text())
@@ -90,7 +91,7 @@ def test_a_fault_estimate_expectation_is_na_for_a_controller_without_estimates(t
     # and a looser limit the FOSMC meets: all pass
     code, rows, _ = _compare(
         tmp_path, "fault_estimate_rel_error = 0.1\nfault_estimate_within_s = 2.0\n",
-        "fosmc:tuned,pid", capsys)
+        "fosmc:tuned,pid", capsys, folder="cmp-looser")
     assert code == 0 and [r["verdict"] for r in rows] == [PASS, PASS]
 
 

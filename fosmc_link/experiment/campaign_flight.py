@@ -90,6 +90,8 @@ def fly_plan(plan: FlightPlan, keep_dir: str | None = None) -> dict[str, Any]:
     row.update(plan.values)
     out = Path(keep_dir) / f"{plan.index:06d}-{plan.flight_id}" if keep_dir else \
         Path(tempfile.mkdtemp(prefix=f"fosmc-campaign-{plan.index:06d}-"))
+    if keep_dir:  # what an earlier, killed run of this same flight left: flown again
+        shutil.rmtree(out, ignore_errors=True)
     start = time.perf_counter()
     try:
         mission = mission_from_dict(plan.mission, plan.source)

@@ -43,6 +43,7 @@ from fosmc_link.control.registry import (
     estimate_description,
 )
 from fosmc_link.experiment.evaluate import evaluate, not_applicable
+from fosmc_link.experiment.out_dir import claimed
 from fosmc_link.experiment.result import FlightResult
 from fosmc_link.experiment.run_folder import (
     jsonable,
@@ -371,18 +372,19 @@ def fly_mission(mission: Mission | str | Path, out_dir: Path | str | None = None
     out = Path(out_dir) if out_dir is not None else default_out_dir(mission)
     if transport not in ("mavlink", "in-process"):
         raise ValueError(f"transport must be 'mavlink' or 'in-process', got {transport!r}")
-    write_start_files(mission, out)
-    if transport == "mavlink":
-        result = fly_over_mavlink(mission, out, gcs_target=gcs_target, progress=progress,
-                                  signing_key=signing_key)
-    else:
-        result = fly_in_process(mission, progress)
-    kind, preset = mission.label()
-    result.meta.update(mission=mission.name, controller=kind, preset=preset,
-                       fault_onsets_s=mission.fault_onsets_s,
-                       true_mass_kg=mission.truth().mass_kg)  # f_1/m + d_z's truth
-    save_flight(result, out)  # what the report needs, before the report
-    try:
-        return write_report(result, mission, out, figures=figures)
-    except KeyboardInterrupt:
-        raise ReportInterrupted(out) from None
+    with claimed(out):  # new or empty, and this flight's alone while it flies
+        write_start_files(mission, out)
+        if transport == "mavlink":
+            result = fly_over_mavlink(mission, out, gcs_target=gcs_target, progress=progress,
+                                      signing_key=signing_key)
+        else:
+            result = fly_in_process(mission, progress)
+        kind, preset = mission.label()
+        result.meta.update(mission=mission.name, controller=kind, preset=preset,
+                           fault_onsets_s=mission.fault_onsets_s,
+                           true_mass_kg=mission.truth().mass_kg)  # f_1/m + d_z's truth
+        save_flight(result, out)  # what the report needs, before the report
+        try:
+            return write_report(result, mission, out, figures=figures)
+        except KeyboardInterrupt:
+            raise ReportInterrupted(out) from None

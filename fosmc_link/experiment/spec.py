@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -21,7 +20,7 @@ from typing import Any
 from fosmc_link.control.model import QuadModel
 from fosmc_link.control.registry import ControllerSettings
 from fosmc_link.experiment import spec_check as check
-from fosmc_link.experiment.spec_check import MissionError
+from fosmc_link.experiment.spec_check import MissionError, read_toml
 from fosmc_link.experiment.spec_loss import LossSpec, loss_spec
 from sitl.aircraft import AircraftParams
 from sitl.faults import Fault
@@ -300,7 +299,8 @@ def mission_from_dict(data: dict[str, Any], path: str = "<dict>") -> Mission:
         world.terrain_below_home_m - (initial.position_ned_m or (0.0, 0.0, 0.0))[2])
     return Mission(
         name=name, description=str(description),
-        duration_s=check.number(data["duration_s"], path, "duration_s", positive=True),
+        duration_s=check.number(data["duration_s"], path, "duration_s", positive=True,
+                                high=check.UPPER_BOUNDS["duration_s"]),
         seed=check.number(data.get("seed", 0), path, "seed", low=0, integer=True),
         sim=SimSpec(**check.sim(check.table(data, "sim", path, check.names(SimSpec)), path)),
         world=world, vehicle=vehicle, initial=initial,
@@ -341,14 +341,6 @@ def load_mission(path: str | Path) -> Mission:
     """A mission file, or the name of a shipped mission (e.g. 'paper-example-2')."""
     p = shipped_or_file(path, "fosmc_missions", "mission", MissionError)
     return mission_from_dict(read_toml(p), str(p))
-
-
-def read_toml(p: Path) -> dict[str, Any]:
-    try:
-        with p.open("rb") as fh:
-            return tomllib.load(fh)
-    except tomllib.TOMLDecodeError as exc:
-        raise MissionError(f"{p}: not valid TOML: {exc}") from None
 
 
 def prepare_mission(mission: str | Path | Mission, **changes: Any) -> Mission:

@@ -12,6 +12,8 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
+import tomllib
+from pathlib import Path
 from typing import Any
 
 from fosmc_link.control.model import QuadModel
@@ -23,7 +25,7 @@ from fosmc_link.control.registry import (
     model_from_spec,
 )
 from sitl.aircraft import AircraftParams, load_params
-from sitl.config import FAULT_KEYS, SimConfig
+from sitl.config import FAULT_KEYS, UPPER_BOUNDS, SimConfig
 from sitl.disturbances import DISTURBANCE_KINDS as SITL_DISTURBANCE_KINDS
 from sitl.disturbances import make_disturbance
 from sitl.faults import Fault
@@ -53,8 +55,20 @@ def _key(path: str, key: str) -> str:
     return f"{path}: key '{key}'"
 
 
+def read_toml(p: Path) -> dict[str, Any]:
+    try:
+        with p.open("rb") as fh:
+            return tomllib.load(fh)
+    except tomllib.TOMLDecodeError as exc:
+        raise MissionError(f"{p}: not valid TOML: {exc}") from None
+    except UnicodeDecodeError as exc:  # TOML is UTF-8 text
+        raise MissionError(f"{p}: not UTF-8 text (byte {exc.start}): not a TOML file") from None
+    except OSError as exc:
+        raise MissionError(f"{p}: cannot be read: {exc.strerror}") from None
+
+
 def number(v: Any, path: str, key: str, *, positive: bool = False, low: float | None = None,
-           integer: bool = False) -> Any:
+           integer: bool = False, high: float | None = None) -> Any:
     """A finite real (not a bool, not a string): int if `integer`, else float."""
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
         raise MissionError(f"{_key(path, key)} must be a finite number, got {v!r}")
@@ -64,6 +78,8 @@ def number(v: Any, path: str, key: str, *, positive: bool = False, low: float | 
         raise MissionError(f"{_key(path, key)} must be > 0, got {v!r}")
     if low is not None and v < low:
         raise MissionError(f"{_key(path, key)} must be >= {low}, got {v!r}")
+    if high is not None and v > high:
+        raise MissionError(f"{_key(path, key)} must be <= {high:g}, got {v!r}")
     return int(v) if integer else float(v)
 
 
@@ -121,7 +137,8 @@ def sim(d: dict[str, Any], path: str) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for k in ("physics_hz", "control_hz"):
         if k in d:
-            out[k] = number(d[k], path, f"sim.{k}", positive=True, integer=True)
+            out[k] = number(d[k], path, f"sim.{k}", positive=True, integer=True,
+                            high=UPPER_BOUNDS[k])
     physics = out.get("physics_hz", SimConfig.physics_hz)
     control = out.get("control_hz", SimConfig.control_hz)
     if physics % control:
@@ -134,7 +151,7 @@ def sim(d: dict[str, Any], path: str) -> dict[str, Any]:
         out["mode"] = d["mode"]
     for k in ("speed_factor", "command_timeout_s", "peer_timeout_s"):
         if k in d:
-            out[k] = number(d[k], path, f"sim.{k}", positive=True)
+            out[k] = number(d[k], path, f"sim.{k}", positive=True, high=UPPER_BOUNDS[k])
     for k in ("px4_sensors", "failure_injection_enabled"):
         if k in d:
             out[k] = flag(d[k], path, f"sim.{k}")
