@@ -105,11 +105,15 @@ def _run(args: argparse.Namespace) -> int:
 
     try:
         mission = load_mission(args.mission or DEFAULT_MISSION)
+        every = 1 if args.full_rate_logs else args.log_every_n_ticks
+        if every is not None:
+            mission = mission.with_changes({"log.every_n_ticks": every})
     except MissionError as exc:
         print(f"fosmc-link: {exc}", file=sys.stderr)
         return EXIT_MISSION
     for note in mission_notes(mission):
         print(f"fosmc-link: note: {note}", file=sys.stderr)
+    _print_log_policy(mission)
     out = args.out or default_out_dir(mission)
     progress = Progress(f"{mission.name}", None if not args.quiet else False)
     try:
@@ -126,6 +130,17 @@ def _run(args: argparse.Namespace) -> int:
     progress.done()
     _print_summary(result.summary, out)
     return _print_outcome(result)
+
+
+def _print_log_policy(mission: Any) -> None:
+    """One line, for a flight whose logs keep fewer ticks than it flies."""
+    from fosmc_link.experiment.spec_log import describe
+
+    every = mission.log.every_n(mission.duration_s, mission.control_hz)
+    if every > 1:
+        ticks = round(mission.duration_s * mission.control_hz)
+        print(f"fosmc-link: {describe(every, ticks, mission.control_hz, mission.log)}",
+              file=sys.stderr)
 
 
 def _report(args: argparse.Namespace) -> int:
@@ -298,6 +313,12 @@ def main(argv: list[str] | None = None) -> int:
     run.add_argument("--gcs-port", type=int, help="also send telemetry to a ground station "
                      "listening on this UDP port of 127.0.0.1 (e.g. 14550)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    logs = run.add_mutually_exclusive_group()
+    logs.add_argument("--full-rate-logs", action="store_true", help="log every control tick "
+                      "however long the flight (default: past [log] row_budget ticks, 30,000, "
+                      "every k-th tick, k = ceil(ticks / row_budget))")
+    logs.add_argument("--log-every-n-ticks", type=int, metavar="N", help="log every N-th "
+                      "control tick (the mission's [log] every_n_ticks)")
     run.set_defaults(func=_run)
     cmp_ = sub.add_parser("compare", allow_abbrev=False,
                          help="fly one mission with several controllers")

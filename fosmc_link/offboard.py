@@ -100,12 +100,14 @@ class OffboardStats:
 class Offboard:
     def __init__(self, controller: Controller, trajectory: Trajectory, link: VehicleLink,
                  log: BinaryIO | None = None, peer_timeout_s: float = 5.0,
-                 loss: LossMonitor | None = None) -> None:
+                 loss: LossMonitor | None = None, log_every_n_ticks: int = 1) -> None:
         self.controller = controller
         self.loss = loss
         self.trajectory = trajectory
         self.link = link
         self.log = log
+        #: the log keeps the state of tick k (time k * dt) when k % this == 0, as the bridge's
+        self.log_every_n_ticks = log_every_n_ticks
         self.peer_timeout_s = peer_timeout_s
         self.stats = OffboardStats()
         self._stop = False
@@ -143,6 +145,7 @@ class Offboard:
         command = getattr(self.controller, "command_values", None)
         if command is not None and not hasattr(self.controller, "last_output_values"):
             command = None
+        every = self.log_every_n_ticks
         monitor = self.loss
         if monitor is not None:
             monitor.reset()
@@ -194,7 +197,8 @@ class Offboard:
                 err = math.dist(values[1:4], ref_position)
                 stats.sum_sq_error += err * err
                 stats.max_position_error_m = max(stats.max_position_error_m, err)
-                if self.log is not None:
+                if self.log is not None and (
+                        every == 1 or round(sample.time_usec / tick_usec) % every == 0):
                     self.log.write(format_row(controller_row_values(  # exact numbers
                         values, ref_position, float(ref.yaw_rad), out)) + b"\n")
                 if monitor is not None:  # after the row: the log holds the tick it saw
@@ -226,9 +230,13 @@ def load_config(path: Path | None, overrides: dict[str, Any]) -> dict[str, Any]:
         cfg.update(json.loads(path.read_text()))
     cfg.update({k: v for k, v in overrides.items() if v is not None})
     unknown = sorted(set(cfg) - {"controller", "trajectory", "control_hz", "peer_timeout_s",
-                                 "loss"})
+                                 "loss", "log_every_n_ticks"})
     if unknown:
         raise SpecError(f"controller config: unknown key(s) {unknown}")
+    every = cfg.setdefault("log_every_n_ticks", 1)
+    if isinstance(every, bool) or not isinstance(every, int) or every < 1:
+        raise SpecError(f"controller config: key 'log_every_n_ticks' must be an integer >= 1, "
+                        f"got {every!r}")
     return cfg
 
 
@@ -293,7 +301,8 @@ def control_main(args: argparse.Namespace) -> int:
         _say(f"error: {exc}")
         return EXIT_CONFIG
     log = args.log.open("wb") if args.log else None
-    off = Offboard(controller, trajectory, link, log, args.peer_timeout, loss)
+    off = Offboard(controller, trajectory, link, log, args.peer_timeout, loss,
+                   cfg["log_every_n_ticks"])
     signal.signal(signal.SIGINT, off.stop)
     signal.signal(signal.SIGTERM, off.stop)
     code = off.run()

@@ -81,7 +81,7 @@ class Bridge:
                                    tlog=self.tlog, clock_usec=clock, signing_key=self.signing_key)
         self.station = GroundStation(self.gcs, self.vehicle, self.counters, self.event,
                                      cfg.gcs_target, cfg.failure_injection_enabled)
-        self.log = BridgeLog(self.csv)
+        self.log = BridgeLog(self.csv, cfg.log_every_n_ticks)
         self.controller_addr: tuple[str, int] | None = None
         self.latest: ControlSample | None = None
         self.failsafe = False
@@ -246,14 +246,17 @@ class Bridge:
         cmd, armed = self.command_now()
         vehicle = self.vehicle
         vehicle.run_tick(cmd, self._steps_per_tick)
+        # the sim link's traffic of the next tick (its state, the answer) goes to the tlog
+        # when the log keeps that tick
+        self.sim.log_traffic = self.log.keeps(self.log.ticks + 1)
         if send_next:  # the controller waits for these 13 floats only: send them first
             self.send_truth(self._sim_usec(), vehicle.plant.truth())
         new_state = vehicle.plant.state_values()
         if send_next:
             self.send_ground_truth(new_state)
         tick = vehicle.tick_values()
-        self.log.write(state, cmd, tick, armed, self.failsafe, self._pending_event)
-        self._pending_event = ""
+        if self.log.write(state, cmd, tick, armed, self.failsafe, self._pending_event):
+            self._pending_event = ""
         self.station.send_telemetry(state, tick[0], armed)
         if send_next:  # the next tick's disturbance, while the controller works
             vehicle.prepare_tick(self._steps_per_tick)
@@ -262,6 +265,7 @@ class Bridge:
     def finish(self, state: tuple[float, ...]) -> None:
         """Tell the controller and the ground stations that the flight is over."""
         text = f"flight {'terminated' if self.terminated else 'complete'} t={state[0]:.3f}"
+        self.sim.log_traffic = True  # the end of the flight is always in the tlog
         if self.controller_addr is not None:
             self.sim.send([self.sim.mav.statustext_encode(mavlink2.MAV_SEVERITY_NOTICE,
                                                           text.encode())], self.controller_addr)

@@ -44,25 +44,37 @@ class BridgeCounters:
 
 
 class BridgeLog:
-    """The bridge's time series: one CSV row per control tick (fosmc_link.protocol.csvfloats:
-    every number exact, the two text columns quoted)."""
+    """The bridge's time series: one CSV row per kept control tick, tick k kept when
+    k % every_n_ticks == 0 (fosmc_link.protocol.csvfloats: every number exact, the two text
+    columns quoted). An event of a tick that is not kept waits for the next row."""
 
     COLUMNS = [*column_names(BRIDGE_NUMBER_COLUMNS), *BRIDGE_TEXT_COLUMNS]
 
-    def __init__(self, fh: BinaryIO | None) -> None:
+    def __init__(self, fh: BinaryIO | None, every_n_ticks: int = 1) -> None:
         require_binary(fh, "the bridge's")
         self.fh = fh
         self.rows = 0
+        self.ticks = 0  # ticks seen, kept or not
+        self.every_n_ticks = every_n_ticks
         self._no_text = b',"",""\n'  # the usual tick: no fault active, no event
         if fh is not None:
             fh.write(",".join(self.COLUMNS).encode() + b"\n")
 
+    def keeps(self, tick: int) -> bool:
+        """Whether the log keeps tick `tick` (the sim link's tlog keeps the same ticks)."""
+        return tick % self.every_n_ticks == 0
+
     def write(self, state: tuple[float, ...], cmd_in: Sequence[float], tick: tuple,
-              armed: bool, failsafe: bool, event: str) -> None:
+              armed: bool, failsafe: bool, event: str) -> bool:
         """One row: the state at the tick's start (JsbsimQuad.state_values), the command
-        held over the tick and what faults made of it (SimulatedVehicle.tick_values)."""
+        held over the tick and what faults made of it (SimulatedVehicle.tick_values).
+        False for a tick the log does not keep (its event waits for the next kept one)."""
+        k = self.ticks
+        self.ticks += 1
+        if k % self.every_n_ticks:
+            return False
         if self.fh is None:
-            return
+            return True
         t, n, e, d, vn, ve, vd, roll, pitch, yaw, _, _, _, _, p, q, r = state[_LOGGED]
         applied, fault_u, dist, clipped, active = tick
         numbers = format_row((
@@ -72,3 +84,4 @@ class BridgeLog:
                 if active or event else self._no_text)
         self.fh.write(numbers + text)
         self.rows += 1
+        return True

@@ -118,6 +118,8 @@ class SimConfig:
     #: lockstep: poll the controller socket this long before blocking (a wake-up from a
     #: blocking read costs ~0.1 ms on a 2-core VM; polling burns the core meanwhile)
     spin_wait_s: float = 0.002
+    #: bridge.csv and the sim link's tlog keep tick k when k % this == 0 (the mission's [log])
+    log_every_n_ticks: int = 1
     #: Table 1 with `vehicle`'s overrides, as from_dict resolved it (None: read when asked)
     params: AircraftParams | None = field(default=None, compare=False, repr=False)
 
@@ -196,6 +198,7 @@ class SimConfig:
             failure_injection_enabled=bool(d.get("failure_injection_enabled", False)),
             link=_link(d, where),
             spin_wait_s=_num(d, "spin_wait_s", where, 0.002, low=0.0),
+            log_every_n_ticks=_num(d, "log_every_n_ticks", where, 1, low=1, integer=True),
             params=params,
         )
         cfg = _on_the_ground(cfg, ini, params, where)

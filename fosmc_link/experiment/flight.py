@@ -132,6 +132,7 @@ def write_report(result: FlightResult, mission: Mission, out_dir: Path, *,
         "preset": preset, "transport": result.meta.get("transport"),
         "duration_s": mission.duration_s, "seed": mission.seed,
         "real_time_factor": result.meta.get("real_time_factor"),
+        **log_rate(result.meta, mission.control_hz),  # the rate of the rows behind the metrics
         **metrics,  # "vehicle_lost" and "spin" among them
         "expect": mission.expect.to_dict(), "expect_not_applicable": not_applicable(mission),
         "passed": not failures, "failures": failures,
@@ -151,6 +152,13 @@ def write_report(result: FlightResult, mission: Mission, out_dir: Path, *,
 
         paths = write_figures(result, out_dir)
     return MissionResult(mission, result, summary, out_dir, failures, paths)
+
+
+def log_rate(meta: dict[str, Any], control_hz: int) -> dict[str, Any]:
+    """log_every_n_ticks and log_rate_hz (Hz) of a flight's meta or run.json (1 and the
+    control rate for a folder written before the logs could be thinned)."""
+    every = meta.get("log_every_n_ticks", 1)
+    return {"log_every_n_ticks": every, "log_rate_hz": control_hz / every}
 
 
 def rebuild_report(run_dir: Path | str, *, figures: bool = True) -> MissionResult:
@@ -371,13 +379,14 @@ def fly_mission(mission: Mission | str | Path, out_dir: Path | str | None = None
     out = Path(out_dir) if out_dir is not None else default_out_dir(mission)
     if transport not in ("mavlink", "in-process"):
         raise ValueError(f"transport must be 'mavlink' or 'in-process', got {transport!r}")
-    write_start_files(mission, out)
+    run = write_start_files(mission, out)
     if transport == "mavlink":
         result = fly_over_mavlink(mission, out, gcs_target=gcs_target, progress=progress,
                                   signing_key=signing_key)
     else:
         result = fly_in_process(mission, progress)
     kind, preset = mission.label()
+    result.meta.update(log_rate(run, mission.control_hz))
     result.meta.update(mission=mission.name, controller=kind, preset=preset,
                        fault_onsets_s=mission.fault_onsets_s,
                        true_mass_kg=mission.truth().mass_kg)  # f_1/m + d_z's truth

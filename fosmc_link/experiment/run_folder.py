@@ -7,7 +7,8 @@ Written at the flight's start:
   it back to an equal Mission;
 - gains.json: the controller's settings as flown, after its preset and the overrides
   (gains, position loop, the controller's model of the vehicle);
-- run.json: the provenance (experiment/provenance.py) and the mission's source.
+- run.json: the provenance (experiment/provenance.py), the mission's source, and which
+  ticks the logs keep (log_every_n_ticks, log_rate_hz: experiment/spec_log.py).
 
 Written right after the flight, before the report: timeseries.csv (the time series) and
 flight.json (the flight's meta: transport, wall time, real-time factor, the processes'
@@ -79,7 +80,9 @@ def write_start_files(mission: Mission, out_dir: Path) -> dict[str, Any]:
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / MISSION_FILE).write_text(mission_toml(mission))
     (out_dir / GAINS_FILE).write_text(json.dumps(resolved_gains(mission), indent=2))
-    run = {"mission_source": mission.source, "provenance": provenance()}
+    every = mission.log.every_n(mission.duration_s, mission.control_hz)
+    run = {"mission_source": mission.source, "provenance": provenance(),
+           "log_every_n_ticks": every, "log_rate_hz": mission.control_hz / every}
     (out_dir / RUN_FILE).write_text(json.dumps(run, indent=2))
     return run
 

@@ -48,6 +48,7 @@ def fly(sim: SimConfig, controller: Controller, trajectory: Trajectory,
     n_ticks = sim.n_ticks or 0
     steps_per_tick = sim.steps_per_tick
     rows, labels = recorder.rows, recorder.active_faults
+    every = sim.log_every_n_ticks  # the rows keep tick k when k % every == 0, as the logs do
     lost = None
     if loss is not None:
         loss.reset()
@@ -66,10 +67,11 @@ def fly(sim: SimConfig, controller: Controller, trajectory: Trajectory,
             ref_position = ref.position_m.tolist()
             applied, fault_u, dist, clipped, active = vehicle.tick_values()
             # SERIES' order (protocol.logs), out in output_values' (control.base)
-            rows.append((*values[:10], *ref_position, ref.yaw_rad, *out[26:29], *out[5:13],
-                         *out[1:5], *applied, out[13], out[29], *out[14:26], *fault_u, *dist,
-                         clipped))
-            labels.append(";".join(active))
+            if every == 1 or k % every == 0:
+                rows.append((*values[:10], *ref_position, ref.yaw_rad, *out[26:29],
+                             *out[5:13], *out[1:5], *applied, out[13], out[29], *out[14:26],
+                             *fault_u, *dist, clipped))
+                labels.append(";".join(active))
             if loss is not None:  # where the controller process would give the flight up
                 lost = loss.update(values[0], values[1:4], values[4:7], values[7:10],
                                    ref_position)

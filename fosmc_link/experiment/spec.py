@@ -22,6 +22,7 @@ from fosmc_link.control.model import QuadModel
 from fosmc_link.control.registry import ControllerSettings
 from fosmc_link.experiment import spec_check as check
 from fosmc_link.experiment.spec_check import MissionError
+from fosmc_link.experiment.spec_log import LogSpec, log_spec
 from fosmc_link.experiment.spec_loss import LossSpec, loss_spec
 from sitl.aircraft import AircraftParams
 from sitl.faults import Fault
@@ -153,6 +154,7 @@ class Mission:
     disturbance: DisturbanceSpec = DisturbanceSpec()
     expect: ExpectSpec = ExpectSpec()
     loss: LossSpec = LossSpec()
+    log: LogSpec = LogSpec()  # which ticks the logs keep (spec_log)
     compare: tuple[str, ...] = ()  # `fosmc-link compare`'s default controllers
     source: str = field(default="<dict>", compare=False)
     #: what the check resolved, for the parent's own use (not part of the spec)
@@ -198,7 +200,7 @@ class Mission:
             "controller": self.controller.to_dict(), "trajectory": self.trajectory.to_dict(),
             "faults": [dataclasses.asdict(f) for f in self.faults],
             "disturbance": self.disturbance.to_dict(), "expect": self.expect.to_dict(),
-            "loss": self.loss.to_dict(), "compare": list(self.compare),
+            "loss": self.loss.to_dict(), "log": self.log.to_dict(), "compare": list(self.compare),
         }
 
     def with_changes(self, changes: dict[str, Any]) -> Mission:
@@ -250,18 +252,20 @@ class Mission:
             "vehicle": check.plain(self.vehicle),
             "sim_bind": ["127.0.0.1", sim_port], "gcs_bind": ["127.0.0.1", gcs_port],
             "gcs_target": None if gcs_target is None else ["127.0.0.1", gcs_target],
+            "log_every_n_ticks": self.log.every_n(self.duration_s, self.control_hz),
         }
 
     def controller_config(self) -> dict:
         """The controller process's configuration (controller.json; offboard.load_config)."""
         return {"controller": self.controller.to_dict(), "trajectory": self.trajectory.to_dict(),
                 "control_hz": self.control_hz, "peer_timeout_s": self.sim.peer_timeout_s,
+                "log_every_n_ticks": self.log.every_n(self.duration_s, self.control_hz),
                 "loss": self.loss.monitor_settings(self.world.terrain_below_home_m,
                                                    self.truth())}
 
 
 TOP_KEYS = {"name", "description", "duration_s", "seed", "sim", "world", "vehicle", "initial",
-            "controller", "trajectory", "faults", "disturbance", "expect", "loss", "compare"}
+            "controller", "trajectory", "faults", "disturbance", "expect", "loss", "log", "compare"}
 
 
 def mission_from_dict(data: dict[str, Any], path: str = "<dict>") -> Mission:
@@ -314,6 +318,7 @@ def mission_from_dict(data: dict[str, Any], path: str = "<dict>") -> Mission:
         expect=ExpectSpec(**check.expect(
             check.table(data, "expect", path, check.names(ExpectSpec)), path)),
         loss=loss_spec(check.table(data, "loss", path, check.names(LossSpec)), path),
+        log=log_spec(check.table(data, "log", path, check.names(LogSpec)), path),
         compare=tuple(compare), source=path, aircraft=aircraft, belief=belief,
         settings=settings)
 

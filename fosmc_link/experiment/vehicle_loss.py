@@ -4,6 +4,9 @@ fosmc_link.protocol.loss), and whether it spun.
 The report runs the same `LossMonitor` over the logged rows that the controller ran
 online, so a report rebuilt from the logs gives the same record; the flight's meta adds
 what the logs cannot show (the link's envelope: a state that was refused has no row).
+Logs that keep every n-th tick only (n > 1, experiment/spec_log.py) are too thin for the
+monitor's rules: the report then takes the online record, made at every tick, alone
+(summary.json's "vehicle_lost_from" says which).
 A spin is not a loss: a vehicle may spin and hold its position.
 """
 
@@ -37,9 +40,17 @@ def vehicle_loss(result: FlightResult, mission: Mission) -> dict[str, Any] | Non
     """summary.json's "vehicle_lost": the earlier of the monitor's record over the rows and
     the flight's own (meta["vehicle_lost"]: the link's envelope, or the online monitor's,
     which is the same record)."""
+    if thinned(result):  # the online monitor saw every tick; the rows are a sample
+        return result.meta.get("vehicle_lost")
     found = [r for r in (result.meta.get("vehicle_lost"), monitored_loss(result, mission))
              if r is not None]
     return min(found, key=lambda r: r["t_s"]) if found else None
+
+
+def thinned(result: FlightResult) -> bool:
+    """Whether the flight's logs keep fewer ticks than it flew (flight.json's
+    log_every_n_ticks > 1)."""
+    return result.meta.get("log_every_n_ticks", 1) > 1
 
 
 def spin(result: FlightResult, yaw_rate_rad_s: float, hold_s: float) -> dict[str, Any] | None:
@@ -64,4 +75,5 @@ def loss_figures(result: FlightResult, mission: Mission) -> dict[str, Any]:
     """The two summary fields: "vehicle_lost" and "spin"."""
     spec = mission.loss
     return {"vehicle_lost": vehicle_loss(result, mission),
+            "vehicle_lost_from": "online" if thinned(result) else "logs and online",
             "spin": spin(result, spec.spin_yaw_rate_rad_s, spec.spin_s)}

@@ -118,6 +118,9 @@ class MavlinkEndpoint:
         #: then, after the sendto): the bridge answers a lockstep reply before logging it
         self.defer_received_log = False
         self._held_log: list[bytes] = []
+        #: False: the tlog leaves out what is sent and received meanwhile (a flight's thinned
+        #: logs keep some ticks' traffic only; experiment/spec_log.py)
+        self.log_traffic = True
         if signing_key is not None:
             if len(signing_key) != 32:
                 raise LinkError("a MAVLink 2 signing key must be 32 bytes")
@@ -168,8 +171,9 @@ class MavlinkEndpoint:
         if self.tlog is not None:
             if self._held_log:
                 self.flush_log()
-            ts = self._ts.pack(self.clock_usec())
-            self.tlog.write(b"".join(ts + f for f in frames))
+            if self.log_traffic:
+                ts = self._ts.pack(self.clock_usec())
+                self.tlog.write(b"".join(ts + f for f in frames))
         return len(data)
 
     def flush_log(self) -> None:
@@ -294,7 +298,7 @@ class MavlinkEndpoint:
         fast = decode_datagram(data)
         if fast is not None:  # the common case: only well-formed hot-path frames
             self.counters.messages_received += len(fast)
-            if self.tlog is not None:
+            if self.tlog is not None and self.log_traffic:
                 ts = self._ts.pack(self.clock_usec())
                 self._log_received(b"".join(ts + m.get_msgbuf() for m in fast))
             return fast  # type: ignore[return-value]
@@ -319,7 +323,7 @@ class MavlinkEndpoint:
                 continue
             good.append(m)
         self.counters.messages_received += len(good)
-        if self.tlog is not None and good:
+        if self.tlog is not None and good and self.log_traffic:
             ts = self._ts.pack(self.clock_usec())
             self._log_received(b"".join(ts + bytes(m.get_msgbuf()) for m in good))
         return good
