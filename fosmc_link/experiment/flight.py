@@ -34,8 +34,6 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from fosmc_link.control.registry import (
     build_controller,
     build_trajectory,
@@ -43,6 +41,7 @@ from fosmc_link.control.registry import (
     estimate_description,
 )
 from fosmc_link.experiment.evaluate import evaluate, not_applicable
+from fosmc_link.experiment.log_read import read_series
 from fosmc_link.experiment.result import FlightResult
 from fosmc_link.experiment.run_folder import (
     jsonable,
@@ -52,7 +51,7 @@ from fosmc_link.experiment.run_folder import (
     write_start_files,
 )
 from fosmc_link.experiment.spec import Mission, load_mission
-from fosmc_link.protocol.csvfloats import CsvError, read_log
+from fosmc_link.protocol.csvfloats import CsvError
 from fosmc_link.protocol.ids import EXIT_INTERRUPTED, EXIT_VEHICLE_LOST
 from fosmc_link.protocol.logs import BRIDGE_SERIES, BRIDGE_TEXT_COLUMNS, SERIES
 
@@ -97,30 +96,23 @@ def merge_logs(controller_csv: Path, bridge_csv: Path, meta: dict[str, Any]) -> 
     """One FlightResult from the controller's internals and the bridge's truth, by tick.
 
     Both logs hold every number exact (fosmc_link.protocol.csvfloats), so the merged series are the
-    doubles each process had. A flight cut short leaves one log a row or two ahead of the
+    doubles each process had; each series is read once, column-wise, straight into its array
+    (experiment.log_read). A flight cut short leaves one log a row or two ahead of the
     other: the merge keeps the ticks both have."""
     try:
-        c_head, c_table, _ = read_log(controller_csv)
-        b_head, b_table, b_text = read_log(bridge_csv, len(BRIDGE_TEXT_COLUMNS))
+        bridge = read_series(bridge_csv, {k: SERIES[k] for k in BRIDGE_SERIES},
+                             BRIDGE_TEXT_COLUMNS[:1])
+        if tuple(bridge.header[-len(BRIDGE_TEXT_COLUMNS):]) != BRIDGE_TEXT_COLUMNS:
+            raise FlightError(f"{bridge_csv} does not end with the columns "
+                              f"{BRIDGE_TEXT_COLUMNS}")
+        ctl = read_series(controller_csv, {k: w for k, w in SERIES.items()
+                                           if k not in BRIDGE_SERIES})
     except CsvError as exc:
         raise FlightError(str(exc)) from None
-    if tuple(b_head[-len(BRIDGE_TEXT_COLUMNS):]) != BRIDGE_TEXT_COLUMNS:
-        raise FlightError(f"{bridge_csv} does not end with the columns {BRIDGE_TEXT_COLUMNS}")
-    n = min(len(c_table), len(b_table))
-    c_idx = {name: i for i, name in enumerate(c_head)}
-    b_idx = {name: i for i, name in enumerate(b_head)}
-    data: dict[str, np.ndarray] = {}
-    for name, width in SERIES.items():
-        cols = [name] if width == 1 else [f"{name}[{i}]" for i in range(width)]
-        table, idx = (b_table, b_idx) if name in BRIDGE_SERIES else (c_table, c_idx)
-        try:
-            picked = table[:n, [idx[c] for c in cols]]
-        except KeyError as exc:
-            log = bridge_csv if name in BRIDGE_SERIES else controller_csv
-            raise FlightError(f"{log} has no column {exc.args[0]}") from None
-        data[name] = picked[:, 0] if width == 1 else picked
+    n = min(ctl.rows, bridge.rows)
+    data = {k: (bridge if k in BRIDGE_SERIES else ctl).data[k][:n] for k in SERIES}
     return FlightResult(data=data, meta=dict(meta),
-                        active_faults=[row[0] for row in b_text[:n]])
+                        active_faults=bridge.texts[BRIDGE_TEXT_COLUMNS[0]][:n])
 
 
 def write_report(result: FlightResult, mission: Mission, out_dir: Path, *,

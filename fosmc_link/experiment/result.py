@@ -7,7 +7,6 @@ y west, z up); U in the paper's frame; motor commands per rotor (1 front, 2 righ
 
 from __future__ import annotations
 
-import csv
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -15,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from fosmc_link.protocol.csvfloats import CsvError, format_row, minimal, parse_rows
+from fosmc_link.protocol.csvfloats import CsvError, format_row, minimal
 from fosmc_link.protocol.logs import SERIES, column_names
 
 _ROW_WIDTH = sum(SERIES.values())
@@ -154,30 +153,14 @@ class FlightResult:
     def read_csv(cls, path: Path, meta: dict[str, Any]) -> FlightResult:
         """The FlightResult that `write_csv` wrote to `path` (every double back bit for
         bit), with `meta`; CsvError naming the file and line for a log it cannot read."""
+        from fosmc_link.experiment.log_read import read_series
+
         path = Path(path)
-        lines = path.read_bytes().split(b"\n")
-        lines.pop()  # after the last newline: empty, or a row cut short
-        header = lines[0].decode().split(",") if lines else []
-        if header != [*column_names(SERIES), "active_faults"]:
+        log = read_series(path, SERIES, ("active_faults",))  # column-wise, into numpy
+        if log.header != [*column_names(SERIES), "active_faults"]:
             raise CsvError(f"{path}: not a timeseries.csv (its header is not "
                            "FlightResult.csv_header())")
-        numbers, faults = [], []
-        for line in lines[1:]:
-            # the numbers hold no quote or comma of their own; the text field is last
-            if line.endswith(b'"'):
-                head, _, tail = line.partition(b',"')
-                faults.append(next(csv.reader(['"' + tail.decode()]))[0])
-            else:
-                head, _, tail = line.rpartition(b",")
-                faults.append(tail.decode())
-            numbers.append(head)
-        table = parse_rows(numbers, len(header) - 1, str(path))
-        data, col = {}, 0
-        for k, width in SERIES.items():
-            block = np.ascontiguousarray(table[:, col:col + width])
-            data[k] = block.reshape(len(table)) if width == 1 else block
-            col += width
-        return cls(data=data, meta=dict(meta), active_faults=faults)
+        return cls(data=log.data, meta=dict(meta), active_faults=log.texts["active_faults"])
 
     def write_csv(self, path: Path) -> Path:
         """All series, one row per control tick; every number exact (protocol.csvfloats)."""
