@@ -18,6 +18,9 @@ from fosmc_link.protocol.csvfloats import CsvError, format_row, minimal
 from fosmc_link.protocol.logs import SERIES, column_names
 
 _ROW_WIDTH = sum(SERIES.values())
+#: rows write_csv turns into Python floats at a time (a full-rate 30-minute flight's
+#: 450,000 at once would take about 1 GB)
+WRITE_ROWS = 10_000
 
 
 @dataclass
@@ -166,10 +169,14 @@ class FlightResult:
         """All series, one row per control tick; every number exact (protocol.csvfloats)."""
         path = Path(path)
         n = len(self.data["t_s"])
-        table = np.hstack([self.data[k].reshape(n, -1) for k in SERIES]).tolist()
         faults = self.active_faults
         with path.open("wb") as fh:
             fh.write(",".join(self.csv_header()).encode() + b"\n")
-            fh.writelines(format_row(row) + b"," + minimal(faults[i] if i < len(faults) else "")
-                          + b"\n" for i, row in enumerate(table))
+            for start in range(0, n, WRITE_ROWS):  # a block of rows as floats at a time
+                stop = min(n, start + WRITE_ROWS)
+                table = np.hstack([self.data[k][start:stop].reshape(stop - start, -1)
+                                   for k in SERIES]).tolist()
+                fh.writelines(format_row(row) + b"," + minimal(
+                    faults[i] if i < len(faults) else "") + b"\n"
+                    for i, row in enumerate(table, start=start))
         return path
