@@ -21,10 +21,10 @@ import numpy as np
 from fosmc_link.protocol.csvfloats import CsvError
 from fosmc_link.protocol.logs import column_names
 
-#: bytes pyarrow parses at a time: a block's arrays are a few MB, and its buffers are
-#: large enough to go back to the system when freed
-BLOCK_BYTES = 8 << 20
-_READ_BYTES = 16 << 20
+#: bytes pyarrow parses at a time (about 1,000 rows of timeseries.csv): what the reader holds
+#: besides the arrays; 8 MB blocks cost 40 MB more RSS and were no faster here
+BLOCK_BYTES = 1 << 20
+_READ_BYTES = 1 << 20
 
 
 @dataclass
@@ -55,6 +55,13 @@ def _layout(path: Path) -> tuple[list[str], int, int]:
                 end = offset + chunk.rindex(b"\n") + 1
             offset += len(chunk)
     return first.decode().rstrip("\n").split(","), end, lines
+
+
+def _values(col: object, dtype: type) -> np.ndarray:
+    """The values of a pyarrow array without nulls, as a numpy view of its buffer
+    (Array.to_numpy's view held on to some 2 MB a column per block here)."""
+    return np.frombuffer(col.buffers()[1], dtype=dtype, count=len(col),  # type: ignore[attr-defined]
+                         offset=col.offset * np.dtype(dtype).itemsize)  # type: ignore[attr-defined]
 
 
 def read_series(path: Path | str, series: dict[str, int],
@@ -89,7 +96,7 @@ def read_series(path: Path | str, series: dict[str, int],
             for batch in reader:
                 m = batch.num_rows
                 for j, (arr, i) in enumerate(where):
-                    values = batch.column(j).to_numpy(zero_copy_only=False)
+                    values = _values(batch.column(j), np.float64)
                     if i is None:
                         arr[row:row + m] = values
                     else:
@@ -97,7 +104,7 @@ def read_series(path: Path | str, series: dict[str, int],
                 for j, t in enumerate(text, start=len(where)):
                     col = batch.column(j)
                     words = col.dictionary.to_pylist()
-                    texts[t] += [words[k] for k in col.indices.to_numpy(zero_copy_only=False)]
+                    texts[t] += [words[k] for k in _values(col.indices, np.int32).tolist()]
                 row += m
     except (pa.ArrowInvalid, pa.ArrowTypeError) as exc:
         raise CsvError(f"{path}: {exc}") from None

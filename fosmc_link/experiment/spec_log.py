@@ -19,8 +19,9 @@ from typing import Any
 
 from fosmc_link.experiment import spec_check as check
 
-#: rows a log keeps by default: 2 min at 250 Hz, a run folder of about 25 MB
-ROW_BUDGET = 30_000
+#: rows a log keeps by default: 100 s at 250 Hz, a run folder of about 75 MB (about 2.9 kB a
+#: tick in its four logs, and the figures)
+ROW_BUDGET = 25_000
 
 
 @dataclass(frozen=True)

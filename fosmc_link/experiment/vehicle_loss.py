@@ -20,6 +20,9 @@ from fosmc_link.experiment.result import FlightResult
 from fosmc_link.experiment.spec import Mission
 from fosmc_link.protocol.loss import monitor_from_config
 
+#: rows the monitor gets as Python floats at a time (450,000 at once took some 250 MB)
+CHUNK_ROWS = 10_000
+
 
 def monitored_loss(result: FlightResult, mission: Mission) -> dict[str, Any] | None:
     """The first loss record the mission's monitor finds in the rows (None: none)."""
@@ -28,11 +31,13 @@ def monitored_loss(result: FlightResult, mission: Mission) -> dict[str, Any] | N
     if monitor is None:
         return None
     d = result.data
-    for row in zip(d["t_s"].tolist(), d["position_m"].tolist(), d["velocity_m_s"].tolist(),
-                   d["euler_rad"].tolist(), d["ref_position_m"].tolist(), strict=True):
-        lost = monitor.update(*row)
-        if lost is not None:
-            return lost
+    keys = ("t_s", "position_m", "velocity_m_s", "euler_rad", "ref_position_m")
+    for start in range(0, len(d["t_s"]), CHUNK_ROWS):  # Python floats a block at a time
+        block = [d[k][start:start + CHUNK_ROWS].tolist() for k in keys]
+        for row in zip(*block, strict=True):
+            lost = monitor.update(*row)
+            if lost is not None:
+                return lost
     return None
 
 
