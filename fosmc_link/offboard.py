@@ -11,7 +11,8 @@ Exit codes: 0 flight complete; 2 bad configuration; 3 the bridge went silent;
 4 too many non-finite states; 5 the vehicle is lost: it left the link's envelope, or a
 rule of its loss monitor held after a tick (crash, flip, flyaway;
 fosmc_link.protocol.loss); the bridge is told to end the flight,
-MAV_CMD_DO_FLIGHTTERMINATION; 130 interrupted.
+MAV_CMD_DO_FLIGHTTERMINATION; 130 interrupted (a signal here, or the bridge said a signal
+ended its flight).
 """
 
 from __future__ import annotations
@@ -129,6 +130,14 @@ class Offboard:
             terminate()
         return EXIT_VEHICLE_LOST
 
+    def _flight_over(self) -> int:
+        """The bridge said its flight is over: complete, or ended by a signal."""
+        if self.link.interrupted:
+            self.stats.exit_reason = "interrupted (the bridge's flight)"
+            return EXIT_INTERRUPTED
+        self.stats.exit_reason = "flight complete"
+        return EXIT_OK
+
     def run(self) -> int:
         stats = self.stats
         self.controller.reset()
@@ -155,8 +164,7 @@ class Offboard:
             while not self._stop:
                 sample = self.link.receive_state(self.peer_timeout_s)
                 if sample is None:
-                    stats.exit_reason = "flight complete"
-                    return EXIT_OK
+                    return self._flight_over()
                 if sample.time_usec == last_usec:  # the bridge resent: answer the same
                     stats.resent_states += 1
                     self.link.send_motors(sample.time_usec, last_cmd, armed)

@@ -88,6 +88,7 @@ class Bridge:
         self.events: list[str] = []
         self._pending_event = ""
         self.stopping = False  # a signal, or the controller's termination
+        self.end: str | None = None  # how the flight ended (finish)
         self.terminated = False  # the controller sent MAV_CMD_DO_FLIGHTTERMINATION
         self._steps_per_tick = cfg.steps_per_tick  # read once: properties of the config
         self.impairment = LinkImpairment(cfg.link) if cfg.link.active else None
@@ -262,9 +263,12 @@ class Bridge:
             vehicle.prepare_tick(self._steps_per_tick)
         return new_state
 
-    def finish(self, state: tuple[float, ...]) -> None:
-        """Tell the controller and the ground stations that the flight is over."""
-        text = f"flight {'terminated' if self.terminated else 'complete'} t={state[0]:.3f}"
+    def finish(self, state: tuple[float, ...], *, interrupted: bool = False) -> None:
+        """Tell the controller and the ground stations that the flight is over, and how:
+        complete, terminated by the controller, or interrupted by a signal."""
+        self.end = "terminated" if self.terminated else \
+            "interrupted" if interrupted else "complete"
+        text = f"flight {self.end} t={state[0]:.3f}"
         self.sim.log_traffic = True  # the end of the flight is always in the tlog
         if self.controller_addr is not None:
             self.sim.send([self.sim.mav.statustext_encode(mavlink2.MAV_SEVERITY_NOTICE,
@@ -284,6 +288,7 @@ class Bridge:
 
     def summary(self) -> dict[str, Any]:
         return {
+            "end": self.end,  # complete, terminated, interrupted (None: never flew)
             "t_end_s": self.vehicle.t_s,
             "ticks_logged": self.log.rows,
             "bridge": self.counters.as_dict(),

@@ -122,11 +122,7 @@ def run_lockstep(b: Clocked) -> int:
         last_tick = n_ticks is not None and k + 1 >= n_ticks
         state = b.tick(state, send_next=not last_tick)
         k += 1
-    b.finish(state)
-    if b.terminated:
-        return EXIT_VEHICLE_LOST
-    return EXIT_INTERRUPTED if b.stopping and n_ticks is not None and k < n_ticks \
-        else EXIT_OK
+    return _end(b, state, k)
 
 
 def _wait_until(b: Clocked, deadline: float, last_cmd_wall: float) -> float:
@@ -169,5 +165,16 @@ def run_realtime(b: Clocked) -> int:
                                  mavlink2.MAV_SEVERITY_CRITICAL)
         state = b.tick(state)
         k += 1
-    b.finish(state)
-    return EXIT_VEHICLE_LOST if b.terminated else EXIT_OK
+    return _end(b, state, k)
+
+
+def _end(b: Clocked, state: tuple[float, ...], k: int) -> int:
+    """The flight's end after `k` ticks, told to the controller and the ground stations;
+    the exit code: a signal before the last tick (or in a flight without one) is an
+    interruption, never a complete flight."""
+    n_ticks = b.config.n_ticks
+    interrupted = b.stopping and not b.terminated and (n_ticks is None or k < n_ticks)
+    b.finish(state, interrupted=interrupted)
+    if b.terminated:
+        return EXIT_VEHICLE_LOST
+    return EXIT_INTERRUPTED if interrupted else EXIT_OK

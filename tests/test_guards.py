@@ -73,6 +73,7 @@ class FakeLink:
         self.samples = list(samples)
         self.sent = []
         self.finished = False
+        self.interrupted = False
 
     def wait_for_vehicle(self, timeout_s):
         pass

@@ -200,6 +200,7 @@ class ScriptedLink:
         self.samples = [StateSample(k * 4000, (k * 0.004, 0.0, -2.0), (1.0, 0.0, 0.0),
                                     (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0)) for k in range(n)]
         self.sent, self.terminated, self.finished = [], 0, False
+        self.interrupted = False
 
     def wait_for_vehicle(self, timeout_s):
         pass

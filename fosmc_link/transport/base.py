@@ -32,7 +32,8 @@ class VehicleLost(RuntimeError):
 
 
 class VehicleLink(Protocol):
-    finished: bool
+    finished: bool  # the bridge said its flight is over
+    interrupted: bool  # ... and that a signal ended it before its last tick
 
     def wait_for_vehicle(self, timeout_s: float) -> None: ...
 

@@ -52,6 +52,7 @@ class HilMavlinkLink:
         self.bridge = bridge
         self.endpoint.spin_s = spin_wait_s
         self.finished = False
+        self.interrupted = False
         self.final_text = ""
         self.wrong_system = 0
         self.unsupported_frames = 0  # ODOMETRY in frames we do not read (docs/mavlink.md)
@@ -91,8 +92,10 @@ class HilMavlinkLink:
             kind = m.get_type()
             if kind == "ODOMETRY":
                 odometry = m
-            elif kind == "STATUSTEXT" and "flight complete" in str(m.text):
+            elif kind == "STATUSTEXT" and str(m.text).startswith(
+                    ("flight complete", "flight interrupted")):
                 self.finished = True
+                self.interrupted = str(m.text).startswith("flight interrupted")
                 self.final_text = str(m.text)
         if odometry is None:
             return None

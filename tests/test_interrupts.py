@@ -1,0 +1,43 @@
+"""A flight ended by a signal says so: the bridge exits 130 with `end: interrupted` in its
+summary and tells the controller, which exits 130 too; never "flight complete"."""
+
+import json
+import signal
+import time
+
+import pytest
+from mavlink_helpers import Processes
+
+pytestmark = pytest.mark.slow
+
+HOVER = {"controller": {"kind": "fosmc", "preset": "tuned"},
+         "trajectory": {"kind": "hover", "position_m": [0, 0, 20]}, "control_hz": 250}
+
+
+def _rows(path) -> int:
+    return max(0, path.read_text().count("\n") - 1) if path.is_file() else 0
+
+
+@pytest.mark.parametrize("sim", [
+    {"mode": "realtime", "initial": {"position_ned_m": [0, 0, -20]}},  # no duration: forever
+    {"mode": "lockstep", "duration_s": 3600.0, "initial": {"position_ned_m": [0, 0, -20]}},
+], ids=["realtime", "lockstep"])
+def test_sigint_to_the_bridge_is_an_interrupted_flight_for_both_processes(tmp_path, sim):
+    procs = Processes(tmp_path, sim, HOVER, peer_timeout_s=30.0)
+    try:
+        for _ in range(1200):  # bounded by count: until it has flown a few hundred ticks
+            if _rows(tmp_path / "bridge.csv") >= 300 or procs.bridge.poll() is not None:
+                break
+            time.sleep(0.05)
+        assert procs.bridge.poll() is None, (tmp_path / "bridge.log").read_text()
+        procs.bridge.send_signal(signal.SIGINT)
+        assert procs.bridge.wait(60) == 130
+        assert procs.controller.wait(60) == 130
+    finally:
+        procs.close()
+    summary = json.loads((tmp_path / "bridge.json").read_text())
+    assert summary["end"] == "interrupted"
+    assert any("flight interrupted" in e for e in summary["events"])
+    assert not any("complete" in e for e in summary["events"])
+    log = (tmp_path / "controller.log").read_text()
+    assert "interrupted" in log and "flight complete" not in log
