@@ -42,6 +42,7 @@ from fosmc_link.protocol.ids import (
     EXIT_OK,
     EXIT_VEHICLE_LOST,
 )
+from fosmc_link.protocol.lifetime import watch_parent
 from fosmc_link.protocol.logs import CONTROLLER_COLUMNS, column_names
 from fosmc_link.protocol.loss import LossMonitor, loss_line, loss_record, monitor_from_config
 from fosmc_link.protocol.mavlink_udp import LinkError, peak_rss_mib, read_signing_key
@@ -331,6 +332,11 @@ def control_main(args: argparse.Namespace) -> int:
                    cfg["log_every_n_ticks"])
     signal.signal(signal.SIGINT, off.stop)
     signal.signal(signal.SIGTERM, off.stop)
+    try:
+        watch_parent()  # started by a run: SIGTERM once the run is gone
+    except ValueError as exc:
+        _say(f"error: {exc}")
+        return EXIT_CONFIG
     code = off.run()
     summary = off.stats.summary()
     summary["controller"] = controller.name

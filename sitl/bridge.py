@@ -40,6 +40,7 @@ from fosmc_link.protocol.ids import (
     CONTROLLER_SYSTEM_ID,
     EXIT_CONFIG,
 )
+from fosmc_link.protocol.lifetime import watch_parent
 from fosmc_link.protocol.mavlink_udp import (
     LinkError,
     MavlinkEndpoint,
@@ -363,6 +364,11 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_CONFIG
     signal.signal(signal.SIGINT, bridge.stop)
     signal.signal(signal.SIGTERM, bridge.stop)
+    try:
+        watch_parent()  # started by a run: SIGTERM once the run is gone
+    except ValueError as exc:
+        say(f"error: {exc}")
+        return EXIT_CONFIG
     if args.ports_file:
         tmp = args.ports_file.with_suffix(".tmp")
         tmp.write_text(json.dumps({"sim": bridge.sim.address[1], "gcs": bridge.gcs.address[1]}))

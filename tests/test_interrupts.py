@@ -3,7 +3,10 @@ summary and tells the controller, which exits 130 too; never "flight complete"."
 
 import json
 import signal
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import pytest
 from mavlink_helpers import Processes
@@ -41,3 +44,45 @@ def test_sigint_to_the_bridge_is_an_interrupted_flight_for_both_processes(tmp_pa
     assert not any("complete" in e for e in summary["events"])
     log = (tmp_path / "controller.log").read_text()
     assert "interrupted" in log and "flight complete" not in log
+
+
+def _running(pid: int) -> bool:
+    """Alive and not a zombie (an orphan's reaper may be slow to reap it)."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return False
+    return state not in ("Z", "X")
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="reads /proc")
+def test_a_run_killed_with_sigkill_takes_both_of_its_processes_with_it(tmp_path):
+    mission = tmp_path / "long.toml"
+    mission.write_text('name = "long"\nduration_s = 3600.0\n[trajectory]\nkind = "hover"\n'
+                       'position_m = [0.0, 0.0, 2.0]\n[initial]\n'
+                       'position_ned_m = [0.0, 0.0, -2.0]\n')
+    out = tmp_path / "run"
+    run = subprocess.Popen([sys.executable, "-m", "fosmc_link.cli", "run", str(mission),
+                            "--no-figures", "--quiet", "--out", str(out)],
+                           stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        for _ in range(1200):  # bounded by count: until the flight is under way
+            if _rows(out / "bridge.csv") >= 300 or run.poll() is not None:
+                break
+            time.sleep(0.05)
+        assert run.poll() is None, run.stderr.read()
+        children = [int(p) for p in
+                    Path(f"/proc/{run.pid}/task/{run.pid}/children").read_text().split()]
+        assert len(children) == 2  # the bridge and the controller
+    finally:
+        run.kill()
+        run.wait()
+    for _ in range(1200):
+        alive = [pid for pid in children if _running(pid)]
+        if not alive:
+            break
+        time.sleep(0.05)
+    assert not alive, "orphans fly on"
+    summary = json.loads((out / "bridge_summary.json").read_text())
+    assert summary["end"] == "interrupted"  # stopped as a signal stops it: logs and summary
+    assert _rows(out / "bridge.csv") < 3600 * 250

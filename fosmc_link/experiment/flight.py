@@ -54,6 +54,7 @@ from fosmc_link.experiment.run_folder import (
 from fosmc_link.experiment.spec import Mission, load_mission
 from fosmc_link.protocol.csvfloats import CsvError
 from fosmc_link.protocol.ids import EXIT_INTERRUPTED, EXIT_VEHICLE_LOST
+from fosmc_link.protocol.lifetime import ParentPipe
 from fosmc_link.protocol.logs import BRIDGE_SERIES, BRIDGE_TEXT_COLUMNS, SERIES
 
 #: how long a run waits for the bridge to end a flight its controller gave up, before it
@@ -164,13 +165,16 @@ def rebuild_report(run_dir: Path | str, *, figures: bool = True) -> MissionResul
 
 
 # -- processes -----------------------------------------------------------------------
-def _spawn(args: list[str], log: Path, signing_key: bytes | None = None) -> subprocess.Popen:
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
+def _spawn(args: list[str], log: Path, parent: ParentPipe,
+           signing_key: bytes | None = None) -> subprocess.Popen:
+    """A child that dies with this process (protocol.lifetime), its output in `log`."""
+    env, fds = parent.child_pass(dict(os.environ, PYTHONUNBUFFERED="1"))
     if signing_key is not None:  # through the environment, never the command line
         env["FOSMC_MAVLINK_KEY"] = signing_key.hex()
     fh = log.open("w")
     try:
-        return subprocess.Popen(args, stdout=fh, stderr=subprocess.STDOUT, env=env)
+        return subprocess.Popen(args, stdout=fh, stderr=subprocess.STDOUT, env=env,
+                                pass_fds=fds)
     finally:
         fh.close()
 
@@ -296,17 +300,21 @@ def fly_over_mavlink(mission: Mission, out_dir: Path, *, gcs_target: int | None 
     limit = timeout_s if timeout_s is not None else 120.0 + 5.0 * mission.duration_s
     wall0 = time.perf_counter()
     procs: list[subprocess.Popen] = []
+    parent = ParentPipe()  # a kill -9 of this process still ends both children
     try:
         procs.append(_spawn(bridge_command(out_dir, ports_file), out_dir / "bridge.log",
-                            signing_key))
+                            parent, signing_key))
         # at once, not after the bridge has bound: the controller reads the port from the
         # bridge's ports file once its own start-up is done, so the two start-ups overlap
         procs.append(_spawn(controller_command(mission, out_dir, ports_file),
-                            out_dir / "controller.log", signing_key))
+                            out_dir / "controller.log", parent, signing_key))
+        parent.children_started()
         _watch(procs, out_dir, limit, mission.duration_s, progress)
     except BaseException:  # Ctrl-C included: no child outlives the run
         _stop(procs)
         raise
+    finally:
+        parent.close()
     wall = time.perf_counter() - wall0
     lost = _check_exits(procs, out_dir)
     controller_summary = json.loads((out_dir / "controller_summary.json").read_text())
