@@ -15,8 +15,8 @@ of the machine falls on all three:
   every physics step, 4 steps per tick through `JsbsimQuad.run_disturbed` (six property
   writes and one `run()` per step), per tick;
 * controller - what the control law must do: a fresh controller of the same mission fed
-  the states the flight saw (16 floats each) and the same references, through its float
-  path `command_values`, per tick.
+  the states the flight saw (16 floats each) and the same references (18 floats each,
+  `Trajectory.values`), through its float path `command_values`, per tick.
 
 and, not in the limit, the two replays interleaved tick by tick in one loop: what any flight
 doing both in one thread pays at least (more than their sum: alternating them costs, most
@@ -107,7 +107,7 @@ class Replay:
         if not np.array_equal(np.array(positions), result.data["position_m"]):
             raise SystemExit("the plant replay does not give the flight's states: not timed")
         trajectory = build_trajectory(mission.trajectory.to_dict())
-        self.refs = [trajectory.update(v[0]) for v in self.states]
+        self.refs = [trajectory.values(v[0]) for v in self.states]
         controller = _controller(mission)
         controller.reset()
         cmds = [float32_command(controller.command_values(v, r))
@@ -157,16 +157,18 @@ class Replay:
         return (time.perf_counter() - t0) / self.n_ticks
 
 
-PARTS = ("truth", "envelope", "state values", "reference", "controller", "tick", "tick values",
-         "row", "loss monitor")
+PARTS = ("wire state", "envelope", "state values", "reference", "controller", "tick",
+         "tick values", "row", "loss monitor")
 
 
 def time_parts(replay: Replay) -> dict[str, float]:
     """The flight's loop (`runner.fly`, written out with a clock stamp between its parts:
     about 0.1 us each), per tick, per part; its rows must be the flight's, bit for bit."""
+    from fosmc_link.control.frames import state_values_from_wire
     from fosmc_link.experiment.runner import controller_step
+    from fosmc_link.protocol.envelope import plausible_values
     from fosmc_link.protocol.logs import SERIES
-    from fosmc_link.protocol.loss import envelope_loss, monitor_from_config
+    from fosmc_link.protocol.loss import monitor_from_config
 
     mission = replay.mission
     sim, controller = _sim(mission), _controller(mission)
@@ -176,30 +178,33 @@ def time_parts(replay: Replay) -> dict[str, float]:
     vehicle = sim.build_vehicle()
     controller.reset()
     step, spent, rows, labels = controller_step(controller), [0.0] * len(PARTS), [], []
+    wire, reference, run_tick = vehicle.wire_values, trajectory.values, vehicle.run_tick
+    tick_values, steps_per_tick = vehicle.tick_values, sim.steps_per_tick
     clock = time.perf_counter
     for _ in range(replay.n_ticks):
         t0 = clock()
-        truth = vehicle.truth_sample()
+        w = wire()
+        t_usec, n, e, d, vn, ve, vd, qw, qx, qy, qz, p, q, r = w
         t1 = clock()
-        envelope_loss(*truth)
+        if not plausible_values(n, e, d, vn, ve, vd, qw, qx, qy, qz, p, q, r):
+            raise SystemExit("the written-out loop left the envelope")
         t2 = clock()
-        values = state_values_from_truth(*truth)
+        values = state_values_from_wire(t_usec, n, e, d, vn, ve, vd, qw, qx, qy, qz, p, q, r)
         t3 = clock()
-        ref = trajectory.update(values[0])
+        ref = reference(values[0])
         t4 = clock()
         out = step(values, ref)
         t5 = clock()
-        vehicle.run_tick(float32_command(out[1:5]), sim.steps_per_tick)
+        run_tick(float32_command(out[1:5]), steps_per_tick)
         t6 = clock()
-        applied, fault_u, dist, clipped, active = vehicle.tick_values()
+        applied, fault_u, dist, clipped, active = tick_values()
         t7 = clock()
-        ref_position = ref.position_m.tolist()
-        rows.append((*values[:10], *ref_position, ref.yaw_rad, *out[26:29], *out[5:13],
+        rows.append((*values[:10], ref[0], ref[1], ref[2], ref[15], *out[26:29], *out[5:13],
                      *out[1:5], *applied, out[13], out[29], *out[14:26], *fault_u, *dist,
                      clipped))
         labels.append(";".join(active))
         t8 = clock()
-        loss.update(values[0], values[1:4], values[4:7], values[7:10], ref_position)
+        loss.update(values[0], values[1:4], values[4:7], values[7:10], ref[0:3])
         t9 = clock()
         for i, (a, b) in enumerate(((t0, t1), (t1, t2), (t2, t3), (t3, t4), (t4, t5),
                                     (t5, t6), (t6, t7), (t7, t8), (t8, t9))):

@@ -91,7 +91,7 @@ else:
     wrap(controller.FosmcController, "last_output_values", "xout")
     wrap(offboard, "controller_row_values", "xrow")
     from fosmc_link.control import trajectories
-    wrap(trajectories.PaperHelix, "update", "xref")
+    wrap(trajectories.PaperHelix, "values", "xref")
     from fosmc_link.cli import main
 atexit.register(lambda: json.dump(rec, open(out, "w")))
 sys.exit(main(sys.argv[3:]))

@@ -31,7 +31,7 @@ import numpy as np
 from fosmc_link.control.base import OUTPUT_VALUES, Controller, NonFiniteStateError, output_values
 from fosmc_link.control.frames import state_values_from_truth, vehicle_state_from_values
 from fosmc_link.control.registry import SpecError, build_controller, build_trajectory
-from fosmc_link.control.trajectories import FlatOutput, Trajectory
+from fosmc_link.control.trajectories import Trajectory, flat_output
 from fosmc_link.protocol.csvfloats import format_row, require_binary
 from fosmc_link.protocol.ids import (
     EXIT_CONFIG,
@@ -138,7 +138,7 @@ class Offboard:
         # bridge steps the physics, off the critical path
         tick_usec = round(self.controller.dt_s * 1e6)
         next_usec: int | None = None
-        next_ref: FlatOutput | None = None
+        next_ref: tuple[float, ...] | None = None  # Trajectory.values' 18 floats
         # a controller that can give its motor commands before its full record (FOSMC)
         command = getattr(self.controller, "command_values", None)
         if command is not None and not hasattr(self.controller, "last_output_values"):
@@ -163,14 +163,15 @@ class Offboard:
                                                  sample.quaternion_wxyz,
                                                  sample.body_rate_frd_rad_s)
                 ref = next_ref if sample.time_usec == next_usec else \
-                    self.trajectory.update(values[0])
+                    self.trajectory.values(values[0])
                 try:
                     if command is not None:  # motors first, then the log, from floats
                         wire_cmd = float32_command(command(values, ref))
                         self.link.send_motors(sample.time_usec, wire_cmd, armed)
                         out = self.controller.last_output_values()  # type: ignore[attr-defined]
                     else:
-                        record = self.controller.update(vehicle_state_from_values(values), ref)
+                        record = self.controller.update(vehicle_state_from_values(values),
+                                                        flat_output(ref))
                         wire_cmd = float32_command(record.motor_cmd.tolist())
                         self.link.send_motors(sample.time_usec, wire_cmd, armed)
                         out = output_values(record)
@@ -190,20 +191,20 @@ class Offboard:
                 stats.ticks += 1
                 stats.t_end_s = values[0]
                 stats.saturated_ticks += int(out[_SATURATED])
-                ref_position = ref.position_m.tolist()
+                ref_position = ref[0:3]
                 err = math.dist(values[1:4], ref_position)
                 stats.sum_sq_error += err * err
                 stats.max_position_error_m = max(stats.max_position_error_m, err)
                 if self.log is not None:
                     self.log.write(format_row(controller_row_values(  # exact numbers
-                        values, ref_position, float(ref.yaw_rad), out)) + b"\n")
+                        values, ref_position, ref[15], out)) + b"\n")
                 if monitor is not None:  # after the row: the log holds the tick it saw
                     lost = monitor.update(values[0], values[1:4], values[4:7], values[7:10],
                                           ref_position)
                     if lost is not None:
                         return self._lose(lost)
                 next_usec = sample.time_usec + tick_usec
-                next_ref = self.trajectory.update(next_usec * 1e-6)
+                next_ref = self.trajectory.values(next_usec * 1e-6)
             stats.exit_reason = "interrupted"
             return EXIT_INTERRUPTED
         except LinkLost as exc:

@@ -63,6 +63,9 @@ class Disturbance(Protocol):
 
     def evaluate(self, t_s: float) -> DisturbanceSample: ...
 
+    def sim_steps(self, first_step: int, n_steps: int, dt_s: float) -> list[tuple[float, ...]]:
+        ...
+
 
 class _FromValues:
     """`evaluate` for a disturbance that gives `sim_values` and `paper_values`: the record of
@@ -82,6 +85,13 @@ class _FromValues:
         """True when the values cannot change in [t0_s, t1_s) (the vehicle then evaluates
         them once per tick); a disturbance that can say so overrides this."""
         return False
+
+    def sim_steps(self, first_step: int, n_steps: int, dt_s: float) -> list[tuple[float, ...]]:
+        """`sim_values` at each of `n_steps` physics steps from `first_step` (at
+        t = step * dt_s): a tick's worth in one call; a kind evaluated at every step
+        overrides it with a loop of its own, the same numbers without a call per step."""
+        values_at = self.sim_values
+        return [values_at((first_step + k) * dt_s) for k in range(n_steps)]
 
 
 def _check_number(name: str, value: object, *, minimum: float | None = None,
@@ -207,6 +217,21 @@ class PaperSinusoid(_FromValues):
         s = self._signal(t_s)
         a, b, c, d, e, f = self._sim_unit  # (force NED, moment FRD) per unit of the signal
         return (a * s, b * s, c * s, d * s, e * s, f * s)
+
+    def sim_steps(self, first_step: int, n_steps: int, dt_s: float) -> list[tuple[float, ...]]:
+        """`sim_values` at each of `n_steps` physics steps from `first_step` (t = step * dt_s),
+        in one loop: the vehicle's tick (a call per step cost more than the sine)."""
+        start, signal = self.start_s, self._signal
+        a, b, c, d, e, f = self._sim_unit
+        steps = []
+        for k in range(n_steps):
+            t_s = (first_step + k) * dt_s
+            if t_s < start:
+                steps.append(_ZERO_VALUES)
+                continue
+            s = signal(t_s)
+            steps.append((a * s, b * s, c * s, d * s, e * s, f * s))
+        return steps
 
     def _signal(self, t_s: float) -> float:
         return self.amplitude * math.sin(self.omega_rad_s * (t_s - self.start_s) + self.phase_rad)

@@ -40,10 +40,16 @@ def truth_fields(state: PlantState) -> StateSample:
 
 def wire_sample(t_s: float, *values: float) -> StateSample:
     """The StateSample of a state's 13 floats (position NED, velocity NED, quaternion w-x-y-z,
-    body rates FRD) at `t_s`, rounded to float32 as ODOMETRY carries them."""
-    v = _FLOAT32_X13.unpack(_FLOAT32_X13.pack(*values))
-    return StateSample(round(t_s * 1e6), v[0:3], v[3:6], v[6:10],  # type: ignore[arg-type]
-                       v[10:13])  # type: ignore[arg-type]
+    body rates FRD) at `t_s`, rounded to float32 as ODOMETRY carries them: the record of
+    `wire_floats`."""
+    v = wire_floats(t_s, *values)
+    return StateSample(v[0], v[1:4], v[4:7], v[7:11], v[11:14])  # type: ignore[arg-type]
+
+
+def wire_floats(t_s: float, *values: float) -> tuple:
+    """`wire_sample`'s numbers as one flat tuple: the time (us), then the 13 floats rounded to
+    float32 as packing ODOMETRY's fields rounds them (IEEE round to nearest)."""
+    return (round(t_s * 1e6), *_FLOAT32_X13.unpack(_FLOAT32_X13.pack(*values)))
 
 
 class FaultResult(NamedTuple):
@@ -121,6 +127,13 @@ class SimulatedVehicle:
         n, e, d, qw, qx, qy, qz, vn, ve, vd, p, q, r = plant.truth()
         return wire_sample(plant.t_s, n, e, d, vn, ve, vd, qw, qx, qy, qz, p, q, r)
 
+    def wire_values(self) -> tuple:
+        """`truth_sample`'s numbers as one flat tuple (`wire_floats`), without the sample's
+        tuples: the in-process runner's tick."""
+        plant = self.plant
+        n, e, d, qw, qx, qy, qz, vn, ve, vd, p, q, r = plant.truth()
+        return wire_floats(plant.t_s, n, e, d, vn, ve, vd, qw, qx, qy, qz, p, q, r)
+
     def advance(self, motor_cmd: np.ndarray, n_steps: int) -> TickRecord:
         """Hold `motor_cmd` (before faults) for `n_steps` physics steps; the tick's record."""
         self.run_tick(motor_cmd, n_steps)
@@ -164,20 +177,18 @@ class SimulatedVehicle:
         """The disturbance's six floats for each of `n_steps` physics steps from step `first`
         (one evaluation when it cannot change before `t1`)."""
         disturbance, dt = self.disturbance, self.plant.dt_s
-        values_at = disturbance.sim_values
         static = getattr(disturbance, "static_between", None)  # optional for a Disturbance
         if static is not None and static(first * dt, t1):
-            return [values_at(first * dt)] * n_steps
-        return [values_at((first + k) * dt) for k in range(n_steps)]
+            return [disturbance.sim_values(first * dt)] * n_steps
+        return disturbance.sim_steps(first, n_steps, dt)
 
     def prepare_tick(self, n_steps: int) -> None:
         """Evaluate the disturbance for the next `run_tick` of `n_steps` now: the bridge calls
         this after its send, while the controller works, which takes the evaluations off the
         critical path. The values are those run_tick would compute, at the same
         times; a run_tick that starts elsewhere ignores them."""
-        values_at = self.disturbance.sim_values
-        first, dt = self.plant.steps, self.plant.dt_s
-        self._prepared = (first, [values_at((first + k) * dt) for k in range(n_steps)])
+        first = self.plant.steps
+        self._prepared = (first, self.disturbance.sim_steps(first, n_steps, self.plant.dt_s))
 
     def tick_values(self) -> tuple:
         """What the last `run_tick` did, in floats (values at its first physics step): (motor

@@ -215,7 +215,7 @@ def test_every_preset_flies_on_a_shipped_kernel_without_scipy() -> None:
             "from fosmc_link.control.trajectories import make_trajectory\n"
             "c = build_controller({'kind': 'fosmc', 'preset': 'tuned'}, 250)\n"
             "c.reset()\n"
-            "ref = make_trajectory('hover', position_m=[0.0, 0.0, 2.0]).update(0.0)\n"
+            "ref = make_trajectory('hover', position_m=[0.0, 0.0, 2.0]).values(0.0)\n"
             "v = state_values_from_truth(0, (0.0, 0.0, -2.0), (0.0, 0.0, 0.0), "
             "(1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0))\n"
             "for _ in range(40):\n"

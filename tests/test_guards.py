@@ -143,12 +143,12 @@ def test_nan_in_a_mission_is_refused(change):
 
 def test_a_non_finite_state_on_the_float_path_raises():
     ctl = FosmcController(MODEL, preset("tuned"), 0.004)
-    ref = Hover((0.3, -0.2, 2.0)).update(0.0)
+    hover = Hover((0.3, -0.2, 2.0))
     with pytest.raises(NonFiniteStateError):
-        ctl.command_values((1.0, 0.0, 0.0, math.inf) + (0.0,) * 12, ref)
+        ctl.command_values((1.0, 0.0, 0.0, math.inf) + (0.0,) * 12, hover.values(0.0))
     with pytest.raises(NonFiniteStateError):
         ctl.update(VehicleState.from_ned(1.0, (0, 0, math.nan), (0, 0, 0), (0, 0, 0),
-                                         (0, 0, 0)), ref)
+                                         (0, 0, 0)), hover.update(0.0))
 
 
 def test_the_logged_floats_are_the_records():

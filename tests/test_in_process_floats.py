@@ -96,10 +96,10 @@ def test_the_step_gives_the_records_values(kind):
         values = state_values_from_truth(k * 4000, (0.01 * k, 0.0, -2.0), (0.0, 0.1, 0.0),
                                          (math.cos(0.01 * k), math.sin(0.01 * k), 0.0, 0.0),
                                          (0.01, -0.02, 0.03))
-        ref = trajectory.update(values[0])
-        out = step(values, ref)
+        out = step(values, trajectory.values(values[0]))
         assert len(out) == 30
-        assert out == output_values(reference.update(vehicle_state_from_values(values), ref))
+        assert out == output_values(reference.update(vehicle_state_from_values(values),
+                                                     trajectory.update(values[0])))
 
 
 def test_rows_by_name_and_by_floats_give_the_same_result():

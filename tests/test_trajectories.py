@@ -19,6 +19,7 @@ from fosmc_link.control.trajectories import (
     PaperHelix,
     Trajectory,
     Waypoints,
+    flat_output,
     make_trajectory,
 )
 
@@ -492,7 +493,8 @@ def test_fast_constructor_rejects_non_finite_values() -> None:
     from fosmc_link.control.trajectories.base import _flat
 
     good = [0.5] * 18
-    assert _flat(*good).yaw_accel_rad_s2 == 0.5
+    assert _flat(*good) == tuple(good)
+    assert flat_output(_flat(*good)).yaw_accel_rad_s2 == 0.5
     for i, name in ((2, "position_m"), (13, "snap_m_s4"), (16, "yaw_rate_rad_s")):
         for bad in (math.nan, math.inf):
             values = list(good)

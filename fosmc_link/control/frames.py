@@ -163,9 +163,19 @@ def state_values_from_truth(time_usec: int, position_ned_m, velocity_ned_m_s,
     vn, ve, vd = velocity_ned_m_s
     p, q, r = body_rate_frd_rad_s
     w, x, y, z = quaternion_wxyz
-    roll, pitch, yaw = _euler_floats(float(w), float(x), float(y), float(z))
-    return _paper_values(time_usec * 1e-6, float(n), float(e), float(d), float(vn), float(ve),
-                         float(vd), roll, pitch, yaw, float(p), float(q), float(r))
+    return state_values_from_wire(time_usec, float(n), float(e), float(d), float(vn),
+                                  float(ve), float(vd), float(w), float(x), float(y),
+                                  float(z), float(p), float(q), float(r))
+
+
+def state_values_from_wire(time_usec: int, n: float, e: float, d: float, vn: float, ve: float,
+                           vd: float, w: float, x: float, y: float, z: float, p: float,
+                           q: float, r: float) -> tuple[float, ...]:
+    """`state_values_from_truth` of the sample's 13 floats given one by one, as Python floats
+    (position NED, velocity NED, quaternion w-x-y-z, body rates FRD): the in-process runner's
+    tick, without the sample's tuples."""
+    roll, pitch, yaw = _euler_floats(w, x, y, z)
+    return _paper_values(time_usec * 1e-6, n, e, d, vn, ve, vd, roll, pitch, yaw, p, q, r)
 
 
 def _paper_values(t_s: float, n: float, e: float, d: float, vn: float, ve: float, vd: float,

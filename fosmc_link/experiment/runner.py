@@ -16,9 +16,10 @@ import time
 from collections.abc import Callable
 
 from fosmc_link.control.base import Controller, output_values
-from fosmc_link.control.frames import state_values_from_truth, vehicle_state_from_values
-from fosmc_link.control.trajectories import FlatOutput, Trajectory
+from fosmc_link.control.frames import state_values_from_wire, vehicle_state_from_values
+from fosmc_link.control.trajectories import Trajectory, flat_output
 from fosmc_link.experiment.result import FlightRecorder, FlightResult
+from fosmc_link.protocol.envelope import plausible_values
 from fosmc_link.protocol.loss import LossMonitor, envelope_loss
 from fosmc_link.protocol.state import float32_command
 from sitl.config import SimConfig
@@ -33,9 +34,9 @@ def fly(sim: SimConfig, controller: Controller, trajectory: Trajectory,
     (after its row); meta["vehicle_lost"] is then the loss record.
 
     Floats all the way, as the two processes pass them: the state as the wire carries it,
-    the controller's float path where it has one (`command_values`, `last_output_values`;
-    a record through `update` otherwise), the tick's values from the vehicle, and one row
-    of floats per tick for the recorder."""
+    the reference's floats (`Trajectory.values`), the controller's float path where it has
+    one (`command_values`, `last_output_values`; a record through `update` otherwise), the
+    tick's values from the vehicle, and one row of floats per tick for the recorder."""
     if sim.duration_s is None:
         raise ValueError("an in-process flight needs a duration_s")
     if abs(controller.dt_s - 1.0 / sim.control_hz) > 1e-12:
@@ -51,28 +52,30 @@ def fly(sim: SimConfig, controller: Controller, trajectory: Trajectory,
     lost = None
     if loss is not None:
         loss.reset()
+    wire, reference, run_tick = vehicle.wire_values, trajectory.values, vehicle.run_tick
+    tick_values = vehicle.tick_values
     wall0 = time.perf_counter()
     try:
         for k in range(n_ticks):
-            truth = vehicle.truth_sample()
+            w = wire()
+            t_usec, n, e, d, vn, ve, vd, qw, qx, qy, qz, p, q, r = w
             # where the MAVLink controller would refuse the state and end the flight
-            lost = envelope_loss(*truth)
-            if lost is not None:
+            if not plausible_values(n, e, d, vn, ve, vd, qw, qx, qy, qz, p, q, r):
+                lost = envelope_loss(t_usec, w[1:4], w[4:7], w[7:11], w[11:14])
                 break
-            values = state_values_from_truth(*truth)
-            ref = trajectory.update(values[0])
+            values = state_values_from_wire(t_usec, n, e, d, vn, ve, vd, qw, qx, qy, qz,
+                                            p, q, r)
+            ref = reference(values[0])
             out = step(values, ref)
-            vehicle.run_tick(float32_command(out[1:5]), steps_per_tick)
-            ref_position = ref.position_m.tolist()
-            applied, fault_u, dist, clipped, active = vehicle.tick_values()
+            run_tick(float32_command(out[1:5]), steps_per_tick)
+            applied, fault_u, dist, clipped, active = tick_values()
             # SERIES' order (protocol.logs), out in output_values' (control.base)
-            rows.append((*values[:10], *ref_position, ref.yaw_rad, *out[26:29], *out[5:13],
-                         *out[1:5], *applied, out[13], out[29], *out[14:26], *fault_u, *dist,
-                         clipped))
+            rows.append((*values[:10], ref[0], ref[1], ref[2], ref[15], *out[26:29],
+                         *out[5:13], *out[1:5], *applied, out[13], out[29], *out[14:26],
+                         *fault_u, *dist, clipped))
             labels.append(";".join(active))
             if loss is not None:  # where the controller process would give the flight up
-                lost = loss.update(values[0], values[1:4], values[4:7], values[7:10],
-                                   ref_position)
+                lost = loss.update(values[0], values[1:4], values[4:7], values[7:10], ref[0:3])
                 if lost is not None:
                     break
             if progress is not None and k % 250 == 0:
@@ -93,15 +96,16 @@ def fly(sim: SimConfig, controller: Controller, trajectory: Trajectory,
     return recorder.finish({**info, **(meta or {})})
 
 
-def controller_step(controller: Controller) -> Callable[[tuple, FlatOutput], tuple]:
-    """The controller's step from the state's 16 floats to its output's 30 floats
-    (`control.base.output_values`): its float path when it has one, else the records."""
+def controller_step(controller: Controller) -> Callable[[tuple, tuple], tuple]:
+    """The controller's step from the state's 16 floats and the reference's 18 to its
+    output's 30 floats (`control.base.output_values`): its float path when it has one, else
+    the records."""
     command = getattr(controller, "command_values", None)
     last = getattr(controller, "last_output_values", None)
     if command is not None and last is not None:
-        def step(values: tuple, ref: FlatOutput) -> tuple:
+        def step(values: tuple, ref: tuple) -> tuple:
             command(values, ref)
             return last()
         return step
     return lambda values, ref: output_values(
-        controller.update(vehicle_state_from_values(values), ref))
+        controller.update(vehicle_state_from_values(values), flat_output(ref)))

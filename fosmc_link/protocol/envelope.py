@@ -12,12 +12,20 @@ MAX_RATE_RAD_S = 100.0
 
 
 def plausible(pos, vel, quat, rates) -> bool:
-    """Finite, within the bounds above, and a quaternion of norm 0.9..1.1. One chain of
-    comparisons (NaN and inf fail them all): a quarter of the cost of map/max."""
+    """Finite, within the bounds above, and a quaternion of norm 0.9..1.1 (`plausible_values`
+    of the four vectors)."""
     x, y, z = pos
     vx, vy, vz = vel
     w, a, b, c = quat
     p, q, r = rates
+    return plausible_values(x, y, z, vx, vy, vz, w, a, b, c, p, q, r)
+
+
+def plausible_values(x: float, y: float, z: float, vx: float, vy: float, vz: float, w: float,
+                     a: float, b: float, c: float, p: float, q: float, r: float) -> bool:
+    """`plausible` of a state's 13 floats one by one (position, velocity, quaternion w-x-y-z,
+    body rates). One chain of comparisons (NaN and inf fail them all): a quarter of the cost
+    of map/max."""
     mp, mv, mr = MAX_POSITION_M, MAX_VELOCITY_M_S, MAX_RATE_RAD_S
     return (-mp <= x <= mp and -mp <= y <= mp and -mp <= z <= mp
             and -mv <= vx <= mv and -mv <= vy <= mv and -mv <= vz <= mv

@@ -15,7 +15,7 @@ from fosmc_link.control.frames import VehicleState, all_finite, state_values
 from fosmc_link.control.mixer import Mixer
 from fosmc_link.control.model import QuadModel, rotor_speed_sum
 from fosmc_link.control.position_loop import PositionGains, PositionLoop
-from fosmc_link.control.trajectories import FlatOutput
+from fosmc_link.control.trajectories import FlatOutput, flat_values
 
 
 class FosmcController:
@@ -42,28 +42,27 @@ class FosmcController:
         return describe_estimates(self.gains, self.model)
 
     def update(self, state: VehicleState, ref: FlatOutput) -> ControlOutput:
-        """The Controller protocol's step: the record of `command_values` on the state's floats."""
-        self.command_values(state_values(state), ref)
+        """The Controller protocol's step: the record of `command_values` on the state's and
+        the reference's floats."""
+        self.command_values(state_values(state), flat_values(ref))
         return output_from_values(self.last_output_values())
 
-    def command_values(self, state: tuple[float, ...], ref: FlatOutput) -> list[float]:
+    def command_values(self, state: tuple[float, ...], ref: tuple[float, ...]) -> list[float]:
         """The step, up to the motor commands u_1..u_4 (floats in [0, 1]), on the state's 16
         floats in VehicleState's field order (`frames.state_values`,
-        `frames.state_values_from_truth`): the offboard process sends them first and asks
-        `last_output_values` for the rest of the step afterwards, never building a record."""
+        `frames.state_values_from_truth`) and the reference's 18 (`Trajectory.values`): the
+        offboard process sends them first and asks `last_output_values` for the rest of the
+        step afterwards, never building a record."""
         # floats from here on: numpy on 4-vectors costs more than the arithmetic
         (t_s, x, y, z, vx, vy, vz, phi, theta, psi, dphi, dtheta, dpsi,
          p, q, r) = state
         pos, vel = [x, y, z], [vx, vy, vz]
-        r_pos, r_vel = ref.position_m.tolist(), ref.velocity_m_s.tolist()
-        r_yaw = float(ref.yaw_rad)
+        r_pos, r_vel, r_acc = ref[0:3], ref[3:6], ref[6:9]
+        r_yaw = ref[15]
         # VehicleState.is_finite's test on the floats the step reads anyway
         require_finite(t_s, all_finite(t_s, x, y, z, vx, vy, vz, phi, theta, psi, p, q, r),
                        r_pos, r_yaw)
-        r_acc = ref.acceleration_m_s2.tolist()
-        att = self.position.update(pos, vel, r_pos, r_vel, r_acc, r_acc[2],
-                                   (r_yaw, float(ref.yaw_rate_rad_s),
-                                    float(ref.yaw_accel_rad_s2)))
+        att = self.position.update(pos, vel, r_pos, r_vel, r_acc, r_acc[2], ref[15:18])
         u, s, _, _ = self.law.step(
             [pos[2], phi, theta, psi], [vel[2], dphi, dtheta, dpsi],
             (r_pos[2], *att.euler_rad), (r_vel[2], *att.euler_rate_rad_s),

@@ -1,8 +1,11 @@
 """Reference trajectories for the fractional-order sliding-mode quadrotor controller.
 
-Every trajectory is *pure*: :meth:`update` maps a time in seconds to a
-:class:`FlatOutput` (position and its first four time derivatives plus yaw and
-its first two derivatives).  There are no clocks, files or hidden state.
+Every trajectory is *pure*: :meth:`values` maps a time in seconds to 18 floats
+(position and its first four time derivatives plus yaw and its first two
+derivatives, in `FLAT_VALUES`' order), the float path the controller reads every
+tick; :meth:`update` gives the same numbers as a :class:`FlatOutput` record
+(`flat_output`; `flat_values` is its inverse).  There are no clocks, files or
+hidden state.
 
 Frame and units
 ---------------
@@ -17,15 +20,16 @@ Fractional-Order Sliding Mode Control ... of a Quadrotor", IEEE Access 2020:
 Conventions shared by all trajectories
 --------------------------------------
 * All derivatives are analytic (closed form), never finite differences.
-* ``update(t_s)`` raises :class:`ValueError` for a non-finite ``t_s``.
-* For ``t_s < 0`` the value at ``t = 0`` is held: ``update(t_s)`` returns
-  exactly ``update(0.0)`` (derivatives included).
+* ``values(t_s)`` and ``update(t_s)`` raise :class:`ValueError` for a non-finite
+  ``t_s``.
+* For ``t_s < 0`` the value at ``t = 0`` is held: ``values(t_s)`` returns
+  exactly ``values(0.0)`` (derivatives included).
 * The arrays of a :class:`FlatOutput` are float64, shape ``(3,)`` and
   read-only, so the frozen dataclass really is immutable.
 
-Adding a trajectory: one module in this package (a frozen dataclass with
-``update(t_s) -> FlatOutput`` and ``duration_s``, built from `base`) and one line in
-`_KINDS` below.
+Adding a trajectory: one module in this package (a frozen dataclass deriving from
+`FlatTrajectory`, with ``values(t_s) -> 18 floats`` (through `base._flat`) and
+``duration_s``, built from `base`) and one line in `_KINDS` below.
 """
 
 from __future__ import annotations
@@ -34,7 +38,15 @@ import dataclasses
 from collections.abc import Callable, Mapping
 from typing import Any
 
-from fosmc_link.control.trajectories.base import SEPTIC_PEAK_RATIO, FlatOutput, Trajectory
+from fosmc_link.control.trajectories.base import (
+    FLAT_VALUES,
+    SEPTIC_PEAK_RATIO,
+    FlatOutput,
+    FlatTrajectory,
+    Trajectory,
+    flat_output,
+    flat_values,
+)
 from fosmc_link.control.trajectories.circle import Circle
 from fosmc_link.control.trajectories.figure_eight import FigureEight
 from fosmc_link.control.trajectories.helix import PaperHelix
@@ -42,15 +54,19 @@ from fosmc_link.control.trajectories.hover import Hover
 from fosmc_link.control.trajectories.waypoints import Waypoints
 
 __all__ = [
+    "FLAT_VALUES",
     "SEPTIC_PEAK_RATIO",
     "TRAJECTORY_KINDS",
     "Circle",
     "FigureEight",
     "FlatOutput",
+    "FlatTrajectory",
     "Hover",
     "PaperHelix",
     "Trajectory",
     "Waypoints",
+    "flat_output",
+    "flat_values",
     "make_trajectory",
 ]
 

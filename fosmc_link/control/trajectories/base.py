@@ -2,9 +2,11 @@
 checks of their parameters and the analytic phase helpers.
 
 Paper world frame (x north, y west, z up), SI units; the conventions are in the package's
-docstring (`fosmc_link.control.trajectories`). `_flat` builds a FlatOutput from a
-trajectory's 18 floats, the fast path every `update` takes; FlatOutput's own constructor
-checks what a caller hands it.
+docstring (`fosmc_link.control.trajectories`). A trajectory's `values(t_s)` is its 18
+floats (FLAT_VALUES' order, checked finite by `_flat`): the float path the controller
+reads every tick. `update(t_s)` builds the FlatOutput record from them at the edge
+(`FlatTrajectory`, `flat_output`); FlatOutput's own constructor checks what a caller hands
+it.
 """
 
 from __future__ import annotations
@@ -156,21 +158,32 @@ class FlatOutput:
     __hash__ = None  # type: ignore[assignment]
 
 
+#: the 18 floats of a reference (`Trajectory.values`), in FlatOutput's field order
+FLAT_VALUES = ("position_m", 3, "velocity_m_s", 3, "acceleration_m_s2", 3, "jerk_m_s3", 3,
+               "snap_m_s4", 3, "yaw_rad", 1, "yaw_rate_rad_s", 1, "yaw_accel_rad_s2", 1)
+
+
 def _flat(px: float, py: float, pz: float, vx: float, vy: float, vz: float,
           ax: float, ay: float, az: float, jx: float, jy: float, jz: float,
           sx: float, sy: float, sz: float,
-          yaw: float, yaw_rate: float, yaw_accel: float) -> FlatOutput:
-    """A FlatOutput from the 18 floats a trajectory computes (update() runs every control
-    tick, and FlatOutput's checking constructor cost about 11 us of its 15).
+          yaw: float, yaw_rate: float, yaw_accel: float) -> tuple[float, ...]:
+    """The 18 floats a trajectory computes, as `values` gives them (FLAT_VALUES' order),
+    tested finite in one pass: a non-finite one goes through FlatOutput's checking
+    constructor, which raises its usual ValueError naming the field."""
+    values = (px, py, pz, vx, vy, vz, ax, ay, az, jx, jy, jz, sx, sy, sz,
+              yaw, yaw_rate, yaw_accel)
+    if not all_finite(*values):
+        FlatOutput(values[0:3], values[3:6], values[6:9], values[9:12], values[12:15],
+                   yaw, yaw_rate, yaw_accel)
+    return values
 
-    The five vectors are read-only views of one buffer (`read_only_vector`); the values are
-    tested finite in one pass, and a non-finite one goes through the checking constructor,
-    which raises its usual ValueError."""
-    if not all_finite(px, py, pz, vx, vy, vz, ax, ay, az, jx, jy, jz, sx, sy, sz,
-                      yaw, yaw_rate, yaw_accel):
-        return FlatOutput((px, py, pz), (vx, vy, vz), (ax, ay, az), (jx, jy, jz),
-                          (sx, sy, sz), yaw, yaw_rate, yaw_accel)
-    b = read_only_vector(px, py, pz, vx, vy, vz, ax, ay, az, jx, jy, jz, sx, sy, sz)
+
+def flat_output(values: tuple[float, ...]) -> FlatOutput:
+    """The FlatOutput record of a trajectory's 18 checked floats (`values`), built at the
+    edge for code that wants arrays: the five vectors are read-only views of one buffer
+    (`read_only_vector`), and the checking constructor is skipped (it cost about 11 us of
+    its 15)."""
+    b = read_only_vector(*values[:15])
     out = _new_flat(FlatOutput)
     set_p, set_v, set_a, set_j, set_s, set_yaw, set_rate, set_accel = _FLAT_SETTERS
     set_p(out, b[0:3])
@@ -178,10 +191,17 @@ def _flat(px: float, py: float, pz: float, vx: float, vy: float, vz: float,
     set_a(out, b[6:9])
     set_j(out, b[9:12])
     set_s(out, b[12:15])
-    set_yaw(out, float(yaw))
-    set_rate(out, float(yaw_rate))
-    set_accel(out, float(yaw_accel))
+    set_yaw(out, float(values[15]))
+    set_rate(out, float(values[16]))
+    set_accel(out, float(values[17]))
     return out
+
+
+def flat_values(ref: FlatOutput) -> tuple[float, ...]:
+    """A FlatOutput's 18 floats in FLAT_VALUES' order (the inverse of `flat_output`)."""
+    return (*ref.position_m.tolist(), *ref.velocity_m_s.tolist(),
+            *ref.acceleration_m_s2.tolist(), *ref.jerk_m_s3.tolist(), *ref.snap_m_s4.tolist(),
+            float(ref.yaw_rad), float(ref.yaw_rate_rad_s), float(ref.yaw_accel_rad_s2))
 
 
 _new_flat = object.__new__
@@ -194,8 +214,13 @@ _FLAT_SETTERS = tuple(FlatOutput.__dict__[name].__set__
 class Trajectory(Protocol):
     """A pure reference trajectory in the paper world frame (x north, y west, z up)."""
 
+    def values(self, t_s: float) -> tuple[float, ...]:
+        """Reference at time ``t_s`` [s] as 18 floats (FLAT_VALUES' order): the float path
+        the controller reads every tick; ``t_s < 0`` holds the ``t = 0`` value."""
+        ...
+
     def update(self, t_s: float) -> FlatOutput:
-        """Reference at time ``t_s`` [s]; ``t_s < 0`` holds the ``t = 0`` value."""
+        """The record of ``values(t_s)``."""
         ...
 
     @property
@@ -204,7 +229,20 @@ class Trajectory(Protocol):
         ...
 
 
-def _rest_output(position: Vec3, yaw: float) -> FlatOutput:
+class FlatTrajectory:
+    """What a trajectory with `values` inherits: `update`, the record of its floats."""
+
+    __slots__ = ()
+
+    def values(self, t_s: float) -> tuple[float, ...]:
+        raise NotImplementedError
+
+    def update(self, t_s: float) -> FlatOutput:
+        """Reference at ``t_s`` [s] as a FlatOutput (`flat_output` of `values`)."""
+        return flat_output(self.values(t_s))
+
+
+def _rest_values(position: Vec3, yaw: float) -> tuple[float, ...]:
     x, y, z = position
     return _flat(x, y, z, *(0.0,) * 12, yaw, 0.0, 0.0)
 
@@ -262,20 +300,27 @@ def _ramped_phase(
 
 def _phasor_derivatives(
     th0: float, th1: float, th2: float, th3: float, th4: float
-) -> tuple[complex, complex, complex, complex, complex]:
-    """Derivatives 0..4 of ``exp(i theta(t))`` given theta and its derivatives.
+) -> tuple[float, ...]:
+    """Derivatives 0..4 of ``exp(i theta(t))`` given theta and its derivatives, as the
+    real and imaginary parts of each (10 floats: re0, im0, ..., re4, im4).
 
     Real parts are the derivatives of ``cos(theta)``, imaginary parts those of
-    ``sin(theta)`` (Faa di Bruno for the exponential).
+    ``sin(theta)`` (Faa di Bruno for the exponential). Each product is complex
+    multiplication written out on floats, term for term as CPython's complex product
+    computes it (``(a + bi)(c + di) = (ac - bd) + (ad + bc)i``), so the numbers are those
+    of complex arithmetic, bit for bit, without its objects.
     """
-    e = complex(math.cos(th0), math.sin(th0))
+    er, ei = math.cos(th0), math.sin(th0)
     a = th1 * th1
+    b2r, b2i = -a, th2
+    b3r, b3i = -3.0 * th1 * th2, th3 - a * th1
+    b4r, b4i = a * a - 3.0 * th2 * th2 - 4.0 * th1 * th3, th4 - 6.0 * a * th2
     return (
-        e,
-        e * complex(0.0, th1),
-        e * complex(-a, th2),
-        e * complex(-3.0 * th1 * th2, th3 - a * th1),
-        e * complex(a * a - 3.0 * th2 * th2 - 4.0 * th1 * th3, th4 - 6.0 * a * th2),
+        er, ei,
+        er * 0.0 - ei * th1, er * th1 + ei * 0.0,
+        er * b2r - ei * b2i, er * b2i + ei * b2r,
+        er * b3r - ei * b3i, er * b3i + ei * b3r,
+        er * b4r - ei * b4i, er * b4i + ei * b4r,
     )
 
 

@@ -6,7 +6,7 @@ import math
 from dataclasses import dataclass, field
 
 from fosmc_link.control.trajectories.base import (
-    FlatOutput,
+    FlatTrajectory,
     Vec3,
     _as_float,
     _as_vec3,
@@ -20,7 +20,7 @@ from fosmc_link.control.trajectories.base import (
 
 
 @dataclass(frozen=True, slots=True)
-class Circle:
+class Circle(FlatTrajectory):
     """Horizontal circle at constant altitude, paper world frame (x north, y west, z up).
 
     ``position = center_m + radius_m * (cos(theta), sin(theta), 0)``: the
@@ -55,17 +55,18 @@ class Circle:
         """Unbounded: always ``None``."""
         return None
 
-    def update(self, t_s: float) -> FlatOutput:
-        """Reference at ``t_s`` [s]; ``t_s < 0`` returns ``update(0.0)``."""
+    def values(self, t_s: float) -> tuple[float, ...]:
+        """Reference at ``t_s`` [s] as 18 floats; ``t_s < 0`` returns ``values(0.0)``."""
         t = _check_time(t_s)
-        e0, e1, e2, e3, e4 = _phasor_derivatives(*_ramped_phase(t, self._omega, self.ramp_s))
+        c0, s0, c1, s1, c2, s2, c3, s3, c4, s4 = _phasor_derivatives(
+            *_ramped_phase(t, self._omega, self.ramp_s))
         r = self.radius_m
         cx, cy, cz = self.center_m
         return _flat(
-            cx + r * e0.real, cy + r * e0.imag, cz,
-            r * e1.real, r * e1.imag, 0.0,
-            r * e2.real, r * e2.imag, 0.0,
-            r * e3.real, r * e3.imag, 0.0,
-            r * e4.real, r * e4.imag, 0.0,
+            cx + r * c0, cy + r * s0, cz,
+            r * c1, r * s1, 0.0,
+            r * c2, r * s2, 0.0,
+            r * c3, r * s3, 0.0,
+            r * c4, r * s4, 0.0,
             self.yaw_rad, 0.0, 0.0,
         )

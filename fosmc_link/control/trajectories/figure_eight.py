@@ -6,7 +6,7 @@ import math
 from dataclasses import dataclass, field
 
 from fosmc_link.control.trajectories.base import (
-    FlatOutput,
+    FlatTrajectory,
     Vec3,
     _as_float,
     _as_vec3,
@@ -20,7 +20,7 @@ from fosmc_link.control.trajectories.base import (
 
 
 @dataclass(frozen=True, slots=True)
-class FigureEight:
+class FigureEight(FlatTrajectory):
     """Lissajous 1:2 figure-eight at constant altitude, paper world frame (z up).
 
     ``x = cx + amplitude_x_m * sin(theta)``, ``y = cy + amplitude_y_m * sin(2 theta)``,
@@ -56,8 +56,8 @@ class FigureEight:
         """Unbounded: always ``None``."""
         return None
 
-    def update(self, t_s: float) -> FlatOutput:
-        """Reference at ``t_s`` [s]; ``t_s < 0`` returns ``update(0.0)``."""
+    def values(self, t_s: float) -> tuple[float, ...]:
+        """Reference at ``t_s`` [s] as 18 floats; ``t_s < 0`` returns ``values(0.0)``."""
         t = _check_time(t_s)
         th = _ramped_phase(t, self._omega, self.ramp_s)
         p = _phasor_derivatives(*th)
@@ -65,11 +65,12 @@ class FigureEight:
         ax = self.amplitude_x_m
         ay = self.amplitude_y_m
         cx, cy, cz = self.center_m
+        # the imaginary parts (the sines' derivatives): odd places of _phasor_derivatives
         return _flat(
-            cx + ax * p[0].imag, cy + ay * q[0].imag, cz,
-            ax * p[1].imag, ay * q[1].imag, 0.0,
-            ax * p[2].imag, ay * q[2].imag, 0.0,
-            ax * p[3].imag, ay * q[3].imag, 0.0,
-            ax * p[4].imag, ay * q[4].imag, 0.0,
+            cx + ax * p[1], cy + ay * q[1], cz,
+            ax * p[3], ay * q[3], 0.0,
+            ax * p[5], ay * q[5], 0.0,
+            ax * p[7], ay * q[7], 0.0,
+            ax * p[9], ay * q[9], 0.0,
             self.yaw_rad, 0.0, 0.0,
         )

@@ -6,7 +6,7 @@ import math
 from dataclasses import dataclass
 
 from fosmc_link.control.trajectories.base import (
-    FlatOutput,
+    FlatTrajectory,
     _as_float,
     _check_time,
     _flat,
@@ -16,7 +16,7 @@ from fosmc_link.control.trajectories.base import (
 
 
 @dataclass(frozen=True, slots=True)
-class PaperHelix:
+class PaperHelix(FlatTrajectory):
     """Helix of Shi et al. (IEEE Access 2020), Example 1, paper world frame (z up).
 
     With ``D = duration_s``::
@@ -44,22 +44,22 @@ class PaperHelix:
         object.__setattr__(self, "duration_s", _positive(self.duration_s, "duration_s"))
         object.__setattr__(self, "yaw_rad", _as_float(self.yaw_rad, "yaw_rad"))
 
-    def update(self, t_s: float) -> FlatOutput:
-        """Reference at ``t_s`` [s]; ``t_s < 0`` returns ``update(0.0)``."""
+    def values(self, t_s: float) -> tuple[float, ...]:
+        """Reference at ``t_s`` [s] as 18 floats; ``t_s < 0`` returns ``values(0.0)``."""
         t = _check_time(t_s)
         d = self.duration_s
         k = math.pi / d
         th0 = k * (2.0 * t - t * t / d)
         th1 = k * (2.0 - 2.0 * t / d)
         th2 = -2.0 * k / d
-        e0, e1, e2, e3, e4 = _phasor_derivatives(th0, th1, th2, 0.0, 0.0)
+        c0, s0, c1, s1, c2, s2, c3, s3, c4, s4 = _phasor_derivatives(th0, th1, th2, 0.0, 0.0)
         r = self.radius_m
         c = self.climb_rate_m_s
         return _flat(
-            r * e0.real, r * e0.imag, c * t,
-            r * e1.real, r * e1.imag, c,
-            r * e2.real, r * e2.imag, 0.0,
-            r * e3.real, r * e3.imag, 0.0,
-            r * e4.real, r * e4.imag, 0.0,
+            r * c0, r * s0, c * t,
+            r * c1, r * s1, c,
+            r * c2, r * s2, 0.0,
+            r * c3, r * s3, 0.0,
+            r * c4, r * s4, 0.0,
             self.yaw_rad, 0.0, 0.0,
         )

@@ -11,20 +11,20 @@ import numpy as np
 
 from fosmc_link.control.trajectories.base import (
     SEPTIC_PEAK_RATIO,
-    FlatOutput,
+    FlatTrajectory,
     Vec3,
     _as_float,
     _check_time,
     _flat,
     _non_negative,
     _positive,
-    _rest_output,
+    _rest_values,
     _septic,
 )
 
 
 @dataclass(frozen=True, slots=True)
-class Waypoints:
+class Waypoints(FlatTrajectory):
     """Rest-to-rest septic segments through waypoints, paper world frame (z up).
 
     Schedule: the reference is at ``points_m[0]`` at ``t = 0``.  At every
@@ -64,7 +64,7 @@ class Waypoints:
     _seg_T: tuple[float, ...] = field(init=False, repr=False, compare=False)
     _arrive: tuple[float, ...] = field(init=False, repr=False, compare=False)
     _depart: tuple[float, ...] = field(init=False, repr=False, compare=False)
-    _rest: tuple[FlatOutput, ...] = field(init=False, repr=False, compare=False)
+    _rest: tuple[tuple[float, ...], ...] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         points = self._validate_points(self.points_m)
@@ -112,7 +112,7 @@ class Waypoints:
         object.__setattr__(
             self,
             "_rest",
-            tuple(_rest_output(p, y) for p, y in zip(points, yaw_tuple, strict=True)),
+            tuple(_rest_values(p, y) for p, y in zip(points, yaw_tuple, strict=True)),
         )
 
     @staticmethod
@@ -202,8 +202,8 @@ class Waypoints:
         """Duration [s] of each moving segment."""
         return self._seg_T
 
-    def update(self, t_s: float) -> FlatOutput:
-        """Reference at ``t_s`` [s]; ``t_s < 0`` returns ``update(0.0)``."""
+    def values(self, t_s: float) -> tuple[float, ...]:
+        """Reference at ``t_s`` [s] as 18 floats; ``t_s < 0`` returns ``values(0.0)``."""
         t = _check_time(t_s)
         arrive = self._arrive
         if t >= arrive[-1]:
