@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import operator
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -132,8 +133,7 @@ def _read_only(a: np.ndarray) -> np.ndarray:
 
 
 _ZERO_VALUES4 = (0.0, 0.0, 0.0, 0.0)
-
-
+_LABEL = operator.attrgetter("label")  # a slot's label, in C: no generator per tick
 
 
 class _Slot:
@@ -200,9 +200,7 @@ class FaultInjector:
             f = slot.fault
             if target is not None and f.target != target:
                 kept.append(slot)
-            elif t_s is None or f.start_s >= t_s:
-                continue
-            else:
+            elif t_s is not None and f.start_s < t_s:  # else it had not started: removed
                 if f.end_s is None or f.end_s > t_s:
                     slot.fault = dataclasses.replace(f, end_s=float(t_s))
                 kept.append(slot)
@@ -259,24 +257,31 @@ class FaultInjector:
         """The command the actuators deliver at `t_s` for the `checked` command `values`, in
         floats: (motor command after faults, U commanded, U actual (N, N*m, paper frame),
         active slots, clipped). `applied_values` gives what is logged of it, once the
-        physics has what it needs."""
+        physics has what it needs. Loops, not comprehensions: a call per tick each."""
         if type(t_s) is not float and not _is_real(t_s) or not math.isfinite(t_s):
             raise FaultError(f"t_s must be a finite number, got {t_s!r}")
         v0, v1, v2, v3 = values
         w0, w1, w2, w3 = v0 * v0, v1 * v1, v2 * v2, v3 * v3
         u_cmd = self._virtual(w0, w1, w2, w3)
-        active = [s for s in self._slots if s.fault.active(t_s)] if self._slots else None
+        active = []
+        for s in self._slots:
+            if s.fault.active(t_s):
+                active.append(s)
         if not active:
             return values, u_cmd, u_cmd, (), False
-        w = [w0, w1, w2, w3]
-        clipped = False
-        u_slots = [s for s in active if not s.is_motor]
-        if u_slots:
-            u = list(u_cmd)
-            for s in u_slots:
+        clipped, u = False, None
+        for s in active:  # the U-channel faults first, in the order added
+            if not s.is_motor:
+                if u is None:
+                    u = list(u_cmd)
                 u[s.index] = s.step(s, t_s, u[s.index])
+        w = [w0, w1, w2, w3]
+        if u is not None:
             u0, u1, u2, u3 = u
-            w = [r0 * u0 + r1 * u1 + r2 * u2 + r3 * u3 for r0, r1, r2, r3 in self._inv_rows]
+            (a0, a1, a2, a3), (b0, b1, b2, b3), (c0, c1, c2, c3), (d0, d1, d2, d3) = \
+                self._inv_rows
+            w = [a0 * u0 + a1 * u1 + a2 * u2 + a3 * u3, b0 * u0 + b1 * u1 + b2 * u2 + b3 * u3,
+                 c0 * u0 + c1 * u1 + c2 * u2 + c3 * u3, d0 * u0 + d1 * u1 + d2 * u2 + d3 * u3]
             lo, hi = min(w), max(w)
             if lo < 0.0 or hi > 1.0:
                 w = [min(max(x, 0.0), 1.0) for x in w]
@@ -311,7 +316,7 @@ def applied_values(floats: tuple) -> tuple:
         return cmd, _ZERO_VALUES4, False, ()
     a0, a1, a2, a3 = u_act
     c0, c1, c2, c3 = u_cmd
-    return cmd, (a0 - c0, a1 - c1, a2 - c2, a3 - c3), clipped, tuple(s.label for s in active)
+    return cmd, (a0 - c0, a1 - c1, a2 - c2, a3 - c3), clipped, tuple(map(_LABEL, active))
 
 
 # -- the kinds: adding one is one entry of FAULT_KIND_TABLE ------------------------------

@@ -17,7 +17,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from fosmc_link.control.frames import all_finite, read_only_vector
+from fosmc_link.control.frames import read_only_vector
 
 Vec3 = tuple[float, float, float]
 
@@ -168,11 +168,12 @@ def _flat(px: float, py: float, pz: float, vx: float, vy: float, vz: float,
           sx: float, sy: float, sz: float,
           yaw: float, yaw_rate: float, yaw_accel: float) -> tuple[float, ...]:
     """The 18 floats a trajectory computes, as `values` gives them (FLAT_VALUES' order),
-    tested finite in one pass: a non-finite one goes through FlatOutput's checking
-    constructor, which raises its usual ValueError naming the field."""
+    tested finite by their sum (a NaN or an infinity makes it non-finite; so can an
+    overflow of finite values): then FlatOutput's checking constructor tests each, and
+    raises its usual ValueError naming the field."""
     values = (px, py, pz, vx, vy, vz, ax, ay, az, jx, jy, jz, sx, sy, sz,
               yaw, yaw_rate, yaw_accel)
-    if not all_finite(*values):
+    if not math.isfinite(sum(values)):
         FlatOutput(values[0:3], values[3:6], values[6:9], values[9:12], values[12:15],
                    yaw, yaw_rate, yaw_accel)
     return values
