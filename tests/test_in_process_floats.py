@@ -5,6 +5,7 @@ step as 30 floats, and the recorder's rows. Real JSBSim, Example 2's disturbance
 from __future__ import annotations
 
 import math
+import struct
 
 import numpy as np
 import pytest
@@ -121,3 +122,84 @@ def test_rows_by_name_and_by_floats_give_the_same_result():
     with pytest.raises(ValueError, match="s has 3 values, not 4"):
         by_name.append(**{**named, "s": np.zeros(3)})
     assert FlightRecorder().finish({}).data["u_demand"].shape == (0, 4)
+
+
+def _complex_phasors(th0, th1, th2, th3, th4):
+    """The derivatives of exp(i theta) in complex arithmetic (the oracle of the float path)."""
+    e = complex(math.cos(th0), math.sin(th0))
+    a = th1 * th1
+    return (e, e * complex(0.0, th1), e * complex(-a, th2),
+            e * complex(-3.0 * th1 * th2, th3 - a * th1),
+            e * complex(a * a - 3.0 * th2 * th2 - 4.0 * th1 * th3, th4 - 6.0 * a * th2))
+
+
+def test_the_phasor_floats_are_complex_arithmetic_bit_for_bit():
+    """_phasor_derivatives writes each complex product out on floats: the same doubles
+    (signs of zero included) as complex numbers give, over ramps, turns and zero rates."""
+    from fosmc_link.control.trajectories.base import _phasor_derivatives, _ramped_phase
+
+    pack = struct.Struct("10d").pack
+    cases = [_ramped_phase(0.01 * k, 2.0 * math.pi / 7.0, 3.0) for k in range(600)]
+    cases += [(0.3 * k, 0.0, 0.0, 0.0, 0.0) for k in range(-20, 20)]
+    cases += [(k * 0.7, -0.2 * k, 0.05 * k, -0.01 * k, 0.002 * k) for k in range(-30, 30)]
+    for th in cases:
+        oracle = [x for e in _complex_phasors(*th) for x in (e.real, e.imag)]
+        assert pack(*_phasor_derivatives(*th)) == pack(*oracle)
+
+
+@pytest.mark.parametrize("traj", [
+    make_trajectory("paper_helix"), make_trajectory("circle", ramp_s=2.0),
+    make_trajectory("figure8"), make_trajectory("hover", position_m=(1.0, -2.0, 3.0)),
+    make_trajectory("waypoints", points_m=[(0, 0, 1), (2, 1, 3), (2, 1, 3.5)], speed_m_s=1.0,
+                    hold_s=0.5, yaw_rad=[0.0, 0.4, -0.2])], ids=lambda t: type(t).__name__)
+def test_a_trajectorys_values_are_its_records_floats(traj):
+    """values(t) is the 18 floats update(t)'s FlatOutput holds, in FLAT_VALUES' order, and
+    the controller's step on them is its step on the record."""
+    from fosmc_link.control.trajectories import FLAT_VALUES, flat_values
+
+    assert sum(FLAT_VALUES[1::2]) == 18
+    for t in [-1.0, 0.0, 0.37, 2.9, 3.1, 11.0, 39.99, 45.0]:
+        v = traj.values(t)
+        assert len(v) == 18 and all(type(x) is float for x in v)
+        assert v == flat_values(traj.update(t))
+    with pytest.raises(ValueError, match="t_s must be a finite time"):
+        traj.values(math.nan)
+
+
+def test_the_wire_values_are_the_truth_samples_numbers():
+    """wire_values (one flat tuple) against truth_sample and the record path of the state:
+    the same floats, the same envelope verdict, the same 16 controller floats."""
+    from fosmc_link.control.frames import state_values_from_wire
+    from fosmc_link.protocol.envelope import plausible, plausible_values
+
+    vehicle = config().build_vehicle()
+    try:
+        for k in range(30):
+            w, sample = vehicle.wire_values(), vehicle.truth_sample()
+            assert w == (sample.time_usec, *sample.position_ned_m, *sample.velocity_ned_m_s,
+                         *sample.quaternion_wxyz, *sample.body_rate_frd_rad_s)
+            assert plausible_values(*w[1:]) is plausible(*sample[1:]) is True
+            assert state_values_from_wire(*w) == state_values_from_truth(*sample)
+            vehicle.run_tick(command(k), 4)
+    finally:
+        vehicle.close()
+    bad = list(w[1:])
+    for i, value in ((0, 2e6), (4, math.nan), (12, -101.0), (6, 0.5)):
+        assert not plausible_values(*bad[:i], value, *bad[i + 1:])
+
+
+def test_a_ticks_disturbance_in_one_call_is_each_steps():
+    """sim_steps (one call per tick) gives sim_values at each step's time, bit for bit, for
+    every kind, before and after a start."""
+    from sitl.aircraft import load_params
+    from sitl.disturbances import make_disturbance
+
+    params = load_params()
+    for spec in (SINUSOID, {**SINUSOID, "start_s": 0.5, "phase_rad": 0.3},
+                 {"kind": "constant", "force_ned_n": [1.0, 0.0, -2.0], "start_s": 0.2},
+                 {"kind": "none"}):
+        kind = spec["kind"]
+        d = make_disturbance(kind, params, **{k: v for k, v in spec.items() if k != "kind"})
+        for first in (0, 498, 499, 1000, 39_996):
+            assert d.sim_steps(first, 4, 0.001) == [d.sim_values((first + k) * 0.001)
+                                                   for k in range(4)]
