@@ -81,7 +81,32 @@ def test_git_state_is_none_outside_a_checkout_or_without_git(tmp_path, monkeypat
 
     monkeypatch.setattr(provenance.subprocess, "run", no_git)
     assert provenance.git_state() == (None, None)
-    assert provenance.provenance()["git_commit"] is None  # and nothing fails
+    provenance._this_process.cache_clear()  # read again, without git
+    try:
+        assert provenance.provenance()["git_commit"] is None  # and nothing fails
+    finally:
+        provenance._this_process.cache_clear()
+
+
+def test_git_is_asked_once_per_process_not_once_per_flight(monkeypatch):
+    calls = []
+    real_run = provenance.subprocess.run
+
+    def counting(*args, **kwargs):
+        calls.append(args[0])
+        return real_run(*args, **kwargs)
+
+    provenance._this_process.cache_clear()
+    monkeypatch.setattr(provenance.subprocess, "run", counting)
+    try:
+        first = provenance.provenance()
+        for _ in range(5):
+            again = provenance.provenance()
+            assert {k: v for k, v in again.items() if k != "date_utc"} == \
+                {k: v for k, v in first.items() if k != "date_utc"}
+        assert 1 <= len(calls) <= 3  # rev-parse twice and status, for the first flight only
+    finally:
+        provenance._this_process.cache_clear()
 
 
 def _rebuilds_identically(run_dir: Path, capsys) -> dict:

@@ -3,11 +3,15 @@ libraries (run.json, and summary.json's "provenance").
 
 The git commit and whether the checkout had changes are read only when the package runs
 from a git checkout of this project (an editable install); otherwise, or when git is
-absent or fails, both are None. Nothing here fails a flight.
+absent or fails, both are None. Nothing here fails a flight. They are read once per
+process, at its first flight: a process flies the code it imported, whatever the checkout
+holds later, and a campaign's worker no longer starts three git processes per flight
+(about 10 ms each time, 5-8 % of a short flight).
 """
 
 from __future__ import annotations
 
+import functools
 import platform
 import subprocess
 from datetime import UTC, datetime
@@ -53,14 +57,22 @@ def git_state(package_dir: Path = _PACKAGE_DIR) -> tuple[str | None, bool | None
     return commit, None if status is None else bool(status)
 
 
-def provenance() -> dict[str, Any]:
-    """The run's provenance, as run.json holds it."""
+@functools.cache
+def _this_process() -> tuple[tuple[str, Any], ...]:
+    """What does not change while a process runs: its code, interpreter and libraries."""
     import numpy as np
 
     commit, dirty = git_state()
-    return {
-        "package": "fosmc-link", "version": package_version(), "git_commit": commit,
-        "git_dirty": dirty, "date_utc": datetime.now(UTC).isoformat(timespec="seconds"),
-        "python": platform.python_version(), "jsbsim": package_version("jsbsim"),
-        "numpy": np.__version__, "platform": platform.platform(),
-    }
+    return (("package", "fosmc-link"), ("version", package_version()), ("git_commit", commit),
+            ("git_dirty", dirty), ("python", platform.python_version()),
+            ("jsbsim", package_version("jsbsim")), ("numpy", np.__version__),
+            ("platform", platform.platform()))
+
+
+def provenance() -> dict[str, Any]:
+    """The run's provenance, as run.json holds it."""
+    fixed = dict(_this_process())
+    keys = ("package", "version", "git_commit", "git_dirty")
+    return {**{k: fixed[k] for k in keys},
+            "date_utc": datetime.now(UTC).isoformat(timespec="seconds"),
+            **{k: v for k, v in fixed.items() if k not in keys}}
