@@ -281,6 +281,25 @@ def test_mavlink_flights_give_the_rows_in_process_flights_give(tmp_path):
         assert same_metrics({**a, **blank}, {**b, **blank})
 
 
+def test_a_dask_task_flies_a_few_short_flights_and_every_worker_gets_several_tasks(tmp_path):
+    from fosmc_link.experiment.campaign import batches
+
+    short = load_campaign(write(tmp_path, '"faults[0].rho" = { start = 1.0, stop = 0.25, '
+                                          'num = 16 }\n'))  # 2-s flights: 0.05 s each
+    for workers, size in ((1, 4), (2, 2), (8, 1)):
+        got = batches(list(short.plans), workers)
+        assert [p.index for b in got for p in b] == list(range(16))  # each once, in order
+        assert {len(b) for b in got} == {size}
+    long = load_campaign(write(tmp_path, '"faults[0].rho" = [1.0, 0.5]\n',
+                               HEAD.replace("duration_s = 2.0", "duration_s = 40.0")))
+    assert [len(b) for b in batches(list(long.plans), 1)] == [1, 1]  # 1 s each: alone
+    mixed = load_campaign(write(tmp_path, '"faults[0].rho" = [1.0, 0.5, 0.2]\ntransport = '
+                                          '["in-process", "mavlink"]\n'))
+    got = batches(list(mixed.plans), 1)
+    assert [p.index for b in got for p in b] == list(range(6))
+    assert all(len(b) == 1 for b in got if b[0].transport == "mavlink")
+
+
 def test_a_transport_axis_flies_each_flight_over_its_own_link(tmp_path, monkeypatch):
     from fosmc_link.experiment import campaign as engine
 

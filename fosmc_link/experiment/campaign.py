@@ -7,13 +7,16 @@
 
 The engine is `distributed`: a LocalCluster by default (one worker process per core, one
 thread each), or the scheduler at `scheduler` ("tcp://host:8786"); `workers=0` flies every
-flight here, one after another, without Dask. Each finished flight is appended at once to
-the folder's journal, so a rerun into the same folder flies only the missing rows.
+flight here, one after another, without Dask. A Dask task flies a few short flights
+(`batches`), so that Dask's own cost per task is a small part of it. Each finished flight
+is appended at once to the folder's journal, so a rerun into the same folder flies only
+the missing rows.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import os
 import sys
 from collections.abc import Callable
@@ -82,31 +85,77 @@ def _fly_serial(plans: list[FlightPlan], keep: str | None,
         done(fly_plan(plan, keep))
 
 
+#: a Dask task costs some milliseconds of its own (its scheduling, its result's trip, the
+#: worker's bookkeeping): 5-15 ms on two cores, 4-11 % of a 4-s flight that flies in
+#: 0.13 s. So a task flies several short in-process flights, about this long in all ...
+TASK_FLYING_S = 1.0
+#: ... by this estimate of an in-process flight's time per control tick (BENCHMARKS.md)
+TICK_S = 1.0e-4
+#: but every worker gets this many tasks at least, so that the load balances at the end
+#: and the bar moves; a MAVLink flight (its own processes, seconds) is a task alone
+TASKS_PER_WORKER = 4
+
+
+def _flying_s(plan: FlightPlan) -> float:
+    sim = plan.mission.get("sim") or {}
+    return float(plan.mission["duration_s"]) * float(sim.get("control_hz") or 250) * TICK_S
+
+
+def batches(plans: list[FlightPlan], workers: int) -> list[list[FlightPlan]]:
+    """The flights of each Dask task, in the campaign's order."""
+    local = [p for p in plans if p.transport == "in-process"]
+    per_task = 1
+    if local:
+        mean_s = sum(_flying_s(p) for p in local) / len(local)
+        per_task = max(1, min(int(TASK_FLYING_S // max(mean_s, 1e-9)),
+                              math.ceil(len(local) / (TASKS_PER_WORKER * max(workers, 1)))))
+    out: list[list[FlightPlan]] = []
+    for plan in plans:
+        if plan.transport == "in-process" and out and len(out[-1]) < per_task and \
+                out[-1][-1].transport == "in-process":
+            out[-1].append(plan)
+        else:
+            out.append([plan])
+    return out
+
+
+def fly_plans(plans: list[FlightPlan], keep_dir: str | None = None) -> list[dict[str, Any]]:
+    """A Dask task: these flights, one after another, a row each."""
+    return [fly_plan(plan, keep_dir) for plan in plans]
+
+
 def _fly_dask(plans: list[FlightPlan], keep: str | None, done: Callable[[dict[str, Any]], None],
               client: Any) -> None:
     from distributed import as_completed
 
-    futures = {client.submit(fly_plan, plan, keep, key=f"flight-{plan.index:06d}-"
-                             f"{plan.flight_id}", pure=False): plan for plan in plans}
+    workers = sum(client.nthreads().values())
+    futures = {client.submit(fly_plans, batch, keep, key=f"flights-{batch[0].index:06d}-"
+                             f"{len(batch)}-{batch[0].flight_id}", pure=False): batch
+               for batch in batches(plans, workers)}
     for future in as_completed(futures):
-        plan = futures.pop(future)
+        batch = futures.pop(future)
         try:
-            row = future.result()
-        except Exception as exc:  # noqa: BLE001 - a lost worker is that flight's error
-            row = _error_row(plan, exc)
+            rows = future.result()
+        except Exception as exc:  # noqa: BLE001 - a lost worker is its flights' error
+            rows = [_error_row(plan, exc) for plan in batch]
         future.release()
-        done(row)
+        for row in rows:
+            done(row)
 
 
 #: Dask's own periodic work that a flight's worker pays for under the GIL, turned down for
 #: the LocalCluster a campaign starts: the statistical profiler samples every thread's stack
 #: 100 times a second and the event loop's health check runs 50 times a second; with them
 #: the worker's other threads took 7-10 % of its CPU beside the flight, without them 1 %.
-#: A cluster started by hand takes the same settings from the environment (README).
+#: And no MALLOC_TRIM_THRESHOLD_ of 64 KiB in the workers' environment (Dask sets it to
+#: give memory back to the system sooner): it made flights 5-10 % slower, five times the
+#: page faults. A cluster started by hand takes the same settings from the environment
+#: (README).
 QUIET_WORKERS = {"distributed.worker.profile.enabled": False,
                  "distributed.admin.tick.interval": "1s",
                  "distributed.admin.system-monitor.interval": "2s",
-                 "distributed.worker.memory.monitor-interval": "1s"}
+                 "distributed.worker.memory.monitor-interval": "1s",
+                 "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}
 
 
 def local_cluster(n_workers: int) -> Any:
