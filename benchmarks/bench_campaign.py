@@ -13,6 +13,8 @@ interleaved so that a slow spell of the machine touches all four alike:
 * 1 worker and 2 workers: `run_campaign` against a LocalCluster of that many one-thread
   worker processes, started (and warmed by one flight each) before the clock starts, so the
   figure is the campaign's, not the cluster's start-up (printed apart);
+* (the ways in the reverse order every other round, so a drift of the machine's speed
+  within a round weighs on all alike)
 * the machine's own ceiling, without Dask: the same bare flights split between two plain
   processes (started and warmed before the clock) against all of them in one. What keeps
   this under 2x is the machine (two flights beside each other on its two cores), and it
@@ -129,16 +131,23 @@ def main() -> int:
                                       for i in range(2)])
         try:
             for r in range(args.rounds):
-                times["bare"].append(time_bare(campaign, tmp / f"r{r}"))
-                for n in (1, 2):
-                    key = f"{n} process" + ("es" if n > 1 else "")
-                    times[key].append(time_processes(pool, campaign, tmp / f"r{r}", n))
-                times["serial"].append(time_campaign(campaign, tmp / f"serial-{r}",
-                                                     busy["serial"], workers=0))
-                for n, (cluster, _) in clusters.items():
-                    key = f"{n} worker" + ("s" if n > 1 else "")
-                    times[key].append(time_campaign(campaign, tmp / f"w{n}-{r}", busy[key],
-                                                    scheduler=cluster.scheduler_address))
+                ways = [
+                    ("bare", lambda r=r: time_bare(campaign, tmp / f"r{r}")),
+                    ("1 process", lambda r=r: time_processes(pool, campaign, tmp / f"r{r}", 1)),
+                    ("2 processes", lambda r=r: time_processes(pool, campaign, tmp / f"r{r}",
+                                                               2)),
+                    ("serial", lambda r=r: time_campaign(campaign, tmp / f"serial-{r}",
+                                                         busy["serial"], workers=0)),
+                ] + [(f"{n} worker" + ("s" if n > 1 else ""),
+                      lambda r=r, n=n, c=c: time_campaign(
+                          campaign, tmp / f"w{n}-{r}", busy[f"{n} worker" + ("s" if n > 1
+                                                                              else "")],
+                          scheduler=c.scheduler_address))
+                     for n, (c, _) in clusters.items()]
+                # every other round in the reverse order: a machine that drifts over a
+                # round's minute slows the first and the last ways alike
+                for key, way in (ways if r % 2 == 0 else ways[::-1]):
+                    times[key].append(way())
         finally:
             for cluster, _ in clusters.values():
                 cluster.close()
@@ -160,6 +169,11 @@ def main() -> int:
     for label, over in (("serial", over_serial), ("1 worker", over_one)):
         print(f"overhead per flight, {label} vs bare: {over:+.1%} (target <= "
               f"{TARGET_OVERHEAD:.0%}; {(med[label] - med['bare']) / n * 1e3:+.1f} ms/flight)")
+    # bare flights here share this process with both clusters' schedulers and nannies;
+    # a plain process of their own is the stricter baseline
+    over_plain = med["1 worker"] / med["1 process"] - 1
+    print(f"overhead per flight, 1 worker vs the same flights in a plain process: "
+          f"{over_plain:+.1%} ({(med['1 worker'] - med['1 process']) / n * 1e3:+.1f} ms/flight)")
     print("cluster start-up (not in the figures): " + ", ".join(
         f"{k} worker(s) {up:.2f} s" for k, (_, up) in clusters.items()))
     end = os.getloadavg()
@@ -168,7 +182,8 @@ def main() -> int:
         args.json.write_text(json.dumps({
             "benchmark": "campaign", "loadavg": load, "loadavg_end": end, "times_s": times,
             "ratio_2_over_1": ratio, "ceiling_2_over_1": ceiling, "overhead_serial": over_serial,
-            "overhead_1_worker": over_one, "flight_duration_s": args.duration}, indent=2))
+            "overhead_1_worker": over_one, "overhead_1_worker_vs_plain": over_plain,
+            "flight_duration_s": args.duration}, indent=2))
     return 0
 
 
