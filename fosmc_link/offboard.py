@@ -99,6 +99,10 @@ class OffboardStats:
                 "vehicle_lost": self.vehicle_lost}
 
 
+class _Interrupted(Exception):
+    """A signal while the controller waited for the bridge."""
+
+
 class Offboard:
     def __init__(self, controller: Controller, trajectory: Trajectory, link: VehicleLink,
                  log: BinaryIO | None = None, peer_timeout_s: float = 5.0,
@@ -113,12 +117,17 @@ class Offboard:
         self.peer_timeout_s = peer_timeout_s
         self.stats = OffboardStats()
         self._stop = False
+        self._waiting = False  # in a wait for the bridge: a signal ends it at once
         require_binary(log, "the controller's")
         if log is not None:
             log.write(",".join(column_names(CONTROLLER_COLUMNS)).encode() + b"\n")
 
     def stop(self, *_: object) -> None:
+        """SIGINT and SIGTERM: the flight ends after this tick, or at once while the
+        controller waits for the bridge (which can take up to the peer timeout)."""
         self._stop = True
+        if self._waiting:
+            raise _Interrupted
 
     def _lose(self, record: dict[str, Any]) -> int:
         """End a flight whose vehicle is lost: say why, and tell the bridge (it need not
@@ -131,6 +140,11 @@ class Offboard:
             terminate()
         return EXIT_VEHICLE_LOST
 
+    def _keeps(self, time_usec: int, tick_usec: int) -> bool:
+        """Whether the log keeps this tick (one in log_every_n_ticks, as the bridge's)."""
+        every = self.log_every_n_ticks
+        return every == 1 or round(time_usec / tick_usec) % every == 0
+
     def _flight_over(self) -> int:
         """The bridge said its flight is over: complete, or ended by a signal."""
         if self.link.interrupted:
@@ -140,6 +154,15 @@ class Offboard:
         return EXIT_OK
 
     def run(self) -> int:
+        """Fly until the bridge ends the flight, a signal, a lost link or vehicle; the
+        process's exit code."""
+        try:
+            return self._fly()
+        except _Interrupted:
+            self.stats.exit_reason = "interrupted while waiting for the bridge"
+            return EXIT_INTERRUPTED
+
+    def _fly(self) -> int:
         stats = self.stats
         self.controller.reset()
         last_usec: int | None = None
@@ -155,15 +178,17 @@ class Offboard:
         command = getattr(self.controller, "command_values", None)
         if command is not None and not hasattr(self.controller, "last_output_values"):
             command = None
-        every = self.log_every_n_ticks
         monitor = self.loss
         if monitor is not None:
             monitor.reset()
         start = time.perf_counter()
         try:
+            self._waiting = True
             self.link.wait_for_vehicle(self.peer_timeout_s)
             while not self._stop:
+                self._waiting = True
                 sample = self.link.receive_state(self.peer_timeout_s)
+                self._waiting = False
                 if sample is None:
                     return self._flight_over()
                 if sample.time_usec == last_usec:  # the bridge resent: answer the same
@@ -207,8 +232,7 @@ class Offboard:
                 err = math.dist(values[1:4], ref_position)
                 stats.sum_sq_error += err * err
                 stats.max_position_error_m = max(stats.max_position_error_m, err)
-                if self.log is not None and (
-                        every == 1 or round(sample.time_usec / tick_usec) % every == 0):
+                if self.log is not None and self._keeps(sample.time_usec, tick_usec):
                     self.log.write(format_row(controller_row_values(  # exact numbers
                         values, ref_position, ref[15], out)) + b"\n")
                 if monitor is not None:  # after the row: the log holds the tick it saw
@@ -227,6 +251,7 @@ class Offboard:
         except VehicleLost as exc:
             return self._lose(exc.record or loss_record("envelope", stats.t_end_s, str(exc)))
         finally:
+            self._waiting = False
             stats.wall_s = time.perf_counter() - start
             if self.log is not None:
                 self.log.flush()

@@ -86,3 +86,24 @@ def test_a_run_killed_with_sigkill_takes_both_of_its_processes_with_it(tmp_path)
     summary = json.loads((out / "bridge_summary.json").read_text())
     assert summary["end"] == "interrupted"  # stopped as a signal stops it: logs and summary
     assert _rows(out / "bridge.csv") < 3600 * 250
+
+
+def test_the_controller_obeys_sigterm_while_it_waits_for_the_bridge(tmp_path):
+    from fosmc_link.protocol.mavlink_udp import free_udp_port
+
+    summary = tmp_path / "controller.json"
+    ctl = subprocess.Popen([sys.executable, "-m", "fosmc_link.cli", "control", "--bridge",
+                            f"127.0.0.1:{free_udp_port()}", "--peer-timeout", "60",
+                            "--summary", str(summary)],
+                           stderr=subprocess.PIPE, text=True)
+    try:
+        line = ctl.stderr.readline()  # it says it waits before it waits
+        assert "waiting for the bridge" in line, line
+        ctl.send_signal(signal.SIGTERM)
+        # ignored, it would give up after its 60 s peer timeout with exit 3 (link lost)
+        assert ctl.wait(120) == 130
+    finally:
+        if ctl.poll() is None:
+            ctl.kill()
+            ctl.wait()
+    assert json.loads(summary.read_text())["exit"] == "interrupted while waiting for the bridge"
