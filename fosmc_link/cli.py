@@ -97,8 +97,7 @@ def _interrupted(exc: KeyboardInterrupt) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from fosmc_link.experiment.flight import FlightError, default_out_dir, fly_mission
-    from fosmc_link.experiment.out_dir import OutDirError
+    from fosmc_link.experiment.flight import default_out_dir
     from fosmc_link.experiment.spec import (
         DEFAULT_MISSION,
         MissionError,
@@ -118,14 +117,29 @@ def _run(args: argparse.Namespace) -> int:
         print(f"fosmc-link: note: {note}", file=sys.stderr)
     _print_log_policy(mission)
     out = args.out or default_out_dir(mission)
-    progress = Progress(f"{mission.name}", None if not args.quiet else False)
+    result = _fly(mission, out, args, gcs_target=args.gcs_port)
+    if isinstance(result, int):
+        return result
+    _print_summary(result.summary, out)
+    return _print_outcome(result)
+
+
+def _fly(mission: Any, out: Path, args: argparse.Namespace, label: str = "",
+         **options: Any) -> Any:
+    """fly_mission under a progress bar, as run and compare fly: its result, or the exit
+    code once a line has said why it failed."""
+    from fosmc_link.experiment.flight import FlightError, fly_mission
+    from fosmc_link.experiment.out_dir import OutDirError
+
+    progress = Progress(label or mission.name, None if not args.quiet else False)
     try:
         result = fly_mission(mission, out, transport="in-process" if args.in_process
                              else "mavlink", figures=not args.no_figures, progress=progress,
-                             gcs_target=args.gcs_port)
+                             **options)
     except FlightError as exc:
         progress.done()
-        print(f"fosmc-link: flight failed: {exc}", file=sys.stderr)
+        print(f"fosmc-link: {label + ': ' if label else ''}flight failed: {exc}",
+              file=sys.stderr)
         return EXIT_FLIGHT
     except OutDirError as exc:
         progress.done()
@@ -135,8 +149,7 @@ def _run(args: argparse.Namespace) -> int:
         progress.done()
         return _interrupted(exc)
     progress.done()
-    _print_summary(result.summary, out)
-    return _print_outcome(result)
+    return result
 
 
 def _print_log_policy(mission: Any) -> None:
@@ -166,23 +179,11 @@ def _report(args: argparse.Namespace) -> int:
 def _fly_compared(missions: list[tuple[str, Any]], out: Path,
                   args: argparse.Namespace) -> list[tuple[str, Any]] | int:
     """Each controller's flight into OUT/<controller>; an exit code if one fails."""
-    from fosmc_link.experiment.flight import FlightError, fly_mission
-
     results = []
     for name, m in missions:
-        progress = Progress(name, None if not args.quiet else False)
-        try:
-            r = fly_mission(m, out / name.replace(":", "-"), figures=not args.no_figures,
-                            transport="in-process" if args.in_process else "mavlink",
-                            progress=progress)
-        except FlightError as exc:
-            progress.done()
-            print(f"fosmc-link: {name}: flight failed: {exc}", file=sys.stderr)
-            return EXIT_FLIGHT
-        except KeyboardInterrupt as exc:
-            progress.done()
-            return _interrupted(exc)
-        progress.done()
+        r = _fly(m, out / name.replace(":", "-"), args, label=name)
+        if isinstance(r, int):
+            return r
         results.append((name, r))
     return results
 
