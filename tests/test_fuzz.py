@@ -46,7 +46,8 @@ def test_fuzzing_every_port_neither_crashes_nor_reaches_the_plant(tmp_path):
     # from about 450 s, and by 900-1000 s the vehicle may tumble faster than the link
     # believes, so the lockstep stalls.
     mission = prepare_mission("paper-example-2", duration_s=FLIGHT_S,
-                              trajectory={"kind": "hover", "position_m": [0.0, 0.0, 2.0]})
+                              trajectory={"kind": "hover", "position_m": [0.0, 0.0, 2.0]},
+                              log={"every_n_ticks": 1})  # every tick: the rows are checked
     sim = mission.sim_config(sim_port=0, gcs_port=0, gcs_target=None)
     for k in ("sim_bind", "gcs_bind", "gcs_target"):
         sim.pop(k)
