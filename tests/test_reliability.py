@@ -147,7 +147,15 @@ def start_run(tmp_path: Path, mission: str, duration_s: float = 400.0) -> subpro
     path.write_text("\n".join(lines) + "\n")
     return subprocess.Popen([sys.executable, "-m", "fosmc_link.cli", "run", str(path), "--out",
                              str(tmp_path / "run"), "--no-figures", "--quiet"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=_sigint_as_at_a_terminal)
+
+
+def _sigint_as_at_a_terminal() -> None:
+    """SIGINT back to its default in the child: a shell that starts this suite in the
+    background without job control makes it ignored, and a Python started with SIGINT
+    ignored keeps ignoring it (no KeyboardInterrupt), as a run started with `&` should."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def wait_for_children(proc: subprocess.Popen, n: int) -> list[int]:
