@@ -74,6 +74,30 @@ def test_frames_it_cannot_read_are_counted_not_believed(pair):
     assert link.counters()["unsupported_frames"] == 1
 
 
+def test_after_a_long_gap_the_resumed_stream_is_believed_again_but_never_an_older_time(pair):
+    """A bridge stalled for 1.5 s in real time: its first state after the stall is refused
+    (past the 1 s gap), the next one, 4 ms on, resynchronises the link. Before, every later
+    state was refused for good."""
+    bridge, link = pair
+    hover = ((0, 0, -2), (1, 0, 0, 0), (0, 0, 0), (0, 0, 0))
+    send(bridge, link, odometry(bridge, 1_000_000, *hover))
+    assert link.receive_state(2.0).time_usec == 1_000_000
+    send(bridge, link, odometry(bridge, 2_500_000, *hover))  # after the stall
+    send(bridge, link, odometry(bridge, 2_504_000, *hover))
+    assert link.receive_state(2.0).time_usec == 2_504_000
+    assert (link.rejected_states, link.resyncs) == (1, 1)
+    for t_usec in (2_508_000, 2_512_000):  # and on as before
+        send(bridge, link, odometry(bridge, t_usec, *hover))
+        assert link.receive_state(2.0).time_usec == t_usec
+    # two old states in a row, as a replay would send them: never believed again
+    send(bridge, link, odometry(bridge, 1_004_000, *hover))
+    send(bridge, link, odometry(bridge, 1_008_000, *hover))
+    send(bridge, link, odometry(bridge, 2_516_000, *hover))
+    assert link.receive_state(2.0).time_usec == 2_516_000
+    assert (link.rejected_states, link.resyncs) == (3, 1)
+    assert link.counters()["resyncs"] == 1
+
+
 def test_a_bridge_that_sends_only_unbelievable_states_is_not_called_silent(pair):
     """A tumbling vehicle (body rates beyond MAX_RATE_RAD_S) sends states the controller will
     not fly on: the link gives up saying so, not that the bridge went quiet."""

@@ -36,7 +36,11 @@ class HilMavlinkLink:
 
     A state is believed only when it is complete, finite and plausible, and when
     its time is the last one (a resend) or later by at most `max_gap_usec` (lost
-    datagrams skip ticks in real time); everything else is dropped and counted. When every
+    datagrams skip ticks in real time); everything else is dropped and counted. After a
+    longer gap (a stalled bridge or link, in real time) the stream is believed again once
+    it has resumed: a state later than the last believed one, following a state refused
+    for its time alone by at most `max_gap_usec` (or resent), resynchronises the link
+    (`resyncs`). A time older than the last believed one is never believed again. When every
     state for `envelope_timeout_s` of wall time was refused as implausible, and none
     accepted, `receive_state` raises VehicleLost instead of waiting for the peer timeout:
     in lockstep the bridge keeps resending the state it cannot get past."""
@@ -58,6 +62,8 @@ class HilMavlinkLink:
         self.unsupported_frames = 0  # ODOMETRY in frames we do not read (docs/mavlink.md)
         self.rejected_states = 0  # implausible values or an unexpected time
         self.max_gap_usec = max_gap_usec
+        self.resyncs = 0  # times the stream was believed again after a longer gap
+        self._past_gap_usec: int | None = None  # the last state refused for its time alone
         self.envelope_timeout_s = envelope_timeout_s
         # since when (monotonic) every state was refused as implausible, and the first one
         self._implausible_since: float | None = None
@@ -117,13 +123,25 @@ class HilMavlinkLink:
         if m.child_frame_id == mavlink2.MAV_FRAME_BODY_FRD:  # as older PX4 sends it: into NED
             vel = rotate_frd_to_ned(quat, vel)
         last = self._accepted_usec
-        if last is not None and not last <= t_usec <= last + self.max_gap_usec:
+        if last is not None and not last <= t_usec <= last + self.max_gap_usec and \
+                not self._resumed(t_usec, last):
             self.rejected_states += 1
             return None
+        self._past_gap_usec = None
         self._accepted_usec = t_usec
         self._last_usec = t_usec
         self._implausible_since = None
         return StateSample(t_usec, pos, vel, quat, rates)  # type: ignore[arg-type]
+
+    def _resumed(self, t_usec: int, last_usec: int) -> bool:
+        """Whether a state past the gap continues the one refused before it, later than
+        the last believed state: the stream has resumed."""
+        before, self._past_gap_usec = self._past_gap_usec, t_usec
+        if t_usec > last_usec and before is not None and \
+                before <= t_usec <= before + self.max_gap_usec:
+            self.resyncs += 1
+            return True
+        return False
 
     def wait_for_vehicle(self, timeout_s: float) -> None:
         """Send HEARTBEATs until the bridge answers with a state; LinkLost after `timeout_s`."""
@@ -200,7 +218,7 @@ class HilMavlinkLink:
     def counters(self) -> dict[str, int]:
         return {**self.endpoint.counters.as_dict(), "wrong_system": self.wrong_system,
                 "unsupported_frames": self.unsupported_frames,
-                "rejected_states": self.rejected_states}
+                "rejected_states": self.rejected_states, "resyncs": self.resyncs}
 
     def close(self) -> None:
         self.endpoint.close()
