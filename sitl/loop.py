@@ -55,7 +55,7 @@ class Clocked(Protocol):
 
     def event(self, text: str) -> None: ...
 
-    def finish(self, state: tuple[float, ...]) -> None: ...
+    def finish(self, state: tuple[float, ...], *, interrupted: bool = False) -> None: ...
 
 
 def wait_for_controller(b: Clocked) -> bool:
@@ -105,8 +105,7 @@ def run_lockstep(b: Clocked) -> int:
     cfg = b.config
     if not wait_for_controller(b):
         if b.stopping:  # a signal, or a termination, before the first tick
-            b.finish(b.vehicle.plant.state_values())
-            return EXIT_VEHICLE_LOST if b.terminated else EXIT_INTERRUPTED
+            return _end(b, b.vehicle.plant.state_values(), 0)
         say(f"no controller after {cfg.peer_timeout_s:g} s: giving up")
         return EXIT_LINK_LOST
     state = b.vehicle.plant.state_values()
