@@ -33,6 +33,7 @@ from fosmc_link.control.base import OUTPUT_VALUES, Controller, NonFiniteStateErr
 from fosmc_link.control.frames import state_values_from_truth, vehicle_state_from_values
 from fosmc_link.control.registry import SpecError, build_controller, build_trajectory
 from fosmc_link.control.trajectories import Trajectory, flat_output
+from fosmc_link.protocol.bounds import UPPER_BOUNDS
 from fosmc_link.protocol.csvfloats import format_row, require_binary
 from fosmc_link.protocol.ids import (
     EXIT_CONFIG,
@@ -315,17 +316,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def _seconds(*, low_s: float, zero: bool) -> Any:
     """An argparse type: a finite number of seconds, above `low_s` (or equal if `zero`), at
-    most an hour; nan and inf (which float() takes) are refused with the bound."""
+    most the peer timeout's bound (protocol.bounds); nan and inf (which float() takes) are
+    refused with the bound."""
+    high_s = UPPER_BOUNDS["peer_timeout_s"]
 
     def parse(text: str) -> float:
         try:
             v = float(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"not a number of seconds: {text!r}") from None
-        if not math.isfinite(v) or v < low_s or (v == low_s and not zero) or v > 3600.0:
+        if not math.isfinite(v) or v < low_s or (v == low_s and not zero) or v > high_s:
             bound = ">=" if zero else ">"
             raise argparse.ArgumentTypeError(
-                f"must be {bound} {low_s:g} s and <= 3600 s, got {text!r}")
+                f"must be {bound} {low_s:g} s and <= {high_s:g} s, got {text!r}")
         return v
 
     return parse

@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from fosmc_link.protocol.bounds import UPPER_BOUNDS
 from sitl.aircraft import AircraftParams, load_params
 from sitl.disturbances import Disturbance, make_disturbance
 from sitl.faults import Fault
@@ -30,15 +31,6 @@ DEFAULT_GCS_TARGET_PORT = 14550  # where ground stations listen (QGroundControl'
 
 class ConfigError(ValueError):
     """A configuration value that cannot be used; the message names the key."""
-
-
-#: the largest value each of these keys takes, and why: a flight longer than a day is a
-#: campaign of flights (a day is about 1.5 h of wall time in one process); JSBSim's step
-#: of 0.1 ms is ten times finer than the model needs; a speed factor or a timeout past
-#: these is a typo, and a flight that never ends
-UPPER_BOUNDS: dict[str, float] = {"duration_s": 86_400.0, "physics_hz": 10_000,
-                                  "control_hz": 10_000, "speed_factor": 1_000.0,
-                                  "command_timeout_s": 3_600.0, "peer_timeout_s": 3_600.0}
 
 
 def _num(d: dict, key: str, where: str, default: Any = None, *, low: float | None = None,

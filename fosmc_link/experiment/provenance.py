@@ -58,21 +58,19 @@ def git_state(package_dir: Path = _PACKAGE_DIR) -> tuple[str | None, bool | None
 
 
 @functools.cache
-def _this_process() -> tuple[tuple[str, Any], ...]:
-    """What does not change while a process runs: its code, interpreter and libraries."""
-    import numpy as np
-
-    commit, dirty = git_state()
-    return (("package", "fosmc-link"), ("version", package_version()), ("git_commit", commit),
-            ("git_dirty", dirty), ("python", platform.python_version()),
-            ("jsbsim", package_version("jsbsim")), ("numpy", np.__version__),
-            ("platform", platform.platform()))
+def _this_process() -> tuple[str | None, bool | None]:
+    """git_state() of the code this process imported: it does not change while it runs."""
+    return git_state()
 
 
 def provenance() -> dict[str, Any]:
     """The run's provenance, as run.json holds it."""
-    fixed = dict(_this_process())
-    keys = ("package", "version", "git_commit", "git_dirty")
-    return {**{k: fixed[k] for k in keys},
-            "date_utc": datetime.now(UTC).isoformat(timespec="seconds"),
-            **{k: v for k, v in fixed.items() if k not in keys}}
+    import numpy as np
+
+    commit, dirty = _this_process()
+    return {
+        "package": "fosmc-link", "version": package_version(), "git_commit": commit,
+        "git_dirty": dirty, "date_utc": datetime.now(UTC).isoformat(timespec="seconds"),
+        "python": platform.python_version(), "jsbsim": package_version("jsbsim"),
+        "numpy": np.__version__, "platform": platform.platform(),
+    }

@@ -24,8 +24,9 @@ from fosmc_link.control.registry import (
     controller_settings,
     model_from_spec,
 )
+from fosmc_link.protocol.bounds import UPPER_BOUNDS
 from sitl.aircraft import AircraftParams, load_params
-from sitl.config import FAULT_KEYS, UPPER_BOUNDS, SimConfig
+from sitl.config import FAULT_KEYS, SimConfig
 from sitl.disturbances import DISTURBANCE_KINDS as SITL_DISTURBANCE_KINDS
 from sitl.disturbances import make_disturbance
 from sitl.faults import Fault
