@@ -1,14 +1,14 @@
 """Actuator faults of Eq. 8 of Shi et al. (2020), u_a = rho * u_d + d(t).
 
-A `FaultInjector` sits between the motor command a controller sent (u in [0, 1] per
-rotor; rotor 1 front, 2 right, 3 rear, 4 left; Omega = u * omega_max) and the plant.
-It returns the command the faulty actuators deliver, and the true f_1..f_4 of Eq. 9-10
-that the fault added to the virtual inputs, for comparison with a fault estimator.
+A `Fault` describes one actuator fault between the motor command a controller sent
+(u in [0, 1] per rotor; rotor 1 front, 2 right, 3 rear, 4 left; Omega = u * omega_max)
+and the plant: its target, kind, times and parameters, checked when it is built. Each
+kind is one entry of `FAULT_KIND_TABLE`. `sitl.fault_injector.FaultInjector` applies
+them.
 
 Virtual inputs (Eq. 1, paper frame: body x forward, y left, z up):
 U = M Omega^2 with M = [[b, b, b, b], [0, -bl, 0, bl], [-bl, 0, bl, 0], [-d, d, -d, d]];
-U_1 is the thrust (N), U_2..U_4 the roll, pitch and yaw moments (N*m). M is built
-here from `AircraftParams`: the simulator never imports the controller.
+U_1 is the thrust (N), U_2..U_4 the roll, pitch and yaw moments (N*m).
 
 Semantics:
 
@@ -31,29 +31,16 @@ Semantics:
   for U1, N*m for U2..U4; None = U_i at onset as above). Then Omega'^2 = M^-1 U',
   clipped to [0, omega_max^2], and u' = sqrt(Omega'^2) / omega_max. A clipped channel
   spills into the others: that is what saturated motors do.
-* Order: all U-channel faults first (a faulty control channel), then motor faults (the
-  physical actuators). Several faults on one target compose in the order added.
-* Input: four finite numbers; NaN, inf or a wrong shape raises `FaultError` and nothing
-  is passed on. Finite values outside [0, 1] are clipped first, as the plant does; that
-  is saturation of the command, not of a fault, and does not set `clipped`.
-* `clipped` is set when a fault asked for more than the motors can give (or less than
-  zero). `fault_u` = M (Omega'^2 - Omega^2) is computed from the output actually
-  delivered, so it includes the effect of that clipping.
-* Everything is floats (`FaultInjector.apply`, `applied_values`); the in-process runner's
-  record of a tick is built from them at the edge (`sitl.vehicle.tick_record`).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-import operator
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-
-from sitl.aircraft import AircraftParams
 
 FAULT_TARGETS = ("motor1", "motor2", "motor3", "motor4", "U1", "U2", "U3", "U4")
 _PARAM_DEFAULTS = {"rho": 1.0, "bias": 0.0, "rate": 0.0, "stuck_value": None}
@@ -63,12 +50,13 @@ class FaultError(ValueError):
     """A fault description or a motor command the injector refuses."""
 
 
-def _is_real(x: object) -> bool:
+def is_real(x: object) -> bool:
+    """A real number (not a bool)."""
     return isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, bool)
 
 
 def _check_finite(name: str, value: object) -> None:
-    if not _is_real(value) or not math.isfinite(value):  # type: ignore[arg-type]
+    if not is_real(value) or not math.isfinite(value):  # type: ignore[arg-type]
         raise FaultError(f"Fault.{name} must be a finite number, got {value!r}")
 
 
@@ -127,17 +115,9 @@ class Fault:
 FAULT_FIELDS = tuple(f.name for f in dataclasses.fields(Fault))
 
 
-def _read_only(a: np.ndarray) -> np.ndarray:
-    a.flags.writeable = False
-    return a
-
-
-_ZERO_VALUES4 = (0.0, 0.0, 0.0, 0.0)
-_LABEL = operator.attrgetter("label")  # a slot's label, in C: no generator per tick
-
-
-class _Slot:
-    """A registered fault and what it remembers (the stuck value at onset)."""
+class FaultSlot:
+    """A registered fault and what it remembers (the stuck value at onset); what the
+    kinds' per-step functions take."""
 
     __slots__ = ("fault", "index", "is_motor", "onset", "label", "step", "varies")
 
@@ -152,195 +132,28 @@ class _Slot:
         self.label = fault.label()
 
 
-_ROUNDING = 1e-12  # of w = Omega^2 / omega_max^2, in [0, 1]
-
-
-class FaultInjector:
-    """Applies `Fault`s to motor commands; see the module docstring for the semantics."""
-
-    def __init__(self, params: AircraftParams, faults: Sequence[Fault] = ()) -> None:
-        self.params = params
-        m = np.array(params.mixer_rows)  # Eq. 1, paper frame
-        w_scale = params.omega_max_rad_s**2
-        self._mixer_w = _read_only(m * w_scale)  # U = M_w @ w, w = u^2
-        self._bw = float(self._mixer_w[0, 0])
-        self._blw = float(self._mixer_w[1, 3])
-        self._dw = float(self._mixer_w[3, 1])
-        self._mixer_w_inv = _read_only(np.linalg.inv(m) / w_scale)
-        self._inv_rows = tuple(tuple(row) for row in self._mixer_w_inv.tolist())
-        self._slots: list[_Slot] = []
-        for f in faults:
-            self.add(f)
-
-    @property
-    def faults(self) -> tuple[Fault, ...]:
-        """Every fault registered, in the order added (ended ones included)."""
-        return tuple(s.fault for s in self._slots)
-
-    def add(self, fault: Fault) -> None:
-        """Register a fault (runtime injection); it composes after those already added."""
-        if not isinstance(fault, Fault):
-            raise FaultError(f"add() takes a Fault, got {type(fault).__name__}")
-        self._slots.append(_Slot(fault))
-
-    def clear(self, target: str | None = None, t_s: float | None = None) -> None:
-        """End the faults on `target` (all targets when None).
-
-        With `t_s` None they are removed. Otherwise faults still running at `t_s` end
-        there, faults that have not started by then are removed, and faults already
-        over stay in `faults` as a record.
-        """
-        if target is not None and target not in FAULT_TARGETS:
-            raise FaultError(f"clear() target must be one of {FAULT_TARGETS} or None, "
-                             f"got {target!r}")
-        if t_s is not None and not (_is_real(t_s) and math.isfinite(t_s)):
-            raise FaultError(f"clear() t_s must be a finite number or None, got {t_s!r}")
-        kept: list[_Slot] = []
-        for slot in self._slots:
-            f = slot.fault
-            if target is not None and f.target != target:
-                kept.append(slot)
-            elif t_s is not None and f.start_s < t_s:  # else it had not started: removed
-                if f.end_s is None or f.end_s > t_s:
-                    slot.fault = dataclasses.replace(f, end_s=float(t_s))
-                kept.append(slot)
-        self._slots = kept
-
-    def static_between(self, t0_s: float, t1_s: float) -> bool:
-        """True when `apply` gives the same result for the same command at every t in
-        [t0_s, t1_s): no fault starts or ends inside, and none active varies in time."""
-        for slot in self._slots:
-            f = slot.fault
-            if t0_s < f.start_s < t1_s or (f.end_s is not None and t0_s < f.end_s < t1_s):
-                return False
-            if slot.varies and f.active(t0_s):
-                return False
-        return True
-
-    def end(self, fault: Fault, t_s: float) -> None:
-        """End one fault (as added) at `t_s`; removed if it had not started by then."""
-        kept: list[_Slot] = []
-        for slot in self._slots:
-            if slot.fault is fault or slot.fault == fault:
-                if fault.start_s >= t_s:
-                    continue
-                if fault.end_s is None or fault.end_s > t_s:
-                    slot.fault = dataclasses.replace(fault, end_s=float(t_s))
-            kept.append(slot)
-        self._slots = kept
-
-    # -- hot path -----------------------------------------------------------
-    def checked(self, motor_cmd: object) -> list[float]:
-        """`motor_cmd` as four floats in [0, 1] (clamped); FaultError if it is not four finite
-        numbers. Pure-Python checks: for four values they are cheaper than numpy's."""
-        if isinstance(motor_cmd, np.ndarray):
-            if motor_cmd.shape != (4,):
-                raise FaultError(f"motor_cmd must have shape (4,), got {motor_cmd.shape}")
-            values = motor_cmd.tolist()
-        else:
-            try:
-                values = list(motor_cmd)  # type: ignore[call-overload]
-            except TypeError:
-                raise FaultError(f"motor_cmd must be 4 numbers, got {motor_cmd!r}") from None
-        if len(values) != 4:
-            raise FaultError(f"motor_cmd must be 4 numbers, got {values!r}")
-        for i, v in enumerate(values):
-            if type(v) is not float and not _is_real(v):
-                raise FaultError(f"motor_cmd must be 4 numbers, got {values!r}")
-            if not 0.0 <= v <= 1.0:  # also catches NaN
-                if not math.isfinite(v):
-                    raise FaultError(f"motor_cmd must be finite, got {values}")
-                values[i] = 0.0 if v < 0.0 else 1.0
-        return values
-
-    def apply(self, t_s: float, values: list[float]) -> tuple:
-        """The command the actuators deliver at `t_s` for the `checked` command `values`, in
-        floats: (motor command after faults, U commanded, U actual (N, N*m, paper frame),
-        active slots, clipped). `applied_values` gives what is logged of it, once the
-        physics has what it needs. Loops, not comprehensions: a call per tick each."""
-        if type(t_s) is not float and not _is_real(t_s) or not math.isfinite(t_s):
-            raise FaultError(f"t_s must be a finite number, got {t_s!r}")
-        v0, v1, v2, v3 = values
-        w0, w1, w2, w3 = v0 * v0, v1 * v1, v2 * v2, v3 * v3
-        u_cmd = self._virtual(w0, w1, w2, w3)
-        active = []
-        for s in self._slots:
-            if s.fault.active(t_s):
-                active.append(s)
-        if not active:
-            return values, u_cmd, u_cmd, (), False
-        clipped, u = False, None
-        for s in active:  # the U-channel faults first, in the order added
-            if not s.is_motor:
-                if u is None:
-                    u = list(u_cmd)
-                u[s.index] = s.step(s, t_s, u[s.index])
-        w = [w0, w1, w2, w3]
-        if u is not None:
-            u0, u1, u2, u3 = u
-            (a0, a1, a2, a3), (b0, b1, b2, b3), (c0, c1, c2, c3), (d0, d1, d2, d3) = \
-                self._inv_rows
-            w = [a0 * u0 + a1 * u1 + a2 * u2 + a3 * u3, b0 * u0 + b1 * u1 + b2 * u2 + b3 * u3,
-                 c0 * u0 + c1 * u1 + c2 * u2 + c3 * u3, d0 * u0 + d1 * u1 + d2 * u2 + d3 * u3]
-            lo, hi = min(w), max(w)
-            if lo < 0.0 or hi > 1.0:
-                w = [min(max(x, 0.0), 1.0) for x in w]
-                clipped = lo < -_ROUNDING or hi > 1.0 + _ROUNDING  # not for M^-1 M round-off
-        for s in active:
-            if s.is_motor:
-                i = s.index
-                wi = s.step(s, t_s, w[i])
-                if wi < 0.0 or wi > 1.0:
-                    wi = 0.0 if wi < 0.0 else 1.0
-                    clipped = True
-                w[i] = wi
-        w0, w1, w2, w3 = w
-        sqrt = math.sqrt
-        return ([sqrt(w0), sqrt(w1), sqrt(w2), sqrt(w3)], u_cmd, self._virtual(w0, w1, w2, w3),
-                tuple(active), clipped)
-
-    def _virtual(self, w0: float, w1: float, w2: float, w3: float) -> tuple[float, ...]:
-        """U = M Omega^2 for w = u^2, in scalars: cheaper than numpy for 4x4, and exact
-        (zero moments) for equal commands."""
-        bw, blw, dw = self._bw, self._blw, self._dw
-        return (bw * (w0 + w1 + w2 + w3), blw * (w3 - w1), blw * (w2 - w0),
-                dw * (w1 + w3 - w0 - w2))
-
-
-def applied_values(floats: tuple) -> tuple:
-    """What the logs take of a `FaultInjector.apply` result, in floats: (motor command after
-    faults, fault_u = U actual - U commanded (f_1..f_4 of Eq. 9-10, N and N*m), clipped,
-    the active faults' labels)."""
-    cmd, u_cmd, u_act, active, clipped = floats
-    if not active:
-        return cmd, _ZERO_VALUES4, False, ()
-    a0, a1, a2, a3 = u_act
-    c0, c1, c2, c3 = u_cmd
-    return cmd, (a0 - c0, a1 - c1, a2 - c2, a3 - c3), clipped, tuple(map(_LABEL, active))
-
-
 # -- the kinds: adding one is one entry of FAULT_KIND_TABLE ------------------------------
 # Per-step functions take the slot, the time (s) and the value under the fault: w = u^2 of
 # a motor, or U_i of a channel (N, N*m); they return the value the fault makes of it.
 
-def _loss_step(slot: _Slot, t_s: float, x: float) -> float:
+def _loss_step(slot: FaultSlot, t_s: float, x: float) -> float:
     return slot.fault.rho * x
 
 
-def _bias_step(slot: _Slot, t_s: float, x: float) -> float:
+def _bias_step(slot: FaultSlot, t_s: float, x: float) -> float:
     return x + slot.fault.bias
 
 
-def _drift_step(slot: _Slot, t_s: float, x: float) -> float:
+def _drift_step(slot: FaultSlot, t_s: float, x: float) -> float:
     f = slot.fault
     return x + f.rate * (t_s - f.start_s)
 
 
-def _off_step(slot: _Slot, t_s: float, x: float) -> float:
+def _off_step(slot: FaultSlot, t_s: float, x: float) -> float:
     return 0.0
 
 
-def _stuck_step(slot: _Slot, t_s: float, x: float) -> float:
+def _stuck_step(slot: FaultSlot, t_s: float, x: float) -> float:
     f = slot.fault
     if f.stuck_value is not None:
         return f.stuck_value * f.stuck_value if slot.is_motor else f.stuck_value
@@ -372,7 +185,7 @@ class FaultKind:
     """One kind of fault: what a `Fault` of it takes, and what it does at each step."""
 
     params: tuple[str, ...]  # the Fault fields it uses; every other one keeps its default
-    step: Callable[[_Slot, float, float], float]  # see above
+    step: Callable[[FaultSlot, float, float], float]  # see above
     detail: Callable[[Fault, float | None], str]  # the label's parenthesis (onset value or None)
     varies: bool = False  # its value changes with time while it is active
     check: Callable[[Fault], None] | None = None  # validation beyond finite parameters

@@ -23,7 +23,8 @@ import numpy as np
 from fosmc_link.protocol.state import StateSample
 from sitl.aircraft import AircraftParams
 from sitl.disturbances import Disturbance, NoDisturbance
-from sitl.faults import Fault, FaultInjector, applied_values
+from sitl.fault_injector import FaultInjector, applied_values
+from sitl.faults import Fault
 from sitl.plant import HomePosition, InitialState, JsbsimQuad
 from sitl.state import PlantState, read_only_vector
 from sitl.turbulence import DrydenTurbulence, TurbulenceSettings

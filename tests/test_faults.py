@@ -1,4 +1,5 @@
-"""Actuator faults of Eq. 8 (sitl.faults): numbers, timing, clipping, and the plant's response."""
+"""Actuator faults of Eq. 8 (sitl.faults, sitl.fault_injector): numbers, timing, clipping,
+and the plant's response."""
 
 import math
 from typing import NamedTuple
@@ -7,15 +8,8 @@ import numpy as np
 import pytest
 
 from sitl.aircraft import load_params
-from sitl.faults import (
-    FAULT_FIELDS,
-    FAULT_KIND_TABLE,
-    FAULT_KINDS,
-    Fault,
-    FaultError,
-    FaultInjector,
-    applied_values,
-)
+from sitl.fault_injector import FaultInjector, applied_values
+from sitl.faults import FAULT_FIELDS, FAULT_KIND_TABLE, FAULT_KINDS, Fault, FaultError
 from sitl.plant import InitialState, JsbsimQuad
 
 P = load_params()
