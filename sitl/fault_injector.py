@@ -12,6 +12,10 @@ simulator never imports the controller.
 * `clipped` is set when a fault asked for more than the motors can give (or less than
   zero). `fault_u` = M (Omega'^2 - Omega^2) is computed from the output actually
   delivered, so it includes the effect of that clipping.
+* Held faults: at most `MAX_FAULTS` at once (a mission's are all held from the start),
+  `add` refuses one more. A fault is forgotten once `apply` is called at or after its
+  end (time only runs forward), so what a tick walks stays within that cap however many
+  faults a ground station starts and ends.
 * Everything is floats (`FaultInjector.apply`, `applied_values`); the in-process runner's
   record of a tick is built from them at the edge (`sitl.vehicle.tick_record`).
 """
@@ -36,6 +40,8 @@ def _read_only(a: np.ndarray) -> np.ndarray:
 
 _ZERO_VALUES4 = (0.0, 0.0, 0.0, 0.0)
 _LABEL = operator.attrgetter("label")  # a slot's label, in C: no generator per tick
+#: the most faults an injector holds at once: what each `apply` walks
+MAX_FAULTS = 16
 _ROUNDING = 1e-12  # of w = Omega^2 / omega_max^2, in [0, 1]
 
 
@@ -53,26 +59,41 @@ class FaultInjector:
         self._mixer_w_inv = _read_only(np.linalg.inv(m) / w_scale)
         self._inv_rows = tuple(tuple(row) for row in self._mixer_w_inv.tolist())
         self._slots: list[FaultSlot] = []
+        self._next_end_s = math.inf  # the earliest end_s held: forget_ended is due from it
         for f in faults:
             self.add(f)
 
     @property
     def faults(self) -> tuple[Fault, ...]:
-        """Every fault registered, in the order added (ended ones included)."""
+        """Every fault held, in the order added (an ended one until it is forgotten)."""
         return tuple(s.fault for s in self._slots)
 
     def add(self, fault: Fault) -> None:
         """Register a fault (runtime injection); it composes after those already added."""
         if not isinstance(fault, Fault):
             raise FaultError(f"add() takes a Fault, got {type(fault).__name__}")
+        if len(self._slots) >= MAX_FAULTS:
+            raise FaultError(f"at most {MAX_FAULTS} faults are held at once; "
+                             f"{fault.label()} refused")
         self._slots.append(FaultSlot(fault))
+        self._note_ends()
+
+    def forget_ended(self, t_s: float) -> None:
+        """Forget the faults over by `t_s` (end_s <= t_s): time only runs forward, so they
+        cannot act again."""
+        self._slots = [s for s in self._slots if s.fault.end_s is None or s.fault.end_s > t_s]
+        self._note_ends()
+
+    def _note_ends(self) -> None:
+        ends = [s.fault.end_s for s in self._slots if s.fault.end_s is not None]
+        self._next_end_s = min(ends) if ends else math.inf
 
     def clear(self, target: str | None = None, t_s: float | None = None) -> None:
         """End the faults on `target` (all targets when None).
 
         With `t_s` None they are removed. Otherwise faults still running at `t_s` end
-        there, faults that have not started by then are removed, and faults already
-        over stay in `faults` as a record.
+        there and faults that have not started by then are removed; the ended ones are
+        forgotten at the next `apply` from `t_s` on (`forget_ended`).
         """
         if target is not None and target not in FAULT_TARGETS:
             raise FaultError(f"clear() target must be one of {FAULT_TARGETS} or None, "
@@ -89,6 +110,7 @@ class FaultInjector:
                     slot.fault = dataclasses.replace(f, end_s=float(t_s))
                 kept.append(slot)
         self._slots = kept
+        self._note_ends()
 
     def static_between(self, t0_s: float, t1_s: float) -> bool:
         """True when `apply` gives the same result for the same command at every t in
@@ -112,6 +134,7 @@ class FaultInjector:
                     slot.fault = dataclasses.replace(fault, end_s=float(t_s))
             kept.append(slot)
         self._slots = kept
+        self._note_ends()
 
     # -- hot path -----------------------------------------------------------
     def checked(self, motor_cmd: object) -> list[float]:
@@ -144,6 +167,8 @@ class FaultInjector:
         physics has what it needs. Loops, not comprehensions: a call per tick each."""
         if type(t_s) is not float and not is_real(t_s) or not math.isfinite(t_s):
             raise FaultError(f"t_s must be a finite number, got {t_s!r}")
+        if t_s >= self._next_end_s:  # one comparison a call until a fault ends
+            self.forget_ended(t_s)
         v0, v1, v2, v3 = values
         w0, w1, w2, w3 = v0 * v0, v1 * v1, v2 * v2, v3 * v3
         u_cmd = self._virtual(w0, w1, w2, w3)

@@ -22,6 +22,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from fosmc_link.protocol.ids import BRIDGE_SYSTEM_ID
 from fosmc_link.protocol.mavlink_udp import MavlinkEndpoint
 from sitl.bridge_log import BridgeCounters, say
+from sitl.fault_injector import MAX_FAULTS
 from sitl.faults import FAULT_KIND_TABLE, Fault, FaultError
 from sitl.state import plant_state_from_values
 from sitl.vehicle import SimulatedVehicle
@@ -58,21 +59,28 @@ def _param_id(m: Any) -> str:
 
 
 class FaultParameters:
-    """MAVLink parameters that inject faults (so `param set` in MAVProxy does it).
+    """MAVLink parameters that inject faults (so `param set` in MAVProxy does it), and the
+    one gate every fault from a ground station passes.
 
     FLT_<T>_RHO, FLT_<T>_BIAS, FLT_<T>_DRIFT for T in M1..M4 (motors) and U1..U4
     (virtual channels): setting one to a non-neutral value starts that fault now
-    (replacing the previous parameter fault of that kind on T); the neutral value
-    (1, 0, 0) ends it. SYS_FAILURE_EN gates MAV_CMD_INJECT_FAILURE.
-    FLT_INJ_RHO and FLT_INJ_BIAS size the SLOW and WRONG failure types.
+    (replacing the previous parameter fault of that kind on T, which `note` says); the
+    neutral value (1, 0, 0) ends it. FLT_INJ_RHO and FLT_INJ_BIAS size the SLOW and
+    WRONG failure types. Every FLT_* parameter and MAV_CMD_INJECT_FAILURE is refused
+    while SYS_FAILURE_EN is 0; a value is checked as the `Fault` it gives (rho in [0, 1],
+    finite numbers, a stuck motor's u in [0, 1]), and a fault beyond the injector's
+    MAX_FAULTS is refused. `note` gets each fault replaced or ended by another.
     """
 
     #: parameter suffix -> (fault kind, the Fault field it sets, that field's neutral value)
     KINDS = {k.param: (name, k.params[0], _FAULT_DEFAULTS[k.params[0]])
              for name, k in FAULT_KIND_TABLE.items() if k.param is not None}
 
-    def __init__(self, vehicle: SimulatedVehicle, failure_enabled: bool) -> None:
+    def __init__(self, vehicle: SimulatedVehicle, failure_enabled: bool,
+                 note: Callable[[str, str], None] | None = None) -> None:
         self.vehicle = vehicle
+        #: (what happened, e.g. "motor 2: fault replaced"; the faults it was about)
+        self.note = note if note is not None else (lambda text, detail: None)
         self.values: dict[str, float] = {"SYS_FAILURE_EN": 1.0 if failure_enabled else 0.0}
         for k in FAULT_KIND_TABLE.values():
             if k.inject is not None:
@@ -86,50 +94,98 @@ class FaultParameters:
     def target_name(t: str) -> str:
         return f"motor{t[1]}" if t[0] == "M" else t
 
+    @property
+    def enabled(self) -> bool:
+        """SYS_FAILURE_EN is 1: ground stations may inject faults."""
+        return self.values["SYS_FAILURE_EN"] == 1.0
+
     def set(self, name: str, value: float, t_s: float) -> str | None:
-        """Apply a PARAM_SET; returns an error text, or None when accepted."""
+        """Apply a PARAM_SET; returns an error text, or None when accepted. A refused value
+        leaves the parameter (and its fault) as it was."""
         if name not in self.values:
             return f"unknown parameter {name}"
         if not math.isfinite(value):
-            return f"{name}: value must be finite"
+            return "value must be finite"
         if name == "SYS_FAILURE_EN":
             if value not in (0.0, 1.0):
                 return "SYS_FAILURE_EN must be 0 or 1"
-        elif not name.startswith("FLT_INJ_"):
-            error = self._set_fault(name, value, t_s)
+        elif not self.enabled:
+            return "refused: SYS_FAILURE_EN is 0"
+        else:
+            error = self._set_size(name, value) if name.startswith("FLT_INJ_") \
+                else self._set_fault(name, value, t_s)
             if error is not None:
                 return error
         self.values[name] = float(value)
         return None
 
+    def _set_size(self, name: str, value: float) -> str | None:
+        """FLT_INJ_<param>: checked as the motor fault it will size."""
+        kind = next(n for n, k in FAULT_KIND_TABLE.items() if f"FLT_INJ_{k.param}" == name)
+        try:
+            Fault("motor1", kind, 0.0, **{FAULT_KIND_TABLE[kind].params[0]: value})
+        except FaultError as exc:
+            return str(exc)
+        return None
+
     def _set_fault(self, name: str, value: float, t_s: float) -> str | None:
         _, t, k = name.split("_")
         kind, attr, neutral = self.KINDS[k]
-        old = self._active.pop(name, None)
-        if old is not None:
-            self.vehicle.faults.end(old, t_s)
+        fault = None
         if value != neutral:
             try:
                 fault = Fault(self.target_name(t), kind, t_s, **{attr: value})
             except FaultError as exc:
                 return str(exc)
-            self.vehicle.faults.add(fault)
+        faults = self.vehicle.faults
+        old = self._active.get(name)
+        if fault is not None and old is None and len(faults.faults) >= MAX_FAULTS:
+            faults.forget_ended(t_s)  # the ones over by now do not count
+            if len(faults.faults) >= MAX_FAULTS:
+                return f"{MAX_FAULTS} faults held already"
+        if old is not None:
+            del self._active[name]
+            faults.end(old, t_s)
+            faults.forget_ended(t_s)
+            if fault is not None:
+                self.note(f"{name}: fault replaced", old.label())
+        if fault is not None:
+            faults.add(fault)
             self._active[name] = fault
         return None
 
-    def inject(self, ftype: int, motors: Sequence[int], t_s: float) -> None:
+    def inject(self, ftype: int, motors: Sequence[int], t_s: float) -> str | None:
         """MAV_CMD_INJECT_FAILURE of FAILURE_TYPE `ftype` on `motors` (1..4) at `t_s`: every
-        fault on each ends, then the type's kind starts (sized by FLT_INJ_<param>)."""
+        fault on each ends (`note` says so for a motor that had one running, and its FLT_M*
+        parameters go back to neutral), then the type's kind starts (sized by
+        FLT_INJ_<param>). Returns an error text, with nothing changed, when the new faults
+        would be more than MAX_FAULTS."""
         name = _FAILURE_KINDS.get(ftype)
         kind = FAULT_KIND_TABLE[name] if name is not None else None
         size = {} if kind is None or kind.inject is None else \
             {kind.params[0]: self.values[f"FLT_INJ_{kind.param}"]}
         faults = self.vehicle.faults
+        targets = {f"motor{i}" for i in motors}
+        if name is not None:
+            kept = sum(1 for f in faults.faults
+                       if f.target not in targets and (f.end_s is None or f.end_s > t_s))
+            if kept + len(targets) > MAX_FAULTS:
+                return f"{MAX_FAULTS} faults held already"
         for i in motors:
             target = f"motor{i}"
+            running = [f.label() for f in faults.faults if f.target == target and f.active(t_s)]
             faults.clear(target, t_s)
-            if name is not None:
-                faults.add(Fault(target, name, t_s, **size))
+            for p in [p for p in self._active if p.startswith(f"FLT_M{i}_")]:
+                del self._active[p]
+                self.values[p] = self.KINDS[p.split("_")[2]][2]
+            if running:
+                self.note(f"motor {i}: fault {'replaced' if name else 'ended'}",
+                          ", ".join(running))
+        faults.forget_ended(t_s)
+        if name is not None:
+            for i in motors:
+                faults.add(Fault(f"motor{i}", name, t_s, **size))
+        return None
 
 
 class GroundStation:
@@ -145,7 +201,7 @@ class GroundStation:
         self.peers: set[Address] = set()
         if target is not None:
             self.peers.add(target)
-        self.params = FaultParameters(vehicle, failure_enabled)
+        self.params = FaultParameters(vehicle, failure_enabled, self._note)
         self._next = dict.fromkeys(GCS_PERIODS_S, 0.0)
 
     def heartbeat_now(self) -> None:
@@ -244,7 +300,15 @@ class GroundStation:
         for start in range(0, len(msgs), 8):  # a few per datagram
             self.link.send(msgs[start:start + 8], addr)
 
+    def _note(self, text: str, detail: str) -> None:
+        """A fault replaced or ended by another: the bridge's log (with the faults it was
+        about) and the ground stations."""
+        self.event(f"{text} ({detail})")
+        self.statustext(text, mavlink2.MAV_SEVERITY_WARNING)
+
     def _param_set(self, m: Any, addr: Address) -> None:
+        """PARAM_SET through the fault gate: PARAM_VALUE with the value held (the old one if
+        refused, with a STATUSTEXT of why)."""
         if not targets_us(m):
             self.counters.wrong_system += 1
             return
@@ -263,23 +327,33 @@ class GroundStation:
         if not targets_us(m):
             self.counters.wrong_system += 1
             return
-        result = mavlink2.MAV_RESULT_UNSUPPORTED
+        result, error = mavlink2.MAV_RESULT_UNSUPPORTED, f"command {m.command} unsupported"
         if m.command == MAV_CMD_INJECT_FAILURE:
             params = (m.param1, m.param2, m.param3)
             if not all(math.isfinite(v) and v == int(v) for v in params):
-                result = mavlink2.MAV_RESULT_DENIED
+                result, error = mavlink2.MAV_RESULT_DENIED, "params 1-3 must be integers"
                 self.counters.malformed_messages += 1
             else:
-                result = self._inject_failure(*(int(v) for v in params))
+                result, error = self._inject_failure(*(int(v) for v in params))
+        if error is not None:
+            self.event(f"COMMAND_LONG {m.command} refused: {error}")
+            self.statustext(f"cmd {m.command}: {error}"[:50], mavlink2.MAV_SEVERITY_WARNING)
         ack(self.link, m, result, addr)
 
-    def _inject_failure(self, unit: int, ftype: int, instance: int) -> int:
-        if self.params.values["SYS_FAILURE_EN"] != 1.0:
-            self.event("INJECT_FAILURE denied: SYS_FAILURE_EN is 0")
-            return mavlink2.MAV_RESULT_DENIED
-        if unit != FAILURE_UNIT_MOTOR or ftype not in FAILURE_TYPES or not 0 <= instance <= 4:
-            return mavlink2.MAV_RESULT_UNSUPPORTED
-        self.params.inject(ftype, range(1, 5) if instance == 0 else [instance],
-                           self.vehicle.t_s)
+    def _inject_failure(self, unit: int, ftype: int, instance: int) -> tuple[int, str | None]:
+        """MAV_CMD_INJECT_FAILURE through the fault gate: its MAV_RESULT and, unless it was
+        accepted, why not."""
+        if not self.params.enabled:
+            return mavlink2.MAV_RESULT_DENIED, "SYS_FAILURE_EN is 0"
+        if unit != FAILURE_UNIT_MOTOR:
+            return mavlink2.MAV_RESULT_UNSUPPORTED, f"failure unit {unit} unsupported"
+        if ftype not in FAILURE_TYPES:
+            return mavlink2.MAV_RESULT_UNSUPPORTED, f"failure type {ftype} unsupported"
+        if not 0 <= instance <= 4:
+            return mavlink2.MAV_RESULT_DENIED, f"no motor {instance} (1-4, 0 = all)"
+        error = self.params.inject(ftype, range(1, 5) if instance == 0 else [instance],
+                                   self.vehicle.t_s)
+        if error is not None:
+            return mavlink2.MAV_RESULT_FAILED, error
         self.event(f"INJECT_FAILURE motor {instance or 'all'}: {FAILURE_TYPES[ftype]}")
-        return mavlink2.MAV_RESULT_ACCEPTED
+        return mavlink2.MAV_RESULT_ACCEPTED, None

@@ -244,8 +244,8 @@ def test_fault_parameters_and_failure_types_start_and_end_faults():
     assert "rho must be in [0, 1]" in params.set("FLT_M1_RHO", 1.5, 1.0)
     assert vehicle.faults.faults == (Fault("motor3", "loss_of_effectiveness", 1.0, rho=0.6),
                                      Fault("U2", "drift", 1.0, rate=2.0))
-    assert params.set("FLT_M3_RHO", 1.0, 2.0) is None  # the neutral value ends it
-    assert vehicle.faults.faults[0].end_s == 2.0
+    assert params.set("FLT_M3_RHO", 1.0, 2.0) is None  # the neutral value ends it: forgotten
+    assert vehicle.faults.faults == (Fault("U2", "drift", 1.0, rate=2.0),)
     params.inject(5, [1], 3.0)  # SLOW: loss of effectiveness of FLT_INJ_RHO
     params.inject(4, [2, 4], 3.0)  # WRONG: bias of FLT_INJ_BIAS
     params.inject(2, [3], 3.0)  # STUCK at its onset
