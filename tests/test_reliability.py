@@ -192,6 +192,32 @@ def test_a_child_that_dies_stops_the_run_and_its_sibling(tmp_path):
     assert not any(alive(k) for k in kids)
 
 
+def test_a_controller_killed_mid_flight_leaves_a_partial_report(tmp_path):
+    """kill -9 of the controller: the run writes summary.json and timeseries.csv from the
+    logs up to then, marked partial with the reason, and exits non-zero."""
+    run = start_run(tmp_path, "paper-example-2")
+    kids = wait_for_children(run, 2)
+    log = tmp_path / "run" / "controller.csv"
+    for _ in range(600):  # until the controller has logged some ticks (bounded by count)
+        if log.is_file() and log.stat().st_size > 20_000:
+            break
+        time.sleep(0.05)
+    os.kill(kids[1], signal.SIGKILL)  # the controller (started second)
+    _, err = run.communicate(timeout=30)
+    assert run.returncode == 3
+    assert "flight failed: the controller exited with code -9" in err
+    assert "a partial report of its logs is in" in err
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["partial"] is True
+    assert summary["partial_reason"] == "controller killed by SIGKILL"
+    assert summary["passed"] is False
+    assert summary["failures"][0] == "partial flight: controller killed by SIGKILL"
+    rows = (tmp_path / "run" / "timeseries.csv").read_text().splitlines()
+    assert len(rows) > 10  # the header and the ticks both logs hold
+    time.sleep(0.5)
+    assert not any(alive(k) for k in kids)
+
+
 TUMBLE = {"name": "tumble", "duration_s": 4.0,
           "initial": {"position_ned_m": [0.0, 0.0, -20.0]},
           "trajectory": {"kind": "hover", "position_m": [0.0, 0.0, 20.0]},

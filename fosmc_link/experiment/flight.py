@@ -23,8 +23,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
-import signal
 import subprocess
 import sys
 import time
@@ -40,6 +38,13 @@ from fosmc_link.control.registry import (
     controller_settings,
     estimate_description,
 )
+from fosmc_link.experiment.children import (
+    FlightError,
+    check_exits,
+    raise_if_failed,
+    spawn,
+    stop,
+)
 from fosmc_link.experiment.evaluate import evaluate, not_applicable
 from fosmc_link.experiment.log_read import read_series
 from fosmc_link.experiment.out_dir import claimed
@@ -53,17 +58,13 @@ from fosmc_link.experiment.run_folder import (
 )
 from fosmc_link.experiment.spec import Mission, load_mission
 from fosmc_link.protocol.csvfloats import CsvError
-from fosmc_link.protocol.ids import EXIT_INTERRUPTED, EXIT_VEHICLE_LOST
+from fosmc_link.protocol.ids import EXIT_VEHICLE_LOST
 from fosmc_link.protocol.lifetime import ParentPipe
 from fosmc_link.protocol.logs import BRIDGE_SERIES, BRIDGE_TEXT_COLUMNS, SERIES
 
 #: how long a run waits for the bridge to end a flight its controller gave up, before it
 #: stops the bridge itself (the controller's MAV_CMD_DO_FLIGHTTERMINATION may be lost)
 BRIDGE_END_WAIT_S = 2.0
-
-class FlightError(RuntimeError):
-    """A flight that could not be completed; the message says which process and why."""
-
 
 class ReportInterrupted(KeyboardInterrupt):
     """Ctrl-C while the report was written: the flight's logs are in `out_dir`, and
@@ -117,9 +118,33 @@ def merge_logs(controller_csv: Path, bridge_csv: Path, meta: dict[str, Any]) -> 
                         active_faults=bridge.texts[BRIDGE_TEXT_COLUMNS[0]][:n])
 
 
+def partial_flight(out_dir: Path, error: FlightError) -> FlightResult:
+    """The flight a child's death cut short (`error.reason` says how), from whatever logs
+    and summaries its processes left in `out_dir`, its meta marked partial; `error` again
+    when they left no rows to report."""
+    meta: dict[str, Any] = {"transport": "mavlink-udp", "partial": True,
+                            "partial_reason": error.reason}
+    for key, name in (("bridge", "bridge_summary.json"),
+                      ("controller_process", "controller_summary.json")):
+        try:
+            meta[key] = json.loads((out_dir / name).read_text())
+        except (OSError, ValueError):
+            pass  # the process died before it wrote it
+    try:
+        result = merge_logs(out_dir / "controller.csv", out_dir / "bridge.csv", meta)
+    except (FlightError, OSError):
+        raise error from None
+    if not len(result.t_s):
+        raise error
+    return result
+
+
 def write_report(result: FlightResult, mission: Mission, out_dir: Path, *,
                  figures: bool = True) -> MissionResult:
     metrics, failures = evaluate(result, mission)
+    partial = result.meta.get("partial", False)
+    if partial:  # a child died: what the logs hold up to then
+        failures = [f"partial flight: {result.meta['partial_reason']}", *failures]
     kind, preset = mission.label()
     summary = {
         "mission": mission.name, "source": mission.source, "controller": kind,
@@ -129,7 +154,8 @@ def write_report(result: FlightResult, mission: Mission, out_dir: Path, *,
         **log_rate(result.meta, mission.control_hz),  # the rate of the rows behind the metrics
         **metrics,  # "vehicle_lost" and "spin" among them
         "expect": mission.expect.to_dict(), "expect_not_applicable": not_applicable(mission),
-        "passed": not failures, "failures": failures,
+        "passed": not failures, "failures": failures, "partial": partial,
+        **({"partial_reason": result.meta["partial_reason"]} if partial else {}),
         "faults": [dataclasses.asdict(f) for f in mission.faults],
         "disturbance": mission.disturbance.to_dict(),
     }
@@ -165,40 +191,6 @@ def rebuild_report(run_dir: Path | str, *, figures: bool = True) -> MissionResul
 
 
 # -- processes -----------------------------------------------------------------------
-def _spawn(args: list[str], log: Path, parent: ParentPipe,
-           signing_key: bytes | None = None) -> subprocess.Popen:
-    """A child that dies with this process (protocol.lifetime), its output in `log`."""
-    env, fds = parent.child_pass(dict(os.environ, PYTHONUNBUFFERED="1"))
-    if signing_key is not None:  # through the environment, never the command line
-        env["FOSMC_MAVLINK_KEY"] = signing_key.hex()
-    fh = log.open("w")
-    try:
-        return subprocess.Popen(args, stdout=fh, stderr=subprocess.STDOUT, env=env,
-                                pass_fds=fds)
-    finally:
-        fh.close()
-
-
-def _stop(procs: list[subprocess.Popen]) -> None:
-    for p in procs:
-        if p.poll() is None:
-            p.send_signal(signal.SIGTERM)
-    deadline = time.monotonic() + 3.0
-    for p in procs:
-        try:
-            p.wait(max(0.0, deadline - time.monotonic()))
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait()
-
-
-def _tail(path: Path, lines: int = 5) -> str:
-    try:
-        return " | ".join(path.read_text().strip().splitlines()[-lines:])
-    except OSError:
-        return ""
-
-
 def controller_command(mission: Mission, out_dir: Path, ports_file: Path) -> list[str]:
     """The offboard controller's command line for a flight of `mission` in `out_dir`."""
     cmd = [sys.executable, "-m", "fosmc_link.cli", "control", "--config",
@@ -234,17 +226,6 @@ def bridge_command(out_dir: Path, ports_file: Path) -> list[str]:
             "--summary", str(out_dir / "bridge_summary.json"), "--ports-file", str(ports_file)]
 
 
-def _raise_if_failed(bridge: subprocess.Popen, ctl: subprocess.Popen, out_dir: Path) -> None:
-    """A FlightError for a process that ended in error while the flight is running."""
-    for p, name in ((bridge, "bridge"), (ctl, "controller")):
-        code = p.poll()
-        if p is bridge and code == EXIT_VEHICLE_LOST:
-            continue  # told by the controller, which exits 5 in a moment
-        if code not in (None, 0):
-            raise FlightError(f"the {name} exited with code {code}: "
-                              f"{_tail(out_dir / (name + '.log'))}")
-
-
 def _watch(procs: list[subprocess.Popen], out_dir: Path, limit_s: float, duration_s: float,
            progress: Callable[[float], None] | None) -> None:
     """Wait for both processes to end (or the controller to lose the vehicle), within
@@ -259,9 +240,9 @@ def _watch(procs: list[subprocess.Popen], out_dir: Path, limit_s: float, duratio
             try:                            # the bridge, which ends it too
                 bridge.wait(BRIDGE_END_WAIT_S)
             except subprocess.TimeoutExpired:  # the telling was lost: stop it
-                _stop([bridge])
+                stop([bridge])
             return
-        _raise_if_failed(bridge, ctl, out_dir)
+        raise_if_failed(bridge, ctl, out_dir)
         if time.perf_counter() - wall0 > limit_s:
             raise FlightError(f"flight did not finish within {limit_s:g} s of wall time")
         if progress is not None:
@@ -272,23 +253,6 @@ def _watch(procs: list[subprocess.Popen], out_dir: Path, limit_s: float, duratio
                 running[-1].wait(timeout=0.1)
             except subprocess.TimeoutExpired:
                 pass
-
-
-def _check_exits(procs: list[subprocess.Popen], out_dir: Path) -> bool:
-    """Whether the vehicle was lost; FlightError if a process ended otherwise than OK or
-    as a lost vehicle lets it."""
-    lost = procs[1].returncode == EXIT_VEHICLE_LOST
-    # after a lost vehicle, how each may end: the controller with its code, the bridge
-    # told to end the flight, or stopped by _stop if the parent came first
-    ends_when_lost = {"bridge": (EXIT_VEHICLE_LOST, EXIT_INTERRUPTED,
-                                 -signal.SIGTERM),  # _stop's signal in the bridge's exit
-                      "controller": (EXIT_VEHICLE_LOST,)}
-    for name, p in zip(("bridge", "controller"), procs, strict=True):
-        code = p.returncode
-        if code != 0 and not (lost and code in ends_when_lost[name]):
-            raise FlightError(f"the {name} exited with code {code}: "
-                              f"{_tail(out_dir / (name + '.log'))}")
-    return lost
 
 
 def fly_over_mavlink(mission: Mission, out_dir: Path, *, gcs_target: int | None = None,
@@ -302,21 +266,21 @@ def fly_over_mavlink(mission: Mission, out_dir: Path, *, gcs_target: int | None 
     procs: list[subprocess.Popen] = []
     parent = ParentPipe()  # a kill -9 of this process still ends both children
     try:
-        procs.append(_spawn(bridge_command(out_dir, ports_file), out_dir / "bridge.log",
+        procs.append(spawn(bridge_command(out_dir, ports_file), out_dir / "bridge.log",
                             parent, signing_key))
         # at once, not after the bridge has bound: the controller reads the port from the
         # bridge's ports file once its own start-up is done, so the two start-ups overlap
-        procs.append(_spawn(controller_command(mission, out_dir, ports_file),
+        procs.append(spawn(controller_command(mission, out_dir, ports_file),
                             out_dir / "controller.log", parent, signing_key))
         parent.children_started()
         _watch(procs, out_dir, limit, mission.duration_s, progress)
     except BaseException:  # Ctrl-C included: no child outlives the run
-        _stop(procs)
+        stop(procs)
         raise
     finally:
         parent.close()
     wall = time.perf_counter() - wall0
-    lost = _check_exits(procs, out_dir)
+    lost = check_exits(procs, out_dir)
     controller_summary = json.loads((out_dir / "controller_summary.json").read_text())
     meta = {"transport": "mavlink-udp", "wall_time_s": wall,
             "real_time_factor": (controller_summary["t_end_s"] if lost
@@ -382,9 +346,15 @@ def fly_mission(mission: Mission | str | Path, out_dir: Path | str | None = None
         raise ValueError(f"transport must be 'mavlink' or 'in-process', got {transport!r}")
     with claimed(out):  # new or empty, and this flight's alone while it flies
         run = write_start_files(mission, out)
+        died = None  # the FlightError of a child that died: the report is then partial
         if transport == "mavlink":
-            result = fly_over_mavlink(mission, out, gcs_target=gcs_target, progress=progress,
-                                      signing_key=signing_key)
+            try:
+                result = fly_over_mavlink(mission, out, gcs_target=gcs_target,
+                                          progress=progress, signing_key=signing_key)
+            except FlightError as exc:
+                if exc.reason is None:
+                    raise
+                died, result = exc, partial_flight(out, exc)
         else:
             result = fly_in_process(mission, progress)
         kind, preset = mission.label()
@@ -394,6 +364,10 @@ def fly_mission(mission: Mission | str | Path, out_dir: Path | str | None = None
                            true_mass_kg=mission.truth().mass_kg)  # f_1/m + d_z's truth
         save_flight(result, out)  # what the report needs, before the report
         try:
-            return write_report(result, mission, out, figures=figures)
+            report = write_report(result, mission, out, figures=figures)
         except KeyboardInterrupt:
             raise ReportInterrupted(out) from None
+        if died is not None:
+            raise FlightError(f"{died}; a partial report of its logs is in "
+                              f"{out / 'summary.json'}", died.reason)
+        return report
