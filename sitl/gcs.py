@@ -327,7 +327,7 @@ class GroundStation:
         if not targets_us(m):
             self.counters.wrong_system += 1
             return
-        result, error = mavlink2.MAV_RESULT_UNSUPPORTED, f"command {m.command} unsupported"
+        result, error = mavlink2.MAV_RESULT_UNSUPPORTED, None  # another command: said by the ack
         if m.command == MAV_CMD_INJECT_FAILURE:
             params = (m.param1, m.param2, m.param3)
             if not all(math.isfinite(v) and v == int(v) for v in params):
@@ -336,7 +336,7 @@ class GroundStation:
             else:
                 result, error = self._inject_failure(*(int(v) for v in params))
         if error is not None:
-            self.event(f"COMMAND_LONG {m.command} refused: {error}")
+            self.event(f"INJECT_FAILURE refused: {error}")
             self.statustext(f"cmd {m.command}: {error}"[:50], mavlink2.MAV_SEVERITY_WARNING)
         ack(self.link, m, result, addr)
 

@@ -214,6 +214,11 @@ def test_a_controller_killed_mid_flight_leaves_a_partial_report(tmp_path):
     assert summary["failures"][0] == "partial flight: controller killed by SIGKILL"
     rows = (tmp_path / "run" / "timeseries.csv").read_text().splitlines()
     assert len(rows) > 10  # the header and the ticks both logs hold
+    from fosmc_link.experiment.flight import rebuild_report
+
+    written = (tmp_path / "run" / "summary.json").read_text()
+    rebuild_report(tmp_path / "run", figures=False)  # from flight.json: partial again
+    assert (tmp_path / "run" / "summary.json").read_text() == written
     time.sleep(0.5)
     assert not any(alive(k) for k in kids)
 

@@ -338,7 +338,9 @@ def fly_mission(mission: Mission | str | Path, out_dir: Path | str | None = None
                 progress: Callable[[float], None] | None = None,
                 gcs_target: int | None = None,
                 signing_key: bytes | None = None) -> MissionResult:
-    """Fly a mission (object, file or shipped name) and write its report to `out_dir`."""
+    """Fly a mission (object, file or shipped name) and write its report to `out_dir`. When
+    a child dies mid-flight, the report is written from the logs up to then, marked
+    partial (`partial_flight`), and FlightError says where it is."""
     if not isinstance(mission, Mission):
         mission = load_mission(mission)
     out = Path(out_dir) if out_dir is not None else default_out_dir(mission)
