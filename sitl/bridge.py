@@ -47,6 +47,7 @@ from fosmc_link.protocol.mavlink_udp import (
     peak_rss_mib,
     read_signing_key,
 )
+from fosmc_link.protocol.tlog import tlog_clock
 from sitl.bridge_log import BridgeCounters, BridgeLog, say
 from sitl.config import ConfigError, SimConfig
 from sitl.faults import FaultError
@@ -54,6 +55,7 @@ from sitl.gcs import GroundStation, ack, targets_us
 from sitl.hil import ControlSample, HilFrames, control_sample, truth_of
 from sitl.impairment import LinkImpairment
 from sitl.loop import run_lockstep, run_realtime
+from sitl.status import StatusSchedule
 
 GCS_LOOK_S = 0.002  # wall time between looks at the ground-station socket while spinning
 
@@ -73,13 +75,14 @@ class Bridge:
     def __post_init__(self) -> None:
         cfg = self.config
         self.vehicle = cfg.build_vehicle()
-        clock = self._sim_usec
+        self.start_time_unix_us, clock = tlog_clock(cfg.start_time_unix_us, self._sim_usec)
         self.sim = MavlinkEndpoint(cfg.sim_bind, system_id=BRIDGE_SYSTEM_ID,
                                    component_id=BRIDGE_COMPONENT_ID, tlog=self.tlog,
                                    clock_usec=clock, signing_key=self.signing_key)
         self.gcs = MavlinkEndpoint(cfg.gcs_bind, system_id=BRIDGE_SYSTEM_ID,
                                    component_id=BRIDGE_COMPONENT_ID, remote=cfg.gcs_target,
-                                   tlog=self.tlog, clock_usec=clock, signing_key=self.signing_key)
+                                   tlog=self.tlog, clock_usec=clock, signing_key=self.signing_key,
+                                   share_with=self.sim)  # one sequence, one log order
         self.station = GroundStation(self.gcs, self.vehicle, self.counters, self.event,
                                      cfg.gcs_target, cfg.failure_injection_enabled)
         self.log = BridgeLog(self.csv, cfg.log_every_n_ticks)
@@ -99,6 +102,7 @@ class Bridge:
         # the actuator frame reaches the tlog after the state datagram it is answered with
         self.sim.defer_received_log = True
         self.hil = HilFrames(self.sim.packer, cfg.px4_sensors)
+        self.status = StatusSchedule(self.sim)
 
     def _sim_usec(self) -> int:
         return round(self.vehicle.t_s * 1e6)
@@ -127,6 +131,7 @@ class Bridge:
         """The second datagram: sent while the controller already works on the first."""
         if self.controller_addr is not None:
             self._send_to_controller(self.hil.ground_truth_frames(v))
+            self.status.send_due(v, self.command_now()[1], self._send_to_controller)
 
     def _send_to_controller(self, msgs: list[bytes]) -> None:
         if self.impairment is not None:
@@ -291,6 +296,7 @@ class Bridge:
         return {
             "end": self.end,  # complete, terminated, interrupted (None: never flew)
             "t_end_s": self.vehicle.t_s,
+            "start_time_unix_us": self.start_time_unix_us,  # the tlog's stamps: this + t
             "ticks_logged": self.log.rows,
             "bridge": self.counters.as_dict(),
             "sim_link": self.sim.counters.as_dict(),

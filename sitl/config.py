@@ -123,6 +123,9 @@ class SimConfig:
     spin_wait_s: float = 0.002
     #: bridge.csv and the sim link's tlog keep tick k when k % this == 0 (the mission's [log])
     log_every_n_ticks: int = 1
+    #: the flight's start on the wall clock, µs since 1970: the tlog stamps each record with
+    #: it plus the sim time (None: the bridge's own start; the run passes its run.json's)
+    start_time_unix_us: int | None = None
     #: Table 1 with `vehicle`'s overrides, as from_dict resolved it (None: read when asked)
     params: AircraftParams | None = field(default=None, compare=False, repr=False)
 
@@ -202,6 +205,8 @@ class SimConfig:
             link=_link(d, where),
             spin_wait_s=_num(d, "spin_wait_s", where, 0.002, low=0.0),
             log_every_n_ticks=_num(d, "log_every_n_ticks", where, 1, low=1, integer=True),
+            start_time_unix_us=None if d.get("start_time_unix_us") is None else _num(
+                d, "start_time_unix_us", where, low=0, integer=True),
             params=params,
         )
         cfg = _on_the_ground(cfg, ini, params, where)

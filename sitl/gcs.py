@@ -24,6 +24,7 @@ from fosmc_link.protocol.mavlink_udp import MavlinkEndpoint
 from sitl.bridge_log import BridgeCounters, say
 from sitl.faults import FAULT_KIND_TABLE, Fault, FaultError
 from sitl.state import plant_state_from_values
+from sitl.status import centidegrees, heartbeat
 from sitl.vehicle import SimulatedVehicle
 
 Address = tuple[str, int]
@@ -177,12 +178,7 @@ class GroundStation:
         mav = self.link.mav
         t_ms = round(t * 1000)
         if k == "HEARTBEAT":
-            base = mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (
-                mavlink2.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
-            return mav.heartbeat_encode(mavlink2.MAV_TYPE_QUADROTOR,
-                                        mavlink2.MAV_AUTOPILOT_GENERIC, base, 0,
-                                        mavlink2.MAV_STATE_ACTIVE if armed
-                                        else mavlink2.MAV_STATE_STANDBY)
+            return heartbeat(mav, armed)
         if k == "SYS_STATUS":
             sensors = 0x20 | 0x8 | 0x1  # gps, absolute pressure, 3d gyro
             return mav.sys_status_encode(sensors, sensors, sensors, 0, 12000, -1, -1,
@@ -192,7 +188,7 @@ class GroundStation:
         if k == "LOCAL_POSITION_NED":
             return mav.local_position_ned_encode(t_ms, *s.position_ned_m, *s.velocity_ned_m_s)
         if k == "GLOBAL_POSITION_INT":
-            hdg = round((math.degrees(s.euler_frd_rad[2]) % 360) * 100)
+            hdg = centidegrees(math.degrees(s.euler_frd_rad[2]))  # 0..35999
             return mav.global_position_int_encode(
                 t_ms, round(s.latitude_deg * 1e7), round(s.longitude_deg * 1e7),
                 round(s.altitude_m * 1000), round(-s.position_ned_m[2] * 1000),

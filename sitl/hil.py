@@ -22,6 +22,7 @@ from typing import Any, NamedTuple
 from pymavlink.dialects.v20 import common as mavlink2
 
 from sitl.state import STATE_VALUES
+from sitl.status import ground_track
 
 ARMED = mavlink2.MAV_MODE_FLAG_SAFETY_ARMED  # 128
 # where the fields the bridge reads sit in JsbsimQuad.state_values' floats
@@ -140,9 +141,7 @@ class HilFrames:
     def _hil_gps(self, v: tuple[float, ...], time_usec: int, lat: int, lon: int,
                  alt_mm: int) -> bytes:
         vel = v[_VELOCITY]
-        ground = math.hypot(vel[0], vel[1])
-        cog = round((math.degrees(math.atan2(vel[1], vel[0])) % 360) * 100) \
-            if ground > 0.1 else 65535
+        ground_cm_s, cog = ground_track(vel[0], vel[1])
         vn, ve, vd = (max(-32767, min(32767, round(c * 100))) for c in vel)
         return self._packers["gps"].frame(time_usec, 3, lat, lon, alt_mm, 50, 80,
-                                          min(65534, round(ground * 100)), vn, ve, vd, cog, 12)
+                                          ground_cm_s, vn, ve, vd, cog, 12)

@@ -10,7 +10,10 @@ nothing of control laws or of JSBSim.
 - The lockstep messages are packed and parsed by `fosmc_link.protocol.wire` (struct speed, the
   same bytes as pymavlink); any other datagram goes through pymavlink's parser.
 - Everything sent and received can go to a .tlog: per message an 8-byte
-  big-endian timestamp in microseconds, then the raw frame (mavutil reads it).
+  big-endian timestamp in microseconds since 1970, then the raw frame (mavutil reads
+  it); `clock_usec` gives the stamps, the caller's wall-clock start plus its sim time.
+  Two endpoints of one (system, component), such as the bridge's two sockets, share one
+  sequence counter and one log order (`share_with`), as pymavlink's tools expect.
 - Signing: with a 32-byte key, outgoing frames are signed, and every incoming
   frame is checked here, before pymavlink sees it: unsigned, wrongly signed and
   replayed frames are dropped and counted. pymavlink records a stream's
@@ -104,11 +107,18 @@ class MavlinkEndpoint:
         clock_usec: Callable[[], int] | None = None,
         signing_key: bytes | None = None,
         link_id: int = 0,
+        share_with: MavlinkEndpoint | None = None,
     ) -> None:
         self.sock = open_udp(bind)
         self.address: Address = self.sock.getsockname()
         self.remote = remote
-        self.mav = mavlink2.MAVLink(None, system_id, component_id)
+        if share_with is not None and (share_with.mav.srcSystem, share_with.mav.srcComponent) \
+                != (system_id, component_id):
+            raise LinkError("an endpoint shares its sequence only with the same system and "
+                            "component")
+        #: share_with's: one sequence counter for the (system, component) on both sockets
+        self.mav = share_with.mav if share_with is not None else \
+            mavlink2.MAVLink(None, system_id, component_id)
         self.mav.robust_parsing = True
         self.counters = LinkCounters()
         self.tlog = tlog
@@ -117,7 +127,8 @@ class MavlinkEndpoint:
         #: hold the tlog records of received frames until this endpoint next sends (written
         #: then, after the sendto): the bridge answers a lockstep reply before logging it
         self.defer_received_log = False
-        self._held_log: list[bytes] = []
+        #: share_with's too: whichever endpoint writes next writes them first (stamp order)
+        self._held_log: list[bytes] = [] if share_with is None else share_with._held_log
         #: False: the tlog leaves out what is sent and received meanwhile (a flight's thinned
         #: logs keep some ticks' traffic only; experiment/spec_log.py)
         self.log_traffic = True
@@ -186,6 +197,8 @@ class MavlinkEndpoint:
         if self.defer_received_log:
             self._held_log.append(record)
         else:
+            if self._held_log:
+                self.flush_log()
             self.tlog.write(record)  # type: ignore[union-attr]
 
     # -- receiving ----------------------------------------------------------------

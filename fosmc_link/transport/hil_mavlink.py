@@ -26,6 +26,7 @@ from fosmc_link.protocol.ids import (
 from fosmc_link.protocol.loss import envelope_loss
 from fosmc_link.protocol.mavlink_udp import Address, LinkError, MavlinkEndpoint
 from fosmc_link.protocol.state import StateSample
+from fosmc_link.protocol.tlog import tlog_clock
 from fosmc_link.transport.base import LinkLost, VehicleLost
 
 ARMED = mavlink2.MAV_MODE_FLAG_SAFETY_ARMED
@@ -48,11 +49,14 @@ class HilMavlinkLink:
     def __init__(self, bridge: Address, bind: Address = ("127.0.0.1", 0), *,
                  signing_key: bytes | None = None, tlog=None,
                  max_gap_usec: int = 1_000_000, spin_wait_s: float = 0.0,
-                 envelope_timeout_s: float = ENVELOPE_TIMEOUT_S) -> None:
+                 envelope_timeout_s: float = ENVELOPE_TIMEOUT_S,
+                 tlog_start_unix_us: int | None = None) -> None:
+        # the tlog's stamps: the start on the wall clock (now when None) plus the sim time
+        # of the last believed state (fosmc_link.protocol.tlog)
+        self.tlog_start_unix_us, clock = tlog_clock(tlog_start_unix_us, lambda: self._last_usec)
         self.endpoint = MavlinkEndpoint(bind, system_id=CONTROLLER_SYSTEM_ID,
                                         component_id=CONTROLLER_COMPONENT_ID, remote=bridge,
-                                        signing_key=signing_key, tlog=tlog,
-                                        clock_usec=lambda: self._last_usec)
+                                        signing_key=signing_key, tlog=tlog, clock_usec=clock)
         self.bridge = bridge
         self.endpoint.spin_s = spin_wait_s
         self.finished = False
