@@ -47,6 +47,7 @@ from fosmc_link.protocol.lifetime import watch_parent
 from fosmc_link.protocol.logs import CONTROLLER_COLUMNS, column_names
 from fosmc_link.protocol.loss import LossMonitor, loss_line, loss_record, monitor_from_config
 from fosmc_link.protocol.mavlink_udp import LinkError, peak_rss_mib, read_signing_key
+from fosmc_link.protocol.signing_state import refusal_line
 from fosmc_link.protocol.state import float32_command
 from fosmc_link.transport.base import LinkLost, VehicleLink, VehicleLost
 from fosmc_link.transport.hil_mavlink import HilMavlinkLink
@@ -367,6 +368,12 @@ def control_main(args: argparse.Namespace) -> int:
         _say(f"error: {exc}")
         return EXIT_CONFIG
     code = off.run()
+    if refusal_line(link.endpoint.counters):
+        _say(refusal_line(link.endpoint.counters))
+    elif key is not None and code == EXIT_LINK_LOST and \
+            not link.endpoint.counters.datagrams_received:
+        _say("signed link, and nothing came back: a bridge with another key (or none) refuses "
+             "every frame sent to it (its log counts them as bad signatures or unsigned)")
     summary = off.stats.summary()
     summary["controller"] = controller.name
     summary["link"] = link.counters()

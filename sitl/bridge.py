@@ -47,6 +47,7 @@ from fosmc_link.protocol.mavlink_udp import (
     peak_rss_mib,
     read_signing_key,
 )
+from fosmc_link.protocol.signing_state import refusal_line
 from sitl.bridge_log import BridgeCounters, BridgeLog, say
 from sitl.config import ConfigError, SimConfig
 from sitl.faults import FaultError
@@ -331,6 +332,14 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _say_refusals(bridge: Bridge) -> None:
+    """The frames signing refused on each socket, by reason: a key mismatch is said to be
+    one, not only "no controller"."""
+    for name, ep in (("controller link", bridge.sim), ("ground-station link", bridge.gcs)):
+        if refusal_line(ep.counters):
+            say(f"{name}: {refusal_line(ep.counters)}")
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
@@ -379,6 +388,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         code = bridge.run()
     finally:
+        _say_refusals(bridge)
         if args.summary:
             args.summary.write_text(json.dumps(bridge.summary(), indent=2))
         bridge.close()

@@ -1,8 +1,13 @@
-"""MAVLink 2 signing: only correctly signed traffic from the expected system counts."""
+"""MAVLink 2 signing: only correctly signed traffic from the expected system counts, and a
+frame is taken once: never again, on any socket of the process, nor by a later process."""
 
 import hashlib
 import json
+import logging
+import os
+import socket
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,6 +19,35 @@ from fosmc_link.experiment.spec import prepare_mission
 from fosmc_link.protocol.mavlink_udp import LinkError, MavlinkEndpoint, read_signing_key
 
 KEY = hashlib.sha256(b"fosmc-link test key").digest()
+OTHER_KEY = hashlib.sha256(b"another key").digest()
+MAVLINK_EPOCH_UNIX_S = 1_420_070_400
+
+
+@pytest.fixture(autouse=True)
+def signing_state_dir(tmp_path, monkeypatch):
+    """Each test keeps its replay state in its own folder (the processes it starts too)."""
+    folder = tmp_path / "signing-state"
+    monkeypatch.setenv("FOSMC_SIGNING_STATE_DIR", str(folder))
+    return folder
+
+
+def ticks_ago(seconds: float) -> int:
+    """A signing timestamp (10 us units since 2015-01-01 UTC) `seconds` before now."""
+    return int((time.time() - seconds - MAVLINK_EPOCH_UNIX_S) * 100_000)
+
+
+def signed_heartbeats(key: bytes, first_timestamp: int, count: int, *, system_id: int = 1,
+                      component_id: int = 191, link_id: int = 0) -> list[bytes]:
+    """`count` HEARTBEAT frames signed with `key`, timestamps from `first_timestamp` on, as a
+    sender whose clock says so (plain pymavlink, not an endpoint, which starts at now)."""
+    mav = mavlink2.MAVLink(None, system_id, component_id)
+    mav.signing.secret_key, mav.signing.link_id = key, link_id
+    mav.signing.sign_outgoing, mav.signing.timestamp = True, first_timestamp
+    return [mav.heartbeat_encode(18, 8, 0, 0, 4).pack(mav) for _ in range(count)]
+
+
+def receiver(**kw) -> MavlinkEndpoint:
+    return MavlinkEndpoint(("127.0.0.1", 0), system_id=1, component_id=1, signing_key=KEY, **kw)
 
 
 def forged_frame(sender: MavlinkEndpoint, msg, timestamp: int) -> bytes:
@@ -123,3 +157,188 @@ def test_signed_flight_survives_forgeries_and_rejects_the_unsigned(tmp_path):
     summary = json.loads((tmp_path / "unsigned" / "bridge.json").read_text())
     assert summary["sim_link"]["bad_signature"] >= 2
     assert summary["ticks_logged"] == 0
+
+
+def test_a_new_streams_first_timestamp_over_a_minute_old_is_refused():
+    ep = receiver()
+    old = signed_heartbeats(KEY, ticks_ago(120.0), 3, component_id=191)
+    recent = signed_heartbeats(KEY, ticks_ago(30.0), 3, component_id=192)
+    assert [ep.parse(f) for f in old] == [[], [], []]  # each is a new stream's first
+    assert [len(ep.parse(f)) for f in recent] == [1, 1, 1]  # within the minute: taken
+    c = ep.counters
+    assert (c.signature_stale, c.bad_signature, c.messages_received) == (3, 3, 3)
+    ep.close()
+
+
+def test_the_replay_state_is_the_processs_not_the_sockets():
+    first, second = receiver(), receiver()  # two sockets of one process, one key
+    frames = signed_heartbeats(KEY, ticks_ago(1.0), 5)
+    assert [len(first.parse(f)) for f in frames[:3]] == [1, 1, 1]
+    # what one socket took is a replay on the other, and older frames are too
+    assert [second.parse(f) for f in frames[:3]] == [[], [], []]
+    assert second.counters.signature_replayed == 3
+    assert [len(second.parse(f)) for f in frames[3:]] == [1, 1]  # later ones are new
+    assert first.parse(frames[4]) == []
+    for ep in (first, second):
+        ep.close()
+
+
+def test_a_later_process_never_accepts_an_older_timestamp(signing_state_dir):
+    from fosmc_link.protocol.signing_state import SigningState
+
+    frames = signed_heartbeats(KEY, ticks_ago(1.0), 20)
+    ep = receiver()
+    assert sum(len(ep.parse(f)) for f in frames[:10]) == 10
+    ep.close()  # writes the state file
+    files = sorted(p.name for p in signing_state_dir.iterdir())
+    state_file = signing_state_dir / next(n for n in files if n.endswith(".json"))
+    text = state_file.read_bytes()
+    assert KEY.hex().encode() not in text and KEY not in text and KEY.hex()[:16] not in files[0]
+    assert os.stat(state_file).st_mode & 0o077 == 0  # the owner's alone
+    # a new process: its state is read from the file, not shared in memory
+    later = receiver(signing=SigningState(KEY, signing_state_dir))
+    assert [later.parse(f) for f in frames[:10]] == [[]] * 10
+    assert later.counters.signature_replayed == 10
+    assert sum(len(later.parse(f)) for f in frames[10:]) == 10
+    later.close()
+
+
+def test_an_endpoint_sends_past_every_timestamp_its_key_has_seen(signing_state_dir):
+    from fosmc_link.protocol.signing_state import SigningState
+
+    # a stream whose sender ran ahead of the wall clock (over 100,000 frames a second)
+    ahead = ticks_ago(-3600.0)
+    ep = receiver()
+    assert len(ep.parse(signed_heartbeats(KEY, ahead, 1)[0])) == 1
+    ep.close()
+    sender = MavlinkEndpoint(("127.0.0.1", 0), system_id=1, component_id=191,
+                             signing_key=KEY, signing=SigningState(KEY, signing_state_dir))
+    assert sender.mav.signing.timestamp > ahead
+    sender.close()
+    assert SigningState(KEY, signing_state_dir).sent[(1, 191, 0)] > ahead
+
+
+def test_empty_key_variable_is_an_error_not_an_unsigned_link(monkeypatch):
+    monkeypatch.setenv("FOSMC_MAVLINK_KEY", "")
+    with pytest.raises(LinkError, match=r"\$FOSMC_MAVLINK_KEY is set but empty"):
+        read_signing_key(None)
+    monkeypatch.setenv("FOSMC_MAVLINK_KEY", "  \n")
+    with pytest.raises(LinkError, match="set but empty"):
+        read_signing_key(None)
+
+
+def test_both_processes_exit_2_on_an_empty_key_variable(tmp_path, monkeypatch, capsys):
+    from fosmc_link.cli import main as cli_main
+    from sitl.bridge import main as bridge_main
+
+    monkeypatch.setenv("FOSMC_MAVLINK_KEY", "")
+    config = tmp_path / "sim.json"  # were the key ignored: no controller, exit 3 in 0.3 s
+    config.write_text(json.dumps({"sim_bind": ["127.0.0.1", 0], "gcs_bind": ["127.0.0.1", 0],
+                                  "peer_timeout_s": 0.3}))
+    assert bridge_main(["--config", str(config)]) == 2
+    assert cli_main(["control", "--bridge", "127.0.0.1:9", "--peer-timeout", "0.3"]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert [("set but empty" in line) for line in lines] == [True, True]
+
+
+def test_a_key_mismatch_counts_as_bad_signatures():
+    from fosmc_link.protocol.signing_state import refusal_line
+
+    ep = receiver()
+    for f in signed_heartbeats(OTHER_KEY, ticks_ago(0.5), 4):
+        assert ep.parse(f) == []
+    c = ep.counters
+    assert (c.bad_signature, c.signature_mismatch, c.signature_replayed) == (4, 4, 0)
+    assert refusal_line(c) == "signing refused 4 frames: 4 bad signature (another key?)"
+    ep.close()
+
+
+@pytest.mark.parametrize("mode", [0o644, 0o660, 0o600, 0o400])
+def test_a_key_file_others_can_read_or_write_gets_a_warning(tmp_path, caplog, mode):
+    path = tmp_path / "key"
+    path.write_text(KEY.hex() + "\n")
+    path.chmod(mode)
+    with caplog.at_level(logging.WARNING):
+        assert read_signing_key(str(path)) == KEY
+    warnings = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING]
+    if mode & 0o066:
+        assert len(warnings) == 1 and str(path) in warnings[0] and "chmod 600" in warnings[0]
+        assert f"{mode:04o}" in warnings[0]
+    else:
+        assert warnings == []
+
+
+def captured_frames(tlog: Path, system_id: int, component_id: int) -> list[bytes]:
+    """The signed MAVLink 2 frames of (system_id, component_id) in a tlog (8-byte time, frame)."""
+    data, frames, i = tlog.read_bytes(), [], 0
+    while i + 8 + 12 <= len(data):
+        i += 8
+        assert data[i] == 0xFD, f"not a MAVLink 2 frame at byte {i}"
+        total = 12 + data[i + 1] + (13 if data[i + 2] & 0x01 else 0)
+        frame = data[i:i + total]
+        if frame[2] & 0x01 and (frame[5], frame[6]) == (system_id, component_id):
+            frames.append(frame)
+        i += total
+    return frames
+
+
+@pytest.mark.slow
+def test_a_replay_of_an_earlier_signed_flight_changes_nothing_in_a_new_bridge(tmp_path):
+    from fosmc_link.experiment.flight import fly_mission
+
+    mission = prepare_mission("paper-example-2", duration_s=6.0)
+    fly_mission(mission, tmp_path / "first", figures=False, signing_key=KEY)
+    frames = captured_frames(tmp_path / "first" / "flight.tlog", 1, 191)
+    actuators = [f for f in frames if f[7] == 93]  # HIL_ACTUATOR_CONTROLS
+    heartbeats = [f for f in frames if f[7] == 0]
+    assert len(actuators) >= 1500 and heartbeats
+    sim = mission.sim_config(sim_port=0, gcs_port=0, gcs_target=None)
+    for k in ("sim_bind", "gcs_bind", "gcs_target"):
+        sim.pop(k)
+    sim["peer_timeout_s"] = 3.0
+    (tmp_path / "second").mkdir()
+    procs = Processes(tmp_path / "second", sim, None, key=KEY)
+    try:
+        sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        for f in frames:  # the controller's whole side of the first flight, in order
+            sender.sendto(f, ("127.0.0.1", procs.sim_port))
+        stations = []
+        for f in heartbeats:  # each from its own socket: would-be ground stations
+            stations.append(socket.socket(socket.AF_INET, socket.SOCK_DGRAM))
+            stations[-1].sendto(f, ("127.0.0.1", procs.gcs_port))
+        assert procs.bridge.wait(30) == 3  # no controller came
+    finally:
+        procs.close()
+        for s in (sender, *stations):
+            s.close()
+    summary = json.loads((tmp_path / "second" / "bridge.json").read_text())
+    sim_link, gcs_link = summary["sim_link"], summary["gcs_link"]
+    assert (sim_link["messages_received"], gcs_link["messages_received"]) == (0, 0)
+    assert sim_link["signature_replayed"] == len(frames)
+    assert gcs_link["signature_replayed"] == len(heartbeats)
+    assert summary["ticks_logged"] == 0 and summary["bridge"]["actuator_messages"] == 0
+    log = (tmp_path / "second" / "bridge.log").read_text()
+    assert f"controller link: signing refused {len(frames)} frames: {len(frames)} replayed" in log
+
+
+@pytest.mark.slow
+def test_a_key_mismatch_is_reported_as_bad_signatures_by_the_bridge(tmp_path):
+    mission = prepare_mission("paper-example-2", duration_s=2.0)
+    sim = mission.sim_config(sim_port=0, gcs_port=0, gcs_target=None)
+    for k in ("sim_bind", "gcs_bind", "gcs_target"):
+        sim.pop(k)
+    sim["peer_timeout_s"] = 2.0
+    procs = Processes(tmp_path, sim, mission.controller_config(), key=KEY,
+                      controller_key=OTHER_KEY, peer_timeout_s=2.0)
+    try:
+        assert procs.controller.wait(30) == 3 and procs.bridge.wait(30) == 3
+    finally:
+        procs.close()
+    link = json.loads((tmp_path / "bridge.json").read_text())["sim_link"]
+    assert link["signature_mismatch"] >= 2 and link["signature_mismatch"] == link["bad_signature"]
+    assert link["messages_received"] == 0
+    bridge_log = (tmp_path / "bridge.log").read_text()
+    n = link["signature_mismatch"]
+    assert f"controller link: signing refused {n} frames: {n} bad signature (another key?)" \
+        in bridge_log
+    assert "another key" in (tmp_path / "controller.log").read_text()

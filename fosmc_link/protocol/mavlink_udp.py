@@ -12,20 +12,23 @@ nothing of control laws or of JSBSim.
 - Everything sent and received can go to a .tlog: per message an 8-byte
   big-endian timestamp in microseconds, then the raw frame (mavutil reads it).
 - Signing: with a 32-byte key, outgoing frames are signed, and every incoming
-  frame is checked here, before pymavlink sees it: unsigned, wrongly signed and
-  replayed frames are dropped and counted. pymavlink records a stream's
-  timestamp before it checks the signature, so a forged frame with a later
-  timestamp would lock the real sender out (docs/mavlink.md); checking first prevents it.
+  frame is checked before pymavlink sees it (`fosmc_link.protocol.signing_state`: the
+  replay state every endpoint of the process with that key shares, kept on disk):
+  unsigned, wrongly signed, replayed and stale frames are dropped and counted by reason.
+  pymavlink records a stream's timestamp before it checks the signature, so a forged
+  frame with a later timestamp would lock the real sender out (docs/mavlink.md);
+  checking first prevents it.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import errno
-import hashlib
+import logging
 import os
 import select
 import socket
+import stat
 import struct
 import time
 from collections.abc import Callable, Iterable
@@ -35,6 +38,8 @@ from typing import BinaryIO
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from fosmc_link.protocol import signing_state
+from fosmc_link.protocol.signing_state import SigningCounts, SigningState
 from fosmc_link.protocol.wire import Packer, decode_datagram
 
 Address = tuple[str, int]
@@ -47,13 +52,15 @@ class LinkError(RuntimeError):
 
 
 @dataclass
-class LinkCounters:
+class LinkCounters(SigningCounts):
+    """A socket's traffic; on a signed link also the frames refused, by reason
+    (SigningCounts: bad_signature is their sum)."""
+
     datagrams_received: int = 0
     datagrams_sent: int = 0
     messages_received: int = 0
     messages_sent: int = 0
     bad_data: int = 0  # frames that failed the CRC, length or framing checks
-    bad_signature: int = 0  # signed link: unsigned or wrongly signed frames
 
     def as_dict(self) -> dict[str, int]:
         return dataclasses.asdict(self)
@@ -104,6 +111,7 @@ class MavlinkEndpoint:
         clock_usec: Callable[[], int] | None = None,
         signing_key: bytes | None = None,
         link_id: int = 0,
+        signing: SigningState | None = None,
     ) -> None:
         self.sock = open_udp(bind)
         self.address: Address = self.sock.getsockname()
@@ -127,14 +135,19 @@ class MavlinkEndpoint:
             self.mav.signing.secret_key = signing_key
             self.mav.signing.link_id = link_id
             self.mav.signing.sign_outgoing = True
-            # the timestamp must move forward; start from the MAVLink epoch (2015-01-01)
-            self.mav.signing.timestamp = int((time.time() - 1420070400) * 1e5)
             self.mav.signing.allow_unsigned_callback = None
+        #: the replay state (None: unsigned); by default the one of this process and key
+        try:
+            self.signing = None if signing_key is None else \
+                signing or signing_state.shared(signing_key)
+        except signing_state.SigningStateError as exc:
+            self.sock.close()
+            raise LinkError(str(exc)) from None
+        if self.signing is not None:  # the timestamp starts past all this key has seen
+            self.signing.attach((system_id, component_id, link_id), self.mav.signing)
         self.signed = signing_key is not None
         self.spin_s = 0.0  # poll this long before blocking in receive (see receive)
         self._polling_pays = True  # the last wait was shorter than spin_s (see receive)
-        self._key = signing_key
-        self._stream_ts: dict[tuple[int, int, int], int] = {}
         self._packers: dict[type, Packer] = {}
         self._buffer = bytearray(MAX_DATAGRAM)
         self._view = memoryview(self._buffer)
@@ -258,41 +271,11 @@ class MavlinkEndpoint:
                             f"{exc.strerror}") from None
         return self.parse(self._view[:n].tobytes()), addr
 
-    def _verified(self, data: bytes) -> bytes:
-        """The frames of `data` that carry a valid signature and a fresh timestamp."""
-        out = bytearray()
-        i, n = 0, len(data)
-        key = self._key
-        assert key is not None
-        while i < n:
-            if data[i] != 0xFD or i + 12 > n:  # not a MAVLink 2 frame: nothing here is signed
-                self.counters.bad_signature += 1
-                break
-            total = 12 + data[i + 1] + (13 if data[i + 2] & 0x01 else 0)
-            frame = data[i:i + total]
-            i += total
-            if len(frame) < total:
-                self.counters.bad_data += 1
-                break
-            if not frame[2] & 0x01:
-                self.counters.bad_signature += 1
-                continue
-            if hashlib.sha256(key + frame[:-6]).digest()[:6] != frame[-6:]:
-                self.counters.bad_signature += 1
-                continue
-            stream = (frame[-13], frame[5], frame[6])
-            ts = int.from_bytes(frame[-12:-6], "little")
-            if ts <= self._stream_ts.get(stream, -1):
-                self.counters.bad_signature += 1  # a replay
-                continue
-            self._stream_ts[stream] = ts
-            out += frame
-        return bytes(out)
-
     def parse(self, data: bytes) -> list[mavlink2.MAVLink_message]:
         self.counters.datagrams_received += 1
-        if self.signed:
-            data = self._verified(data)
+        if self.signing is not None:
+            data, truncated = self.signing.verify(data, self.counters)
+            self.counters.bad_data += truncated
             if not data:
                 return []
         fast = decode_datagram(data)
@@ -318,6 +301,7 @@ class MavlinkEndpoint:
             if isinstance(m, mavlink2.MAVLink_bad_data):
                 if "signature" in str(getattr(m, "reason", "")).lower():
                     self.counters.bad_signature += 1
+                    self.counters.signature_mismatch += 1
                 else:
                     self.counters.bad_data += 1
                 continue
@@ -334,6 +318,8 @@ class MavlinkEndpoint:
     def close(self) -> None:
         self.flush_log()
         self.sock.close()
+        if self.signing is not None:  # keeps its timestamps on disk
+            self.signing.detach(self.mav.signing)
 
 
 def peak_rss_mib() -> float | None:
@@ -349,22 +335,41 @@ def peak_rss_mib() -> float | None:
 
 
 def read_signing_key(path: str | None, env: str = "FOSMC_MAVLINK_KEY") -> bytes | None:
-    """A 32-byte key from a file (hex or raw) or from the environment, never the command line."""
-    text: str | bytes | None = None
+    """A 32-byte key from the file `path` (hex or raw), else from `$env`, never the command
+    line; None when neither is given. LinkError for a variable that is set but empty (not a
+    way to fly unsigned) and for a key that is not 32 bytes or 64 hex digits; a key file
+    that others may read or write gets a warning (logging, on stderr), as ssh gives."""
     if path:
+        where = f"signing key file {path}"
+        _warn_if_open(Path(path))
         raw = Path(path).read_bytes()
         text = raw.strip() if len(raw.strip()) == 64 else raw
-    elif os.environ.get(env):
-        text = os.environ[env].strip()
-    if text is None:
-        return None
-    if isinstance(text, str):
-        text = text.encode()
+    else:
+        value = os.environ.get(env)
+        if value is None:
+            return None
+        where = f"${env}"
+        if not value.strip():
+            raise LinkError(f"${env} is set but empty: unset it to fly unsigned, or set it "
+                            "to the key's 64 hex digits")
+        text = value.strip().encode()
     if len(text) == 64:
         try:
             return bytes.fromhex(text.decode())
         except ValueError:
             pass
     if len(text) != 32:
-        raise LinkError("a MAVLink signing key must be 32 bytes or 64 hex digits")
+        raise LinkError(f"{where}: a MAVLink signing key must be 32 bytes or 64 hex digits")
     return bytes(text)
+
+
+def _warn_if_open(path: Path) -> None:
+    """Warn when others than the owner may read or write the key file `path`."""
+    try:
+        mode = stat.S_IMODE(path.stat().st_mode)
+    except OSError:
+        return  # reading it says why
+    if mode & 0o066:
+        logging.getLogger(__name__).warning(
+            "warning: signing key file %s can be read or written by others (mode %04o): "
+            "whoever reads it can sign frames; chmod 600 %s", path, mode, path)
