@@ -6,6 +6,8 @@ import json
 import logging
 import os
 import socket
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -36,14 +38,38 @@ def ticks_ago(seconds: float) -> int:
     return int((time.time() - seconds - MAVLINK_EPOCH_UNIX_S) * 100_000)
 
 
-def signed_heartbeats(key: bytes, first_timestamp: int, count: int, *, system_id: int = 1,
-                      component_id: int = 191, link_id: int = 0) -> list[bytes]:
-    """`count` HEARTBEAT frames signed with `key`, timestamps from `first_timestamp` on, as a
-    sender whose clock says so (plain pymavlink, not an endpoint, which starts at now)."""
+def signed_frames(key: bytes, first_timestamp: int, count: int, *, kind: str = "actuators",
+                  system_id: int = 1, component_id: int = 191) -> list[bytes]:
+    """`count` frames signed with `key`, timestamps from `first_timestamp` on, as a sender
+    whose clock says so (plain pymavlink, not an endpoint, which starts at now): the
+    controller's HIL_ACTUATOR_CONTROLS (the hot path, parsed by protocol.wire) or HEARTBEATs
+    (parsed by pymavlink, which keeps a replay state of its own per socket)."""
     mav = mavlink2.MAVLink(None, system_id, component_id)
-    mav.signing.secret_key, mav.signing.link_id = key, link_id
-    mav.signing.sign_outgoing, mav.signing.timestamp = True, first_timestamp
-    return [mav.heartbeat_encode(18, 8, 0, 0, 4).pack(mav) for _ in range(count)]
+    mav.signing.secret_key, mav.signing.sign_outgoing = key, True
+    mav.signing.timestamp = first_timestamp
+    if kind == "heartbeats":
+        return [mav.heartbeat_encode(18, 8, 0, 0, 4).pack(mav) for _ in range(count)]
+    return [mav.hil_actuator_controls_encode(4000 * k, [0.5] * 16, 128, 1).pack(mav)
+            for k in range(count)]
+
+
+NEW_PROCESS = """
+import sys
+from fosmc_link.protocol.mavlink_udp import MavlinkEndpoint
+ep = MavlinkEndpoint(("127.0.0.1", 0), system_id=1, component_id=1,
+                     signing_key=bytes.fromhex(sys.argv[1]))
+print(sum(len(ep.parse(bytes.fromhex(line))) for line in sys.stdin.read().split()))
+ep.close()
+"""
+
+
+def accepted_by_a_new_process(frames: list[bytes]) -> int:
+    """How many of `frames` a new process's endpoint with KEY takes (its replay state from
+    $FOSMC_SIGNING_STATE_DIR, as the fixture sets it)."""
+    out = subprocess.run([sys.executable, "-c", NEW_PROCESS, KEY.hex()], check=True,
+                         input="\n".join(f.hex() for f in frames), capture_output=True,
+                         text=True, timeout=60)
+    return int(out.stdout)
 
 
 def receiver(**kw) -> MavlinkEndpoint:
@@ -161,8 +187,8 @@ def test_signed_flight_survives_forgeries_and_rejects_the_unsigned(tmp_path):
 
 def test_a_new_streams_first_timestamp_over_a_minute_old_is_refused():
     ep = receiver()
-    old = signed_heartbeats(KEY, ticks_ago(120.0), 3, component_id=191)
-    recent = signed_heartbeats(KEY, ticks_ago(30.0), 3, component_id=192)
+    old = signed_frames(KEY, ticks_ago(120.0), 3, component_id=191)
+    recent = signed_frames(KEY, ticks_ago(30.0), 3, component_id=192)
     assert [ep.parse(f) for f in old] == [[], [], []]  # each is a new stream's first
     assert [len(ep.parse(f)) for f in recent] == [1, 1, 1]  # within the minute: taken
     c = ep.counters
@@ -170,9 +196,10 @@ def test_a_new_streams_first_timestamp_over_a_minute_old_is_refused():
     ep.close()
 
 
-def test_the_replay_state_is_the_processs_not_the_sockets():
+@pytest.mark.parametrize("kind", ["actuators", "heartbeats"])
+def test_the_replay_state_is_the_processs_not_the_sockets(kind):
     first, second = receiver(), receiver()  # two sockets of one process, one key
-    frames = signed_heartbeats(KEY, ticks_ago(1.0), 5)
+    frames = signed_frames(KEY, ticks_ago(1.0), 5, kind=kind)
     assert [len(first.parse(f)) for f in frames[:3]] == [1, 1, 1]
     # what one socket took is a replay on the other, and older frames are too
     assert [second.parse(f) for f in frames[:3]] == [[], [], []]
@@ -184,23 +211,18 @@ def test_the_replay_state_is_the_processs_not_the_sockets():
 
 
 def test_a_later_process_never_accepts_an_older_timestamp(signing_state_dir):
-    from fosmc_link.protocol.signing_state import SigningState
-
-    frames = signed_heartbeats(KEY, ticks_ago(1.0), 20)
+    frames = signed_frames(KEY, ticks_ago(1.0), 20)
     ep = receiver()
     assert sum(len(ep.parse(f)) for f in frames[:10]) == 10
     ep.close()  # writes the state file
-    files = sorted(p.name for p in signing_state_dir.iterdir())
-    state_file = signing_state_dir / next(n for n in files if n.endswith(".json"))
-    text = state_file.read_bytes()
-    assert KEY.hex().encode() not in text and KEY not in text and KEY.hex()[:16] not in files[0]
-    assert os.stat(state_file).st_mode & 0o077 == 0  # the owner's alone
-    # a new process: its state is read from the file, not shared in memory
-    later = receiver(signing=SigningState(KEY, signing_state_dir))
-    assert [later.parse(f) for f in frames[:10]] == [[]] * 10
-    assert later.counters.signature_replayed == 10
-    assert sum(len(later.parse(f)) for f in frames[10:]) == 10
-    later.close()
+    assert accepted_by_a_new_process(frames[:10]) == 0  # a previous flight's frames
+    assert accepted_by_a_new_process(frames[5:]) == 10  # the stream goes on: taken
+    assert accepted_by_a_new_process(frames) == 0
+    # the file is named by a hash of the key and holds no key; the owner's alone
+    (state_file,) = signing_state_dir.glob("*.json")
+    assert KEY not in state_file.read_bytes() and KEY.hex().encode() not in \
+        state_file.read_bytes() and KEY.hex()[:8] not in state_file.name
+    assert os.stat(state_file).st_mode & 0o077 == 0
 
 
 def test_an_endpoint_sends_past_every_timestamp_its_key_has_seen(signing_state_dir):
@@ -209,7 +231,7 @@ def test_an_endpoint_sends_past_every_timestamp_its_key_has_seen(signing_state_d
     # a stream whose sender ran ahead of the wall clock (over 100,000 frames a second)
     ahead = ticks_ago(-3600.0)
     ep = receiver()
-    assert len(ep.parse(signed_heartbeats(KEY, ahead, 1)[0])) == 1
+    assert len(ep.parse(signed_frames(KEY, ahead, 1)[0])) == 1
     ep.close()
     sender = MavlinkEndpoint(("127.0.0.1", 0), system_id=1, component_id=191,
                              signing_key=KEY, signing=SigningState(KEY, signing_state_dir))
@@ -242,13 +264,15 @@ def test_both_processes_exit_2_on_an_empty_key_variable(tmp_path, monkeypatch, c
 
 
 def test_a_key_mismatch_counts_as_bad_signatures():
+    ep = receiver()
+    for f in signed_frames(OTHER_KEY, ticks_ago(0.5), 4):
+        assert ep.parse(f) == []
+    c = ep.counters.as_dict()
+    assert (c["bad_signature"], c.get("signature_mismatch"), c.get("signature_replayed"),
+            c.get("signature_stale"), c.get("signature_unsigned")) == (4, 4, 0, 0, 0)
     from fosmc_link.protocol.signing_state import refusal_line
 
-    ep = receiver()
-    for f in signed_heartbeats(OTHER_KEY, ticks_ago(0.5), 4):
-        assert ep.parse(f) == []
     c = ep.counters
-    assert (c.bad_signature, c.signature_mismatch, c.signature_replayed) == (4, 4, 0)
     assert refusal_line(c) == "signing refused 4 frames: 4 bad signature (another key?)"
     ep.close()
 
@@ -306,17 +330,18 @@ def test_a_replay_of_an_earlier_signed_flight_changes_nothing_in_a_new_bridge(tm
         for f in heartbeats:  # each from its own socket: would-be ground stations
             stations.append(socket.socket(socket.AF_INET, socket.SOCK_DGRAM))
             stations[-1].sendto(f, ("127.0.0.1", procs.gcs_port))
-        assert procs.bridge.wait(30) == 3  # no controller came
+        code = procs.bridge.wait(30)
     finally:
         procs.close()
         for s in (sender, *stations):
             s.close()
     summary = json.loads((tmp_path / "second" / "bridge.json").read_text())
     sim_link, gcs_link = summary["sim_link"], summary["gcs_link"]
-    assert (sim_link["messages_received"], gcs_link["messages_received"]) == (0, 0)
+    assert (sim_link["messages_received"], gcs_link["messages_received"],
+            summary["bridge"]["actuator_messages"], summary["ticks_logged"]) == (0, 0, 0, 0)
+    assert code == 3  # no controller came
     assert sim_link["signature_replayed"] == len(frames)
     assert gcs_link["signature_replayed"] == len(heartbeats)
-    assert summary["ticks_logged"] == 0 and summary["bridge"]["actuator_messages"] == 0
     log = (tmp_path / "second" / "bridge.log").read_text()
     assert f"controller link: signing refused {len(frames)} frames: {len(frames)} replayed" in log
 
@@ -334,10 +359,11 @@ def test_a_key_mismatch_is_reported_as_bad_signatures_by_the_bridge(tmp_path):
         assert procs.controller.wait(30) == 3 and procs.bridge.wait(30) == 3
     finally:
         procs.close()
+    bridge_log = (tmp_path / "bridge.log").read_text()
+    assert "bad signature (another key?)" in bridge_log  # not only "no controller"
     link = json.loads((tmp_path / "bridge.json").read_text())["sim_link"]
     assert link["signature_mismatch"] >= 2 and link["signature_mismatch"] == link["bad_signature"]
     assert link["messages_received"] == 0
-    bridge_log = (tmp_path / "bridge.log").read_text()
     n = link["signature_mismatch"]
     assert f"controller link: signing refused {n} frames: {n} bad signature (another key?)" \
         in bridge_log

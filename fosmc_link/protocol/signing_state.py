@@ -40,6 +40,7 @@ MAVLINK_EPOCH_UNIX_S = 1_420_070_400  # 2015-01-01 00:00 UTC
 TICKS_PER_S = 100_000  # signing timestamps count 10 µs units
 FRESH_TICKS = 60 * TICKS_PER_S  # a new stream's first timestamp may lag our clock this much
 SAVE_EVERY_S = 1.0  # at most one write of the state file per second while frames come
+_monotonic = time.monotonic
 STATE_DIR_ENV = "FOSMC_SIGNING_STATE_DIR"
 MAX_TIMESTAMP = (1 << 48) - 1
 
@@ -112,6 +113,7 @@ class SigningState:
         self._next_save = 0.0
         self._changed = False
         self._warned = False
+        self._top = 0  # the newest timestamp accepted from any stream
         if self.path is not None:  # read, and written once at once: an error shows now
             stored = self._read()
             self.newest.update(stored["streams"])
@@ -121,8 +123,10 @@ class SigningState:
 
     # -- the clock and the senders --------------------------------------------------------
     def now(self) -> int:
-        """This receiver's clock: the later of the wall clock and what its endpoints send."""
-        return max([signing_ticks(self.clock()), *(s.timestamp for _, s in self._senders)])
+        """This receiver's clock: the later of the wall clock, what its endpoints send and
+        the newest timestamp it accepted."""
+        return max([signing_ticks(self.clock()), self._top,
+                    *(s.timestamp for _, s in self._senders)])
 
     def attach(self, stream: Stream, signing: Any) -> None:
         """Start `signing` (a pymavlink MAVLinkSigning that sends as `stream`) past every
@@ -177,21 +181,23 @@ class SigningState:
                 _refuse(counts, "signature_replayed")
                 continue
             newest[stream] = ts
-            top = max(top, ts)
+            if ts > top:
+                top = ts
             out += frame
-        if out:
-            self._accepted(top)
+        if top:  # the file is written if the last write was a second ago
+            self._changed = True
+            if top > self._top:
+                self._top = top
+            if _monotonic() >= self._next_save and self.path is not None:
+                self.flush()
         return bytes(out), truncated
 
-    def _accepted(self, ts: int) -> None:
-        """After frames were accepted, up to `ts`: the senders move up to it (the spec), and
-        the file is written if the last write was a second ago."""
+    def _catch_up(self) -> None:
+        """The senders move up past the newest timestamp accepted (the spec: a system's
+        timestamp follows the latest it accepts); done at each write, not per frame."""
         for _, s in self._senders:
-            if s.timestamp <= ts:
-                s.timestamp = ts + 1
-        self._changed = True
-        if self.path is not None and time.monotonic() >= self._next_save:
-            self.flush()
+            if s.timestamp <= self._top:
+                s.timestamp = self._top + 1
 
     def flush(self) -> None:
         """`save`, for a flight in progress: a file that cannot be written is said once, on
@@ -208,9 +214,11 @@ class SigningState:
         """Write the state file now (atomically, merged with what is there) if anything
         changed since the last write."""
         if self.path is None or not self._changed:
+            self._catch_up()
             return
-        self._next_save = time.monotonic() + SAVE_EVERY_S
+        self._next_save = _monotonic() + SAVE_EVERY_S
         self._changed = False
+        self._catch_up()
         sent = dict(self.sent)
         for own, s in self._senders:
             sent[own] = max(sent.get(own, 0), s.timestamp)
