@@ -47,7 +47,7 @@ from fosmc_link.protocol.mavlink_udp import (
     peak_rss_mib,
     read_signing_key,
 )
-from fosmc_link.protocol.signing_state import refusal_line
+from fosmc_link.protocol.signing_state import refusal_lines
 from sitl.bridge_log import BridgeCounters, BridgeLog, say
 from sitl.config import ConfigError, SimConfig
 from sitl.faults import FaultError
@@ -303,6 +303,9 @@ class Bridge:
         }
 
     def close(self) -> None:
+        for line in refusal_lines({"controller link": self.sim.counters,  # a key mismatch
+                                   "ground-station link": self.gcs.counters}):  # says so
+            say(line)
         self.sim.close()
         self.gcs.close()
         self.vehicle.close()
@@ -330,14 +333,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--ports-file", type=Path, help="once bound, write the actual ports as "
                    "JSON here (bind port 0 to let the OS choose: no race for a free port)")
     return p
-
-
-def _say_refusals(bridge: Bridge) -> None:
-    """The frames signing refused on each socket, by reason: a key mismatch is said to be
-    one, not only "no controller"."""
-    for name, ep in (("controller link", bridge.sim), ("ground-station link", bridge.gcs)):
-        if refusal_line(ep.counters):
-            say(f"{name}: {refusal_line(ep.counters)}")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -388,7 +383,6 @@ def main(argv: list[str] | None = None) -> int:
     try:
         code = bridge.run()
     finally:
-        _say_refusals(bridge)
         if args.summary:
             args.summary.write_text(json.dumps(bridge.summary(), indent=2))
         bridge.close()

@@ -313,13 +313,21 @@ def test_a_replay_of_an_earlier_signed_flight_changes_nothing_in_a_new_bridge(tm
     mission = prepare_mission("paper-example-2", duration_s=6.0)
     fly_mission(mission, tmp_path / "first", figures=False, signing_key=KEY)
     frames = captured_frames(tmp_path / "first" / "flight.tlog", 1, 191)
-    actuators = [f for f in frames if f[7] == 93]  # HIL_ACTUATOR_CONTROLS
-    heartbeats = [f for f in frames if f[7] == 0]
+    def msgid(f):
+        return f[7] | f[8] << 8 | f[9] << 16
+
+    actuators = [f for f in frames if msgid(f) == 93]  # HIL_ACTUATOR_CONTROLS
+    heartbeats = [f for f in frames if msgid(f) == 0]
     assert len(actuators) >= 1500 and heartbeats
     sim = mission.sim_config(sim_port=0, gcs_port=0, gcs_target=None)
     for k in ("sim_bind", "gcs_bind", "gcs_target"):
         sim.pop(k)
     sim["peer_timeout_s"] = 3.0
+    # a ground station's 150 HEARTBEATs, taken by an earlier process with the key
+    station_beats = signed_frames(KEY, ticks_ago(1.0), 150, kind="heartbeats",
+                                  system_id=255, component_id=190)
+    assert accepted_by_a_new_process(station_beats) == 150
+    heartbeats += station_beats
     (tmp_path / "second").mkdir()
     procs = Processes(tmp_path / "second", sim, None, key=KEY)
     try:
@@ -327,7 +335,7 @@ def test_a_replay_of_an_earlier_signed_flight_changes_nothing_in_a_new_bridge(tm
         for f in frames:  # the controller's whole side of the first flight, in order
             sender.sendto(f, ("127.0.0.1", procs.sim_port))
         stations = []
-        for f in heartbeats:  # each from its own socket: would-be ground stations
+        for f in heartbeats:  # each from its own socket: each would be a ground station
             stations.append(socket.socket(socket.AF_INET, socket.SOCK_DGRAM))
             stations[-1].sendto(f, ("127.0.0.1", procs.gcs_port))
         code = procs.bridge.wait(30)

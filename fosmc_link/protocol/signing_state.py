@@ -98,6 +98,11 @@ def refusal_line(counts: SigningCounts) -> str:
     return f"signing refused {counts.bad_signature} frames: {text}"
 
 
+def refusal_lines(links: dict[str, SigningCounts]) -> list[str]:
+    """`refusal_line` of each named link that refused any frame, the name first."""
+    return [f"{name}: {refusal_line(c)}" for name, c in links.items() if c.bad_signature]
+
+
 class SigningState:
     """The replay state of one key in this process: the newest accepted timestamp per
     stream, the timestamps its endpoints send with, and the file that keeps both."""
