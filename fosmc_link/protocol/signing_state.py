@@ -16,7 +16,8 @@ never the key), read when the state is made, so a new process never accepts a ti
 older than the newest one an earlier process with that key accepted from the stream.
 The file is written atomically (a temporary file renamed over it, under a lock, merged
 with what other processes wrote meanwhile), at most once every `SAVE_EVERY_S` while frames
-are accepted and again when an endpoint closes and at exit: a crash loses at most the last
+are accepted (without fsync: a write then costs about 0.5 ms, with it milliseconds more),
+and again, with fsync, when an endpoint closes and at exit: a crash loses at most the last
 second's newest timestamps, and only frames from that second could be replayed into the
 next process.
 """
@@ -194,7 +195,7 @@ class SigningState:
             if top > self._top:
                 self._top = top
             if _monotonic() >= self._next_save and self.path is not None:
-                self.flush()
+                self.flush(durable=False)
         return bytes(out), truncated
 
     def _catch_up(self) -> None:
@@ -204,20 +205,21 @@ class SigningState:
             if s.timestamp <= self._top:
                 s.timestamp = self._top + 1
 
-    def flush(self) -> None:
+    def flush(self, *, durable: bool = True) -> None:
         """`save`, for a flight in progress: a file that cannot be written is said once, on
         stderr (logging), and the state is kept in memory; the flight goes on."""
         try:
-            self.save()
+            self.save(durable=durable)
         except SigningStateError as exc:
             if not self._warned:
                 self._warned = True
                 logging.getLogger(__name__).warning("warning: %s", exc)
 
     # -- the file -----------------------------------------------------------------------
-    def save(self) -> None:
+    def save(self, *, durable: bool = True) -> None:
         """Write the state file now (atomically, merged with what is there) if anything
-        changed since the last write."""
+        changed since the last write; `durable`: on the disk before it returns (fsync; a
+        flight's writes skip it: a rename is atomic without it, and it costs milliseconds)."""
         if self.path is None or not self._changed:
             self._catch_up()
             return
@@ -234,7 +236,7 @@ class SigningState:
                 _merge(stored["streams"], self.newest)
                 _merge(stored["sent"], sent)
                 _write_atomic(self.path, {"format": 1, "streams": _encode(stored["streams"]),
-                                          "sent": _encode(stored["sent"])})
+                                          "sent": _encode(stored["sent"])}, durable)
         except OSError as exc:
             raise SigningStateError(f"cannot write the signing state file {self.path}: "
                                     f"{exc.strerror}") from None
@@ -282,15 +284,16 @@ def _decode(table: Any, path: Path, name: str) -> dict[Stream, int]:
     return out
 
 
-def _write_atomic(path: Path, content: dict) -> None:
+def _write_atomic(path: Path, content: dict, durable: bool) -> None:
     """Write `content` as JSON to a temporary file beside `path`, then rename it over
     `path`: a reader sees the old file or the new one, never half of one."""
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
     try:
         with os.fdopen(fd, "w") as fh:  # mkstemp's file is the owner's alone (0600)
             json.dump(content, fh, indent=1)
-            fh.flush()
-            os.fsync(fh.fileno())
+            if durable:
+                fh.flush()
+                os.fsync(fh.fileno())
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(OSError):
