@@ -376,3 +376,41 @@ def test_a_key_mismatch_is_reported_as_bad_signatures_by_the_bridge(tmp_path):
     assert f"controller link: signing refused {n} frames: {n} bad signature (another key?)" \
         in bridge_log
     assert "another key" in (tmp_path / "controller.log").read_text()
+
+
+def test_the_state_file_is_written_at_most_once_a_second_not_per_frame(monkeypatch,
+                                                                        signing_state_dir):
+    from fosmc_link.protocol import signing_state
+
+    now = [1000.0]  # the monotonic clock the writes are paced by, moved by hand
+    writes = []
+    real_write = signing_state._write_atomic
+    monkeypatch.setattr(signing_state, "_monotonic", lambda: now[0])
+    monkeypatch.setattr(signing_state, "_write_atomic",
+                        lambda path, content, durable: (writes.append(durable),
+                                                        real_write(path, content, durable)))
+    ep = receiver()
+    assert writes == [True]  # at once, when the state is made: an unwritable folder shows
+    frames = signed_frames(KEY, ticks_ago(1.0), 1000)
+    assert sum(len(ep.parse(f)) for f in frames[:500]) == 500
+    assert writes == [True]  # none within the second
+    now[0] += signing_state.SAVE_EVERY_S
+    assert sum(len(ep.parse(f)) for f in frames[500:]) == 500
+    assert writes == [True, False]  # one, at the first frame a second later
+    ep.close()
+    assert writes == [True, False, True]  # the last one durable (fsync)
+    stored = json.loads(next(signing_state_dir.glob("*.json")).read_text())
+    assert stored["streams"]["1/191/0"] == int.from_bytes(frames[-1][-12:-6], "little")
+
+
+def test_a_state_file_that_cannot_be_read_is_an_error_naming_it(signing_state_dir):
+    from fosmc_link.protocol.signing_state import key_tag
+
+    signing_state_dir.mkdir()
+    bad = signing_state_dir / f"{key_tag(KEY)}.json"
+    bad.write_text('{"format": 1, "streams": {"1/191": 5}}')
+    with pytest.raises(LinkError, match=f"signing state file {bad}: 'streams.1/191' must be"):
+        receiver()
+    bad.write_text("{")
+    with pytest.raises(LinkError, match="remove it only if no old signed frames"):
+        receiver()
