@@ -48,6 +48,7 @@ from fosmc_link.protocol.mavlink_udp import (
     read_signing_key,
 )
 from fosmc_link.protocol.tlog import tlog_clock
+from fosmc_link.protocol.signing_state import refusal_lines
 from sitl.bridge_log import BridgeCounters, BridgeLog, say
 from sitl.config import ConfigError, SimConfig
 from sitl.faults import FaultError
@@ -308,6 +309,9 @@ class Bridge:
         }
 
     def close(self) -> None:
+        for line in refusal_lines({"controller link": self.sim.counters,  # a key mismatch
+                                   "ground-station link": self.gcs.counters}):  # says so
+            say(line)
         self.sim.close()
         self.gcs.close()
         self.vehicle.close()
