@@ -53,7 +53,7 @@ from sitl.faults import FaultError
 from sitl.gcs import GroundStation, ack, targets_us
 from sitl.hil import ControlSample, HilFrames, control_sample, truth_of
 from sitl.impairment import LinkImpairment
-from sitl.loop import run_lockstep, run_realtime
+from sitl.loop import CommandGate, run_lockstep, run_realtime
 
 GCS_LOOK_S = 0.002  # wall time between looks at the ground-station socket while spinning
 
@@ -93,6 +93,7 @@ class Bridge:
         self.terminated = False  # the controller sent MAV_CMD_DO_FLIGHTTERMINATION
         self._steps_per_tick = cfg.steps_per_tick  # read once: properties of the config
         self.impairment = LinkImpairment(cfg.link) if cfg.link.active else None
+        self.gate = CommandGate(cfg, self.counters) if cfg.mode == "realtime" else None
         self.spin_s = cfg.spin_wait_s if cfg.mode == "lockstep" else 0.0
         self._next_gcs_look = 0.0
         self.sim.spin_s = self.spin_s
@@ -169,6 +170,8 @@ class Bridge:
             if sample is None:
                 self.counters.rejected_controls += 1
                 return
+            if self.gate is not None and not self.gate.admit(sample, self.latest, self._sim_usec()):
+                return  # real time: older than the command held, or than command_timeout_s
             self.controller_addr = addr
             self.latest = sample
         else:
@@ -191,9 +194,9 @@ class Bridge:
             self.stopping = True
             self.event("flight terminated by the controller")
 
-    def poll(self, timeout_s: float) -> None:
-        """Wait up to `timeout_s` for traffic on either socket and handle one datagram each
-        (impaired controller traffic is handled when its delay is over)."""
+    def poll(self, timeout_s: float) -> int:
+        """Wait up to `timeout_s` for traffic on either socket, handle one datagram each
+        (impaired controller traffic once its delay is over); how many were read."""
         imp = self.impairment
         if imp is not None:
             nxt = imp.next_due()
@@ -214,14 +217,16 @@ class Bridge:
             msgs, addr = self.sim.receive(min(timeout_s, self.spin_s))
             if addr is not None:
                 self.handle_sim(msgs, addr)
-                return
+                return 1
             timeout_s = max(0.0, timeout_s - self.spin_s)
         ready, _, _ = select.select([self.sim.sock, self.gcs.sock], [], [], max(0.0, timeout_s))
+        n = 0
         for sock in ready:
             ep = self.sim if sock is self.sim.sock else self.gcs
             msgs, addr = ep.receive(0.0)
             if addr is None:
                 continue
+            n += 1
             if ep is self.gcs:
                 self.station.handle(msgs, addr)
             elif imp is not None:
@@ -230,6 +235,7 @@ class Bridge:
                 self.handle_sim(msgs, addr)
         if imp is not None:
             self._release_impaired()
+        return n
 
     # -- a tick ----------------------------------------------------------------------
     def stop(self, *_: object) -> None:
@@ -297,6 +303,7 @@ class Bridge:
             "gcs_link": self.gcs.counters.as_dict(),
             "plant_clamped_commands": self.vehicle.plant.counters.clamped_commands,
             "link_impairment": None if self.impairment is None else self.impairment.counters,
+            "realtime": None if self.gate is None else self.gate.stats.as_dict(),
             "events": self.events,
             "peak_rss_mib": peak_rss_mib(),
         }

@@ -32,6 +32,8 @@ class BridgeCounters:
     rejected_controls: int = 0  # NaN, inf, out of [0, 1], or wrong length
     wrong_system: int = 0  # from a system/component that is not the controller
     stale_controls: int = 0  # stamped with a time other than the one awaited
+    superseded_controls: int = 0  # real time: of a state older than the command held
+    expired_controls: int = 0  # real time: of a state older than command_timeout_s
     unknown_messages: int = 0
     malformed_messages: int = 0  # decoded, but a field made no sense (NaN index, bad text)
     commands: int = 0

@@ -1,6 +1,7 @@
 """The bridge's ground-station microservices: telemetry, parameters and commands.
 
-To ground stations (every peer that sent a HEARTBEAT, and `gcs_target`): HEARTBEAT,
+To ground stations (`gcs_target`, and up to `MAX_PEERS` that sent a HEARTBEAT, each until
+`PEER_SILENCE_S` of silence; the most silent makes room for a new one): HEARTBEAT,
 SYS_STATUS, ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT, ACTUATOR_OUTPUT_STATUS
 (motors after faults) at `GCS_PERIODS_S` in simulation time, and STATUSTEXT. From them:
 PARAM_REQUEST_LIST/READ and PARAM_SET (answered with PARAM_VALUE), and COMMAND_LONG
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -40,6 +42,8 @@ GCS_PERIODS_S = {  # ground-station message periods, in simulation time
     "GLOBAL_POSITION_INT": 0.1, "ACTUATOR_OUTPUT_STATUS": 0.1,
 }
 _FAULT_DEFAULTS = {f.name: f.default for f in dataclasses.fields(Fault)}
+MAX_PEERS = 8  # ground stations heard (gcs_target aside): telemetry is sent to each
+PEER_SILENCE_S = 5.0  # wall time without a message after which a ground station is dropped
 
 
 def targets_us(m: Any) -> bool:
@@ -142,9 +146,10 @@ class GroundStation:
         self.vehicle = vehicle
         self.counters = counters
         self.event = event
-        self.peers: set[Address] = set()
-        if target is not None:
-            self.peers.add(target)
+        self.target = target
+        #: the ground stations heard, by the wall time (monotonic) each last sent a message
+        self.heard: dict[Address, float] = {}
+        self.peers: tuple[Address, ...] = () if target is None else (target,)
         self.params = FaultParameters(vehicle, failure_enabled)
         self._next = dict.fromkeys(GCS_PERIODS_S, 0.0)
 
@@ -168,8 +173,40 @@ class GroundStation:
         for k in due:
             self._next[k] += GCS_PERIODS_S[k]
             msgs.append(self._encode(k, t, s, motors_out, armed))
+        self._send_to_peers(msgs)
+
+    def _send_to_peers(self, msgs: list) -> None:
+        """Pack `msgs` once and send the frames to every ground station still heard."""
+        if self.heard:
+            self._forget_silent(time.monotonic())
+        if not self.peers:
+            return
+        frames = [self.link.pack(m) for m in msgs]
         for peer in self.peers:
-            self.link.send(msgs, peer)
+            self.link.send_frames(frames, peer)
+
+    def _forget_silent(self, now: float) -> None:
+        silent = [a for a, last in self.heard.items() if now - last > PEER_SILENCE_S]
+        for addr in silent:
+            del self.heard[addr]
+        if silent:
+            self._update_peers()
+
+    def _hear(self, addr: Address) -> None:
+        """A message from `addr`: a new ground station once it sent a HEARTBEAT (the most
+        silent one makes room when MAX_PEERS are heard), or a known one heard again."""
+        if addr == self.target:  # always a peer
+            return
+        if addr not in self.heard:
+            if len(self.heard) >= MAX_PEERS:
+                del self.heard[min(self.heard, key=self.heard.__getitem__)]
+            say(f"ground station at {addr[0]}:{addr[1]}")
+        self.heard[addr] = time.monotonic()
+        self._update_peers()
+
+    def _update_peers(self) -> None:
+        target = () if self.target is None else (self.target,)
+        self.peers = (*target, *self.heard)
 
     def _encode(self, k: str, t: float, s: Any, motors_out: Sequence[float],
                 armed: bool) -> Any:
@@ -202,9 +239,7 @@ class GroundStation:
         return mav.actuator_output_status_encode(round(t * 1e6), 0b1111, out)
 
     def statustext(self, text: str, severity: int = mavlink2.MAV_SEVERITY_INFO) -> None:
-        msg = self.link.mav.statustext_encode(severity, text.encode()[:50])
-        for peer in self.peers:
-            self.link.send([msg], peer)
+        self._send_to_peers([self.link.mav.statustext_encode(severity, text.encode()[:50])])
 
     # -- from ground stations ----------------------------------------------------
     def handle(self, msgs: list, addr: Address) -> None:
@@ -216,11 +251,11 @@ class GroundStation:
 
     def _handle_message(self, m: Any, addr: Address) -> None:
         kind = m.get_type()
+        if kind == "HEARTBEAT" or addr in self.heard:
+            self._hear(addr)
         if kind == "HEARTBEAT":
-            if addr not in self.peers:
-                self.peers.add(addr)
-                say(f"ground station at {addr[0]}:{addr[1]}")
-        elif kind == "PARAM_REQUEST_LIST":
+            return
+        if kind == "PARAM_REQUEST_LIST":
             self._send_params(addr)
         elif kind == "PARAM_REQUEST_READ":
             name = m.param_id if isinstance(m.param_id, str) else m.param_id.decode()

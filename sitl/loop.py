@@ -7,7 +7,11 @@ got no answer within 0.2 s of wall time is sent again, and a controller silent f
 
 Real time: the bridge steps at the wall clock's pace (times `speed_factor`), holds the
 last command, and cuts the motors (failsafe) when no command arrived for
-`command_timeout_s`; commands that come back clear it.
+`command_timeout_s` of wall time, or the one it holds is of a state older than that in
+sim time; fresh commands that come back clear it. It reads its sockets every tick, ahead
+of the wall clock or behind it (then what is waiting, up to `DRAIN_MAX` datagrams), and
+flies the newest command only (`CommandGate`). Falling behind is an event, at most one a
+second of wall time.
 
 The loops drive a `Clocked` (sitl.bridge.Bridge): they own the time, it owns the
 sockets, the vehicle and the logs.
@@ -16,7 +20,8 @@ sockets, the vehicle and the logs.
 from __future__ import annotations
 
 import time
-from typing import Protocol
+from dataclasses import asdict, dataclass
+from typing import Any, Protocol
 
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -29,6 +34,41 @@ from sitl.hil import ControlSample
 from sitl.vehicle import SimulatedVehicle
 
 RESEND_AFTER_S = 0.2  # wall time without an answer after which lockstep sends the state again
+DRAIN_MAX = 512  # real time: datagrams read at most per tick once its deadline has passed
+BEHIND_EVENT_EVERY_S = 1.0  # real time: wall time between two "behind the wall clock" events
+
+
+@dataclass
+class RealtimeStats:
+    """What the real-time loop measured (the bridge summary's "realtime")."""
+
+    max_command_age_s: float = 0.0  # the oldest state a command the motors ran on was of
+    max_behind_s: float = 0.0  # how late a tick started at most, against the wall clock
+    late_ticks: int = 0  # ticks that started more than a tick late
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+class CommandGate:
+    """Real time: which of the controller's commands the bridge takes. The newest wins: a
+    command of a state older than the one held is superseded; a command of a state older
+    than `command_timeout_usec` against the sim clock is expired; both are dropped and
+    counted (`superseded_controls`, `expired_controls`). It keeps the loop's `stats`."""
+
+    def __init__(self, config: SimConfig, counters: BridgeCounters) -> None:
+        self.command_timeout_usec = round(config.command_timeout_s * 1e6)
+        self.counters = counters
+        self.stats = RealtimeStats()
+
+    def admit(self, sample: ControlSample, held: ControlSample | None, sim_usec: int) -> bool:
+        if held is not None and sample.time_usec < held.time_usec:
+            self.counters.superseded_controls += 1
+            return False
+        if sim_usec - sample.time_usec > self.command_timeout_usec:
+            self.counters.expired_controls += 1
+            return False
+        return True
 
 
 class Clocked(Protocol):
@@ -44,8 +84,9 @@ class Clocked(Protocol):
     failsafe: bool
     stopping: bool  # a signal, or the controller's termination: end at the next look
     terminated: bool  # the controller sent MAV_CMD_DO_FLIGHTTERMINATION
+    gate: CommandGate | None  # real time's: which commands it takes, and its stats
 
-    def poll(self, timeout_s: float) -> None: ...
+    def poll(self, timeout_s: float) -> int: ...
 
     def command_now(self) -> tuple[tuple[float, ...], bool]: ...
 
@@ -125,20 +166,58 @@ def run_lockstep(b: Clocked) -> int:
 
 
 def _wait_until(b: Clocked, deadline: float, last_cmd_wall: float) -> float:
-    """Real time: poll until the wall clock reaches `deadline`; the wall time of the last
-    command (a new one clears a failsafe)."""
+    """Real time: read both sockets until the wall clock reaches `deadline`, and past it
+    what is already waiting (up to DRAIN_MAX datagrams): a loop behind the wall clock reads
+    every tick too. Returns the wall time of the last command taken (a new one clears a
+    failsafe)."""
+    drained = 0
     while not b.stopping:
         remaining = deadline - time.monotonic()
-        if remaining <= 0:
-            break
         before = b.latest
-        b.poll(remaining)
+        if remaining > 0:
+            b.poll(remaining)
+        elif drained >= DRAIN_MAX or not b.poll(0.0):
+            break
+        else:
+            drained += 1
         if b.latest is not before:
             last_cmd_wall = time.monotonic()
             if b.failsafe and b.latest is not None:
                 b.failsafe = False
                 b.event("commands again: failsafe cleared")
     return last_cmd_wall
+
+
+def _failsafe_if_stale(b: Clocked, silent_s: float) -> None:
+    """Cut the motors when no command came for `command_timeout_s` of wall time (`silent_s`)
+    or the one held is of a state older than that in sim time."""
+    latest, timeout_s = b.latest, b.config.command_timeout_s
+    if b.failsafe or latest is None:
+        return
+    age_s = b.vehicle.t_s - latest.time_usec * 1e-6
+    if silent_s <= timeout_s and age_s <= timeout_s:
+        return
+    b.failsafe = True
+    b.counters.failsafes += 1
+    b.event(f"failsafe: no actuator command for {silent_s:.2f} s, the last of a state "
+            f"{age_s:.3f} s old (timeout {timeout_s:g} s): motors off")
+    b.station.statustext("failsafe: controller lost, motors off",
+                         mavlink2.MAV_SEVERITY_CRITICAL)
+
+
+def _note_lateness(b: Clocked, late_s: float, tick_s: float, next_event: float) -> float:
+    """Count a tick that started `late_s` after its time; say so, once per
+    BEHIND_EVENT_EVERY_S of wall time. The wall time of the next such event."""
+    stats = b.gate.stats  # type: ignore[union-attr]
+    stats.max_behind_s = max(stats.max_behind_s, late_s)
+    if late_s <= tick_s:
+        return next_event
+    stats.late_ticks += 1
+    now = time.monotonic()
+    if now < next_event:
+        return next_event
+    b.event(f"behind the wall clock by {late_s:.3f} s ({stats.late_ticks} late ticks so far)")
+    return now + BEHIND_EVENT_EVERY_S
 
 
 def run_realtime(b: Clocked) -> int:
@@ -150,18 +229,21 @@ def run_realtime(b: Clocked) -> int:
     n_ticks = cfg.n_ticks
     start = time.monotonic()
     last_cmd_wall = start
+    next_event = start
+    assert b.gate is not None, "a real-time bridge has a CommandGate"
+    stats = b.gate.stats
     k = 0
     while (n_ticks is None or k < n_ticks) and not b.stopping:
         b.send_state(state)
-        last_cmd_wall = _wait_until(b, start + (k + 1) * tick_s, last_cmd_wall)
-        silent = time.monotonic() - last_cmd_wall
-        if not b.failsafe and b.latest is not None and silent > cfg.command_timeout_s:
-            b.failsafe = True
-            b.counters.failsafes += 1
-            b.event(f"failsafe: no actuator command for {silent:.2f} s "
-                    f"(timeout {cfg.command_timeout_s:g} s): motors off")
-            b.station.statustext("failsafe: controller lost, motors off",
-                                 mavlink2.MAV_SEVERITY_CRITICAL)
+        deadline = start + (k + 1) * tick_s
+        last_cmd_wall = _wait_until(b, deadline, last_cmd_wall)
+        now = time.monotonic()
+        next_event = _note_lateness(b, now - deadline, tick_s, next_event)
+        _failsafe_if_stale(b, now - last_cmd_wall)
+        latest = b.latest
+        if latest is not None and latest.armed and not b.failsafe:
+            age_s = b.vehicle.t_s - latest.time_usec * 1e-6
+            stats.max_command_age_s = max(stats.max_command_age_s, age_s)
         state = b.tick(state)
         k += 1
     return _end(b, state, k)

@@ -1,6 +1,7 @@
 """The controller's end of the HIL link reads ODOMETRY, over real UDP on 127.0.0.1."""
 
 import math
+import threading
 import time
 
 import numpy as np
@@ -137,6 +138,50 @@ def test_a_vehicle_that_stays_beyond_the_envelope_is_lost_not_silent():
     finally:
         link.close()
         bridge.close()
+
+
+def test_a_stalled_bridge_after_one_refused_state_is_silent_not_a_lost_vehicle(pair):
+    """Lockstep: one implausible datagram (junk, or a state the vehicle left at once), then
+    the bridge stalls for longer than envelope_timeout_s. The silence is no refusal: the
+    link waits, and flies on when the bridge resumes."""
+    bridge, link = pair
+    hover = ((0, 0, -2), (1, 0, 0, 0), (0, 0, 0), (0, 0, 0))
+    send(bridge, link, odometry(bridge, 4000, *hover))
+    assert link.receive_state(1.0).time_usec == 4000
+    send(bridge, link, odometry(bridge, 8000, (0, 0, -2), (1, 0, 0, 0), (0, 0, 0),
+                                (0.0, 150.0, 0.0)))
+    resume = threading.Timer(1.5 * link.envelope_timeout_s,
+                             lambda: send(bridge, link, odometry(bridge, 8000, *hover)))
+    resume.start()
+    try:
+        assert link.receive_state(5.0).time_usec == 8000
+    finally:
+        resume.cancel()
+        resume.join()
+    assert link.rejected_states == 1
+
+
+def test_refused_states_after_a_stall_start_the_envelope_s_count_over(pair):
+    """A refused state, a stall, then refused states again: the time counted is that of the
+    refusals after the stall, never the stall's."""
+    bridge, link = pair
+    send(bridge, link, odometry(bridge, 4000, (0, 0, -2), (1, 0, 0, 0), (0, 0, 0),
+                                (0, 0, 0)))
+    assert link.receive_state(1.0).time_usec == 4000
+    tumbling = odometry(bridge, 8000, (0, 0, -2), (1, 0, 0, 0), (0, 0, 0), (0.0, 150.0, 0.0))
+    send(bridge, link, tumbling)
+    with pytest.raises(LinkLost, match="1 states refused"):
+        link.receive_state(1.2 * link.envelope_timeout_s)  # the stall
+    send(bridge, link, tumbling)  # the bridge resends: the count starts here
+    with pytest.raises(LinkLost, match="1 states refused"):
+        link.receive_state(0.2)
+    with pytest.raises(VehicleLost, match="every state since was refused"):
+        for _ in range(40):  # then resends every 0.1 s, 4 s at most
+            send(bridge, link, tumbling)
+            try:
+                link.receive_state(0.1)
+            except LinkLost:
+                pass
 
 
 @pytest.mark.parametrize("pos, vel, quat, rates, words", [

@@ -29,6 +29,9 @@ from fosmc_link.protocol.state import StateSample
 from fosmc_link.transport.base import LinkLost, VehicleLost
 
 ARMED = mavlink2.MAV_MODE_FLAG_SAFETY_ARMED
+#: wall time without a state after which the refusals start over: more than twice the
+#: lockstep bridge's 0.2 s resend, so that a stalled bridge's silence is never a refusal
+REFUSALS_START_OVER_S = 0.5
 
 
 class HilMavlinkLink:
@@ -43,7 +46,9 @@ class HilMavlinkLink:
     (`resyncs`). A time older than the last believed one is never believed again. When every
     state for `envelope_timeout_s` of wall time was refused as implausible, and none
     accepted, `receive_state` raises VehicleLost instead of waiting for the peer timeout:
-    in lockstep the bridge keeps resending the state it cannot get past."""
+    in lockstep the bridge keeps resending the state it cannot get past. Those refused
+    states must span the time: silence is not refusal, and after a silence longer than
+    REFUSALS_START_OVER_S (a stalled bridge) the next refused state starts them over."""
 
     def __init__(self, bridge: Address, bind: Address = ("127.0.0.1", 0), *,
                  signing_key: bytes | None = None, tlog=None,
@@ -65,8 +70,10 @@ class HilMavlinkLink:
         self.resyncs = 0  # times the stream was believed again after a longer gap
         self._past_gap_usec: int | None = None  # the last state refused for its time alone
         self.envelope_timeout_s = envelope_timeout_s
-        # since when (monotonic) every state was refused as implausible, and the first one
+        # since when (monotonic) every state was refused as implausible, the last such
+        # refusal, and the first one
         self._implausible_since: float | None = None
+        self._implausible_last = 0.0
         self._implausible_first = ""
         self._implausible_record: dict | None = None  # the same, as a loss record
         self._accepted_usec: int | None = None
@@ -115,8 +122,10 @@ class HilMavlinkLink:
         vel, rates = (m.vx, m.vy, m.vz), (m.rollspeed, m.pitchspeed, m.yawspeed)
         if not plausible(pos, vel, quat, rates):
             self.rejected_states += 1
-            if self._implausible_since is None:
-                self._implausible_since = time.monotonic()
+            now, last = time.monotonic(), self._implausible_last
+            self._implausible_last = now
+            if self._implausible_since is None or now - last > REFUSALS_START_OVER_S:
+                self._implausible_since = now
                 self._implausible_first = envelope_breach(t_usec, pos, vel, quat, rates)
                 self._implausible_record = envelope_loss(t_usec, pos, vel, quat, rates)
             return None
@@ -186,7 +195,7 @@ class HilMavlinkLink:
             if sample is not None:
                 return sample
             since = self._implausible_since
-            if since is not None and time.monotonic() - since >= self.envelope_timeout_s:
+            if since is not None and self._implausible_last - since >= self.envelope_timeout_s:
                 waited = f"every state since was refused ({self.envelope_timeout_s:g} s)"
                 record = self._implausible_record
                 if record is not None:
