@@ -10,8 +10,8 @@ last command, and cuts the motors (failsafe) when no command arrived for
 `command_timeout_s` of wall time, or the one it holds is of a state older than that in
 sim time; fresh commands that come back clear it. It reads its sockets every tick, ahead
 of the wall clock or behind it (then what is waiting, up to `DRAIN_MAX` datagrams), and
-flies the newest command only (`CommandGate`). Falling behind is an event, at most one a
-second of wall time.
+flies the newest command only (`CommandGate`). Falling behind by more than
+`BEHIND_EVENT_S` is an event, at most one a second of wall time.
 
 The loops drive a `Clocked` (sitl.bridge.Bridge): they own the time, it owns the
 sockets, the vehicle and the logs.
@@ -35,7 +35,8 @@ from sitl.vehicle import SimulatedVehicle
 
 RESEND_AFTER_S = 0.2  # wall time without an answer after which lockstep sends the state again
 DRAIN_MAX = 512  # real time: datagrams read at most per tick once its deadline has passed
-BEHIND_EVENT_EVERY_S = 1.0  # real time: wall time between two "behind the wall clock" events
+BEHIND_EVENT_S = 0.05  # real time: a tick this late against the wall clock is an event ...
+BEHIND_EVENT_EVERY_S = 1.0  # ... at most one per this much wall time
 
 
 @dataclass
@@ -206,15 +207,16 @@ def _failsafe_if_stale(b: Clocked, silent_s: float) -> None:
 
 
 def _note_lateness(b: Clocked, late_s: float, tick_s: float, next_event: float) -> float:
-    """Count a tick that started `late_s` after its time; say so, once per
-    BEHIND_EVENT_EVERY_S of wall time. The wall time of the next such event."""
+    """Count a tick that started `late_s` after its time (late: more than a tick); say so
+    beyond BEHIND_EVENT_S, once per BEHIND_EVENT_EVERY_S of wall time. The wall time after
+    which the next such event may come."""
     stats = b.gate.stats  # type: ignore[union-attr]
     stats.max_behind_s = max(stats.max_behind_s, late_s)
     if late_s <= tick_s:
         return next_event
     stats.late_ticks += 1
     now = time.monotonic()
-    if now < next_event:
+    if late_s <= BEHIND_EVENT_S or now < next_event:
         return next_event
     b.event(f"behind the wall clock by {late_s:.3f} s ({stats.late_ticks} late ticks so far)")
     return now + BEHIND_EVENT_EVERY_S
