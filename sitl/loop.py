@@ -8,10 +8,11 @@ got no answer within 0.2 s of wall time is sent again, and a controller silent f
 Real time: the bridge steps at the wall clock's pace (times `speed_factor`), holds the
 last command, and cuts the motors (failsafe) when no command arrived for
 `command_timeout_s` of wall time, or the one it holds is of a state older than that in
-sim time; fresh commands that come back clear it. It reads its sockets every tick, ahead
-of the wall clock or behind it (then what is waiting, up to `DRAIN_MAX` datagrams), and
-flies the newest command only (`CommandGate`). Falling behind by more than
-`BEHIND_EVENT_S` is an event, at most one a second of wall time.
+sim time; a command that comes back, of a state at most half that old, clears it. It
+reads its sockets every tick, ahead of the wall clock or behind it (then what is
+waiting, up to `DRAIN_MAX` datagrams), and flies the newest command only
+(`CommandGate`). Falling behind by more than `BEHIND_EVENT_S` is an event, at most one
+a second of wall time.
 
 The loops drive a `Clocked` (sitl.bridge.Bridge): they own the time, it owns the
 sockets, the vehicle and the logs.
@@ -181,12 +182,21 @@ def _wait_until(b: Clocked, deadline: float, last_cmd_wall: float) -> float:
             break
         else:
             drained += 1
-        if b.latest is not before:
+        latest = b.latest
+        if latest is not before:
             last_cmd_wall = time.monotonic()
-            if b.failsafe and b.latest is not None:
+            # a fresh command clears a failsafe; half the timeout is the hysteresis that keeps
+            # a backlog's last old commands from clearing it only for the next tick to cut
+            if b.failsafe and latest is not None and \
+                    _age_s(b, latest) <= 0.5 * b.config.command_timeout_s:
                 b.failsafe = False
                 b.event("commands again: failsafe cleared")
     return last_cmd_wall
+
+
+def _age_s(b: Clocked, command: ControlSample) -> float:
+    """How old, in sim time, the state is that `command` answers."""
+    return b.vehicle.t_s - command.time_usec * 1e-6
 
 
 def _failsafe_if_stale(b: Clocked, silent_s: float) -> None:
@@ -195,7 +205,7 @@ def _failsafe_if_stale(b: Clocked, silent_s: float) -> None:
     latest, timeout_s = b.latest, b.config.command_timeout_s
     if b.failsafe or latest is None:
         return
-    age_s = b.vehicle.t_s - latest.time_usec * 1e-6
+    age_s = _age_s(b, latest)
     if silent_s <= timeout_s and age_s <= timeout_s:
         return
     b.failsafe = True
@@ -244,8 +254,7 @@ def run_realtime(b: Clocked) -> int:
         _failsafe_if_stale(b, now - last_cmd_wall)
         latest = b.latest
         if latest is not None and latest.armed and not b.failsafe:
-            age_s = b.vehicle.t_s - latest.time_usec * 1e-6
-            stats.max_command_age_s = max(stats.max_command_age_s, age_s)
+            stats.max_command_age_s = max(stats.max_command_age_s, _age_s(b, latest))
         state = b.tick(state)
         k += 1
     return _end(b, state, k)

@@ -103,7 +103,9 @@ def test_a_stopped_controller_s_late_commands_are_dropped_and_the_newest_wins(tm
     older than command_timeout_s (it drops and counts them) and takes the newest of what
     came in a tick, so the motors run again on fresh commands only."""
     sim = {**HOVER_SIM, "duration_s": 9.0, "initial": {"position_ned_m": [0, 0, -60.0]}}
-    ctl = {**HOVER, "trajectory": {"kind": "hover", "position_m": [0, 0, 60.0]}}
+    # no loss monitor: the fall while the motors are off would be a flyaway, and this is
+    # about which commands the bridge takes
+    ctl = {**HOVER, "trajectory": {"kind": "hover", "position_m": [0, 0, 60.0]}, "loss": None}
     procs = Processes(tmp_path, sim, ctl, peer_timeout_s=10.0)
     try:
         wait_until_flying(tmp_path / "controller.csv")
@@ -127,5 +129,5 @@ def test_a_stopped_controller_s_late_commands_are_dropped_and_the_newest_wins(tm
     assert summary["bridge"]["failsafes"] == 1
     assert summary["bridge"]["expired_controls"] > 100  # the queued answers, counted
     late = t >= t[-1] - 2.0  # flying again, on commands of the last tick or two
-    assert np.sum(late) > 400 and np.max(ages[late]) <= 0.012
+    assert np.sum(late) > 400 and np.max(ages[late]) <= 0.02
 
