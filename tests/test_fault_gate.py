@@ -32,6 +32,15 @@ class Link:
             self.sent.setdefault(m.get_type(), []).append(m)
         return 1
 
+    def pack(self, msg) -> bytes:  # noqa: ANN001
+        return msg.pack(self.mav)
+
+    def send_frames(self, frames, addr=None) -> int:  # noqa: ANN001
+        for f in frames:
+            m = self.mav.decode(bytearray(f))
+            self.sent.setdefault(m.get_type(), []).append(m)
+        return 1
+
     def take(self, kind: str) -> list:
         return self.sent.pop(kind, [])
 
@@ -45,8 +54,9 @@ class Station:
         self.events: list[str] = []
         self.gcs = GroundStation(self.link, self.vehicle, BridgeCounters(), self.events.append,
                                  None, enabled)
-        self.gcs.peers.add(ADDR)  # it sent a HEARTBEAT
         self.mav = mavlink2.MAVLink(None, srcSystem=255, srcComponent=190)
+        self._send(self.mav.heartbeat_encode(mavlink2.MAV_TYPE_GCS,
+                                             mavlink2.MAV_AUTOPILOT_INVALID, 0, 0, 0))
 
     def _send(self, msg) -> None:  # noqa: ANN001
         self.gcs.handle([self.mav.decode(bytearray(msg.pack(self.mav)))], ADDR)
