@@ -8,6 +8,8 @@ import sys
 import time
 from pathlib import Path
 
+from patience import patience_s
+
 from fosmc_link.protocol.mavlink_udp import MavlinkEndpoint, free_udp_port
 
 
@@ -15,6 +17,7 @@ def wait_for_ports(ports_file: Path, bridge: subprocess.Popen, log: Path,
                    timeout_s: float = 20.0) -> dict[str, int]:
     """The ports the bridge bound, from its --ports-file (fosmc-link run no longer waits
     for them: its controller reads them itself, `offboard.bridge_port_from_file`)."""
+    timeout_s = patience_s(timeout_s)
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         if ports_file.exists():
@@ -29,7 +32,7 @@ def wait_for_ports(ports_file: Path, bridge: subprocess.Popen, log: Path,
 def wait_until_flying(controller_csv: Path, timeout_s: float = 20.0) -> None:
     """Return once the controller's log has its first block on disk: the flight has begun
     (a test that disturbs a flight starts then, not after a guessed delay)."""
-    deadline = time.monotonic() + timeout_s
+    deadline = time.monotonic() + patience_s(timeout_s)
     while not (controller_csv.exists() and controller_csv.stat().st_size) \
             and time.monotonic() < deadline:
         time.sleep(0.002)
@@ -95,6 +98,9 @@ class GroundStation:
                 self.seen.setdefault(m.get_type(), []).append((time.monotonic(), m))
 
     def wait_for(self, kind: str, seconds: float, pred=lambda m: True):
+        """The first `kind` message (that `pred` accepts) within `seconds`, scaled by
+        the machine's load (patience_s)."""
+        seconds = patience_s(seconds)
         end = time.monotonic() + seconds
         while time.monotonic() < end:
             msgs, _ = self.ep.receive(0.05)

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from patience import patience_s
 
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("fosmc_link", "sitl")
@@ -30,7 +31,7 @@ def lint_imports(root: Path) -> subprocess.CompletedProcess:
             "lint_imports_command as c; c(['--config', sys.argv[1] + '/pyproject.toml',"
             " '--no-cache'])")
     return subprocess.run([sys.executable, "-c", code, str(root)], capture_output=True,
-                          text=True, timeout=300, cwd=root)
+                          text=True, timeout=patience_s(300), cwd=root)
 
 
 def _copy_tree(dst: Path) -> None:
@@ -79,7 +80,7 @@ def test_the_benchmarks_need_no_test_extras():
             "from fosmc_link.experiment.spec import prepare_mission\n"
             "prepare_mission('paper-example-2', duration_s=1.0)\n")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          timeout=60, cwd=ROOT)
+                          timeout=patience_s(60), cwd=ROOT)
     assert proc.returncode == 0, proc.stderr
 
 
@@ -95,7 +96,7 @@ def test_an_in_process_flight_never_loads_mavlink():
             "'fosmc_link.transport', 'fosmc_link.offboard', 'fosmc_link.protocol.mavlink', "
             "'matplotlib', 'scipy', 'pandas'))))\n")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          timeout=120, cwd=ROOT)
+                          timeout=patience_s(120), cwd=ROOT)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == "[]", proc.stdout
 

@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from patience import patience_s
 
 from fosmc_link.cli import main
 from fosmc_link.experiment.out_dir import LOCK_FILE, OutDirError, claimed
@@ -58,7 +59,7 @@ def test_an_out_that_cannot_be_a_folder_is_one_line(tmp_path, capsys, where):
 def test_a_peer_timeout_that_is_not_a_bounded_time_is_refused(value):
     proc = subprocess.run([sys.executable, "-m", "fosmc_link.cli", "control", "--peer-timeout",
                            value, "--bridge", "127.0.0.1:9"], capture_output=True, text=True,
-                          timeout=60)
+                          timeout=patience_s(60))
     assert proc.returncode == 2, proc.stderr
     assert "--peer-timeout" in proc.stderr and "Traceback" not in proc.stderr
 
@@ -127,7 +128,7 @@ def test_two_runs_on_one_out_at_once_one_flies_and_one_is_refused(tmp_path):
            "--quiet", "--out", str(out)]
     procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
              for _ in range(2)]
-    results = [(p.wait(timeout=300), p.stderr.read()) for p in procs]
+    results = [(p.wait(timeout=patience_s(300)), p.stderr.read()) for p in procs]
     codes = sorted(code for code, _ in results)
     assert codes == [0, 2], results
     refused = next(err for code, err in results if code == 2)
@@ -153,5 +154,5 @@ def test_a_duration_or_rate_past_its_bound_is_refused_with_the_bound(tmp_path, c
 def test_the_bridge_refuses_a_duration_past_its_bound():
     proc = subprocess.run([sys.executable, "-m", "sitl.bridge", "--duration", "1e300",
                            "--sim-port", "0", "--gcs-port", "0"], capture_output=True,
-                          text=True, timeout=60)
+                          text=True, timeout=patience_s(60))
     assert proc.returncode == 2 and "duration_s" in proc.stderr and "<= 86400" in proc.stderr

@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 
 import pytest
+from patience import patience_s
 
 from fosmc_link.experiment.campaign import run_campaign
 from fosmc_link.experiment.campaign_flight import same_metrics
@@ -43,7 +44,7 @@ def _stop(procs: list[subprocess.Popen]) -> None:
             os.killpg(p.pid, signal.SIGTERM)
     for p in procs:
         try:
-            p.wait(timeout=20)
+            p.wait(timeout=patience_s(20))
         except subprocess.TimeoutExpired:
             os.killpg(p.pid, signal.SIGKILL)
             p.wait()
@@ -74,7 +75,7 @@ def scheduler(tmp_path_factory):
                                  "--local-directory", str(tmp / f"w{i}")],
                                 tmp / f"worker{i}.log"))
         with Client(address, timeout="60s") as client:
-            client.wait_for_workers(2, timeout=120)
+            client.wait_for_workers(2, timeout=patience_s(120))
         yield address
     finally:
         _stop(procs[::-1])
@@ -152,7 +153,7 @@ def test_the_command_killed_mid_way_then_run_again_flies_the_rest(scheduler, cam
         proc.wait()
     had = _journal_lines(out) if not (out / TABLE).exists() else 12
     assert had >= 1
-    rerun = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    rerun = subprocess.run(cmd, capture_output=True, text=True, timeout=patience_s(600))
     assert rerun.returncode == 0, rerun.stderr
     assert _flown_now(rerun.stdout) == 12 - had
     rows = read_rows(out / TABLE)

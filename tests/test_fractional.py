@@ -18,6 +18,7 @@ import math
 
 import numpy as np
 import pytest
+from patience import patience_s
 from scipy import integrate, special
 from scipy.signal import fftconvolve
 
@@ -222,7 +223,7 @@ def test_every_preset_flies_on_a_shipped_kernel_without_scipy() -> None:
             "    c.command_values(v, ref)\n"
             "assert 'scipy' not in sys.modules, sorted(m for m in sys.modules if 'scipy' in m)\n")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          timeout=60)
+                          timeout=patience_s(60))
     assert proc.returncode == 0, proc.stderr
 
 

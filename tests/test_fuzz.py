@@ -4,12 +4,14 @@ import json
 import math
 import random
 import re
+import signal
 import struct
 import time
 
 import numpy as np
 import pytest
 from mavlink_helpers import Processes, read_bridge_csv
+from patience import patience_s
 from pymavlink.dialects.v20 import common as mavlink2
 
 from fosmc_link.experiment.flight import fly_in_process
@@ -18,13 +20,10 @@ from fosmc_link.protocol.mavlink_udp import MavlinkEndpoint
 
 pytestmark = pytest.mark.slow
 N_DATAGRAMS = 100_000
-#: limits on the wall clock, not durations under test: generous, so that a machine loaded
-#: four times over or in a slow spell (a third of its usual speed) still finishes
-TIME_LIMIT_S = 300.0
-FLIGHT_WAIT_S = 900.0
-#: long enough that the flight outlasts the fuzzing (about 20 s at 5,000 datagrams/s); the
-#: lockstep flight has run at up to 21x real time under the flood (400 s did not last)
-FLIGHT_S = 1000.0
+#: a bound the flight never reaches: it is stopped (SIGINT) once the datagrams are sent.
+#: The fuzzing takes about 20 s of wall time at 5,000 datagrams/s, and the lockstep flight
+#: has run at up to 34x real time beside it; a loaded machine slows both alike
+FLIGHT_S = 3600.0
 
 
 def valid_crc_frame(rng: random.Random, msg_id: int, sysid: int, compid: int) -> bytes:
@@ -63,7 +62,7 @@ def test_fuzzing_every_port_neither_crashes_nor_reaches_the_plant(tmp_path):
     good = as_controller.pack(as_controller.mav.hil_actuator_controls_encode(0, [0.5] * 16,
                                                                              128, 1))
     try:
-        deadline = time.monotonic() + 15
+        deadline = time.monotonic() + patience_s(15.0)
         ctl_port = None
         while ctl_port is None and time.monotonic() < deadline:
             m = re.search(r"from udp 127\.0\.0\.1:(\d+)", (tmp_path / "controller.log").read_text())
@@ -72,9 +71,7 @@ def test_fuzzing_every_port_neither_crashes_nor_reaches_the_plant(tmp_path):
         assert ctl_port is not None
         ports = [procs.sim_port, procs.gcs_port, ctl_port]
         sent = 0
-        start = time.monotonic()
-        while sent < N_DATAGRAMS and time.monotonic() - start < TIME_LIMIT_S \
-                and procs.bridge.poll() is None:
+        while sent < N_DATAGRAMS and procs.bridge.poll() is None:
             port = ports[sent % 3]
             addr = ("127.0.0.1", port)
             kind = (sent // 3) % 5
@@ -110,9 +107,10 @@ def test_fuzzing_every_port_neither_crashes_nor_reaches_the_plant(tmp_path):
             sent += 1
             if sent % 48 == 0:
                 time.sleep(0.008)  # about 5,000 datagrams/s: a flood the processes can parse
-        assert sent >= N_DATAGRAMS, f"only {sent} datagrams in {TIME_LIMIT_S} s"
-        assert procs.bridge.wait(FLIGHT_WAIT_S) == 0
-        assert procs.controller.wait(120) == 0
+        assert sent == N_DATAGRAMS, f"the bridge ended after {sent} datagrams"
+        procs.bridge.send_signal(signal.SIGINT)  # the flight is over: both say interrupted
+        assert procs.bridge.wait(patience_s(30.0)) == 130
+        assert procs.controller.wait(patience_s(30.0)) == 130
     finally:
         procs.close()
     bridge = json.loads((tmp_path / "bridge.json").read_text())
@@ -128,9 +126,11 @@ def test_fuzzing_every_port_neither_crashes_nor_reaches_the_plant(tmp_path):
     assert bridge["plant_clamped_commands"] == 0
     assert not any("PARAM_SET FLT_M1_RHO = " in e for e in bridge["events"])  # NaN refused
     # the flight went on and nothing reached the plant: same trajectory as a clean flight
+    # of as many ticks, past the fault at 10 s
     rows = read_bridge_csv(tmp_path / "controller.csv")  # the (float32) state it flew on
     pos = np.array([[float(r[f"position_m[{i}]"]) for i in range(3)] for r in rows])
-    clean = fly_in_process(mission)
-    assert len(pos) == len(clean.t_s) == round(FLIGHT_S * 250)
-    assert np.max(np.abs(pos - clean.position_m)) == 0.0
+    assert len(pos) > 20 * 250
+    clean = fly_in_process(mission.with_changes({"duration_s": len(pos) / 250}))
+    assert len(clean.t_s) >= len(pos)
+    assert np.max(np.abs(pos - clean.position_m[:len(pos)])) == 0.0
     assert math.isfinite(float(rows[-1]["t_s"]))

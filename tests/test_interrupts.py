@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 from mavlink_helpers import Processes
+from patience import patience_s
 
 pytestmark = pytest.mark.slow
 
@@ -34,8 +35,8 @@ def test_sigint_to_the_bridge_is_an_interrupted_flight_for_both_processes(tmp_pa
             time.sleep(0.05)
         assert procs.bridge.poll() is None, (tmp_path / "bridge.log").read_text()
         procs.bridge.send_signal(signal.SIGINT)
-        assert procs.bridge.wait(60) == 130
-        assert procs.controller.wait(60) == 130
+        assert procs.bridge.wait(patience_s(60)) == 130
+        assert procs.controller.wait(patience_s(60)) == 130
     finally:
         procs.close()
     summary = json.loads((tmp_path / "bridge.json").read_text())
@@ -101,7 +102,7 @@ def test_the_controller_obeys_sigterm_while_it_waits_for_the_bridge(tmp_path):
         assert "waiting for the bridge" in line, line
         ctl.send_signal(signal.SIGTERM)
         # ignored, it would give up after its 60 s peer timeout with exit 3 (link lost)
-        assert ctl.wait(120) == 130
+        assert ctl.wait(patience_s(120)) == 130
     finally:
         if ctl.poll() is None:
             ctl.kill()

@@ -5,6 +5,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from patience import patience_s
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -13,5 +14,5 @@ def test_ruff_finds_nothing():
     pytest.importorskip("ruff")
     done = subprocess.run([sys.executable, "-m", "ruff", "check", "--no-cache",
                            "--output-format", "concise", str(ROOT)],
-                          capture_output=True, text=True, timeout=120)
+                          capture_output=True, text=True, timeout=patience_s(120))
     assert done.returncode == 0, done.stdout + done.stderr

@@ -8,6 +8,7 @@ import sys
 
 import numpy as np
 import pytest
+from patience import patience_s
 
 from fosmc_link.experiment.flight import fly_mission, merge_logs
 from fosmc_link.experiment.result import FlightResult
@@ -454,7 +455,7 @@ def test_a_mission_without_expectations_that_loses_its_vehicle_exits_1(tmp_path)
                         for i in range(1, 5)))
     proc = subprocess.run([sys.executable, "-m", "fosmc_link.cli", "run", str(path), "--out",
                            str(tmp_path / "run"), "--no-figures", "--quiet", "--in-process"],
-                          capture_output=True, text=True, timeout=120)
+                          capture_output=True, text=True, timeout=patience_s(120))
     assert proc.returncode == 1, proc.stderr
     assert proc.stdout.strip().splitlines()[-1].startswith(
         "FAILED: vehicle lost: crash at t = 1.624 s (hit the ground descending at")

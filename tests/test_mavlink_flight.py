@@ -6,6 +6,7 @@ import time
 import numpy as np
 import pytest
 from mavlink_helpers import GroundStation, Processes, read_bridge_csv, wait_until_flying
+from patience import patience_s
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -118,7 +119,7 @@ def test_realtime_hover_holds_and_failsafe_fires_when_the_controller_dies(tmp_pa
         assert text is not None
         gcs.pump(2.0)
         assert len(gcs.seen["HEARTBEAT"]) >= beats_before + 2  # telemetry goes on
-        assert procs.bridge.wait(15) == 0
+        assert procs.bridge.wait(patience_s(15)) == 0
     finally:
         procs.close()
     rows = read_bridge_csv(tmp_path / "bridge.csv")
@@ -178,7 +179,7 @@ def test_ground_station_sees_the_vehicle_and_injects_failures(tmp_path):
         out = gcs.wait_for("ACTUATOR_OUTPUT_STATUS", 3.0)
         assert out.active == 0b1111
         gcs.pump(1.0)
-        assert procs.bridge.wait(20) == 0
+        assert procs.bridge.wait(patience_s(20)) == 0
     finally:
         procs.close()
     rows = read_bridge_csv(tmp_path / "bridge.csv")
@@ -239,8 +240,8 @@ def test_bad_datagrams_are_dropped_counted_and_never_reach_the_plant(tmp_path):
             for k in sent:
                 sent[k] += 1
             time.sleep(0.002)
-        assert procs.bridge.wait(30) == 0
-        assert procs.controller.wait(30) == 0
+        assert procs.bridge.wait(patience_s(30)) == 0
+        assert procs.controller.wait(patience_s(30)) == 0
     finally:
         procs.close()
     summary = json.loads((tmp_path / "bridge.json").read_text())

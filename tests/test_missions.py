@@ -4,6 +4,7 @@ import subprocess
 import sys
 
 import pytest
+from patience import patience_s
 
 from fosmc_link.experiment.spec import (
     MissionError,
@@ -45,7 +46,7 @@ def test_an_impossible_expectation_fails_the_mission(fly, tmp_path):
                     'max_position_error_m = 0.0\n')
     proc = subprocess.run([sys.executable, "-m", "fosmc_link.cli", "run", str(path), "--out",
                            str(tmp_path / "run"), "--no-figures", "--quiet"],
-                          capture_output=True, text=True, timeout=120)
+                          capture_output=True, text=True, timeout=patience_s(120))
     assert proc.returncode == 1
     assert proc.stdout.strip().splitlines()[-1].startswith("FAILED: max position error")
 
@@ -103,7 +104,8 @@ def test_bad_file_fails_before_any_process_starts(tmp_path):
     path.write_text('name = "bad"\nduration_s = 5.0\n[trajectory]\nkind = "hover"\n'
                     '[[faults]]\ntarget = "U9"\nkind = "off"\nstart_s = 1.0\n')
     proc = subprocess.run([sys.executable, "-m", "fosmc_link.cli", "run", str(path), "--out",
-                           str(tmp_path / "run")], capture_output=True, text=True, timeout=60)
+                           str(tmp_path / "run")], capture_output=True, text=True,
+                          timeout=patience_s(60))
     assert proc.returncode == 2
     assert str(path) in proc.stderr and "target" in proc.stderr
     assert not (tmp_path / "run").exists()  # nothing was flown

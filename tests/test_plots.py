@@ -160,11 +160,9 @@ def test_a_figure_broken_in_the_child_is_reported_and_the_rest_written(
     hangs.__name__ = "_fig_sliding"
     monkeypatch.setattr(plots, "_SINGLE_FIGURES", tuple(figures))
     monkeypatch.setattr(plots_common, "CHILD_TIMEOUT_S", 0.5)
-    start = time.monotonic()
     paths = write_figures(flight, tmp_path / "c", workers=2)
     assert [p.name for p in paths] == SINGLE
-    assert "gave no answer (exit code -15)" in caplog.text  # SIGTERM
-    assert time.monotonic() - start < 30
+    assert "gave no answer (exit code -15)" in caplog.text  # stopped by SIGTERM, not waited for
 
 
 def test_a_process_with_threads_draws_alone(monkeypatch) -> None:

@@ -13,6 +13,7 @@ import time
 import numpy as np
 import pytest
 from mavlink_helpers import Processes, read_bridge_csv, wait_until_flying
+from patience import patience_s
 from pymavlink.dialects.v20 import common as mavlink2
 
 pytestmark = pytest.mark.slow
@@ -74,8 +75,8 @@ def test_500_ground_stations_and_a_busy_cpu_neither_starve_the_controller(tmp_pa
                 stations.append(s)
             for s in stations:  # and each says it again, as a ground station does at 1 Hz
                 s.sendto(frame, ("127.0.0.1", procs.gcs_port))
-            assert procs.bridge.wait(90) == 0
-            assert procs.controller.wait(30) == 0
+            assert procs.bridge.wait(patience_s(90)) == 0
+            assert procs.controller.wait(patience_s(30)) == 0
         finally:
             procs.close()
     finally:
@@ -119,8 +120,8 @@ def test_a_stopped_controller_s_late_commands_are_dropped_and_the_newest_wins(tm
         except subprocess.TimeoutExpired:
             pass
         os.kill(procs.controller.pid, signal.SIGCONT)
-        assert procs.bridge.wait(60) == 0
-        assert procs.controller.wait(30) == 0
+        assert procs.bridge.wait(patience_s(60)) == 0
+        assert procs.controller.wait(patience_s(30)) == 0
     finally:
         procs.close()
     t, ages = applied_command_ages_s(tmp_path)

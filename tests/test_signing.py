@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from mavlink_helpers import Processes, read_bridge_csv, wait_until_flying
+from patience import patience_s
 from pymavlink.dialects.v20 import common as mavlink2
 
 from fosmc_link.experiment.flight import fly_in_process
@@ -68,7 +69,7 @@ def accepted_by_a_new_process(frames: list[bytes]) -> int:
     $FOSMC_SIGNING_STATE_DIR, as the fixture sets it)."""
     out = subprocess.run([sys.executable, "-c", NEW_PROCESS, KEY.hex()], check=True,
                          input="\n".join(f.hex() for f in frames), capture_output=True,
-                         text=True, timeout=60)
+                         text=True, timeout=patience_s(60))
     return int(out.stdout)
 
 
@@ -157,7 +158,7 @@ def test_signed_flight_survives_forgeries_and_rejects_the_unsigned(tmp_path):
                 forger.send([forger.mav.hil_actuator_controls_encode(0, cmd, 128, 1)], addr)
                 sent += 2
             time.sleep(0.003)
-        assert procs.bridge.wait(30) == 0 and procs.controller.wait(30) == 0
+        assert procs.bridge.wait(patience_s(30)) == 0 and procs.controller.wait(patience_s(30)) == 0
     finally:
         procs.close()
     summary = json.loads((tmp_path / "signed" / "bridge.json").read_text())
@@ -176,8 +177,8 @@ def test_signed_flight_survives_forgeries_and_rejects_the_unsigned(tmp_path):
     procs = Processes(tmp_path / "unsigned", sim, mission.controller_config(), key=KEY,
                       controller_key=b"")
     try:
-        assert procs.controller.wait(30) == 3  # the bridge never answered
-        assert procs.bridge.wait(30) == 3  # no (valid) controller came
+        assert procs.controller.wait(patience_s(30)) == 3  # the bridge never answered
+        assert procs.bridge.wait(patience_s(30)) == 3  # no (valid) controller came
     finally:
         procs.close()
     summary = json.loads((tmp_path / "unsigned" / "bridge.json").read_text())
@@ -338,7 +339,7 @@ def test_a_replay_of_an_earlier_signed_flight_changes_nothing_in_a_new_bridge(tm
         for f in heartbeats:  # each from its own socket: each would be a ground station
             stations.append(socket.socket(socket.AF_INET, socket.SOCK_DGRAM))
             stations[-1].sendto(f, ("127.0.0.1", procs.gcs_port))
-        code = procs.bridge.wait(30)
+        code = procs.bridge.wait(patience_s(30))
     finally:
         procs.close()
         for s in (sender, *stations):
@@ -364,7 +365,7 @@ def test_a_key_mismatch_is_reported_as_bad_signatures_by_the_bridge(tmp_path):
     procs = Processes(tmp_path, sim, mission.controller_config(), key=KEY,
                       controller_key=OTHER_KEY, peer_timeout_s=2.0)
     try:
-        assert procs.controller.wait(30) == 3 and procs.bridge.wait(30) == 3
+        assert procs.controller.wait(patience_s(30)) == 3 and procs.bridge.wait(patience_s(30)) == 3
     finally:
         procs.close()
     bridge_log = (tmp_path / "bridge.log").read_text()

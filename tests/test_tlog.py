@@ -14,6 +14,7 @@ import time
 import numpy as np
 import pytest
 from mavlink_helpers import read_bridge_csv
+from patience import patience_s
 from pymavlink import mavutil
 
 from fosmc_link.experiment.flight import (
@@ -131,7 +132,7 @@ def test_headings_and_courses_stay_within_0_to_35999():
 def _tool(name: str, *args: str) -> str:
     """The stdout of one of pymavlink's tools (as pip installs them: pymavlink.tools)."""
     proc = subprocess.run([sys.executable, "-m", f"pymavlink.tools.{name}", *args],
-                          capture_output=True, text=True, timeout=120, check=True)
+                          capture_output=True, text=True, timeout=patience_s(120), check=True)
     return proc.stdout
 
 
@@ -223,7 +224,7 @@ def test_both_processes_tlogs_have_the_vehicle_even_thinned(tmp_path):
                             "--tlog", str(tmp_path / "controller.tlog")],
                            stderr=(tmp_path / "controller.log").open("w"))
     try:
-        assert ctl.wait(120) == 0 and bridge.wait(30) == 0
+        assert ctl.wait(patience_s(120)) == 0 and bridge.wait(patience_s(30)) == 0
     finally:
         for p in (ctl, bridge):
             if p.poll() is None:

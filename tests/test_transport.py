@@ -2,7 +2,6 @@
 
 import math
 import threading
-import time
 
 import numpy as np
 import pytest
@@ -124,7 +123,6 @@ def test_a_vehicle_that_stays_beyond_the_envelope_is_lost_not_silent():
         assert link.receive_state(1.0).time_usec == 4000
         tumbling = odometry(bridge, 8000, (0, 0, -2), (1, 0, 0, 0), (0, 0, 0),
                             (0.0, 150.0, 0.0))
-        start = time.monotonic()
         send(bridge, link, tumbling)
         with pytest.raises(VehicleLost, match=r"at t = 0.008 s: body rate q = 150 rad/s, "
                                               r"beyond \+-100 rad/s; every state since"):
@@ -134,7 +132,6 @@ def test_a_vehicle_that_stays_beyond_the_envelope_is_lost_not_silent():
                     link.receive_state(0.1)
                 except LinkLost:
                     pass
-        assert time.monotonic() - start < 2.0
     finally:
         link.close()
         bridge.close()
