@@ -31,14 +31,9 @@ from typing import Any, BinaryIO
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fosmc_link.protocol.ids import (
-    BRIDGE_COMPONENT_ID,
-    BRIDGE_SYSTEM_ID,
-    CONTROLLER_COMPONENT_ID,
-    CONTROLLER_SYSTEM_ID,
-    EXIT_CONFIG,
-)
+from fosmc_link.protocol.ids import BRIDGE_COMPONENT_ID, BRIDGE_SYSTEM_ID, EXIT_CONFIG
 from fosmc_link.protocol.lifetime import watch_parent
+from fosmc_link.protocol.mavlink_tcp import TcpServerEndpoint
 from fosmc_link.protocol.mavlink_udp import (
     LinkError,
     MavlinkEndpoint,
@@ -52,9 +47,10 @@ from sitl.bridge_log import BridgeCounters, BridgeLog, say
 from sitl.config import ConfigError, SimConfig
 from sitl.faults import FaultError
 from sitl.gcs import GroundStation, ack, targets_us
-from sitl.hil import ControlSample, HilFrames, control_sample, truth_of
+from sitl.hil import ControlSample, HilFrames, control_sample, streams_hil_state, truth_of
 from sitl.impairment import LinkImpairment
 from sitl.loop import CommandGate, run_lockstep, run_realtime
+from sitl.sensors import SensorModel
 from sitl.status import StatusSchedule
 
 GCS_LOOK_S = 0.002  # wall time between looks at the ground-station socket while spinning
@@ -76,9 +72,10 @@ class Bridge:
         cfg = self.config
         self.vehicle = cfg.build_vehicle()
         self.start_time_unix_us, clock = tlog_clock(cfg.start_time_unix_us, self._sim_usec)
-        self.sim = MavlinkEndpoint(cfg.sim_bind, system_id=BRIDGE_SYSTEM_ID,
-                                   component_id=BRIDGE_COMPONENT_ID, tlog=self.tlog,
-                                   clock_usec=clock, signing_key=self.signing_key)
+        link = TcpServerEndpoint if cfg.sim_transport == "tcp" else MavlinkEndpoint
+        self.sim = link(cfg.sim_bind, system_id=BRIDGE_SYSTEM_ID,
+                        component_id=BRIDGE_COMPONENT_ID, tlog=self.tlog,
+                        clock_usec=clock, signing_key=self.signing_key)
         self.gcs = MavlinkEndpoint(cfg.gcs_bind, system_id=BRIDGE_SYSTEM_ID,
                                    component_id=BRIDGE_COMPONENT_ID, remote=cfg.gcs_target,
                                    tlog=self.tlog, clock_usec=clock, signing_key=self.signing_key,
@@ -86,7 +83,10 @@ class Bridge:
         self.station = GroundStation(self.gcs, self.vehicle, self.counters, self.event,
                                      cfg.gcs_target, cfg.failure_injection_enabled)
         self.log = BridgeLog(self.csv, cfg.log_every_n_ticks)
-        self.controller_addr: tuple[str, int] | None = None
+        #: UDP with `sim_remote`: the peer waits for the bridge to speak first
+        self.controller_addr: tuple[str, int] | None = cfg.sim_remote
+        self.autopilot_id = cfg.autopilot_id
+        self.lockstep_from_s: float | None = None  # free-running: when lockstep began
         self.latest: ControlSample | None = None
         self.failsafe = False
         self.events: list[str] = []
@@ -96,13 +96,15 @@ class Bridge:
         self.terminated = False  # the controller sent MAV_CMD_DO_FLIGHTTERMINATION
         self._steps_per_tick = cfg.steps_per_tick  # read once: properties of the config
         self.impairment = LinkImpairment(cfg.link) if cfg.link.active else None
-        self.gate = CommandGate(cfg, self.counters) if cfg.mode == "realtime" else None
+        self.gate = CommandGate(cfg, self.counters) \
+            if cfg.mode == "realtime" or cfg.lockstep_newest else None
         self.spin_s = cfg.spin_wait_s if cfg.mode == "lockstep" else 0.0
         self._next_gcs_look = 0.0
         self.sim.spin_s = self.spin_s
         # the actuator frame reaches the tlog after the state datagram it is answered with
         self.sim.defer_received_log = True
-        self.hil = HilFrames(self.sim.packer, cfg.px4_sensors)
+        self.hil = HilFrames(self.sim.packer, cfg.px4_sensors, sensors=SensorModel(
+            cfg, self.start_time_unix_us), odometry=cfg.send_odometry)
         self.status = StatusSchedule(self.sim)
 
     def _sim_usec(self) -> int:
@@ -125,7 +127,7 @@ class Bridge:
 
     def send_truth(self, time_usec: int, truth: tuple[float, ...]) -> None:
         """The state datagram (ODOMETRY), the one the controller waits for."""
-        if self.controller_addr is not None:
+        if self.controller_addr is not None and self.hil.odometry:
             self._send_to_controller([self.hil.state_frame(time_usec, truth)])
 
     def send_ground_truth(self, v: tuple[float, ...]) -> None:
@@ -158,8 +160,7 @@ class Bridge:
                 self.counters.malformed_messages += 1
 
     def _handle_sim_message(self, m, addr: tuple[str, int]) -> None:
-        if (m.get_srcSystem(), m.get_srcComponent()) != (CONTROLLER_SYSTEM_ID,
-                                                         CONTROLLER_COMPONENT_ID):
+        if (m.get_srcSystem(), m.get_srcComponent()) != self.autopilot_id:
             self.counters.wrong_system += 1
             return
         kind = m.get_type()
@@ -189,6 +190,9 @@ class Bridge:
         self.counters.commands += 1
         if not targets_us(m):
             self.counters.wrong_system += 1
+            return
+        if streams_hil_state(m):  # PX4 asks for the ground truth, which comes every tick
+            ack(self.sim, m, mavlink2.MAV_RESULT_ACCEPTED, addr)
             return
         if m.command != mavlink2.MAV_CMD_DO_FLIGHTTERMINATION or not m.param1 >= 0.5:
             ack(self.sim, m, mavlink2.MAV_RESULT_UNSUPPORTED, addr)
@@ -299,7 +303,8 @@ class Bridge:
                 self.tlog.flush()
 
     def summary(self) -> dict[str, Any]:
-        return {
+        free_run = {"lockstep_from_s": self.lockstep_from_s}  # free-running until then
+        return ({} if not self.config.free_run_until_command else free_run) | {
             "end": self.end,  # complete, terminated, interrupted (None: never flew)
             "t_end_s": self.vehicle.t_s,
             "start_time_unix_us": self.start_time_unix_us,  # the tlog's stamps: this + t
@@ -309,7 +314,8 @@ class Bridge:
             "gcs_link": self.gcs.counters.as_dict(),
             "plant_clamped_commands": self.vehicle.plant.counters.clamped_commands,
             "link_impairment": None if self.impairment is None else self.impairment.counters,
-            "realtime": None if self.gate is None else self.gate.stats.as_dict(),
+            "realtime": self.gate.stats.as_dict()  # type: ignore[union-attr]
+            if self.config.mode == "realtime" else None,
             "events": self.events,
             "peak_rss_mib": peak_rss_mib(),
         }

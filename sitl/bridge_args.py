@@ -8,7 +8,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from sitl.config import SimConfig
+from sitl.config import PX4_PROFILE, SIM_TRANSPORTS, ConfigError, SimConfig
 
 
 def build_parser(doc: str) -> argparse.ArgumentParser:
@@ -24,6 +24,20 @@ def build_parser(doc: str) -> argparse.ArgumentParser:
     p.add_argument("--sim-port", type=int, help="controller socket (default 14560)")
     p.add_argument("--gcs-port", type=int, help="ground-station socket (default 14551)")
     p.add_argument("--gcs-target", type=int, help="send telemetry to this port (default 14550)")
+    p.add_argument("--px4", action="store_true",
+                   help="speak to PX4 SITL's simulator_mavlink: TCP server on 4560, actuators "
+                   "from 1:1, free-running until its first actuator message, no ODOMETRY "
+                   "(docs/mavlink.md, 'Flying PX4 against the bridge')")
+    p.add_argument("--sim-transport", choices=SIM_TRANSPORTS,
+                   help="controller link: udp (default) or tcp (a server on --sim-port)")
+    p.add_argument("--sim-remote", type=int, metavar="PORT",
+                   help="udp: the peer's bound port on 127.0.0.1; the bridge speaks first")
+    p.add_argument("--autopilot-id", metavar="SYS:COMP",
+                   help="take actuator frames from this system:component (default 1:191)")
+    p.add_argument("--sensor-noise", action="store_true",
+                   help="PX4-like noise on HIL_SENSOR and HIL_GPS, seeded from the seed")
+    p.add_argument("--no-gcs", action="store_true",
+                   help="no ground-station traffic (an autopilot brings its own on 14550)")
     p.add_argument("--failure-injection", action="store_true",
                    help="start with SYS_FAILURE_EN = 1")
     p.add_argument("--tlog", type=Path, help="write a MAVLink telemetry log")
@@ -38,9 +52,9 @@ def build_parser(doc: str) -> argparse.ArgumentParser:
 def config_from_args(args: argparse.Namespace) -> SimConfig:
     """The config of `--config` (JSON) with the flags given on top; raises ConfigError,
     OSError or json.JSONDecodeError."""
-    raw: dict[str, Any] = {}
+    raw: dict[str, Any] = dict(PX4_PROFILE) if args.px4 else {}
     if args.config:
-        raw = json.loads(args.config.read_text())
+        raw.update(json.loads(args.config.read_text()))
     for key, value in (("duration_s", args.duration), ("mode", args.mode),
                        ("speed_factor", args.speed), ("physics_hz", args.physics_hz),
                        ("control_hz", args.control_hz)):
@@ -54,4 +68,22 @@ def config_from_args(args: argparse.Namespace) -> SimConfig:
         raw["gcs_target"] = ["127.0.0.1", args.gcs_target]
     if args.failure_injection:
         raw["failure_injection_enabled"] = True
+    if args.sim_transport is not None:
+        raw["sim_transport"] = args.sim_transport
+    if args.sim_remote is not None:
+        raw["sim_remote"] = ["127.0.0.1", args.sim_remote]
+    if args.autopilot_id is not None:
+        raw["autopilot_id"] = _system_component(args.autopilot_id)
+    for flag, key, value in ((args.sensor_noise, "sensor_noise", True),
+                             (args.no_gcs, "gcs_enabled", False)):
+        if flag:
+            raw[key] = value
     return SimConfig.from_dict(raw, str(args.config or "command line"))
+
+
+def _system_component(text: str) -> list[int]:
+    """`--autopilot-id`'s SYS:COMP as [system, component] (the config checks the range)."""
+    sys_id, _, comp_id = text.partition(":")
+    if not (sys_id.strip().isdigit() and comp_id.strip().isdigit()):
+        raise ConfigError(f"--autopilot-id must be SYSTEM:COMPONENT such as 1:1, got {text!r}")
+    return [int(sys_id), int(comp_id)]

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from fosmc_link.protocol.bounds import UPPER_BOUNDS
+from fosmc_link.protocol.ids import CONTROLLER_COMPONENT_ID, CONTROLLER_SYSTEM_ID
 from sitl.aircraft import AircraftParams, load_params
 from sitl.disturbances import Disturbance, make_disturbance
 from sitl.faults import Fault
@@ -27,6 +28,14 @@ Address = tuple[str, int]
 DEFAULT_SIM_PORT = 14560  # bridge <-> offboard controller (HIL messages)
 DEFAULT_GCS_PORT = 14551  # the bridge's ground-station socket
 DEFAULT_GCS_TARGET_PORT = 14550  # where ground stations listen (QGroundControl's default)
+PX4_SIM_PORT = 4560  # PX4 SITL's simulator_mavlink connects here (TCP, + instance)
+#: `fosmc-sitl --px4`: the controller link as PX4's simulator_mavlink speaks it (docs/mavlink.md,
+#: "Flying PX4 against the bridge"); a config file's own keys and the other flags go on top
+PX4_PROFILE: dict[str, Any] = {
+    "sim_transport": "tcp", "sim_bind": ["127.0.0.1", PX4_SIM_PORT], "autopilot_id": [1, 1],
+    "free_run_until_command": True, "lockstep_newest": True, "send_odometry": False,
+}
+SIM_TRANSPORTS = ("udp", "tcp")
 
 
 class ConfigError(ValueError):
@@ -116,6 +125,25 @@ class SimConfig:
     gcs_bind: Address = ("127.0.0.1", DEFAULT_GCS_PORT)
     gcs_target: Address | None = ("127.0.0.1", DEFAULT_GCS_TARGET_PORT)
     px4_sensors: bool = True  # HIL_SENSOR every tick and HIL_GPS at 10 Hz
+    #: the controller link: "udp" (datagrams, the default) or "tcp" (a server on sim_bind that
+    #: takes one client, as PX4's simulator_mavlink connects: fosmc_link/protocol/mavlink_tcp.py)
+    sim_transport: str = "udp"
+    #: UDP: the peer's own bound port, to which the bridge speaks first (PX4's UDP mode binds
+    #: and waits for the simulator); None: the peer speaks first (a HEARTBEAT)
+    sim_remote: Address | None = None
+    #: (system, component) whose actuator frames and commands the bridge takes: our
+    #: controller's 1:191 (MAV_COMP_ID_ONBOARD_COMPUTER), or PX4's 1:1
+    autopilot_id: tuple[int, int] = (CONTROLLER_SYSTEM_ID, CONTROLLER_COMPONENT_ID)
+    #: lockstep: step at the wall clock's pace (times speed_factor), motors off, sending every
+    #: state, until the first actuator message comes (an autopilot that boots on sim time)
+    free_run_until_command: bool = False
+    #: lockstep: step on the newest command stamped at or after the state's time (an older one
+    #: is superseded), instead of the one stamped exactly that time
+    lockstep_newest: bool = False
+    send_odometry: bool = True  # the state datagram (ODOMETRY); PX4 takes it as vision
+    #: PX4-like white noise on HIL_SENSOR and HIL_GPS (sitl/sensors.py), seeded from `seed`
+    sensor_noise: bool = False
+    gcs_enabled: bool = True  # False: no ground-station traffic (an autopilot brings its own)
     failure_injection_enabled: bool = False  # SYS_FAILURE_EN at start
     link: ImpairmentConfig = ImpairmentConfig()  # impairments of the controller link
     #: lockstep: poll the controller socket this long before blocking (a wake-up from a
@@ -201,6 +229,7 @@ class SimConfig:
                 {"gcs_target": gcs_target}, "gcs_target", where,
                 ("127.0.0.1", DEFAULT_GCS_TARGET_PORT)),
             px4_sensors=bool(d.get("px4_sensors", True)),
+            **_link_keys(d, where),
             failure_injection_enabled=bool(d.get("failure_injection_enabled", False)),
             link=_link(d, where),
             spin_wait_s=_num(d, "spin_wait_s", where, 0.002, low=0.0),
@@ -209,6 +238,8 @@ class SimConfig:
                 d, "start_time_unix_us", where, low=0, integer=True),
             params=params,
         )
+        if not cfg.gcs_enabled:  # a socket nobody is told of, sending to no one
+            cfg = dataclasses.replace(cfg, gcs_bind=(cfg.gcs_bind[0], 0), gcs_target=None)
         cfg = _on_the_ground(cfg, ini, params, where)
         try:  # build the disturbance once so its errors surface here
             cfg.make_disturbance(params)
@@ -220,6 +251,33 @@ class SimConfig:
 ALLOWED_KEYS = {f.name for f in dataclasses.fields(SimConfig)} - {"params"}
 INITIAL_KEYS = {"position_ned_m", "velocity_ned_m_s", "euler_frd_rad", "body_rate_frd_rad_s",
                 "on_ground"}
+
+
+def _link_keys(d: dict, where: str) -> dict[str, Any]:
+    """The controller link's keys (transport, remote, identity, clock, odometry, noise, the
+    ground-station switch), checked."""
+    transport = d.get("sim_transport", "udp")
+    if transport not in SIM_TRANSPORTS:
+        raise ConfigError(f"{where}: key 'sim_transport' must be one of {SIM_TRANSPORTS}, "
+                          f"got {transport!r}")
+    ident = d.get("autopilot_id", [CONTROLLER_SYSTEM_ID, CONTROLLER_COMPONENT_ID])
+    if not (isinstance(ident, (list, tuple)) and len(ident) == 2 and all(
+            isinstance(x, int) and not isinstance(x, bool) and 1 <= x <= 255 for x in ident)):
+        raise ConfigError(f"{where}: key 'autopilot_id' must be [system, component], each "
+                          f"1..255, got {ident!r}")
+    remote = None if d.get("sim_remote") is None else _address(
+        d, "sim_remote", where, ("127.0.0.1", PX4_SIM_PORT))
+    if remote is not None and transport == "tcp":
+        raise ConfigError(f"{where}: key 'sim_remote' is for sim_transport 'udp' (over TCP "
+                          "the peer connects)")
+    flags = {k: d.get(k, default) for k, default in (
+        ("free_run_until_command", False), ("lockstep_newest", False), ("send_odometry", True),
+        ("sensor_noise", False), ("gcs_enabled", True))}
+    for k, v in flags.items():
+        if not isinstance(v, bool):
+            raise ConfigError(f"{where}: key '{k}' must be true or false, got {v!r}")
+    return {"sim_transport": transport, "sim_remote": remote,
+            "autopilot_id": (ident[0], ident[1]), **flags}
 
 
 def _table(d: dict, key: str, where: str, default: dict | None = None) -> dict:

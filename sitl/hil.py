@@ -21,6 +21,7 @@ from typing import Any, NamedTuple
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from sitl.sensors import SensorModel
 from sitl.state import STATE_VALUES
 from sitl.status import ground_track
 
@@ -30,7 +31,11 @@ _POSITION, _VELOCITY = STATE_VALUES["position_ned_m"], STATE_VALUES["velocity_ne
 _QUATERNION, _ALTITUDE = STATE_VALUES["quaternion_wxyz"], STATE_VALUES["altitude_m"]
 _RATES, _FORCE = STATE_VALUES["body_rate_frd_rad_s"], STATE_VALUES["specific_force_frd_m_s2"]
 GPS_PERIOD_S = 0.1  # HIL_GPS period, in simulation time
-EARTH_FIELD_NED_GAUSS = (0.21, 0.01, 0.43)  # roughly Zurich's field
+#: HIL_SENSOR.fields_updated: what the frame holds, as PX4's SensorSource reads the bits:
+#: accel 0-2, gyro 3-5, mag 6-8, baro 9 (abs_pressure), 11 (pressure_alt), 12 (temperature);
+#: never bit 10 (diff_pressure): there is no airspeed sensor
+HIL_SENSOR_FIELDS = 0b1_1011_1111_1111
+HIL_STATE_QUATERNION_ID = mavlink2.MAVLINK_MSG_ID_HIL_STATE_QUATERNION  # 115
 #: ODOMETRY after its 13 values: covariances unknown (NaN first), pose and velocity both
 #: in MAV_FRAME_LOCAL_NED, reset counter 0, estimator unknown, quality 100 (ground truth)
 ODOMETRY_TAIL = ((math.nan, *(0.0,) * 20) * 2
@@ -57,6 +62,13 @@ class ControlSample(NamedTuple):
     armed: bool
 
 
+def streams_hil_state(m: Any) -> bool:
+    """A COMMAND_LONG asking for HIL_STATE_QUATERNION at some interval (PX4's simulator
+    module asks for it at start): the bridge sends it every tick anyway."""
+    return m.command == mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL \
+        and round(m.param1) == HIL_STATE_QUATERNION_ID
+
+
 def control_sample(m: Any) -> ControlSample | None:
     """The command of a HIL_ACTUATOR_CONTROLS `m`, or None when a motor value is NaN, inf
     or outside [0, 1] (the bridge counts it as rejected)."""
@@ -70,10 +82,15 @@ def control_sample(m: Any) -> ControlSample | None:
 class HilFrames:
     """Packs the bridge's frames to the controller; it keeps the HIL_GPS schedule."""
 
-    def __init__(self, packer: Any, px4_sensors: bool) -> None:
+    def __init__(self, packer: Any, px4_sensors: bool, sensors: SensorModel,
+                 odometry: bool = True) -> None:
         """`packer` is `MavlinkEndpoint.packer` of the controller's socket; `px4_sensors`
-        adds HIL_SENSOR and HIL_GPS to the second datagram."""
+        adds HIL_SENSOR and HIL_GPS to the second datagram, with the field, GPS clock and
+        noise of `sensors`; `odometry` False sends no state datagram (PX4 would take
+        ODOMETRY from its simulator as a vision estimate)."""
         self.px4_sensors = px4_sensors
+        self.sensors = sensors
+        self.odometry = odometry
         self._next_gps = 0.0
         # the state frames are packed flat in wire order (Packer.frame_wire), checked here
         self._packers = {
@@ -124,7 +141,7 @@ class HilFrames:
 
     def _hil_sensor(self, v: tuple[float, ...], time_usec: int) -> bytes:
         w, x, y, z = v[_QUATERNION]
-        bn, be, bd = EARTH_FIELD_NED_GAUSS
+        bn, be, bd = self.sensors.field_ned_gauss
         # the Earth's field rotated from NED into FRD (transpose of body-to-NED)
         mag_x = (1 - 2 * (y * y + z * z)) * bn + 2 * (x * y + w * z) * be + 2 * (x * z - w * y) * bd
         mag_y = 2 * (x * y - w * z) * bn + (1 - 2 * (x * x + z * z)) * be + 2 * (y * z + w * x) * bd
@@ -134,14 +151,27 @@ class HilFrames:
         pressure_hpa = 1013.25 * (temp_k / 288.15) ** 5.2558
         g0, g1, g2 = v[_RATES]
         f0, f1, f2 = v[_FORCE]
+        if self.sensors.rng is not None:
+            n = self.sensors.imu_noise()
+            f0, f1, f2, g0, g1, g2 = f0 + n[0], f1 + n[1], f2 + n[2], g0 + n[3], g1 + n[4], \
+                g2 + n[5]
+            mag_x, mag_y, mag_z = mag_x + n[6], mag_y + n[7], mag_z + n[8]
+            pressure_hpa += n[9]  # and the altitude it reads, by the same ISA
+            alt = 288.15 / 0.0065 * (1 - (pressure_hpa / 1013.25) ** (1 / 5.2558))
         return self._packers["sensor"].frame_wire(
             time_usec, f0, f1, f2, g0, g1, g2, mag_x, mag_y, mag_z,
-            pressure_hpa, 0.0, alt, temp_k - 273.15, 0x1FFF)
+            pressure_hpa, 0.0, alt, temp_k - 273.15, HIL_SENSOR_FIELDS)
 
     def _hil_gps(self, v: tuple[float, ...], time_usec: int, lat: int, lon: int,
                  alt_mm: int) -> bytes:
         vel = v[_VELOCITY]
+        if self.sensors.rng is not None:
+            n = self.sensors.gps_noise()
+            lat += round(n[0] * 1e7)
+            lon += round(n[1] * 1e7)
+            alt_mm += round(n[2] * 1000)
+            vel = (vel[0] + n[3], vel[1] + n[4], vel[2] + n[5])
         ground_cm_s, cog = ground_track(vel[0], vel[1])
         vn, ve, vd = (max(-32767, min(32767, round(c * 100))) for c in vel)
-        return self._packers["gps"].frame(time_usec, 3, lat, lon, alt_mm, 50, 80,
-                                          ground_cm_s, vn, ve, vd, cog, 12)
+        return self._packers["gps"].frame(self.sensors.gps_time_usec(time_usec), 3, lat, lon,
+                                          alt_mm, 50, 80, ground_cm_s, vn, ve, vd, cog, 12)

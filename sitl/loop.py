@@ -3,7 +3,10 @@
 Lockstep (the default): the bridge is the clock master. It sends the state at sim time
 t, waits for the actuator message stamped t, then steps to the next tick; a state that
 got no answer within 0.2 s of wall time is sent again, and a controller silent for
-`peer_timeout_s` ends the flight (exit code 3).
+`peer_timeout_s` ends the flight (exit code 3). For an autopilot that boots on the sim
+clock (PX4), `free_run_until_command` first steps at the wall clock's pace, motors off,
+until its first actuator message, and `lockstep_newest` takes the newest command
+stamped at or after t.
 
 Real time: the bridge steps at the wall clock's pace (times `speed_factor`), holds the
 last command, and cuts the motors (failsafe) when no command arrived for
@@ -87,6 +90,7 @@ class Clocked(Protocol):
     stopping: bool  # a signal, or the controller's termination: end at the next look
     terminated: bool  # the controller sent MAV_CMD_DO_FLIGHTTERMINATION
     gate: CommandGate | None  # real time's: which commands it takes, and its stats
+    lockstep_from_s: float | None  # free-running: the sim time lockstep began
 
     def poll(self, timeout_s: float) -> int: ...
 
@@ -103,8 +107,9 @@ class Clocked(Protocol):
 
 def wait_for_controller(b: Clocked) -> bool:
     """Wait up to `peer_timeout_s` for the controller's first message; True once it came."""
-    say(f"waiting for a controller on udp {b.sim.address[0]}:{b.sim.address[1]} "
-        "(HEARTBEAT from system 1, component 191)")
+    sys_id, comp_id = b.config.autopilot_id
+    say(f"waiting for a controller on {b.config.sim_transport} {b.sim.address[0]}:"
+        f"{b.sim.address[1]} (HEARTBEAT from system {sys_id}, component {comp_id})")
     start = time.monotonic()
     next_hb = 0.0
     while b.controller_addr is None and not b.stopping:
@@ -125,11 +130,13 @@ def _await_command(b: Clocked, t_usec: int, state: tuple[float, ...]) -> bool:
     (True, with `stopping`), or the controller was silent too long (False)."""
     waited = 0.0
     last_send = time.monotonic()
-    while not b.stopping and (b.latest is None or b.latest.time_usec != t_usec):
+    newest = b.config.lockstep_newest  # then at or after t_usec, else exactly t_usec
+    while not b.stopping and (b.latest is None or b.latest.time_usec != t_usec) \
+            and not (newest and b.latest is not None and b.latest.time_usec >= t_usec):
         before = b.latest
         b.poll(0.05)
-        if b.latest is not before and b.latest is not None \
-                and b.latest.time_usec != t_usec:
+        if b.latest is not before and b.latest is not None and b.latest.time_usec != t_usec \
+                and not (newest and b.latest.time_usec > t_usec):
             b.counters.stale_controls += 1
         now = time.monotonic()
         if now - last_send > RESEND_AFTER_S:  # a datagram may be lost: send the state again
@@ -155,7 +162,13 @@ def run_lockstep(b: Clocked) -> int:
     k = 0
     n_ticks = cfg.n_ticks
     tick_usec = 1_000_000 // cfg.control_hz
-    b.send_state(state)
+    if cfg.free_run_until_command:
+        ran = _free_run(b, state)
+        if ran is None:
+            return EXIT_LINK_LOST
+        state, k = ran
+    else:
+        b.send_state(state)
     while (n_ticks is None or k < n_ticks) and not b.stopping:
         if not _await_command(b, k * tick_usec, state):
             return EXIT_LINK_LOST
@@ -165,6 +178,36 @@ def run_lockstep(b: Clocked) -> int:
         state = b.tick(state, send_next=not last_tick)
         k += 1
     return _end(b, state, k)
+
+
+def _free_run(b: Clocked, state: tuple[float, ...]) -> tuple[tuple[float, ...], int] | None:
+    """Lockstep's start for an autopilot that boots on the sim clock: send each state and
+    step at the wall clock's pace (times `speed_factor`), motors off, until the first
+    actuator message (or the end, or a signal). The state and tick lockstep goes on from,
+    that state already sent; None when no command came within `peer_timeout_s` of wall
+    time. Which tick that is depends on the wall clock; a flight repeats bit for bit when
+    the autopilot's commands until then are disarmed."""
+    cfg = b.config
+    tick_s = 1.0 / cfg.control_hz / cfg.speed_factor
+    n_ticks = cfg.n_ticks
+    start = time.monotonic()
+    k = 0
+    while True:
+        b.send_state(state)
+        deadline = start + (k + 1) * tick_s
+        while b.latest is None and not b.stopping and time.monotonic() < deadline:
+            b.poll(max(0.0, deadline - time.monotonic()))
+        if b.latest is not None or b.stopping or (n_ticks is not None and k + 1 >= n_ticks):
+            break
+        if time.monotonic() - start > cfg.peer_timeout_s:
+            say(f"no actuator message after {cfg.peer_timeout_s:g} s of free running: "
+                "giving up")
+            return None
+        state = b.tick(state)
+        k += 1
+    b.lockstep_from_s = k / cfg.control_hz
+    say(f"first actuator message: lockstep from t={b.lockstep_from_s:.3f}s (tick {k})")
+    return state, k
 
 
 def _wait_until(b: Clocked, deadline: float, last_cmd_wall: float) -> float:

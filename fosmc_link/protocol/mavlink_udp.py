@@ -117,7 +117,7 @@ class MavlinkEndpoint:
         share_with: MavlinkEndpoint | None = None,
         signing: SigningState | None = None,
     ) -> None:
-        self.sock = open_udp(bind)
+        self.sock = self._open(bind)
         self.address: Address = self.sock.getsockname()
         self.remote = remote
         if share_with is not None and (share_with.mav.srcSystem, share_with.mav.srcComponent) \
@@ -163,6 +163,10 @@ class MavlinkEndpoint:
         self._buffer = bytearray(MAX_DATAGRAM)
         self._view = memoryview(self._buffer)
 
+    def _open(self, bind: Address) -> socket.socket:
+        """The socket (a subclass opens another kind: `mavlink_tcp.TcpServerEndpoint`)."""
+        return open_udp(bind)
+
     # -- sending ------------------------------------------------------------------
     def packer(self, cls: type) -> Packer:
         """A struct-speed packer of `cls` frames from this endpoint (fosmc_link.protocol.wire)."""
@@ -186,10 +190,8 @@ class MavlinkEndpoint:
         if target is None or not frames:
             return 0
         data = b"".join(frames)
-        try:
-            self.sock.sendto(data, target)
-        except OSError as exc:
-            raise LinkError(f"send to {target[0]}:{target[1]} failed: {exc.strerror}") from None
+        if not self._transmit(data, target):
+            return 0
         self.counters.datagrams_sent += 1
         self.counters.messages_sent += len(frames)
         if self.tlog is not None:
@@ -199,6 +201,14 @@ class MavlinkEndpoint:
                 ts = self._ts.pack(self.clock_usec())
                 self.tlog.write(b"".join(ts + f for f in frames))
         return len(data)
+
+    def _transmit(self, data: bytes, target: Address) -> bool:
+        """Put `data` on the wire to `target`; False when there was no one to send to."""
+        try:
+            self.sock.sendto(data, target)
+        except OSError as exc:
+            raise LinkError(f"send to {target[0]}:{target[1]} failed: {exc.strerror}") from None
+        return True
 
     def flush_log(self) -> None:
         """Write the held tlog records of received frames (see defer_received_log)."""
