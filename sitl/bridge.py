@@ -1,4 +1,4 @@
-"""The SITL bridge: JSBSim behind MAVLink 2 over UDP (console script `fosmc-sitl`).
+"""The SITL bridge: JSBSim behind MAVLink 2 over UDP, or TCP for PX4 (console script `fosmc-sitl`).
 
 It speaks PX4's simulator protocol to the offboard controller on one socket and
 ground-station telemetry on another (docs/mavlink.md lists every message, port
