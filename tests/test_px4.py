@@ -336,3 +336,28 @@ def test_px4s_allocation_of_the_airframe_gives_the_torques_eq1_says():
         want[axis] = 0.1 * size
         assert frd == pytest.approx(want, rel=1e-5, abs=1e-9)  # the file has 6 digits
         assert u_z == pytest.approx(0.5 * 4 * ct)
+
+
+def test_the_bridge_runs_free_while_px4_boots_and_gives_up_on_a_silent_one(tmp_path):
+    """Before PX4's first actuator message the sim clock moves on (PX4 steps its own clock
+    on HIL_SENSOR); an autopilot that never commands ends the flight (exit 3)."""
+    bridge, ports = start_bridge(tmp_path, {"peer_timeout_s": 1.0}, "--px4", "--sim-port",
+                                 "0", "--no-gcs")
+    px4 = mavlink2.MAVLink(None, 1, 1)
+    reader = mavlink2.MAVLink(None, 255, 0)
+    newest_usec = -1
+    try:
+        sock = socket.create_connection(("127.0.0.1", ports["sim"]), timeout=10)
+        sock.sendall(px4.heartbeat_encode(2, 12, 0, 0, 0).pack(px4))
+        for _ in range(100_000):  # bounded: until the clock passed 0.2 s
+            for m in reader.parse_buffer(sock.recv(65536)) or []:
+                if m.get_type() == "HIL_SENSOR":
+                    newest_usec = max(newest_usec, m.time_usec)
+            if newest_usec >= 200_000:
+                break
+        assert newest_usec >= 200_000  # never answered, yet the clock moved
+        assert bridge.wait(60) == 3
+        sock.close()
+    finally:
+        stop(bridge)
+    assert "no actuator message after 1 s of free running" in (tmp_path / "bridge.log").read_text()
