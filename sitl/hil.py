@@ -5,7 +5,11 @@ Every control tick the controller gets two datagrams (docs/mavlink.md):
 - first ODOMETRY: the ground truth in float32 (position and velocity NED in m and m/s,
   the FRD -> NED quaternion w-x-y-z, body rates FRD in rad/s), which the controller uses;
 - then HIL_STATE_QUATERNION (the same truth as PX4's simulator protocol rounds it), and
-  with PX4's sensors on HIL_SENSOR every tick and HIL_GPS at 10 Hz.
+  with PX4's sensors on HIL_SENSOR every tick and HIL_GPS at 10 Hz (their field, GPS time
+  and noise: sitl/sensors.py).
+
+With PX4 itself in the controller's place (`send_odometry` false) there is no ODOMETRY:
+PX4's simulator module would take it as a vision estimate.
 
 From the controller comes HIL_ACTUATOR_CONTROLS: motors in controls[0..3] in [0, 1],
 mode bit 128 = armed (`ControlSample`, `control_sample`).
