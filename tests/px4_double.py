@@ -16,9 +16,10 @@ What it does as PX4 does:
 Its own (not PX4's, and not the project's controller): a cascade of position, attitude
 and rate loops on the ground truth of HIL_STATE_QUATERNION and the gyro of HIL_SENSOR
 (PX4 would estimate the state). It arms at `--arm-at` s of sim time, climbs to
-`--altitude` m and holds there. With `--hold-at` it stops answering at that sim time until
-the file `--go-file` exists: the sim clock stands still meanwhile, so a test can put a
-ground station's command at an exact tick. It exits when the bridge closes the link.
+`--altitude` m and holds there. With `--hold-at` it stops answering at that sim time,
+writes `--go-file` + ".held" (holding the sensor's time_usec), and waits until the file
+`--go-file` exists: the sim clock stands still meanwhile, so a test can put a ground
+station's command at an exact tick. It exits when the bridge closes the link.
 """
 
 from __future__ import annotations
@@ -177,6 +178,9 @@ class Px4Double:
         args = self.args
         if args.hold_at is None or time_usec * 1e-6 < args.hold_at:
             return
+        cue = Path(args.go_file + ".tmp")
+        cue.write_text(str(time_usec))
+        cue.replace(args.go_file + ".held")  # the test's cue, whole or not at all
         for _ in range(60_000):  # bounded: up to 60 s
             if os.path.exists(args.go_file):
                 args.hold_at = None

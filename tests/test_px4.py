@@ -58,8 +58,12 @@ def fly_px4_double(tmp: Path, duration_s: float, inject_at_s: float) -> dict:
     gcs = GroundStation(gcs_port, ports["gcs"])
     mav = gcs.ep.mav
     try:
-        # the bridge's telemetry says where the clock is: wait for the hold
-        gcs.wait_for("ATTITUDE", 60.0, lambda m: m.time_boot_ms >= inject_at_s * 1000 - 20)
+        held = tmp / "go.held"
+        for _ in range(6000):  # bounded: until the double holds the clock at inject_at_s
+            gcs.pump(0.01)
+            if held.exists() and held.read_text():
+                break
+        assert int(held.read_text()) == round(inject_at_s * 1e6)
         gcs.send(mav.command_long_encode(1, 1, 420, 0, 101, 5, 1, 0, 0, 0, 0))
         ack = gcs.wait_for("COMMAND_ACK", 30.0, lambda m: m.command == 420)
         assert ack.result == mavlink2.MAV_RESULT_ACCEPTED
@@ -98,7 +102,7 @@ def test_the_px4_double_hovers_survives_a_failure_and_repeats_bit_for_bit(tmp_pa
     assert np.all(tilt[hovering] < 0.3)
     injected = [r for r in rows if "loss_of_effectiveness" in r["event"]
                 or "inject" in r["event"].lower()]
-    assert injected and float(injected[0]["t_s"]) == pytest.approx(inject_at_s, abs=0.005)
+    assert injected and float(injected[0]["t_s"]) == inject_at_s  # at that tick exactly
     after = [r for r, ti in zip(rows, t, strict=True) if ti > inject_at_s + 0.01]
     assert after and all("motor1" in r["active_faults"] for r in after)
 
