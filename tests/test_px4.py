@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from mavlink_helpers import GroundStation, read_bridge_csv, wait_for_ports
+from patience import patience_s
 from pymavlink.dialects.v20 import common as mavlink2
 
 from fosmc_link.protocol.mavlink_udp import free_udp_port
@@ -68,8 +69,8 @@ def fly_px4_double(tmp: Path, duration_s: float, inject_at_s: float) -> dict:
         ack = gcs.wait_for("COMMAND_ACK", 30.0, lambda m: m.command == 420)
         assert ack.result == mavlink2.MAV_RESULT_ACCEPTED
         go.write_text("go")
-        assert bridge.wait(120) == 0, (tmp / "bridge.log").read_text()[-2000:]
-        double.wait(30)
+        assert bridge.wait(patience_s(120)) == 0, (tmp / "bridge.log").read_text()[-2000:]
+        double.wait(patience_s(30))
     finally:
         gcs.ep.close()
         stop(double, bridge)
@@ -268,7 +269,7 @@ def test_px4_over_udp_the_bridge_speaks_first_and_takes_1_1_and_the_newest_comma
                     for mav in (ours, px4):
                         peer.sendto(mav.hil_actuator_controls_encode(
                             m.time_usec + 1, [0.0] * 16, 1, 1).pack(mav), addr)
-        assert bridge.wait(60) == 0, (tmp_path / "bridge.log").read_text()[-1500:]
+        assert bridge.wait(patience_s(60)) == 0, (tmp_path / "bridge.log").read_text()[-1500:]
     finally:
         peer.close()
         stop(bridge)
@@ -292,7 +293,8 @@ def _bridge_addr(tmp: Path) -> tuple[str, int]:
 ])
 def test_a_bad_px4_link_option_is_one_line_and_exit_2(flags, message):
     proc = subprocess.run([sys.executable, "-m", "sitl.bridge", *flags, "--sim-port", "0",
-                           "--gcs-port", "0"], capture_output=True, text=True, timeout=60)
+                           "--gcs-port", "0"], capture_output=True, text=True,
+                          timeout=patience_s(60))
     assert proc.returncode == 2 and message in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
 
@@ -360,7 +362,7 @@ def test_the_bridge_runs_free_while_px4_boots_and_gives_up_on_a_silent_one(tmp_p
             if newest_usec >= 200_000:
                 break
         assert newest_usec >= 200_000  # never answered, yet the clock moved
-        assert bridge.wait(60) == 3
+        assert bridge.wait(patience_s(60)) == 3
         sock.close()
     finally:
         stop(bridge)
