@@ -1,196 +1,33 @@
 """The bridge's ground-station microservices: telemetry, parameters and commands.
 
 To ground stations (`gcs_target`, and up to `MAX_PEERS` that sent a HEARTBEAT, each until
-`PEER_SILENCE_S` of silence; the most silent makes room for a new one): HEARTBEAT,
-SYS_STATUS, ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT, ACTUATOR_OUTPUT_STATUS
-(motors after faults) at `GCS_PERIODS_S` in simulation time, and STATUSTEXT. From them:
-PARAM_REQUEST_LIST/READ and PARAM_SET (answered with PARAM_VALUE), and COMMAND_LONG
-MAV_CMD_INJECT_FAILURE (answered with COMMAND_ACK, gated by SYS_FAILURE_EN).
-
-The fault parameters and failure types come from `sitl.faults.FAULT_KIND_TABLE`: a kind
-with a `param` gets FLT_<T>_<param>, one with a `failure` answers that FAILURE_TYPE.
+`PEER_SILENCE_S` of silence; the most silent makes room for a new one): the telemetry of
+`sitl.gcs_telemetry` at its periods in simulation time, and STATUSTEXT. From them:
+PARAM_REQUEST_LIST/READ and PARAM_SET (answered with PARAM_VALUE, through the fault gate
+of `sitl.gcs_params`), and COMMAND_LONG (answered with COMMAND_ACK, `sitl.gcs_commands`).
 """
 
 from __future__ import annotations
 
-import dataclasses
-import math
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fosmc_link.protocol.ids import BRIDGE_SYSTEM_ID
 from fosmc_link.protocol.mavlink_udp import MavlinkEndpoint
 from sitl.bridge_log import BridgeCounters, say
-from sitl.fault_injector import MAX_FAULTS
-from sitl.faults import FAULT_KIND_TABLE, Fault, FaultError
+from sitl.gcs_commands import Address, ack, command, targets_us
+from sitl.gcs_params import FAILURE_TYPES, FaultParameters, param_id
+from sitl.gcs_telemetry import GCS_PERIODS_S, encode
 from sitl.state import plant_state_from_values
-from sitl.status import centidegrees, heartbeat
 from sitl.vehicle import SimulatedVehicle
 
-Address = tuple[str, int]
-FAILURE_UNIT_MOTOR = 101  # FAILURE_UNIT_SYSTEM_MOTOR
-MAV_CMD_INJECT_FAILURE = 420
-#: FAILURE_TYPE -> the fault kind that realises it on a motor (0 = OK: none, faults end)
-_FAILURE_KINDS = {k.failure[0]: name for name, k in FAULT_KIND_TABLE.items() if k.failure}
-#: FAILURE_TYPE -> its name, as the events say (docs/mavlink.md)
-FAILURE_TYPES = dict(sorted({0: "ok", **{k.failure[0]: k.failure[1]
-                                         for k in FAULT_KIND_TABLE.values() if k.failure}}
-                            .items()))
-GCS_PERIODS_S = {  # ground-station message periods, in simulation time
-    "HEARTBEAT": 1.0, "SYS_STATUS": 1.0, "ATTITUDE": 0.02, "LOCAL_POSITION_NED": 1 / 30,
-    "GLOBAL_POSITION_INT": 0.1, "ACTUATOR_OUTPUT_STATUS": 0.1,
-}
-_FAULT_DEFAULTS = {f.name: f.default for f in dataclasses.fields(Fault)}
+__all__ = ["FAILURE_TYPES", "GCS_PERIODS_S", "MAX_PEERS", "PEER_SILENCE_S", "FaultParameters",
+           "GroundStation", "ack", "targets_us"]
+
 MAX_PEERS = 8  # ground stations heard (gcs_target aside): telemetry is sent to each
 PEER_SILENCE_S = 5.0  # wall time without a message after which a ground station is dropped
-
-
-def targets_us(m: Any) -> bool:
-    """A command or PARAM_SET addressed to the bridge (or to every system)."""
-    return m.target_system in (0, BRIDGE_SYSTEM_ID)
-
-
-def ack(link: MavlinkEndpoint, m: Any, result: int, addr: Address) -> None:
-    """COMMAND_ACK of command `m` with `result`, to its sender over `link`."""
-    link.send([link.mav.command_ack_encode(m.command, result, 0, 0, m.get_srcSystem(),
-                                           m.get_srcComponent())], addr)
-
-
-def _param_id(m: Any) -> str:
-    return (m.param_id if isinstance(m.param_id, str) else m.param_id.decode()).rstrip("\x00")
-
-
-class FaultParameters:
-    """MAVLink parameters that inject faults (so `param set` in MAVProxy does it), and the
-    one gate every fault from a ground station passes.
-
-    FLT_<T>_RHO, FLT_<T>_BIAS, FLT_<T>_DRIFT for T in M1..M4 (motors) and U1..U4
-    (virtual channels): setting one to a non-neutral value starts that fault now
-    (replacing the previous parameter fault of that kind on T, which `note` says); the
-    neutral value (1, 0, 0) ends it. FLT_INJ_RHO and FLT_INJ_BIAS size the SLOW and
-    WRONG failure types. Every FLT_* parameter and MAV_CMD_INJECT_FAILURE is refused
-    while SYS_FAILURE_EN is 0; a value is checked as the `Fault` it gives (rho in [0, 1],
-    finite numbers, a stuck motor's u in [0, 1]), and a fault beyond the injector's
-    MAX_FAULTS is refused. `note` gets each fault replaced or ended by another.
-    """
-
-    #: parameter suffix -> (fault kind, the Fault field it sets, that field's neutral value)
-    KINDS = {k.param: (name, k.params[0], _FAULT_DEFAULTS[k.params[0]])
-             for name, k in FAULT_KIND_TABLE.items() if k.param is not None}
-
-    def __init__(self, vehicle: SimulatedVehicle, failure_enabled: bool,
-                 note: Callable[[str, str], None] | None = None) -> None:
-        self.vehicle = vehicle
-        #: (what happened, e.g. "motor 2: fault replaced"; the faults it was about)
-        self.note = note if note is not None else (lambda text, detail: None)
-        self.values: dict[str, float] = {"SYS_FAILURE_EN": 1.0 if failure_enabled else 0.0}
-        for k in FAULT_KIND_TABLE.values():
-            if k.inject is not None:
-                self.values[f"FLT_INJ_{k.param}"] = k.inject
-        for t in ("M1", "M2", "M3", "M4", "U1", "U2", "U3", "U4"):
-            for k, (_, _, neutral) in self.KINDS.items():
-                self.values[f"FLT_{t}_{k}"] = neutral
-        self._active: dict[str, Fault] = {}
-
-    @staticmethod
-    def target_name(t: str) -> str:
-        return f"motor{t[1]}" if t[0] == "M" else t
-
-    @property
-    def enabled(self) -> bool:
-        """SYS_FAILURE_EN is 1: ground stations may inject faults."""
-        return self.values["SYS_FAILURE_EN"] == 1.0
-
-    def set(self, name: str, value: float, t_s: float) -> str | None:
-        """Apply a PARAM_SET; returns an error text, or None when accepted. A refused value
-        leaves the parameter (and its fault) as it was."""
-        if name not in self.values:
-            return f"unknown parameter {name}"
-        if not math.isfinite(value):
-            return "value must be finite"
-        if name == "SYS_FAILURE_EN":
-            if value not in (0.0, 1.0):
-                return "SYS_FAILURE_EN must be 0 or 1"
-        elif not self.enabled:
-            return "refused: SYS_FAILURE_EN is 0"
-        else:
-            error = self._set_size(name, value) if name.startswith("FLT_INJ_") \
-                else self._set_fault(name, value, t_s)
-            if error is not None:
-                return error
-        self.values[name] = float(value)
-        return None
-
-    def _set_size(self, name: str, value: float) -> str | None:
-        """FLT_INJ_<param>: checked as the motor fault it will size."""
-        kind = next(n for n, k in FAULT_KIND_TABLE.items() if f"FLT_INJ_{k.param}" == name)
-        try:
-            Fault("motor1", kind, 0.0, **{FAULT_KIND_TABLE[kind].params[0]: value})
-        except FaultError as exc:
-            return str(exc)
-        return None
-
-    def _set_fault(self, name: str, value: float, t_s: float) -> str | None:
-        _, t, k = name.split("_")
-        kind, attr, neutral = self.KINDS[k]
-        fault = None
-        if value != neutral:
-            try:
-                fault = Fault(self.target_name(t), kind, t_s, **{attr: value})
-            except FaultError as exc:
-                return str(exc)
-        faults = self.vehicle.faults
-        old = self._active.get(name)
-        if fault is not None and old is None and len(faults.faults) >= MAX_FAULTS:
-            faults.forget_ended(t_s)  # the ones over by now do not count
-            if len(faults.faults) >= MAX_FAULTS:
-                return f"{MAX_FAULTS} faults held already"
-        if old is not None:
-            del self._active[name]
-            faults.end(old, t_s)
-            faults.forget_ended(t_s)
-            if fault is not None:
-                self.note(f"{name}: fault replaced", old.label())
-        if fault is not None:
-            faults.add(fault)
-            self._active[name] = fault
-        return None
-
-    def inject(self, ftype: int, motors: Sequence[int], t_s: float) -> str | None:
-        """MAV_CMD_INJECT_FAILURE of FAILURE_TYPE `ftype` on `motors` (1..4) at `t_s`: every
-        fault on each ends (`note` says so for a motor that had one running, and its FLT_M*
-        parameters go back to neutral), then the type's kind starts (sized by
-        FLT_INJ_<param>). Returns an error text, with nothing changed, when the new faults
-        would be more than MAX_FAULTS."""
-        name = _FAILURE_KINDS.get(ftype)
-        kind = FAULT_KIND_TABLE[name] if name is not None else None
-        size = {} if kind is None or kind.inject is None else \
-            {kind.params[0]: self.values[f"FLT_INJ_{kind.param}"]}
-        faults = self.vehicle.faults
-        targets = {f"motor{i}" for i in motors}
-        if name is not None:
-            kept = sum(1 for f in faults.faults
-                       if f.target not in targets and (f.end_s is None or f.end_s > t_s))
-            if kept + len(targets) > MAX_FAULTS:
-                return f"{MAX_FAULTS} faults held already"
-        for i in motors:
-            target = f"motor{i}"
-            running = [f.label() for f in faults.faults if f.target == target and f.active(t_s)]
-            faults.clear(target, t_s)
-            for p in [p for p in self._active if p.startswith(f"FLT_M{i}_")]:
-                del self._active[p]
-                self.values[p] = self.KINDS[p.split("_")[2]][2]
-            if running:
-                self.note(f"motor {i}: fault {'replaced' if name else 'ended'}",
-                          ", ".join(running))
-        faults.forget_ended(t_s)
-        if name is not None:
-            for i in motors:
-                faults.add(Fault(f"motor{i}", name, t_s, **size))
-        return None
 
 
 class GroundStation:
@@ -229,7 +66,7 @@ class GroundStation:
         msgs = []
         for k in due:
             self._next[k] += GCS_PERIODS_S[k]
-            msgs.append(self._encode(k, t, s, motors_out, armed))
+            msgs.append(encode(self.link.mav, k, t, s, motors_out, armed))
         self._send_to_peers(msgs)
 
     def _send_to_peers(self, msgs: list) -> None:
@@ -265,31 +102,6 @@ class GroundStation:
         target = () if self.target is None else (self.target,)
         self.peers = (*target, *self.heard)
 
-    def _encode(self, k: str, t: float, s: Any, motors_out: Sequence[float],
-                armed: bool) -> Any:
-        """Telemetry message `k` at `t` (s) of the PlantState `s`."""
-        mav = self.link.mav
-        t_ms = round(t * 1000)
-        if k == "HEARTBEAT":
-            return heartbeat(mav, armed)
-        if k == "SYS_STATUS":
-            sensors = 0x20 | 0x8 | 0x1  # gps, absolute pressure, 3d gyro
-            return mav.sys_status_encode(sensors, sensors, sensors, 0, 12000, -1, -1,
-                                         0, 0, 0, 0, 0, 0)
-        if k == "ATTITUDE":
-            return mav.attitude_encode(t_ms, *s.euler_frd_rad, *s.body_rate_frd_rad_s)
-        if k == "LOCAL_POSITION_NED":
-            return mav.local_position_ned_encode(t_ms, *s.position_ned_m, *s.velocity_ned_m_s)
-        if k == "GLOBAL_POSITION_INT":
-            hdg = centidegrees(math.degrees(s.euler_frd_rad[2]))  # 0..35999
-            return mav.global_position_int_encode(
-                t_ms, round(s.latitude_deg * 1e7), round(s.longitude_deg * 1e7),
-                round(s.altitude_m * 1000), round(-s.position_ned_m[2] * 1000),
-                *(max(-32767, min(32767, round(c * 100))) for c in s.velocity_ned_m_s), hdg)
-        # ACTUATOR_OUTPUT_STATUS
-        out = [float(x) for x in motors_out] + [0.0] * 28
-        return mav.actuator_output_status_encode(round(t * 1e6), 0b1111, out)
-
     def statustext(self, text: str, severity: int = mavlink2.MAV_SEVERITY_INFO) -> None:
         self._send_to_peers([self.link.mav.statustext_encode(severity, text.encode()[:50])])
 
@@ -315,7 +127,7 @@ class GroundStation:
         elif kind == "PARAM_SET":
             self._param_set(m, addr)
         elif kind == "COMMAND_LONG":
-            self._command(m, addr)
+            command(self, m, addr)
         else:
             self.counters.unknown_messages += 1
 
@@ -343,7 +155,7 @@ class GroundStation:
         if not targets_us(m):
             self.counters.wrong_system += 1
             return
-        name = _param_id(m)
+        name = param_id(m)
         error = self.params.set(name, float(m.param_value), self.vehicle.t_s)
         self.counters.params_set += 1
         if error:
@@ -352,39 +164,3 @@ class GroundStation:
         else:
             self.event(f"PARAM_SET {name} = {float(m.param_value):g}")
         self._send_params(addr, only=name)
-
-    def _command(self, m: Any, addr: Address) -> None:
-        self.counters.commands += 1
-        if not targets_us(m):
-            self.counters.wrong_system += 1
-            return
-        result, error = mavlink2.MAV_RESULT_UNSUPPORTED, None  # another command: said by the ack
-        if m.command == MAV_CMD_INJECT_FAILURE:
-            params = (m.param1, m.param2, m.param3)
-            if not all(math.isfinite(v) and v == int(v) for v in params):
-                result, error = mavlink2.MAV_RESULT_DENIED, "params 1-3 must be integers"
-                self.counters.malformed_messages += 1
-            else:
-                result, error = self._inject_failure(*(int(v) for v in params))
-        if error is not None:
-            self.event(f"INJECT_FAILURE refused: {error}")
-            self.statustext(f"cmd {m.command}: {error}"[:50], mavlink2.MAV_SEVERITY_WARNING)
-        ack(self.link, m, result, addr)
-
-    def _inject_failure(self, unit: int, ftype: int, instance: int) -> tuple[int, str | None]:
-        """MAV_CMD_INJECT_FAILURE through the fault gate: its MAV_RESULT and, unless it was
-        accepted, why not."""
-        if not self.params.enabled:
-            return mavlink2.MAV_RESULT_DENIED, "SYS_FAILURE_EN is 0"
-        if unit != FAILURE_UNIT_MOTOR:
-            return mavlink2.MAV_RESULT_UNSUPPORTED, f"failure unit {unit} unsupported"
-        if ftype not in FAILURE_TYPES:
-            return mavlink2.MAV_RESULT_UNSUPPORTED, f"failure type {ftype} unsupported"
-        if not 0 <= instance <= 4:
-            return mavlink2.MAV_RESULT_DENIED, f"no motor {instance} (1-4, 0 = all)"
-        error = self.params.inject(ftype, range(1, 5) if instance == 0 else [instance],
-                                   self.vehicle.t_s)
-        if error is not None:
-            return mavlink2.MAV_RESULT_FAILED, error
-        self.event(f"INJECT_FAILURE motor {instance or 'all'}: {FAILURE_TYPES[ftype]}")
-        return mavlink2.MAV_RESULT_ACCEPTED, None

@@ -25,9 +25,8 @@ from fosmc_link.experiment.flight import (
 from fosmc_link.experiment.spec import prepare_mission
 from fosmc_link.protocol.mavlink_udp import LinkError, MavlinkEndpoint, free_udp_port
 from fosmc_link.protocol.tlog import tlog_clock
-from sitl.bridge_log import BridgeCounters
 from sitl.config import ConfigError, SimConfig
-from sitl.gcs import GroundStation
+from sitl.gcs_telemetry import encode
 from sitl.state import plant_state_from_values
 from sitl.status import UNKNOWN_COURSE, centidegrees, ground_track
 
@@ -116,12 +115,11 @@ def test_headings_and_courses_stay_within_0_to_35999():
     assert ground_track(0.05, 0.0) == (5, UNKNOWN_COURSE)  # too slow for a course
     link = MavlinkEndpoint(("127.0.0.1", 0), system_id=1, component_id=1)
     try:
-        station = GroundStation(link, None, BridgeCounters(), lambda text: None, None, False)
         v = [0.0] * 30
         v[9] = -1e-7  # yaw a hair west of north: 359.9999943 deg
         v[10], v[24], v[25], v[26] = 1.0, 47.397742, 8.545594, 488.0
-        msg = station._encode("GLOBAL_POSITION_INT", 0.0, plant_state_from_values(tuple(v)),
-                              (0.0,) * 4, False)
+        msg = encode(link.mav, "GLOBAL_POSITION_INT", 0.0, plant_state_from_values(tuple(v)),
+                     (0.0,) * 4, False)
         assert msg.hdg == 0
     finally:
         link.close()

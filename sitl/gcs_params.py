@@ -1,0 +1,162 @@
+"""The ground station's fault gate: the parameters that inject faults and the one check every
+fault from a ground station passes (SYS_FAILURE_EN, ranges, the injector's cap).
+
+The fault parameters and failure types come from `sitl.faults.FAULT_KIND_TABLE`: a kind
+with a `param` gets FLT_<T>_<param>, one with a `failure` answers that FAILURE_TYPE.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from sitl.fault_injector import MAX_FAULTS
+from sitl.faults import FAULT_KIND_TABLE, Fault, FaultError
+from sitl.vehicle import SimulatedVehicle
+
+FAILURE_UNIT_MOTOR = 101  # FAILURE_UNIT_SYSTEM_MOTOR
+MAV_CMD_INJECT_FAILURE = 420
+#: FAILURE_TYPE -> the fault kind that realises it on a motor (0 = OK: none, faults end)
+_FAILURE_KINDS = {k.failure[0]: name for name, k in FAULT_KIND_TABLE.items() if k.failure}
+#: FAILURE_TYPE -> its name, as the events say (docs/mavlink.md)
+FAILURE_TYPES = dict(sorted({0: "ok", **{k.failure[0]: k.failure[1]
+                                         for k in FAULT_KIND_TABLE.values() if k.failure}}
+                            .items()))
+_FAULT_DEFAULTS = {f.name: f.default for f in dataclasses.fields(Fault)}
+
+
+def param_id(m: Any) -> str:
+    """The parameter name of a PARAM_* message, without its NUL padding."""
+    return (m.param_id if isinstance(m.param_id, str) else m.param_id.decode()).rstrip("\x00")
+
+
+class FaultParameters:
+    """MAVLink parameters that inject faults (so `param set` in MAVProxy does it), and the
+    one gate every fault from a ground station passes.
+
+    FLT_<T>_RHO, FLT_<T>_BIAS, FLT_<T>_DRIFT for T in M1..M4 (motors) and U1..U4
+    (virtual channels): setting one to a non-neutral value starts that fault now
+    (replacing the previous parameter fault of that kind on T, which `note` says); the
+    neutral value (1, 0, 0) ends it. FLT_INJ_RHO and FLT_INJ_BIAS size the SLOW and
+    WRONG failure types. Every FLT_* parameter and MAV_CMD_INJECT_FAILURE is refused
+    while SYS_FAILURE_EN is 0; a value is checked as the `Fault` it gives (rho in [0, 1],
+    finite numbers, a stuck motor's u in [0, 1]), and a fault beyond the injector's
+    MAX_FAULTS is refused. `note` gets each fault replaced or ended by another.
+    """
+
+    #: parameter suffix -> (fault kind, the Fault field it sets, that field's neutral value)
+    KINDS = {k.param: (name, k.params[0], _FAULT_DEFAULTS[k.params[0]])
+             for name, k in FAULT_KIND_TABLE.items() if k.param is not None}
+
+    def __init__(self, vehicle: SimulatedVehicle, failure_enabled: bool,
+                 note: Callable[[str, str], None] | None = None) -> None:
+        self.vehicle = vehicle
+        #: (what happened, e.g. "motor 2: fault replaced"; the faults it was about)
+        self.note = note if note is not None else (lambda text, detail: None)
+        self.values: dict[str, float] = {"SYS_FAILURE_EN": 1.0 if failure_enabled else 0.0}
+        for k in FAULT_KIND_TABLE.values():
+            if k.inject is not None:
+                self.values[f"FLT_INJ_{k.param}"] = k.inject
+        for t in ("M1", "M2", "M3", "M4", "U1", "U2", "U3", "U4"):
+            for k, (_, _, neutral) in self.KINDS.items():
+                self.values[f"FLT_{t}_{k}"] = neutral
+        self._active: dict[str, Fault] = {}
+
+    @staticmethod
+    def target_name(t: str) -> str:
+        return f"motor{t[1]}" if t[0] == "M" else t
+
+    @property
+    def enabled(self) -> bool:
+        """SYS_FAILURE_EN is 1: ground stations may inject faults."""
+        return self.values["SYS_FAILURE_EN"] == 1.0
+
+    def set(self, name: str, value: float, t_s: float) -> str | None:
+        """Apply a PARAM_SET; returns an error text, or None when accepted. A refused value
+        leaves the parameter (and its fault) as it was."""
+        if name not in self.values:
+            return f"unknown parameter {name}"
+        if not math.isfinite(value):
+            return "value must be finite"
+        if name == "SYS_FAILURE_EN":
+            if value not in (0.0, 1.0):
+                return "SYS_FAILURE_EN must be 0 or 1"
+        elif not self.enabled:
+            return "refused: SYS_FAILURE_EN is 0"
+        else:
+            error = self._set_size(name, value) if name.startswith("FLT_INJ_") \
+                else self._set_fault(name, value, t_s)
+            if error is not None:
+                return error
+        self.values[name] = float(value)
+        return None
+
+    def _set_size(self, name: str, value: float) -> str | None:
+        """FLT_INJ_<param>: checked as the motor fault it will size."""
+        kind = next(n for n, k in FAULT_KIND_TABLE.items() if f"FLT_INJ_{k.param}" == name)
+        try:
+            Fault("motor1", kind, 0.0, **{FAULT_KIND_TABLE[kind].params[0]: value})
+        except FaultError as exc:
+            return str(exc)
+        return None
+
+    def _set_fault(self, name: str, value: float, t_s: float) -> str | None:
+        _, t, k = name.split("_")
+        kind, attr, neutral = self.KINDS[k]
+        fault = None
+        if value != neutral:
+            try:
+                fault = Fault(self.target_name(t), kind, t_s, **{attr: value})
+            except FaultError as exc:
+                return str(exc)
+        faults = self.vehicle.faults
+        old = self._active.get(name)
+        if fault is not None and old is None and len(faults.faults) >= MAX_FAULTS:
+            faults.forget_ended(t_s)  # the ones over by now do not count
+            if len(faults.faults) >= MAX_FAULTS:
+                return f"{MAX_FAULTS} faults held already"
+        if old is not None:
+            del self._active[name]
+            faults.end(old, t_s)
+            faults.forget_ended(t_s)
+            if fault is not None:
+                self.note(f"{name}: fault replaced", old.label())
+        if fault is not None:
+            faults.add(fault)
+            self._active[name] = fault
+        return None
+
+    def inject(self, ftype: int, motors: Sequence[int], t_s: float) -> str | None:
+        """MAV_CMD_INJECT_FAILURE of FAILURE_TYPE `ftype` on `motors` (1..4) at `t_s`: every
+        fault on each ends (`note` says so for a motor that had one running, and its FLT_M*
+        parameters go back to neutral), then the type's kind starts (sized by
+        FLT_INJ_<param>). Returns an error text, with nothing changed, when the new faults
+        would be more than MAX_FAULTS."""
+        name = _FAILURE_KINDS.get(ftype)
+        kind = FAULT_KIND_TABLE[name] if name is not None else None
+        size = {} if kind is None or kind.inject is None else \
+            {kind.params[0]: self.values[f"FLT_INJ_{kind.param}"]}
+        faults = self.vehicle.faults
+        targets = {f"motor{i}" for i in motors}
+        if name is not None:
+            kept = sum(1 for f in faults.faults
+                       if f.target not in targets and (f.end_s is None or f.end_s > t_s))
+            if kept + len(targets) > MAX_FAULTS:
+                return f"{MAX_FAULTS} faults held already"
+        for i in motors:
+            target = f"motor{i}"
+            running = [f.label() for f in faults.faults if f.target == target and f.active(t_s)]
+            faults.clear(target, t_s)
+            for p in [p for p in self._active if p.startswith(f"FLT_M{i}_")]:
+                del self._active[p]
+                self.values[p] = self.KINDS[p.split("_")[2]][2]
+            if running:
+                self.note(f"motor {i}: fault {'replaced' if name else 'ended'}",
+                          ", ".join(running))
+        faults.forget_ended(t_s)
+        if name is not None:
+            for i in motors:
+                faults.add(Fault(f"motor{i}", name, t_s, **size))
+        return None
