@@ -1,10 +1,15 @@
-"""The bridge's ground-station microservices: telemetry, parameters and commands.
+"""The bridge's ground-station microservices, as PX4 answers them: telemetry, parameters,
+commands, an empty mission, TIMESYNC and PING.
 
 To ground stations (`gcs_target`, and up to `MAX_PEERS` that sent a HEARTBEAT, each until
 `PEER_SILENCE_S` of silence; the most silent makes room for a new one): the telemetry of
 `sitl.gcs_telemetry` at its periods in simulation time, and STATUSTEXT. From them:
-PARAM_REQUEST_LIST/READ and PARAM_SET (answered with PARAM_VALUE, through the fault gate
-of `sitl.gcs_params`), and COMMAND_LONG (answered with COMMAND_ACK, `sitl.gcs_commands`).
+PARAM_REQUEST_LIST/READ and PARAM_SET (answered with PARAM_VALUE, or PARAM_ERROR for a
+name the bridge does not have; SET passes the fault gate of `sitl.gcs_params`),
+COMMAND_LONG, COMMAND_INT and SET_MODE (answered with COMMAND_ACK, `sitl.gcs_commands`),
+MISSION_REQUEST_LIST (MISSION_COUNT 0, whatever the mission type), MISSION_CLEAR_ALL
+(MISSION_ACK accepted), TIMESYNC (tc1 = now in simulation time, ns) and PING requests
+(answered with the same PING, to the sender).
 """
 
 from __future__ import annotations
@@ -17,10 +22,16 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from fosmc_link.protocol.mavlink_udp import MavlinkEndpoint
 from sitl.bridge_log import BridgeCounters, say
-from sitl.gcs_commands import Address, ack, command, targets_us
-from sitl.gcs_params import FAILURE_TYPES, FaultParameters, param_id
-from sitl.gcs_telemetry import GCS_PERIODS_S, encode
-from sitl.state import plant_state_from_values
+from sitl.gcs_commands import (
+    Address,
+    ack,
+    command,
+    set_mode,
+    targets_our_component,
+    targets_us,
+)
+from sitl.gcs_params import FAILURE_TYPES, FaultParameters, param_id, param_values, set_value
+from sitl.gcs_telemetry import GCS_PERIODS_S, Telemetry
 from sitl.vehicle import SimulatedVehicle
 
 __all__ = ["FAILURE_TYPES", "GCS_PERIODS_S", "MAX_PEERS", "PEER_SILENCE_S", "FaultParameters",
@@ -28,6 +39,7 @@ __all__ = ["FAILURE_TYPES", "GCS_PERIODS_S", "MAX_PEERS", "PEER_SILENCE_S", "Fau
 
 MAX_PEERS = 8  # ground stations heard (gcs_target aside): telemetry is sent to each
 PEER_SILENCE_S = 5.0  # wall time without a message after which a ground station is dropped
+_PARAM_BURST = 8  # PARAM_VALUEs per datagram
 
 
 class GroundStation:
@@ -45,29 +57,46 @@ class GroundStation:
         self.heard: dict[Address, float] = {}
         self.peers: tuple[Address, ...] = () if target is None else (target,)
         self.params = FaultParameters(vehicle, failure_enabled, self._note)
-        self._next = dict.fromkeys(GCS_PERIODS_S, 0.0)
+        self.telemetry = Telemetry(link.mav, vehicle)
+        self.armed = False  # the motors run (the controller armed, no failsafe)
+        #: the newest state and motors telemetry was sent of (None: none yet)
+        self._last: tuple[tuple[float, ...], Sequence[float]] | None = None
+        self._handlers: dict[str, Callable[[Any, Address], None]] = {
+            "PARAM_REQUEST_LIST": self._param_request_list,
+            "PARAM_REQUEST_READ": self._param_request_read,
+            "PARAM_SET": self._param_set,
+            "COMMAND_LONG": lambda m, addr: command(self, m, addr),
+            "COMMAND_INT": lambda m, addr: command(self, m, addr),
+            "SET_MODE": self._set_mode,
+            "MISSION_REQUEST_LIST": self._mission_request_list,
+            "MISSION_CLEAR_ALL": self._mission_clear_all,
+            "TIMESYNC": self._timesync,
+            "PING": self._ping,
+        }
 
     def heartbeat_now(self) -> None:
         """Send HEARTBEAT with the next telemetry, whatever its period says."""
-        self._next["HEARTBEAT"] = 0.0
+        self.telemetry.send_now("HEARTBEAT")
 
     # -- telemetry ---------------------------------------------------------------
     def send_telemetry(self, v: tuple[float, ...], motors_out: Sequence[float],
                        armed: bool) -> None:
         """Telemetry that is due at the state `v` (JsbsimQuad.state_values' floats), with the
         motors after faults and whether the motors run (armed, no failsafe)."""
+        self.armed = armed
         if not self.peers:
             return
-        t = v[0]
-        due = [k for k, nxt in self._next.items() if t + 1e-9 >= nxt]
-        if not due:
-            return
-        s = plant_state_from_values(v)
-        msgs = []
-        for k in due:
-            self._next[k] += GCS_PERIODS_S[k]
-            msgs.append(encode(self.link.mav, k, t, s, motors_out, armed))
-        self._send_to_peers(msgs)
+        self._last = (v, motors_out)
+        due = self.telemetry.due(v[0])
+        if due:
+            self._send_to_peers([self.telemetry.encode(k, v, motors_out, armed) for k in due])
+
+    def message_now(self, k: str) -> Any:
+        """Message `k` of the vehicle now, as a ground station asks for it."""
+        if self._last is None:
+            self._last = (self.vehicle.plant.state_values(), (0.0,) * 4)
+        v, motors_out = self._last
+        return self.telemetry.encode(k, v, motors_out, self.armed)
 
     def _send_to_peers(self, msgs: list) -> None:
         """Pack `msgs` once and send the frames to every ground station still heard."""
@@ -119,29 +148,46 @@ class GroundStation:
             self._hear(addr)
         if kind == "HEARTBEAT":
             return
-        if kind == "PARAM_REQUEST_LIST":
-            self._send_params(addr)
-        elif kind == "PARAM_REQUEST_READ":
-            name = m.param_id if isinstance(m.param_id, str) else m.param_id.decode()
-            self._send_params(addr, only=name.rstrip("\x00"), index=m.param_index)
-        elif kind == "PARAM_SET":
-            self._param_set(m, addr)
-        elif kind == "COMMAND_LONG":
-            command(self, m, addr)
-        else:
+        handler = self._handlers.get(kind)
+        if handler is None:
             self.counters.unknown_messages += 1
+        else:
+            handler(m, addr)
 
-    def _send_params(self, addr: Address, only: str | None = None, index: int = -1) -> None:
-        values = self.params.values
-        names = list(values)
-        msgs = []
-        for i, name in enumerate(names):
-            if only is not None and name != only and not (only == "" and i == index):
-                continue
-            msgs.append(self.link.mav.param_value_encode(
-                name.encode(), values[name], mavlink2.MAV_PARAM_TYPE_REAL32, len(names), i))
-        for start in range(0, len(msgs), 8):  # a few per datagram
-            self.link.send(msgs[start:start + 8], addr)
+    def _for_us(self, m: Any) -> bool:
+        """A PARAM_* or MISSION_* message for this system and component (or all), as PX4
+        takes them; another is counted and left unanswered."""
+        if targets_us(m) and targets_our_component(m):
+            return True
+        self.counters.wrong_system += 1
+        return False
+
+    # -- parameters --------------------------------------------------------------
+    def _send_params(self, msgs: list, addr: Address) -> None:
+        for start in range(0, len(msgs), _PARAM_BURST):  # a few per datagram
+            self.link.send(msgs[start:start + _PARAM_BURST], addr)
+
+    def _param_error(self, m: Any, name: str, index: int, addr: Address) -> None:
+        """PARAM_ERROR MAV_PARAM_ERROR_DOES_NOT_EXIST, as PX4 answers a name or index it
+        does not have (so a client's queue moves on)."""
+        self.link.send([self.link.mav.param_error_encode(
+            m.get_srcSystem(), m.get_srcComponent(), name.encode(), index,
+            mavlink2.MAV_PARAM_ERROR_DOES_NOT_EXIST)], addr)
+
+    def _param_request_list(self, m: Any, addr: Address) -> None:
+        if self._for_us(m):
+            self._send_params(param_values(self.link.mav, self.params.values), addr)
+
+    def _param_request_read(self, m: Any, addr: Address) -> None:
+        """PARAM_REQUEST_READ: by index when it is 0 or more, else by name."""
+        if not self._for_us(m):
+            return
+        name, index = param_id(m), m.param_index
+        msgs = param_values(self.link.mav, self.params.values, name, index)
+        if msgs:
+            self._send_params(msgs, addr)
+        else:
+            self._param_error(m, "" if index >= 0 else name, max(index, -1), addr)
 
     def _note(self, text: str, detail: str) -> None:
         """A fault replaced or ended by another: the bridge's log (with the faults it was
@@ -151,16 +197,62 @@ class GroundStation:
 
     def _param_set(self, m: Any, addr: Address) -> None:
         """PARAM_SET through the fault gate: PARAM_VALUE with the value held (the old one if
-        refused, with a STATUSTEXT of why)."""
-        if not targets_us(m):
-            self.counters.wrong_system += 1
+        refused, with a STATUSTEXT of why); PARAM_ERROR for a name the bridge lacks."""
+        if not self._for_us(m):
             return
         name = param_id(m)
-        error = self.params.set(name, float(m.param_value), self.vehicle.t_s)
+        value = set_value(m)
+        error = self.params.set(name, value, self.vehicle.t_s)
         self.counters.params_set += 1
         if error:
             self.event(f"PARAM_SET {name} refused: {error}")
             self.statustext(f"param {name}: {error}"[:50], mavlink2.MAV_SEVERITY_WARNING)
         else:
-            self.event(f"PARAM_SET {name} = {float(m.param_value):g}")
-        self._send_params(addr, only=name)
+            self.event(f"PARAM_SET {name} = {value:g}")
+        msgs = param_values(self.link.mav, self.params.values, name)
+        if msgs:
+            self._send_params(msgs, addr)
+        else:
+            self._param_error(m, name, -1, addr)
+
+    # -- modes, mission, time ----------------------------------------------------
+    def _set_mode(self, m: Any, addr: Address) -> None:
+        """SET_MODE, answered as PX4 does, with the COMMAND_ACK of MAV_CMD_DO_SET_MODE."""
+        if not targets_us(m):
+            self.counters.wrong_system += 1
+            return
+        result, error = set_mode(m.base_mode, (m.custom_mode >> 16) & 0xFF)
+        if error is not None:
+            self.event(f"SET_MODE refused: {error}")
+            self.statustext(f"mode: {error}", mavlink2.MAV_SEVERITY_WARNING)
+        self.link.send([self.link.mav.command_ack_encode(
+            mavlink2.MAV_CMD_DO_SET_MODE, result, 0, 0, m.get_srcSystem(),
+            m.get_srcComponent())], addr)
+
+    def _mission_request_list(self, m: Any, addr: Address) -> None:
+        """The mission (and the fence and rally points): empty, MISSION_COUNT 0."""
+        if self._for_us(m):
+            self.link.send([self.link.mav.mission_count_encode(
+                m.get_srcSystem(), m.get_srcComponent(), 0, m.mission_type)], addr)
+
+    def _mission_clear_all(self, m: Any, addr: Address) -> None:
+        if self._for_us(m):
+            self.link.send([self.link.mav.mission_ack_encode(
+                m.get_srcSystem(), m.get_srcComponent(), mavlink2.MAV_MISSION_ACCEPTED,
+                m.mission_type)], addr)
+
+    def _timesync(self, m: Any, addr: Address) -> None:
+        """A TIMESYNC request (tc1 = 0) is answered with tc1 = now (simulation time, ns, the
+        clock the telemetry is stamped with) and the request's ts1."""
+        if m.tc1 == 0:
+            reply = self.link.mav.timesync_encode(round(self.vehicle.t_s * 1e9), m.ts1)
+            if hasattr(reply, "target_system"):  # MAVLink 2 extensions, when the dialect has them
+                reply.target_system, reply.target_component = m.get_srcSystem(), \
+                    m.get_srcComponent()
+            self.link.send([reply], addr)
+
+    def _ping(self, m: Any, addr: Address) -> None:
+        """A PING request (target 0/0) comes back to its sender, as PX4 answers one."""
+        if m.target_system == 0 and m.target_component == 0:
+            self.link.send([self.link.mav.ping_encode(
+                m.time_usec, m.seq, m.get_srcSystem(), m.get_srcComponent())], addr)

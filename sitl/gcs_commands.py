@@ -1,7 +1,19 @@
-"""The ground station's commands: COMMAND_LONG, each answered with a COMMAND_ACK.
+"""The ground station's commands, COMMAND_LONG and COMMAND_INT alike, each answered with a
+COMMAND_ACK as PX4 answers it (src/modules/mavlink/mavlink_receiver.cpp).
 
-MAV_CMD_INJECT_FAILURE passes the fault gate (`sitl.gcs_params`); another command is
-answered MAV_RESULT_UNSUPPORTED.
+- MAV_CMD_REQUEST_MESSAGE, and the older MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES,
+  MAV_CMD_REQUEST_PROTOCOL_VERSION, MAV_CMD_GET_HOME_POSITION and
+  MAV_CMD_REQUEST_FLIGHT_INFORMATION: the message to the sender, then ACCEPTED (DENIED
+  for a message the bridge does not have).
+- MAV_CMD_SET_MESSAGE_INTERVAL / MAV_CMD_GET_MESSAGE_INTERVAL of a streamed message.
+- MAV_CMD_COMPONENT_ARM_DISARM and MAV_CMD_DO_SET_MODE (and the SET_MODE message): the
+  offboard controller arms the vehicle and flies it in OFFBOARD, so a request for the state
+  the vehicle is in is ACCEPTED and any other DENIED, with a STATUSTEXT saying why.
+- MAV_CMD_INJECT_FAILURE through the fault gate (`sitl.gcs_params`).
+- Another command: UNSUPPORTED.
+
+A command for another system is dropped, one for another component of this system answered
+FAILED (as PX4 does); both are counted (`wrong_system`).
 """
 
 from __future__ import annotations
@@ -12,7 +24,7 @@ from typing import Any, Protocol
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fosmc_link.protocol.ids import BRIDGE_SYSTEM_ID
+from fosmc_link.protocol.ids import BRIDGE_COMPONENT_ID, BRIDGE_SYSTEM_ID
 from fosmc_link.protocol.mavlink_udp import MavlinkEndpoint
 from sitl.bridge_log import BridgeCounters
 from sitl.gcs_params import (
@@ -21,9 +33,22 @@ from sitl.gcs_params import (
     MAV_CMD_INJECT_FAILURE,
     FaultParameters,
 )
+from sitl.gcs_telemetry import GCS_PERIODS_S, MESSAGE_IDS, Telemetry
+from sitl.status import PX4_MAIN_MODE_OFFBOARD
 from sitl.vehicle import SimulatedVehicle
 
 Address = tuple[str, int]
+#: the older commands that each ask for one message
+_REQUESTS = {
+    mavlink2.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: mavlink2.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
+    mavlink2.MAV_CMD_REQUEST_PROTOCOL_VERSION: 300,
+    mavlink2.MAV_CMD_GET_HOME_POSITION: mavlink2.MAVLINK_MSG_ID_HOME_POSITION,
+    mavlink2.MAV_CMD_REQUEST_FLIGHT_INFORMATION: mavlink2.MAVLINK_MSG_ID_FLIGHT_INFORMATION,
+}
+#: commands PX4 takes from any component of the system
+_ANY_COMPONENT = {mavlink2.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES,
+                  mavlink2.MAV_CMD_REQUEST_PROTOCOL_VERSION}
+_DENIED, _ACCEPTED = mavlink2.MAV_RESULT_DENIED, mavlink2.MAV_RESULT_ACCEPTED
 
 
 class GroundStation(Protocol):
@@ -33,14 +58,23 @@ class GroundStation(Protocol):
     vehicle: SimulatedVehicle
     counters: BridgeCounters
     params: FaultParameters
+    telemetry: Telemetry
+    armed: bool
     event: Callable[[str], None]
 
     def statustext(self, text: str, severity: int = ...) -> None: ...
+
+    def message_now(self, k: str) -> Any: ...
 
 
 def targets_us(m: Any) -> bool:
     """A command or PARAM_SET addressed to the bridge (or to every system)."""
     return m.target_system in (0, BRIDGE_SYSTEM_ID)
+
+
+def targets_our_component(m: Any) -> bool:
+    """A message addressed to the bridge's component (or to every component)."""
+    return m.target_component in (0, BRIDGE_COMPONENT_ID)
 
 
 def ack(link: MavlinkEndpoint, m: Any, result: int, addr: Address) -> None:
@@ -50,23 +84,102 @@ def ack(link: MavlinkEndpoint, m: Any, result: int, addr: Address) -> None:
 
 
 def command(gs: GroundStation, m: Any, addr: Address) -> None:
-    """COMMAND_LONG `m` from the ground station at `addr`, answered with COMMAND_ACK."""
+    """COMMAND_LONG or COMMAND_INT `m` from the ground station at `addr`, answered with a
+    COMMAND_ACK (after the message asked for, if any)."""
     gs.counters.commands += 1
     if not targets_us(m):
         gs.counters.wrong_system += 1
         return
-    result, error = mavlink2.MAV_RESULT_UNSUPPORTED, None  # another command: said by the ack
-    if m.command == MAV_CMD_INJECT_FAILURE:
-        params = (m.param1, m.param2, m.param3)
-        if not all(math.isfinite(v) and v == int(v) for v in params):
-            result, error = mavlink2.MAV_RESULT_DENIED, "params 1-3 must be integers"
-            gs.counters.malformed_messages += 1
-        else:
-            result, error = _inject_failure(gs, *(int(v) for v in params))
+    if not targets_our_component(m) and m.command not in _ANY_COMPONENT:
+        gs.counters.wrong_system += 1
+        ack(gs.link, m, mavlink2.MAV_RESULT_FAILED, addr)
+        return
+    result, error = _result(gs, m, addr)
     if error is not None:
-        gs.event(f"INJECT_FAILURE refused: {error}")
+        gs.event(f"{_name(m.command)} refused: {error}")
         gs.statustext(f"cmd {m.command}: {error}"[:50], mavlink2.MAV_SEVERITY_WARNING)
     ack(gs.link, m, result, addr)
+
+
+def _result(gs: GroundStation, m: Any, addr: Address) -> tuple[int, str | None]:
+    """What command `m` does: its MAV_RESULT and, when refused for a reason a person should
+    hear, why (a STATUSTEXT)."""
+    cmd = m.command
+    if cmd in _REQUESTS or cmd == mavlink2.MAV_CMD_REQUEST_MESSAGE:
+        msg_id = _REQUESTS.get(cmd, m.param1)
+        return _request_message(gs, msg_id, addr), None
+    if cmd == mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL:
+        return _set_interval(gs, m.param1, m.param2, m.param3), None
+    if cmd == mavlink2.MAV_CMD_GET_MESSAGE_INTERVAL:
+        k = MESSAGE_IDS.get(int(m.param1)) if _integer(m.param1) else None
+        if k not in GCS_PERIODS_S:
+            return mavlink2.MAV_RESULT_UNSUPPORTED, None
+        gs.link.send([gs.link.mav.message_interval_encode(int(m.param1),
+                                                          gs.telemetry.interval_us(k))], addr)
+        return _ACCEPTED, None
+    if cmd == mavlink2.MAV_CMD_COMPONENT_ARM_DISARM:
+        return arm_disarm(gs, m.param1)
+    if cmd == mavlink2.MAV_CMD_DO_SET_MODE:
+        return set_mode(m.param1, m.param2)
+    if cmd == MAV_CMD_INJECT_FAILURE:
+        params = (m.param1, m.param2, m.param3)
+        if not all(_integer(v) for v in params):
+            gs.counters.malformed_messages += 1
+            return _DENIED, "params 1-3 must be integers"
+        return _inject_failure(gs, *(int(v) for v in params))
+    return mavlink2.MAV_RESULT_UNSUPPORTED, None  # said by the ack alone
+
+
+def _name(cmd: int) -> str:
+    """A command as the events name it: INJECT_FAILURE for MAV_CMD_INJECT_FAILURE."""
+    entry = mavlink2.enums["MAV_CMD"].get(cmd)
+    return entry.name.removeprefix("MAV_CMD_") if entry is not None else str(cmd)
+
+
+def _integer(v: float) -> bool:
+    return math.isfinite(v) and v == int(v)
+
+
+def _request_message(gs: GroundStation, msg_id: float, addr: Address) -> int:
+    """MAV_CMD_REQUEST_MESSAGE: the message to the sender now; DENIED for one the bridge
+    does not send (as PX4)."""
+    k = MESSAGE_IDS.get(int(msg_id)) if _integer(msg_id) else None
+    if k is None:
+        return _DENIED
+    gs.link.send([gs.message_now(k)], addr)
+    return _ACCEPTED
+
+
+def _set_interval(gs: GroundStation, msg_id: float, interval_us: float,
+                  response_target: float) -> int:
+    """MAV_CMD_SET_MESSAGE_INTERVAL of a streamed message, in simulation time: -1 (any
+    negative) stops it, 0 restores its default. UNSUPPORTED for a message the bridge does
+    not stream, DENIED for HEARTBEAT (kept at 1 Hz: ground stations time a link out by it),
+    a response target other than the default (0), or an interval that is not a number."""
+    k = MESSAGE_IDS.get(int(msg_id)) if _integer(msg_id) else None
+    if k not in GCS_PERIODS_S:
+        return mavlink2.MAV_RESULT_UNSUPPORTED
+    if k == "HEARTBEAT" or response_target != 0 or not math.isfinite(interval_us):
+        return _DENIED
+    gs.telemetry.set_interval(k, interval_us, gs.vehicle.t_s)
+    return _ACCEPTED
+
+
+def arm_disarm(gs: GroundStation, param1: float) -> tuple[int, str | None]:
+    """MAV_CMD_COMPONENT_ARM_DISARM: the offboard controller arms and disarms, so asking for
+    the state the vehicle is in is ACCEPTED, the other DENIED."""
+    wanted = param1 == 1.0
+    if wanted == gs.armed:
+        return _ACCEPTED, None
+    return _DENIED, f"{'arming' if wanted else 'disarming'} is the controller's"
+
+
+def set_mode(base_mode: float, main_mode: float) -> tuple[int, str | None]:
+    """MAV_CMD_DO_SET_MODE (and SET_MODE): the vehicle flies in PX4's OFFBOARD mode only."""
+    if int(base_mode) & mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED \
+            and main_mode == PX4_MAIN_MODE_OFFBOARD:
+        return _ACCEPTED, None
+    return _DENIED, "only OFFBOARD: the controller flies"
 
 
 def _inject_failure(gs: GroundStation, unit: int, ftype: int,
@@ -74,16 +187,16 @@ def _inject_failure(gs: GroundStation, unit: int, ftype: int,
     """MAV_CMD_INJECT_FAILURE through the fault gate: its MAV_RESULT and, unless it was
     accepted, why not."""
     if not gs.params.enabled:
-        return mavlink2.MAV_RESULT_DENIED, "SYS_FAILURE_EN is 0"
+        return _DENIED, "SYS_FAILURE_EN is 0"
     if unit != FAILURE_UNIT_MOTOR:
         return mavlink2.MAV_RESULT_UNSUPPORTED, f"failure unit {unit} unsupported"
     if ftype not in FAILURE_TYPES:
         return mavlink2.MAV_RESULT_UNSUPPORTED, f"failure type {ftype} unsupported"
     if not 0 <= instance <= 4:
-        return mavlink2.MAV_RESULT_DENIED, f"no motor {instance} (1-4, 0 = all)"
+        return _DENIED, f"no motor {instance} (1-4, 0 = all)"
     error = gs.params.inject(ftype, range(1, 5) if instance == 0 else [instance],
                              gs.vehicle.t_s)
     if error is not None:
         return mavlink2.MAV_RESULT_FAILED, error
     gs.event(f"INJECT_FAILURE motor {instance or 'all'}: {FAILURE_TYPES[ftype]}")
-    return mavlink2.MAV_RESULT_ACCEPTED, None
+    return _ACCEPTED, None

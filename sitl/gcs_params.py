@@ -9,8 +9,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import struct
 from collections.abc import Callable, Sequence
 from typing import Any
+
+from pymavlink.dialects.v20 import common as mavlink2
 
 from sitl.fault_injector import MAX_FAULTS
 from sitl.faults import FAULT_KIND_TABLE, Fault, FaultError
@@ -27,9 +30,58 @@ FAILURE_TYPES = dict(sorted({0: "ok", **{k.failure[0]: k.failure[1]
 _FAULT_DEFAULTS = {f.name: f.default for f in dataclasses.fields(Fault)}
 
 
+#: parameters that are integers (as PX4's SYS_FAILURE_EN is), the rest REAL32
+INT32_PARAMS = frozenset({"SYS_FAILURE_EN"})
+_INT_TYPES = {mavlink2.MAV_PARAM_TYPE_INT32, mavlink2.MAV_PARAM_TYPE_UINT32,
+              mavlink2.MAV_PARAM_TYPE_INT16, mavlink2.MAV_PARAM_TYPE_UINT16,
+              mavlink2.MAV_PARAM_TYPE_INT8, mavlink2.MAV_PARAM_TYPE_UINT8}
+_F32, _I32 = struct.Struct("<f"), struct.Struct("<i")
+
+
 def param_id(m: Any) -> str:
     """The parameter name of a PARAM_* message, without its NUL padding."""
     return (m.param_id if isinstance(m.param_id, str) else m.param_id.decode()).rstrip("\x00")
+
+
+def param_type(name: str) -> int:
+    """The MAV_PARAM_TYPE of parameter `name`."""
+    return mavlink2.MAV_PARAM_TYPE_INT32 if name in INT32_PARAMS \
+        else mavlink2.MAV_PARAM_TYPE_REAL32
+
+
+def wire_value(name: str, value: float) -> float:
+    """`value` as PARAM_VALUE's float carries it: an integer's own bytes in the float field
+    (PX4's bytewise encoding, which MAVSDK, QGroundControl and MAVProxy decode for a PX4
+    vehicle), a REAL32 as itself."""
+    if name in INT32_PARAMS:
+        return _F32.unpack(_I32.pack(int(value)))[0]
+    return value
+
+
+def set_value(m: Any) -> float:
+    """The value of PARAM_SET `m`: bytewise for an integer type (MAVSDK and QGroundControl
+    send SYS_FAILURE_EN so, and MAVProxy once it read the type), else the float itself
+    (pymavlink's default, which PX4 would refuse for an INT32 parameter; taken here)."""
+    if m.param_type in _INT_TYPES:
+        raw = _F32.pack(m.param_value)
+        return float(struct.unpack("<I" if m.param_type == mavlink2.MAV_PARAM_TYPE_UINT32
+                                   else "<i", raw)[0])
+    return float(m.param_value)
+
+
+def param_values(mav: Any, values: dict[str, float], name: str | None = None,
+                 index: int = -1) -> list[Any]:
+    """PARAM_VALUE of every parameter (`name` None and `index` -1), of the one at `index`
+    (0..), or of the one called `name`; [] when there is no such parameter."""
+    names = list(values)
+    if index >= 0:
+        chosen = [index] if index < len(names) else []
+    elif name is not None:
+        chosen = [names.index(name)] if name in values else []
+    else:
+        chosen = list(range(len(names)))
+    return [mav.param_value_encode(names[i].encode(), wire_value(names[i], values[names[i]]),
+                                   param_type(names[i]), len(names), i) for i in chosen]
 
 
 class FaultParameters:

@@ -18,6 +18,10 @@ from sitl.state import STATE_VALUES
 
 HEARTBEAT_PERIOD_S = 1.0  # simulation time
 GPS_RAW_PERIOD_S = 0.1  # simulation time, as HIL_GPS
+#: PX4's custom_mode: main mode in bits 16-23 (px4_custom_mode.h); OFFBOARD is 6, the
+#: mode in which PX4 flies an offboard computer's setpoints, as this vehicle is flown
+PX4_MAIN_MODE_OFFBOARD = 6
+PX4_CUSTOM_MODE_OFFBOARD = PX4_MAIN_MODE_OFFBOARD << 16
 UNKNOWN_COURSE = 65535  # UINT16_MAX: course or heading unknown (MAVLink common set)
 _T, _VELOCITY = STATE_VALUES["t_s"], STATE_VALUES["velocity_ned_m_s"]
 _LAT, _LON, _ALT = (STATE_VALUES[k] for k in ("latitude_deg", "longitude_deg", "altitude_m"))
@@ -38,12 +42,14 @@ def ground_track(vn_m_s: float, ve_m_s: float) -> tuple[int, int]:
 
 
 def heartbeat(mav: Any, armed: bool) -> Any:
-    """The vehicle's HEARTBEAT: a quadrotor, armed flag from `armed`."""
+    """The vehicle's HEARTBEAT, as PX4 sends one: a quadrotor, autopilot PX4 (so ground
+    stations read its modes and its integer parameters as PX4's), custom mode OFFBOARD,
+    armed flag from `armed`."""
     base = mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (
         mavlink2.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
-    return mav.heartbeat_encode(mavlink2.MAV_TYPE_QUADROTOR, mavlink2.MAV_AUTOPILOT_GENERIC,
-                                base, 0, mavlink2.MAV_STATE_ACTIVE if armed
-                                else mavlink2.MAV_STATE_STANDBY)
+    return mav.heartbeat_encode(mavlink2.MAV_TYPE_QUADROTOR, mavlink2.MAV_AUTOPILOT_PX4,
+                                base, PX4_CUSTOM_MODE_OFFBOARD, mavlink2.MAV_STATE_ACTIVE
+                                if armed else mavlink2.MAV_STATE_STANDBY)
 
 
 def gps_raw_int(mav: Any, v: tuple[float, ...]) -> Any:

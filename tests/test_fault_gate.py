@@ -6,6 +6,7 @@ The ground station's messages are real MAVLink frames, packed by a ground statio
 MAVLink and decoded as the bridge decodes them; the vehicle is the JSBSim one."""
 
 import math
+import struct
 
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
@@ -62,11 +63,14 @@ class Station:
         self.gcs.handle([self.mav.decode(bytearray(msg.pack(self.mav)))], ADDR)
 
     def param_set(self, name: str, value: float) -> float:
-        """PARAM_SET; the value of the PARAM_VALUE that answers it."""
+        """PARAM_SET; the value of the PARAM_VALUE that answers it (an INT32 decoded from its
+        bytes, as PX4 encodes one)."""
         self._send(self.mav.param_set_encode(1, 1, name.encode(), value,
                                              mavlink2.MAV_PARAM_TYPE_REAL32))
         (pv,) = self.link.take("PARAM_VALUE")
         assert pv.param_id == name
+        if pv.param_type == mavlink2.MAV_PARAM_TYPE_INT32:
+            return struct.unpack("<i", struct.pack("<f", pv.param_value))[0]
         return pv.param_value
 
     def inject(self, ftype: int, motor: float, unit: float = 101) -> int:
