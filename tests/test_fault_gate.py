@@ -136,7 +136,7 @@ def test_injection_sizes_and_commands_are_range_checked_with_a_reason(station):
                           "cmd 420: params 1-3 must be integers",
                           "cmd 420: failure type 3 unsupported",
                           "cmd 420: failure unit 100 unsupported"]
-    gs._send(gs.mav.command_long_encode(1, 1, 512, 0, 148, 0, 0, 0, 0, 0, 0))  # not ours
+    gs._send(gs.mav.command_long_encode(1, 1, 22, 0, 0, 0, 0, 0, 0, 0, 10))  # NAV_TAKEOFF
     assert [a.result for a in gs.link.take("COMMAND_ACK")] == [mavlink2.MAV_RESULT_UNSUPPORTED]
     assert gs.texts() == []  # the ack says it: no STATUSTEXT for each unknown command
     assert gs.vehicle.faults.faults == ()
