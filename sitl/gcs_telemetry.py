@@ -18,7 +18,8 @@ from sitl.state import plant_state_from_values
 from sitl.status import centidegrees, gps_raw_int, heartbeat
 
 GCS_PERIODS_S = {  # ground-station message periods by default, in simulation time
-    "HEARTBEAT": 1.0, "SYS_STATUS": 1.0, "ATTITUDE": 0.02, "LOCAL_POSITION_NED": 1 / 30,
+    "HEARTBEAT": 1.0, "SYS_STATUS": 1.0, "ATTITUDE": 0.02, "ATTITUDE_QUATERNION": 0.02,
+    "LOCAL_POSITION_NED": 1 / 30,
     "GLOBAL_POSITION_INT": 0.1, "ACTUATOR_OUTPUT_STATUS": 0.1, "GPS_RAW_INT": 0.1,
     "EXTENDED_SYS_STATE": 1.0, "HOME_POSITION": 2.0,
 }
@@ -178,6 +179,8 @@ def encode(mav: Any, k: str, t: float, s: Any, motors_out: Sequence[float],
         return heartbeat(mav, armed)
     if k == "ATTITUDE":
         return mav.attitude_encode(t_ms, *s.euler_frd_rad, *s.body_rate_frd_rad_s)
+    if k == "ATTITUDE_QUATERNION":
+        return mav.attitude_quaternion_encode(t_ms, *s.quaternion_wxyz, *s.body_rate_frd_rad_s)
     if k == "LOCAL_POSITION_NED":
         return mav.local_position_ned_encode(t_ms, *s.position_ned_m, *s.velocity_ned_m_s)
     if k == "GLOBAL_POSITION_INT":
