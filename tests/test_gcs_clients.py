@@ -65,10 +65,12 @@ class Lines:
     def __init__(self, proc: subprocess.Popen) -> None:
         self.proc, self.text = proc, ""
 
-    def wait_for(self, needle: str, seconds: float) -> None:
+    def wait_for(self, needle: str, seconds: float) -> re.Match:
+        """The first match of the pattern `needle` in the output, once there."""
         for _ in range(round(seconds / 0.1)):  # bounded by count
-            if needle in self.text:
-                return
+            found = re.search(needle, self.text)
+            if found:
+                return found
             ready, _, _ = select.select([self.proc.stdout], [], [], 0.1)
             if ready:
                 chunk = self.proc.stdout.read1(65536).decode(errors="replace")
@@ -91,12 +93,13 @@ def test_the_readmes_mavproxy_recipe_works_when_pasted(tmp_path):
                           stderr=subprocess.STDOUT, cwd=tmp_path)
     out = Lines(mp)
     try:
-        out.wait_for(ready, WAIT_S)
+        out.wait_for(re.escape(ready), WAIT_S)
         for line in typed:
             mp.stdin.write(line.split("#")[0].strip().encode() + b"\n")
             mp.stdin.flush()
         out.wait_for("INJECT_FAILURE: ACCEPTED", WAIT_S)
-        out.wait_for("SYS_FAILURE_EN   1", WAIT_S)  # the INT32 read back, bytewise
+        shown = out.wait_for(r"SYS_FAILURE_EN +(\S+) *\r?\n", WAIT_S).group(1)
+        assert shown == "1", shown  # an INT32 read back bytewise (a REAL32 shows as 1.0...)
         log = tmp_path / "bridge.log"
         for _ in range(round(WAIT_S / 0.1)):
             if "PARAM_SET FLT_M2_RHO = 0.7" in log.read_text():
