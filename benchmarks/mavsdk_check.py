@@ -78,7 +78,7 @@ def check(port: int, wait_s: float) -> dict:
     out["info"] = [_call(info, n) for n in INFO_CALLS]
     param = Param(vehicle)
     out["params"] = [_call(param, n, *a) for n, a in PARAM_CALLS]
-    out["unknown_param"] = _call(param, "get_param_float", "CAL_GYRO0_ID")
+    out["unknown_param"] = _call(param, "get_param_float", "CAL_GYRO1_ID")
     out["inject"] = _call(Failure(vehicle), "inject", FailureUnit.SYSTEM_MOTOR,
                           FailureType.SLOW, 1)
     out["ok"] = (all(v is not None for v in out["first_value_s"].values())

@@ -30,7 +30,14 @@ from sitl.gcs_commands import (
     targets_our_component,
     targets_us,
 )
-from sitl.gcs_params import FAILURE_TYPES, FaultParameters, param_id, param_values, set_value
+from sitl.gcs_params import (
+    FAILURE_TYPES,
+    READ_ONLY_PARAMS,
+    FaultParameters,
+    param_id,
+    param_values,
+    set_value,
+)
 from sitl.gcs_telemetry import GCS_PERIODS_S, Telemetry
 from sitl.vehicle import SimulatedVehicle
 
@@ -174,16 +181,20 @@ class GroundStation:
             m.get_srcSystem(), m.get_srcComponent(), name.encode(), index,
             mavlink2.MAV_PARAM_ERROR_DOES_NOT_EXIST)], addr)
 
+    def param_table(self) -> dict[str, float]:
+        """Every parameter and its value: the fault gate's, then the read-only ones."""
+        return {**self.params.values, **READ_ONLY_PARAMS}
+
     def _param_request_list(self, m: Any, addr: Address) -> None:
         if self._for_us(m):
-            self._send_params(param_values(self.link.mav, self.params.values), addr)
+            self._send_params(param_values(self.link.mav, self.param_table()), addr)
 
     def _param_request_read(self, m: Any, addr: Address) -> None:
         """PARAM_REQUEST_READ: by index when it is 0 or more, else by name."""
         if not self._for_us(m):
             return
         name, index = param_id(m), m.param_index
-        msgs = param_values(self.link.mav, self.params.values, name, index)
+        msgs = param_values(self.link.mav, self.param_table(), name, index)
         if msgs:
             self._send_params(msgs, addr)
         else:
@@ -202,14 +213,15 @@ class GroundStation:
             return
         name = param_id(m)
         value = set_value(m)
-        error = self.params.set(name, value, self.vehicle.t_s)
+        error = "read-only" if name in READ_ONLY_PARAMS \
+            else self.params.set(name, value, self.vehicle.t_s)
         self.counters.params_set += 1
         if error:
             self.event(f"PARAM_SET {name} refused: {error}")
             self.statustext(f"param {name}: {error}"[:50], mavlink2.MAV_SEVERITY_WARNING)
         else:
             self.event(f"PARAM_SET {name} = {value:g}")
-        msgs = param_values(self.link.mav, self.params.values, name)
+        msgs = param_values(self.link.mav, self.param_table(), name)
         if msgs:
             self._send_params(msgs, addr)
         else:

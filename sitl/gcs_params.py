@@ -30,8 +30,12 @@ FAILURE_TYPES = dict(sorted({0: "ok", **{k.failure[0]: k.failure[1]
 _FAULT_DEFAULTS = {f.name: f.default for f in dataclasses.fields(Fault)}
 
 
-#: parameters that are integers (as PX4's SYS_FAILURE_EN is), the rest REAL32
-INT32_PARAMS = frozenset({"SYS_FAILURE_EN"})
+#: PX4's parameters that MAVSDK reads of every PX4 vehicle (and QGroundControl's PX4 support
+#: too), read-only here: the simulated gyro, accelerometer and magnetometer are calibrated
+#: (a device id other than 0), and this is no hardware-in-the-loop setup
+READ_ONLY_PARAMS = {"CAL_ACC0_ID": 1.0, "CAL_GYRO0_ID": 1.0, "CAL_MAG0_ID": 1.0, "SYS_HITL": 0.0}
+#: parameters that are integers (as PX4's are), the rest REAL32
+INT32_PARAMS = frozenset({"SYS_FAILURE_EN", *READ_ONLY_PARAMS})
 _INT_TYPES = {mavlink2.MAV_PARAM_TYPE_INT32, mavlink2.MAV_PARAM_TYPE_UINT32,
               mavlink2.MAV_PARAM_TYPE_INT16, mavlink2.MAV_PARAM_TYPE_UINT16,
               mavlink2.MAV_PARAM_TYPE_INT8, mavlink2.MAV_PARAM_TYPE_UINT8}

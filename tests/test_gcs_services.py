@@ -88,6 +88,10 @@ def test_qgroundcontrols_connection_sequence_is_answered(link):
     assert int32(by_name["SYS_FAILURE_EN"]) == 0
     assert by_name["FLT_INJ_RHO"].param_type == mavlink2.MAV_PARAM_TYPE_REAL32
     assert by_name["FLT_INJ_RHO"].param_value == pytest.approx(0.5)
+    for name in ("CAL_ACC0_ID", "CAL_GYRO0_ID", "CAL_MAG0_ID"):  # read by MAVSDK of any PX4
+        assert by_name[name].param_type == mavlink2.MAV_PARAM_TYPE_INT32
+        assert int32(by_name[name]) != 0, name  # calibrated
+    assert int32(by_name["SYS_HITL"]) == 0
 
     for mission_type in (mavlink2.MAV_MISSION_TYPE_MISSION, mavlink2.MAV_MISSION_TYPE_FENCE,
                          mavlink2.MAV_MISSION_TYPE_RALLY):
@@ -145,9 +149,12 @@ def test_integer_parameters_unknown_names_and_targets(link):
     command_long(gs, 420, 101, 5, 1)  # SLOW on motor 1: the gate is open
     assert ack_of(gs, 420) == ACCEPTED
 
-    gs.send(gs.ep.mav.param_request_read_encode(1, 1, b"CAL_GYRO0_ID", -1))
+    gs.send(gs.ep.mav.param_request_read_encode(1, 1, b"CAL_GYRO1_ID", -1))
     err = gs.wait_for("PARAM_ERROR", WAIT_S)
-    assert err.param_id == "CAL_GYRO0_ID" and err.error == mavlink2.MAV_PARAM_ERROR_DOES_NOT_EXIST
+    assert err.param_id == "CAL_GYRO1_ID" and err.error == mavlink2.MAV_PARAM_ERROR_DOES_NOT_EXIST
+    gs.send(gs.ep.mav.param_set_encode(1, 1, b"SYS_HITL", one, mavlink2.MAV_PARAM_TYPE_INT32))
+    pv = gs.wait_for("PARAM_VALUE", WAIT_S, lambda m: m.param_id == "SYS_HITL")
+    assert int32(pv) == 0  # read-only: the value held
     gs.send(gs.ep.mav.param_request_read_encode(1, 1, b"", 9999))
     err = gs.wait_for("PARAM_ERROR", WAIT_S)
     assert err.param_index == 9999 and err.error == mavlink2.MAV_PARAM_ERROR_DOES_NOT_EXIST
