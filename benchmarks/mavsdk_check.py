@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import threading
 import time
@@ -48,13 +49,15 @@ def _call(obj: object, name: str, *args: object) -> dict:
 
 
 def check(port: int, wait_s: float) -> dict:
+    load_start = os.getloadavg()
     mavsdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
     mavsdk.add_any_connection(f"udpin://127.0.0.1:{port}")
     start = time.monotonic()
     vehicle = mavsdk.first_autopilot(max(wait_s, 10.0))
     if vehicle is None:
         return {"ok": False, "error": f"no vehicle on UDP port {port}"}
-    out: dict = {"discovered_s": round(time.monotonic() - start, 3), "mavsdk": mavsdk.version()}
+    out: dict = {"load_average_start": load_start, "mavsdk": mavsdk.version(),
+                 "discovered_s": round(time.monotonic() - start, 3)}
     telemetry = Telemetry(vehicle)
     first: dict[str, float] = {}
     lock = threading.Lock()
@@ -81,6 +84,7 @@ def check(port: int, wait_s: float) -> dict:
     out["unknown_param"] = _call(param, "get_param_float", "CAL_GYRO1_ID")
     out["inject"] = _call(Failure(vehicle), "inject", FailureUnit.SYSTEM_MOTOR,
                           FailureType.SLOW, 1)
+    out["load_average_end"] = os.getloadavg()
     out["ok"] = (all(v is not None for v in out["first_value_s"].values())
                  and all(out["health"].values())
                  and all(c["ok"] for c in out["info"] + out["params"] + [out["inject"]])

@@ -1,6 +1,7 @@
 """Two processes over real UDP on 127.0.0.1: the bridge and the offboard controller."""
 
 import json
+import struct
 import time
 
 import numpy as np
@@ -165,7 +166,8 @@ def test_ground_station_sees_the_vehicle_and_injects_failures(tmp_path):
         gcs.send(mav.param_set_encode(1, 1, b"SYS_FAILURE_EN", 1.0,
                                       mavlink2.MAV_PARAM_TYPE_REAL32))
         pv = gcs.wait_for("PARAM_VALUE", 3.0, lambda m: m.param_id.startswith("SYS_FAILURE"))
-        assert pv.param_value == 1.0
+        assert pv.param_type == mavlink2.MAV_PARAM_TYPE_INT32  # PX4's bytewise encoding
+        assert struct.unpack("<i", struct.pack("<f", pv.param_value))[0] == 1
         # 2. SLOW on motor 1 -> loss of effectiveness rho = FLT_INJ_RHO (0.5)
         gcs.send(mav.command_long_encode(1, 1, 420, 0, 101, 5, 1, 0, 0, 0, 0))
         ack = gcs.wait_for("COMMAND_ACK", 3.0, lambda m: m.command == 420)
