@@ -90,10 +90,9 @@ class GroundStation:
                        armed: bool) -> None:
         """Telemetry that is due at the state `v` (JsbsimQuad.state_values' floats), with the
         motors after faults and whether the motors run (armed, no failsafe)."""
-        self.armed = armed
+        self.armed, self._last = armed, (v, motors_out)  # what a request is answered with
         if not self.peers:
             return
-        self._last = (v, motors_out)
         due = self.telemetry.due(v[0])
         if due:
             self._send_to_peers([self.telemetry.encode(k, v, motors_out, armed) for k in due])

@@ -109,3 +109,13 @@ def test_timesync_answers_in_simulation_time(station):
     assert (ts.tc1, ts.ts1) == (500_000_000, 987)
     st.send(st.mav.timesync_encode(5, 987))  # an answer, not a request: not answered
     assert st.link.take("TIMESYNC") == []
+
+
+def test_a_requested_message_is_of_the_vehicle_now_without_a_peer(station):
+    st = station(initial=InitialState(position_ned_m=(0.0, 0.0, -2.0)))
+    st.gcs.target, st.gcs.peers = None, ()  # nobody to stream to: no HEARTBEAT heard either
+    for t_ms in (100, 500):
+        st.fly(t_ms / 1000 - st.vehicle.t_s)
+        st.command(mavlink2.MAV_CMD_REQUEST_MESSAGE, mavlink2.MAVLINK_MSG_ID_ATTITUDE)
+        (att,) = st.link.take("ATTITUDE")
+        assert att.time_boot_ms == t_ms
