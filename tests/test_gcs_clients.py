@@ -22,9 +22,15 @@ HOVER = {"controller": {"kind": "fosmc", "preset": "tuned"},
 WAIT_S = 60.0  # generous: other test processes share the two cores
 
 
+def _native_mavsdk() -> bool:
+    """The native mavsdk (4.x, with its plugins package), not the gRPC one (mavsdk<4)."""
+    return importlib.util.find_spec("mavsdk") is not None \
+        and importlib.util.find_spec("mavsdk.plugins") is not None
+
+
 @pytest.mark.slow
-@pytest.mark.skipif(importlib.util.find_spec("mavsdk") is None,
-                    reason="mavsdk is not installed (pip install 'fosmc-link[gcs]')")
+@pytest.mark.skipif(not _native_mavsdk(),
+                    reason="the native mavsdk 4.x is not installed (pip install 'fosmc-link[gcs]')")
 def test_mavsdk_sees_a_healthy_vehicle_and_injects_a_failure(tmp_path):
     sim = {"mode": "realtime", "duration_s": 120.0, "initial": {"position_ned_m": [0, 0, -2]}}
     procs = Processes(tmp_path, sim, HOVER, peer_timeout_s=30.0)
