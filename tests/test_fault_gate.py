@@ -6,6 +6,7 @@ The ground station's messages are real MAVLink frames, packed by a ground statio
 MAVLink and decoded as the bridge decodes them; the vehicle is the JSBSim one."""
 
 import math
+import struct
 
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
@@ -62,11 +63,14 @@ class Station:
         self.gcs.handle([self.mav.decode(bytearray(msg.pack(self.mav)))], ADDR)
 
     def param_set(self, name: str, value: float) -> float:
-        """PARAM_SET; the value of the PARAM_VALUE that answers it."""
+        """PARAM_SET; the value of the PARAM_VALUE that answers it (an INT32 decoded from its
+        bytes, as PX4 encodes one)."""
         self._send(self.mav.param_set_encode(1, 1, name.encode(), value,
                                              mavlink2.MAV_PARAM_TYPE_REAL32))
         (pv,) = self.link.take("PARAM_VALUE")
         assert pv.param_id == name
+        if pv.param_type == mavlink2.MAV_PARAM_TYPE_INT32:
+            return struct.unpack("<i", struct.pack("<f", pv.param_value))[0]
         return pv.param_value
 
     def inject(self, ftype: int, motor: float, unit: float = 101) -> int:
@@ -132,7 +136,7 @@ def test_injection_sizes_and_commands_are_range_checked_with_a_reason(station):
                           "cmd 420: params 1-3 must be integers",
                           "cmd 420: failure type 3 unsupported",
                           "cmd 420: failure unit 100 unsupported"]
-    gs._send(gs.mav.command_long_encode(1, 1, 512, 0, 148, 0, 0, 0, 0, 0, 0))  # not ours
+    gs._send(gs.mav.command_long_encode(1, 1, 22, 0, 0, 0, 0, 0, 0, 0, 10))  # NAV_TAKEOFF
     assert [a.result for a in gs.link.take("COMMAND_ACK")] == [mavlink2.MAV_RESULT_UNSUPPORTED]
     assert gs.texts() == []  # the ack says it: no STATUSTEXT for each unknown command
     assert gs.vehicle.faults.faults == ()
