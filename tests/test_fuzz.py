@@ -20,9 +20,12 @@ from fosmc_link.protocol.mavlink_udp import MavlinkEndpoint
 
 pytestmark = pytest.mark.slow
 N_DATAGRAMS = 100_000
-#: a bound the flight never reaches: it is stopped (SIGINT) once the datagrams are sent.
+#: the fuzzing goes on until the flight has passed this (s of sim time, seen in the
+#: bridge's telemetry): past the fault at 10 s, however slowly a loaded machine flies
+FUZZ_UNTIL_S = 12.0
+#: a bound the flight never reaches: it is stopped (SIGINT) once the fuzzing is over.
 #: The fuzzing takes about 20 s of wall time at 5,000 datagrams/s, and the lockstep flight
-#: has run at up to 34x real time beside it; a loaded machine slows both alike
+#: has run at up to 34x real time beside it
 FLIGHT_S = 3600.0
 
 
@@ -57,6 +60,9 @@ def test_fuzzing_every_port_neither_crashes_nor_reaches_the_plant(tmp_path):
     as_bridge = MavlinkEndpoint(("127.0.0.1", 0), system_id=1, component_id=1)
     as_controller = MavlinkEndpoint(("127.0.0.1", 0), system_id=1, component_id=191)
     as_gcs = MavlinkEndpoint(("127.0.0.1", 0), system_id=255, component_id=190)
+    # where the bridge sends its telemetry: the sim time it has reached
+    watch = MavlinkEndpoint(("127.0.0.1", procs.gcs_target), system_id=255, component_id=191)
+    sim_t_s = 0.0
     ids = sorted(mavlink2.mavlink_map)
     nan, inf = float("nan"), float("inf")
     good = as_controller.pack(as_controller.mav.hil_actuator_controls_encode(0, [0.5] * 16,
@@ -71,7 +77,9 @@ def test_fuzzing_every_port_neither_crashes_nor_reaches_the_plant(tmp_path):
         assert ctl_port is not None
         ports = [procs.sim_port, procs.gcs_port, ctl_port]
         sent = 0
-        while sent < N_DATAGRAMS and procs.bridge.poll() is None:
+        guard = time.monotonic() + patience_s(600.0)  # a hang, not a pace
+        while (sent < N_DATAGRAMS or sim_t_s < FUZZ_UNTIL_S) and procs.bridge.poll() is None \
+                and time.monotonic() < guard:
             port = ports[sent % 3]
             addr = ("127.0.0.1", port)
             kind = (sent // 3) % 5
@@ -107,11 +115,16 @@ def test_fuzzing_every_port_neither_crashes_nor_reaches_the_plant(tmp_path):
             sent += 1
             if sent % 48 == 0:
                 time.sleep(0.008)  # about 5,000 datagrams/s: a flood the processes can parse
-        assert sent == N_DATAGRAMS, f"the bridge ended after {sent} datagrams"
+                while msgs := watch.receive(0.0)[0]:
+                    sim_t_s = max([sim_t_s, *(m.time_boot_ms * 1e-3 for m in msgs
+                                             if m.get_type() == "ATTITUDE")])
+        assert procs.bridge.poll() is None, f"the bridge ended after {sent} datagrams"
+        assert sent >= N_DATAGRAMS and sim_t_s >= FUZZ_UNTIL_S
         procs.bridge.send_signal(signal.SIGINT)  # the flight is over: both say interrupted
         assert procs.bridge.wait(patience_s(30.0)) == 130
         assert procs.controller.wait(patience_s(30.0)) == 130
     finally:
+        watch.close()
         procs.close()
     bridge = json.loads((tmp_path / "bridge.json").read_text())
     sim_link, gcs_link, b = bridge["sim_link"], bridge["gcs_link"], bridge["bridge"]
@@ -129,7 +142,7 @@ def test_fuzzing_every_port_neither_crashes_nor_reaches_the_plant(tmp_path):
     # of as many ticks, past the fault at 10 s
     rows = read_bridge_csv(tmp_path / "controller.csv")  # the (float32) state it flew on
     pos = np.array([[float(r[f"position_m[{i}]"]) for i in range(3)] for r in rows])
-    assert len(pos) > 20 * 250
+    assert len(pos) >= FUZZ_UNTIL_S * 250
     clean = fly_in_process(mission.with_changes({"duration_s": len(pos) / 250}))
     assert len(clean.t_s) >= len(pos)
     assert np.max(np.abs(pos - clean.position_m[:len(pos)])) == 0.0
