@@ -130,13 +130,16 @@ class PositionLoop:
     def update(self, position_m: list[float], velocity_m_s: list[float],
                ref_position_m: list[float], ref_velocity_m_s: list[float],
                ref_accel_m_s2: list[float], z_accel_wanted_m_s2: float,
-               yaw_ref: tuple[float, float, float]) -> AttitudeCommand:
-        """Vectors as sequences of floats (x, y, z; only x and y are used here)."""
+               yaw_ref: tuple[float, float, float], *, yaw_measured_rad: float | None = None,
+               integrate: bool = True) -> AttitudeCommand:
+        """Vectors as sequences of floats (x, y, z; only x and y are used here). The tilt is
+        computed for the reference yaw, or for `yaw_measured_rad` (rad) if given; with
+        `integrate` False the x-y integral is held this step (anti-windup)."""
         kp, kd, ki, m, kdx, kdy, gravity, floor, tan_max_tilt = self._terms
         ex, ey = ref_position_m[0] - position_m[0], ref_position_m[1] - position_m[1]
         dex, dey = ref_velocity_m_s[0] - velocity_m_s[0], ref_velocity_m_s[1] - velocity_m_s[1]
         ix, iy = self._integral
-        if ki > 0:
+        if ki > 0 and integrate:
             g = self.gains
             bound = g.integral_limit_m_s2 / ki
             zone, h = g.integral_zone_m, self.dt_s
@@ -160,7 +163,8 @@ class PositionLoop:
             k = max_h / horizontal
             ax, ay = ax * k, ay * k
         psi, dpsi, ddpsi = yaw_ref
-        cpsi, spsi = math.cos(psi), math.sin(psi)
+        tilt_psi = psi if yaw_measured_rad is None else yaw_measured_rad
+        cpsi, spsi = math.cos(tilt_psi), math.sin(tilt_psi)
         # Eq. 9 rotated by -psi: a_fwd = s(theta)c(phi) U/m, a_left = ... s(phi) U/m
         a_fwd = cpsi * ax + spsi * ay
         a_side = spsi * ax - cpsi * ay

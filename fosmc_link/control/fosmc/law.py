@@ -270,6 +270,16 @@ class FosmcLaw:
         """d_hat_z (m/s^2), d_hat_phi.. (rad/s^2): a copy."""
         return np.array(self._dist_hat)
 
+    def hold_estimates(self, fault_before: list[float], dist_before: list[float],
+                       channels: tuple[int, ...]) -> None:
+        """Put back the f_hat and d_hat of `channels` (0 = z .. 3 = psi) from the lists read
+        (`fault_hat_values`, `dist_hat_values`) before the last `step`: for a controller
+        whose allocator did not give that channel what the law asked (anti-windup)."""
+        fault, dist = list(self._fault_hat), list(self._dist_hat)
+        for i in channels:
+            fault[i], dist[i] = fault_before[i], dist_before[i]
+        self._fault_hat, self._dist_hat = fault, dist
+
     def step(self, y: list[float], y_rate: list[float], ref: tuple[float, ...],
              ref_rate: tuple[float, ...], ref_accel: tuple[float, ...],
              rotor_speed_sum_rad_s: float) -> tuple[list[float], ...]:
