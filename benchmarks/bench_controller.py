@@ -11,6 +11,8 @@ of 1 s, 10 s, 60 s, 300 s and 1800 s (n = 250 ... 450,000 steps), for
   1800 s figure, when shown with '*', is measured after padding the operator's history to
   n = 450,000 increments (private state of FullMemoryGL: the cost of the O(n) dot product is
   right, the controller's output is not meaningful);
+* fosmc:ft           - the fault-tolerant preset: the tuned law (SOE) plus the effectiveness
+  estimate, the allocation and the yaw-surrender switch (flights up to 300 s);
 * smc                - the `smc` preset (alpha = beta = 0: no fractional memory);
 * pid                - the PX4-style cascade (fosmc_link.control.pid.PidController).
 
@@ -28,7 +30,8 @@ in those seconds: this VM's drifts by tens of percent over minutes, which the ch
 own figures, timed minutes apart, do not escape.
 
 Targets for fosmc:tuned (SOE), flat from 1 s to 30 min: <= 100 us per step (the
-controller's first target) and <= 50 us per step (the speed target). The figure is the
+controller's first target) and <= 50 us per step (the speed target); fosmc:ft's worst
+checkpoint against the speed target too. The figure is the
 worst checkpoint; ratio = limit / figure, so ratio >= 1 means the target is met. The load
 average is printed first: on a busy 2-core machine the figures are upper bounds.
 """
@@ -47,6 +50,8 @@ from pathlib import Path
 import numpy as np
 
 from fosmc_link.control.fosmc.controller import FosmcController
+from fosmc_link.control.fosmc.ft_controller import FtController
+from fosmc_link.control.fosmc.ft_gains import FT
 from fosmc_link.control.fosmc.law import preset
 from fosmc_link.control.frames import VehicleState
 from fosmc_link.control.model import QuadModel
@@ -98,6 +103,8 @@ def make(kind: str, model: QuadModel):
     if kind == "fosmc:tuned (full)":
         gains = preset("tuned").with_overrides({"fractional_method": "full"})
         return FosmcController(model, gains, DT, name="fosmc:tuned-full")
+    if kind == "fosmc:ft":
+        return FtController(model, FT, DT)
     if kind == "smc":
         return FosmcController(model, SMC_PRESETS["smc"], DT, name="smc:smc")
     if kind == "pid":
@@ -224,10 +231,12 @@ def main() -> None:
     if args.quick:
         plan = {"fosmc:tuned (SOE)": (all_n[:3], 2_500, 30.0),
                 "fosmc:tuned (full)": (all_n[:3], 1_000, 6.0),
+                "fosmc:ft": (all_n[:3], 2_500, 20.0),
                 "smc": (all_n[:2], 1_000, 3.0), "pid": (all_n[:2], 1_000, 3.0)}
     else:
         plan = {"fosmc:tuned (SOE)": (all_n, 10_000, 600.0),
                 "fosmc:tuned (full)": (all_n, 2_500, 25.0),
+                "fosmc:ft": (all_n[:4], 10_000, 300.0),
                 "smc": (all_n[:3], 5_000, 5.0), "pid": (all_n[:3], 5_000, 5.0)}
     results: dict[str, list[dict[str, object]]] = {}
     for kind, (checkpoints, window, budget) in plan.items():
@@ -260,6 +269,13 @@ def main() -> None:
                       "ratio_definition": "limit / figure"})
         print(f"{'step cost <= ' + f'{limit:g} us ({name})':<28} {worst:>10.1f} {limit:>9.0f}"
               f" {limit / worst:>6.2f}")
+    ft_worst = max(r["us_per_step"] for r in results["fosmc:ft"])
+    limit = TARGETS_US["speed target"]
+    table.append({"target": "fosmc ft step (speed target)", "figure_us": ft_worst,
+                  "limit_us": limit, "ratio": limit / ft_worst,
+                  "ratio_definition": "limit / figure"})
+    print(f"{'fosmc:ft step <= ' + f'{limit:g} us':<28} {ft_worst:>10.1f} {limit:>9.0f}"
+          f" {limit / ft_worst:>6.2f}")
     ten_s = next((r for r in soe if r["n_steps"] == 10 * CONTROL_HZ), soe[0])
     growth = longest["us_per_step"] / ten_s["us_per_step"]
     print(f"flatness: {longest['flight_s']:g} s / {ten_s['flight_s']:g} s = {growth:.2f}x "

@@ -65,6 +65,7 @@ def evaluate(result: FlightResult, mission: Mission) -> tuple[dict[str, Any], li
             failures.append(f"altitude back within {band:g} m after {recovered_s:.3g} s > "
                             f"expected {e['recover_within_s']:g} s")
     if onsets:
+        metrics.update(recovery_figures(result, onsets[0]))
         metrics.update(fault_estimate_figures(
             result, onsets[0], true_mass_kg=mission.truth().mass_kg,
             believed_mass_kg=mission.believed().mass_kg,
@@ -77,6 +78,33 @@ def evaluate(result: FlightResult, mission: Mission) -> tuple[dict[str, Any], li
                 failures.append(f"f_hat_1 not within {e['fault_estimate_rel_error']:.0%} of the "
                                 f"injected f_1 within {limit:g} s (first: {within})")
     return metrics, failures
+
+
+#: the bands and the delay of `recovery_figures` (m, s)
+RECOVERY_BANDS_M = (0.01, 0.02)
+SETTLED_AFTER_S = 5.0
+
+
+def recovery_figures(result: FlightResult, onset_s: float) -> dict[str, Any]:
+    """How the position comes back after the first fault: the last time after the onset
+    (s, from the onset) the position error is outside each band of RECOVERY_BANDS_M (0 if
+    never; the flight's length after the onset if it ends outside), and the largest
+    position error and altitude deviation from SETTLED_AFTER_S after the onset on (m; None
+    for a flight that ends before)."""
+    t = result.t_s
+    w = t >= onset_s
+    err = result.position_error_m[w] if np.any(w) else np.zeros(0)
+    out: dict[str, Any] = {}
+    for band in RECOVERY_BANDS_M:
+        outside = np.nonzero(err > band)[0]
+        key = f"position_back_within_{band * 100:g}cm_s"
+        out[key] = float(t[w][outside[-1]] - onset_s) if len(outside) else 0.0
+    late = t >= onset_s + SETTLED_AFTER_S
+    dz = np.abs(result.position_m[late, 2] - result.ref_position_m[late, 2])
+    out["max_position_error_settled_m"] = float(result.position_error_m[late].max()) \
+        if np.any(late) else None
+    out["max_altitude_deviation_settled_m"] = float(dz.max()) if np.any(late) else None
+    return out
 
 
 def fault_estimate_figures(result: FlightResult, onset_s: float, *, true_mass_kg: float,

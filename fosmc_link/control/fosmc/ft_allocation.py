@@ -28,8 +28,11 @@ import math
 
 from fosmc_link.control.model import QuadModel
 
-#: below this effectiveness a rotor is taken as dead: commanded off, bound 0
+#: below this effectiveness a rotor is taken as dead: its bound is 0
 DEAD_ETA = 0.05
+#: ... and it is commanded this (u) all the same, so that the effectiveness estimate keeps
+#: seeing it: a rotor wrongly believed dead (a transient misread) shows it is alive
+DEAD_PROBE_CMD = 0.3
 
 
 def _k_limit(k: float, a: float, b: float) -> float:
@@ -70,10 +73,11 @@ class FtAllocator:
             clipped = t_max if u1 > t_max else 0.0
             t_scale = clipped / u1 if u1 != 0.0 else 0.0
             u1 = clipped
-        # each moment into what its own two rotors can give
+        # each moment into what its own two rotors can give: x3 - x1 within [-x1 max, x3 max]
         r3, r2 = u3 / arm, u2 / arm
-        a3 = -c1 if r3 < -c1 else c3 if r3 > c3 else r3
-        a2 = -c2 if r2 < -c2 else c4 if r2 > c4 else r2
+        b1, b2, b3, b4 = 0.5 * c1, 0.5 * c2, 0.5 * c3, 0.5 * c4
+        a3 = -b1 if r3 < -b1 else b3 if r3 > b3 else r3
+        a2 = -b2 if r2 < -b2 else b4 if r2 > b4 else r2
         moment_clipped = a3 != r3 or a2 != r2
         # roll and pitch together: the largest k the remaining constraints allow
         k = _k_limit(1.0, u1, -(abs(a3) + abs(a2)))
@@ -94,7 +98,7 @@ class FtAllocator:
         s24 = u1 - s13
         x = [0.5 * (s13 - a3), 0.5 * (s24 - a2), 0.5 * (s13 + a3), 0.5 * (s24 + a2)]
         x = [0.0 if v < 0.0 else v for v in x]
-        cmd = [math.sqrt(min(v / (e * xm), 1.0)) if e > 0.0 else 0.0
+        cmd = [math.sqrt(min(v / (e * xm), 1.0)) if e > 0.0 else DEAD_PROBE_CMD
                for v, e in zip(x, (e1, e2, e3, e4), strict=True)]
         x1, x2, x3, x4 = x
         achieved = [x1 + x2 + x3 + x4, arm * (x4 - x2), arm * (x3 - x1),

@@ -49,7 +49,8 @@ class FtController:
         self.law = FosmcLaw(model, gains.law, dt_s)
         self.position = PositionLoop(
             model, replace(position_gains, integral_zone_m=gains.integral_zone_m), dt_s)
-        self.effectiveness = EffectivenessEstimator(model, dt_s, gains.effectiveness_filter_s)
+        self.effectiveness = EffectivenessEstimator(model, dt_s, gains.effectiveness_filter_s,
+                                                    moment_gate_n_m=gains.estimate_moment_gate_n_m)
         self.allocator = FtAllocator(model)
         self.thrust_axis = ThrustAxisControl(model, dt_s, gains.attitude_gain_1_s,
                                              gains.rate_time_constant_s)
@@ -68,6 +69,7 @@ class FtController:
         self.effectiveness.reset()
         self.surrender.reset()
         self._cmd: list[float] | None = None
+        self._moment_n_m = 0.0
         self._integrate = True
 
     def estimate_description(self) -> dict:
@@ -115,13 +117,18 @@ class FtController:
         require_finite(t_s, all_finite(t_s, x, y, z, vx, vy, vz, phi, theta, psi, p, q, r),
                        r_pos, ref[15])
         eff = self.effectiveness
-        eta = eff.update(state, self._cmd)
+        eta = eff.update(state, self._cmd, self._moment_n_m)
         om = eff.rotor_speed_sum(self._cmd) if self._cmd is not None else 0.0
         att = self.position.update(pos, vel, r_pos, r_vel, r_acc, r_acc[2], ref[15:18],
                                    yaw_measured_rad=psi, integrate=self._integrate)
         surrendered = self.surrender.update(min(eta), r)
-        if self.surrender.changed and not surrendered:
-            self._restart_attitude_law()
+        if self.surrender.changed:
+            # while spinning, the rotors' thrusts are ill-read (the yaw moment, scaled by
+            # 1 / kappa, splits rotor 1 + 3 from 2 + 4): only the rotor found failed is
+            # watched, for a return to normal; the others keep what they were read at
+            eff.isolated = eta.index(min(eta)) if surrendered else None
+            if not surrendered:
+                self._restart_attitude_law()
         law = self.law
         fault_before, dist_before = law.fault_hat_values, law.dist_hat_values
         u, s, _, _ = law.step(
@@ -146,6 +153,7 @@ class FtController:
             law.hold_estimates(fault_before, dist_before, held)
         self._integrate = not (att.tilt_limited or t_scale < 1.0 or rp_scale < 1.0)
         self._cmd = cmd
+        self._moment_n_m = abs(achieved[1]) + abs(achieved[2])
         self._last = (t_s, cmd, u, achieved, saturated, s, att)
         return cmd
 

@@ -43,8 +43,9 @@ class EffectivenessEstimator:
     """eta_1..eta_4 from consecutive states and the commands held between them."""
 
     def __init__(self, model: QuadModel, dt_s: float, filter_s: float,
-                 min_share: float = 0.05) -> None:
+                 min_share: float = 0.05, moment_gate_n_m: float = math.inf) -> None:
         self._h = dt_s
+        self.moment_gate_n_m = moment_gate_n_m
         self._alpha = 1.0 - math.exp(-dt_s / filter_s)
         self._x_max = model.thrust_coeff_n_s2 * model.omega_sq_max
         self._min = min_share * self._x_max
@@ -61,6 +62,7 @@ class EffectivenessEstimator:
         self._prev = None
         self._x_meas = [0.0] * 4
         self._x_cmd = [0.0] * 4
+        self.isolated: int | None = None
 
     def rotor_speed_sum(self, cmd: list[float]) -> float:
         """Omega of the gyroscopic terms (rad/s) for the commands `cmd`, each rotor at the
@@ -70,11 +72,15 @@ class EffectivenessEstimator:
         return om * (-math.sqrt(e[0]) * cmd[0] + math.sqrt(e[1]) * cmd[1]
                      - math.sqrt(e[2]) * cmd[2] + math.sqrt(e[3]) * cmd[3])
 
-    def update(self, state: tuple[float, ...], cmd: list[float] | None) -> list[float]:
+    def update(self, state: tuple[float, ...], cmd: list[float] | None,
+               moment_n_m: float = 0.0) -> list[float]:
         """Take the state (its 16 floats, frames.state_values' order) reached under `cmd`
-        (the last commands sent, u_i; None before the first); returns eta (held list)."""
+        (the last commands sent, u_i; None before the first); returns eta (held list).
+        `moment_n_m`: the roll-pitch moment those commands asked for (N*m); above
+        `moment_gate_n_m` eta is held, since an inertia the model has wrong would read a
+        large commanded moment as rotors that do not deliver."""
         prev, self._prev = self._prev, state
-        if prev is None or cmd is None:
+        if prev is None or cmd is None or moment_n_m > self.moment_gate_n_m:
             return self.eta
         m, g, kdx, kdy, kdz, ix, iy, iz, kax, kay, kaz, ir, arm, kap, _ = self._terms
         h = self._h
@@ -102,10 +108,11 @@ class EffectivenessEstimator:
                 0.5 * (s24 + u2 / arm))
         a, xm, lo = self._alpha, self._x_max, self._min
         xf, xc, eta = self._x_meas, self._x_cmd, self.eta
+        only = self.isolated
         for i in range(4):
             xf[i] += a * (meas[i] - xf[i])
             xc[i] += a * (xm * cmd[i] * cmd[i] - xc[i])
-            if xc[i] > lo:
+            if xc[i] > lo and (only is None or i == only):
                 e = xf[i] / xc[i]
                 eta[i] = 0.0 if e < 0.0 else 1.5 if e > 1.5 else e
         return eta

@@ -20,9 +20,10 @@ from fosmc_link.control.fosmc.law import TUNED, ChannelGains, FosmcGains
 class FtGains:
     law: FosmcGains = TUNED
     effectiveness_filter_s: float = 0.03  # low-pass time constant of eta (s)
+    estimate_moment_gate_n_m: float = 0.4  # eta held while |U_2| + |U_3| asked exceed this
     surrender_eta: float = 0.25  # give yaw up when the weakest rotor's eta is below this
     surrender_spin_rad_s: float = 6.0  # ... or when |r| exceeds this (yaw already lost)
-    surrender_delay_s: float = 0.02  # either for this long
+    surrender_delay_s: float = 0.1  # either for this long
     resume_eta: float = 0.4  # hold yaw again when every eta is above this
     resume_spin_rad_s: float = 1.5  # ... and |r| is below this
     resume_delay_s: float = 1.0  # both for this long
