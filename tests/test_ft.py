@@ -148,10 +148,10 @@ def test_the_preset_builds_and_the_default_is_unchanged():
 
 @pytest.mark.slow
 @pytest.mark.parametrize("target", ["motor1", "motor3"])
-def test_a_dead_motor_in_hover_is_survived_spinning_and_back_on_station(fly, target):
-    r = fly("hover-motor-loss", transport="in-process", duration_s=12.0,
+def test_a_dead_motor_in_hover_over_mavlink_is_survived_spinning_and_back_on_station(fly, target):
+    r = fly("hover-motor-loss", transport="mavlink", duration_s=10.0,
             controller={"kind": "fosmc", "preset": "ft"},
-            changes={"faults[0].rho": 0.0, "faults[0].start_s": 4.0,
+            changes={"faults[0].rho": 0.0, "faults[0].start_s": 3.0,
                      "faults[0].target": target})
     s = r.summary
     assert s["vehicle_lost"] is None, r.failures
@@ -161,10 +161,30 @@ def test_a_dead_motor_in_hover_is_survived_spinning_and_back_on_station(fly, tar
 
 
 @pytest.mark.slow
-def test_a_dead_motor_on_the_helix_over_mavlink_is_not_lost(fly):
-    r = fly("paper-example-2", transport="mavlink", duration_s=20.0,
+@pytest.mark.parametrize("target", ["motor1", "motor3"])
+def test_a_dead_motor_on_the_helix_is_not_lost(fly, target):
+    """Example 2 with a dead motor for its U_1 loss. Without the moment gate on the
+    effectiveness estimate the error grows to metres, and motor 3 is lost without
+    watching only the failed rotor while spinning."""
+    r = fly("paper-example-2", transport="in-process", duration_s=30.0,
             controller={"kind": "fosmc", "preset": "ft"},
-            changes={"faults[0].target": "motor3", "faults[0].rho": 0.0,
+            changes={"faults[0].target": target, "faults[0].rho": 0.0,
                      "faults[0].start_s": 12.0})
     assert r.summary["vehicle_lost"] is None, r.failures
     assert r.summary["max_position_error_after_fault_m"] < 0.3
+    assert r.summary["max_position_error_settled_m"] < 0.05
+
+
+@pytest.mark.slow
+def test_yaw_is_held_again_once_a_dead_motor_comes_back(fly):
+    """The rotor believed dead is still commanded a little (the probe), so its estimate
+    sees it return; without the probe it would stay believed dead and the vehicle spin."""
+    r = fly("hover-motor-loss", transport="in-process", duration_s=16.0,
+            controller={"kind": "fosmc", "preset": "ft"},
+            changes={"faults[0].rho": 0.0, "faults[0].start_s": 4.0, "faults[0].end_s": 8.0})
+    assert r.summary["vehicle_lost"] is None, r.failures
+    assert r.summary["spin"]["max_yaw_rate_rad_s"] > 6.0
+    f = r.flight
+    late = f.t_s > 13.0
+    assert np.ptp(np.unwrap(f.euler_rad[late, 2])) < 0.05  # yaw held still again
+    assert f.position_error_m[late].max() < 0.01

@@ -12,7 +12,7 @@ from fosmc_link.control.base import Controller, ControllerKind, SpecError
 from fosmc_link.control.fosmc.controller import FosmcController
 from fosmc_link.control.fosmc.estimates import describe_estimates
 from fosmc_link.control.fosmc.ft_controller import FtController
-from fosmc_link.control.fosmc.ft_gains import FT, FtGains
+from fosmc_link.control.fosmc.ft_gains import FT, FT_BETA0, FtGains
 from fosmc_link.control.fosmc.law import PRESETS, FosmcGains
 from fosmc_link.control.model import QuadModel
 from fosmc_link.control.position_loop import PositionGains
@@ -43,5 +43,6 @@ def build_fosmc(model: QuadModel, gains: FosmcGains | FtGains, position: Positio
     return FosmcController(model, gains, dt_s, position, name=name)
 
 
-ENTRY = ControllerKind({"tuned": PRESETS["tuned"], **PRESETS, "ft": FT}, build_fosmc, fosmc_gains,
+ENTRY = ControllerKind({"tuned": PRESETS["tuned"], **PRESETS, "ft": FT,
+                        "ft-beta0": FT_BETA0}, build_fosmc, fosmc_gains,
                        preset_in_name=True, estimates=describe_estimates)

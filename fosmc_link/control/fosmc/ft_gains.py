@@ -77,6 +77,8 @@ class FtGains:
 
 #: the shipped fault-tolerant preset: the tuned law inside
 FT = FtGains()
+#: ... and the same around the tuned law at integer order (beta = 0): the comparison
+FT_BETA0 = FtGains(law=TUNED.with_overrides({"beta": 0.0}))
 
 
 class YawSurrender:
