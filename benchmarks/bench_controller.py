@@ -214,6 +214,17 @@ def run_controller(kind: str, model: QuadModel, states, ref, checkpoints: list[i
     return rows
 
 
+def ft_cost_ratio(model: QuadModel, states, ref, blocks: int = 20, size: int = 500) -> float:
+    """Median over `blocks` of fosmc:ft's cost per step over fosmc:tuned's, the two fresh
+    and stepped in alternate blocks of `size` steps (after a warm-up of one block each)."""
+    ft = Runner(make("fosmc:ft", model), states, ref)
+    tuned = Runner(make("fosmc:tuned (SOE)", model), states, ref)
+    ft.advance(size)
+    tuned.advance(size)
+    ratios = [ft.timed(size, 1)[0] / tuned.timed(size, 1)[0] for _ in range(blocks)]
+    return statistics.median(ratios)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", type=Path, help="write the results to this JSON file")
@@ -276,6 +287,9 @@ def main() -> None:
                   "ratio_definition": "limit / figure"})
     print(f"{'fosmc:ft step <= ' + f'{limit:g} us':<28} {ft_worst:>10.1f} {limit:>9.0f}"
           f" {limit / ft_worst:>6.2f}")
+    ft_over_tuned = ft_cost_ratio(model, states, ref)
+    print(f"fosmc:ft over fosmc:tuned (SOE), fresh instances timed in alternate blocks: "
+          f"{ft_over_tuned:.2f}x (a ratio holds whatever the machine's load)")
     ten_s = next((r for r in soe if r["n_steps"] == 10 * CONTROL_HZ), soe[0])
     growth = longest["us_per_step"] / ten_s["us_per_step"]
     print(f"flatness: {longest['flight_s']:g} s / {ten_s['flight_s']:g} s = {growth:.2f}x "
@@ -291,7 +305,7 @@ def main() -> None:
         out = {"benchmark": "controller", "loadavg": load, "loadavg_end": end_load,
                "quick": args.quick, "control_hz": CONTROL_HZ, "results": results, "targets": table,
                "soe_growth_longest_over_10s": growth,
-               "soe_worst_over_fresh": max(over)}
+               "soe_worst_over_fresh": max(over), "ft_over_tuned": ft_over_tuned}
         args.json.write_text(json.dumps(out, indent=2) + "\n")
         print(f"wrote {args.json}")
 

@@ -321,5 +321,9 @@ def test_a_shipped_campaign_loads_by_name_and_an_unknown_name_lists_them():
 
     envelope = load_campaign("fault-envelope")
     assert len(envelope) == 4 * 11 * 5 * 2  # motors x rho x controllers x references
-    with pytest.raises(CampaignError, match=r"shipped campaigns: \['fault-envelope'\]"):
+    assert len(load_campaign("ft-envelope")) == 6 * 4 * 8  # controllers x motors x rho
+    assert len(load_campaign("ft-wind")) == 6 * 3  # controllers x winds
+    with pytest.raises(CampaignError, match=r"shipped campaigns: \['fault-envelope', "
+                                            r"'ft-envelope', 'ft-helix-dead-motor', "
+                                            r"'ft-mismatch', 'ft-wind'\]"):
         load_campaign("no-such-campaign")
