@@ -188,3 +188,21 @@ def test_yaw_is_held_again_once_a_dead_motor_comes_back(fly):
     late = f.t_s > 13.0
     assert np.ptp(np.unwrap(f.euler_rad[late, 2])) < 0.05  # yaw held still again
     assert f.position_error_m[late].max() < 0.01
+
+
+@pytest.mark.slow
+def test_a_yaw_given_up_in_a_saturated_start_is_held_again(fly):
+    """The fast helix from 1 m off: the saturated start misreads a rotor as dead and yaw is
+    given up; once that rotor reads healthy every rotor is read again and the spin decays,
+    so yaw is held again (without it the others' misreads, held, kept a 1.7 rad/s spin)."""
+    r = fly("hover-motor-loss", transport="in-process", duration_s=4.0,
+            controller={"kind": "fosmc", "preset": "ft"},
+            changes={"trajectory": {"kind": "paper_helix", "radius_m": 1.0,
+                                    "climb_rate_m_s": 0.2, "duration_s": 10.0},
+                     "initial.position_ned_m": [0.0, 0.0, 0.0], "faults[0].rho": 1.0,
+                     "world.terrain_below_home_m": 100.0})
+    assert r.summary["vehicle_lost"] is None, r.failures
+    f = r.flight
+    late = f.t_s > 3.0
+    assert np.ptp(np.unwrap(f.euler_rad[late, 2])) < 0.05
+    assert f.position_error_m[late].max() < 0.1

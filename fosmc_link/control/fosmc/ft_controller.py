@@ -97,11 +97,10 @@ class FtController:
         self.law = FosmcLaw(self.model, self.gains.law, self.dt_s)
         self.law.hold_estimates(fault, dist, (0,))
 
-    def _opposite_bias(self, eta: list[float], u2: float, u3: float) -> tuple[float, float]:
-        """The moments with the weakest rotor's opposite kept at `opposite_share` of its
-        thrust: that rotor can only push, so a zero moment would leave it at its bound."""
+    def _opposite_bias(self, j: int, u2: float, u3: float) -> tuple[float, float]:
+        """The moments with rotor j's opposite kept at `opposite_share` of its thrust:
+        that rotor can only push, so a zero moment would leave it at its bound."""
         bias = self._bias_n_m
-        j = eta.index(min(eta))
         if j == 0:
             return u2, u3 + bias
         if j == 2:
@@ -129,6 +128,11 @@ class FtController:
             eff.isolated = eta.index(min(eta)) if surrendered else None
             if not surrendered:
                 self._restart_attitude_law()
+        elif surrendered and eff.isolated is not None and eta[eff.isolated] > self.gains.resume_eta:
+            # the rotor found failed reads healthy again (it came back, or it was a misread
+            # in a saturated transient): every rotor is read again, so that the others'
+            # values held since are corrected before yaw is held again
+            eff.isolated = None
         law = self.law
         fault_before, dist_before = law.fault_hat_values, law.dist_hat_values
         u, s, _, _ = law.step(
@@ -142,7 +146,11 @@ class FtController:
             norm = math.sqrt(ax * ax + ay * ay + az * az)
             u2, u3, _ = self.thrust_axis.moments((ax / norm, ay / norm, az / norm),
                                                  phi, theta, psi, p, q, r, om)
-            u2, u3 = self._opposite_bias(eta, u2, u3)
+            j = eff.isolated if eff.isolated is not None else eta.index(min(eta))
+            if eta[j] < self.gains.resume_eta:
+                # the bias only while the rotor is weak: its yaw torque keeps a spin going,
+                # which would keep a rotor that came back (or a misread) from resuming
+                u2, u3 = self._opposite_bias(j, u2, u3)
             u = [u[0], u2, u3, -self._spin_gain * r]
         cmd, _, achieved, saturated, (t_scale, rp_scale, yaw_met) = \
             self.allocator.allocate(u[0], u[1], u[2], u[3], eta)
