@@ -178,16 +178,21 @@ def test_a_dead_motor_on_the_helix_is_not_lost(fly, target):
 @pytest.mark.slow
 def test_yaw_is_held_again_once_a_dead_motor_comes_back(fly):
     """The rotor believed dead is still commanded a little (the probe), so its estimate
-    sees it return; without the probe it would stay believed dead and the vehicle spin."""
-    r = fly("hover-motor-loss", transport="in-process", duration_s=16.0,
+    sees it return; without the probe it would stay believed dead and the vehicle spin.
+    The heading found then returns to the reference's at a bounded rate."""
+    r = fly("hover-motor-loss", transport="in-process", duration_s=20.0,
             controller={"kind": "fosmc", "preset": "ft"},
             changes={"faults[0].rho": 0.0, "faults[0].start_s": 4.0, "faults[0].end_s": 8.0})
     assert r.summary["vehicle_lost"] is None, r.failures
     assert r.summary["spin"]["max_yaw_rate_rad_s"] > 6.0
     f = r.flight
-    late = f.t_s > 13.0
-    assert np.ptp(np.unwrap(f.euler_rad[late, 2])) < 0.05  # yaw held still again
-    assert f.position_error_m[late].max() < 0.01
+    late = f.t_s > 10.5  # yaw held again from about 9.9 s
+    # the heading returns to the reference's at the return rate, no faster
+    assert np.abs(np.diff(np.unwrap(f.euler_rad[late, 2]))).max() / np.diff(f.t_s).min() \
+        < 1.5 * FT.yaw_return_rate_rad_s
+    end = f.t_s > 15.0
+    assert np.abs(np.unwrap(f.euler_rad[end, 2])).max() < 0.05  # back on the reference's
+    assert f.position_error_m[end].max() < 0.01
 
 
 @pytest.mark.slow
@@ -195,7 +200,7 @@ def test_a_yaw_given_up_in_a_saturated_start_is_held_again(fly):
     """The fast helix from 1 m off: the saturated start misreads a rotor as dead and yaw is
     given up; once that rotor reads healthy every rotor is read again and the spin decays,
     so yaw is held again (without it the others' misreads, held, kept a 1.7 rad/s spin)."""
-    r = fly("hover-motor-loss", transport="in-process", duration_s=4.0,
+    r = fly("hover-motor-loss", transport="in-process", duration_s=10.0,
             controller={"kind": "fosmc", "preset": "ft"},
             changes={"trajectory": {"kind": "paper_helix", "radius_m": 1.0,
                                     "climb_rate_m_s": 0.2, "duration_s": 10.0},
@@ -203,6 +208,6 @@ def test_a_yaw_given_up_in_a_saturated_start_is_held_again(fly):
                      "world.terrain_below_home_m": 100.0})
     assert r.summary["vehicle_lost"] is None, r.failures
     f = r.flight
-    late = f.t_s > 3.0
-    assert np.ptp(np.unwrap(f.euler_rad[late, 2])) < 0.05
+    late = f.t_s > 9.0  # the heading is back on the reference's (0) and held there
+    assert np.abs(np.unwrap(f.euler_rad[late, 2])).max() < 0.05
     assert f.position_error_m[late].max() < 0.1

@@ -28,7 +28,7 @@ from fosmc_link.control.fosmc.ft_allocation import FtAllocator
 from fosmc_link.control.fosmc.ft_attitude import ThrustAxisControl
 from fosmc_link.control.fosmc.ft_effectiveness import EffectivenessEstimator
 from fosmc_link.control.fosmc.ft_gains import FtGains, YawSurrender
-from fosmc_link.control.fosmc.law import FosmcLaw
+from fosmc_link.control.fosmc.law import FosmcLaw, wrap_angle
 from fosmc_link.control.frames import VehicleState, all_finite, state_values
 from fosmc_link.control.model import QuadModel
 from fosmc_link.control.position_loop import PositionGains, PositionLoop
@@ -55,6 +55,7 @@ class FtController:
         self.thrust_axis = ThrustAxisControl(model, dt_s, gains.attitude_gain_1_s,
                                              gains.rate_time_constant_s)
         self.surrender = YawSurrender(gains, dt_s)
+        self._yaw_step_rad = gains.yaw_return_rate_rad_s * dt_s
         self._spin_gain = model.inertia_kg_m2[2] * gains.spin_damping_1_s
         self._g = model.gravity_m_s2
         self._rotor_terms = (model.thrust_coeff_n_s2 * model.omega_sq_max, model.arm_m,
@@ -70,6 +71,7 @@ class FtController:
         self.surrender.reset()
         self._cmd: list[float] | None = None
         self._moment_n_m = 0.0
+        self._yaw_offset_rad = 0.0
         self._integrate = True
 
     def estimate_description(self) -> dict:
@@ -97,6 +99,20 @@ class FtController:
         self.law = FosmcLaw(self.model, self.gains.law, self.dt_s)
         self.law.hold_estimates(fault, dist, (0,))
 
+    def _returning_yaw(self, ref: tuple[float, ...]) -> tuple[float, float, float]:
+        """The yaw reference (rad, rad/s, rad/s^2) while the heading found when yaw was held
+        again returns to the reference's at `yaw_return_rate_rad_s`: a fresh yaw law asked
+        to turn up to pi at once saturates the yaw-only rotor pairs, and their thrusts read
+        as a rotor dead, which gave yaw up again."""
+        off, step = self._yaw_offset_rad, self._yaw_step_rad
+        if abs(off) <= step:
+            self._yaw_offset_rad = 0.0
+            return ref[15], ref[16], ref[17]
+        rate = -self.gains.yaw_return_rate_rad_s if off > 0.0 else self.gains.yaw_return_rate_rad_s
+        off = off - step if off > 0.0 else off + step
+        self._yaw_offset_rad = off
+        return ref[15] + off, ref[16] + rate, ref[17]
+
     def _opposite_bias(self, j: int, u2: float, u3: float) -> tuple[float, float]:
         """The moments with rotor j's opposite kept at `opposite_share` of its thrust:
         that rotor can only push, so a zero moment would leave it at its bound."""
@@ -118,8 +134,6 @@ class FtController:
         eff = self.effectiveness
         eta = eff.update(state, self._cmd, self._moment_n_m)
         om = eff.rotor_speed_sum(self._cmd) if self._cmd is not None else 0.0
-        att = self.position.update(pos, vel, r_pos, r_vel, r_acc, r_acc[2], ref[15:18],
-                                   yaw_measured_rad=psi, integrate=self._integrate)
         surrendered = self.surrender.update(min(eta), r)
         if self.surrender.changed:
             # while spinning, the rotors' thrusts are ill-read (the yaw moment, scaled by
@@ -128,11 +142,16 @@ class FtController:
             eff.isolated = eta.index(min(eta)) if surrendered else None
             if not surrendered:
                 self._restart_attitude_law()
+                self._yaw_offset_rad = wrap_angle(psi - ref[15])
         elif surrendered and eff.isolated is not None and eta[eff.isolated] > self.gains.resume_eta:
             # the rotor found failed reads healthy again (it came back, or it was a misread
             # in a saturated transient): every rotor is read again, so that the others'
             # values held since are corrected before yaw is held again
             eff.isolated = None
+        yaw_ref = ref[15:18] if self._yaw_offset_rad == 0.0 or surrendered \
+            else self._returning_yaw(ref)
+        att = self.position.update(pos, vel, r_pos, r_vel, r_acc, r_acc[2], yaw_ref,
+                                   yaw_measured_rad=psi, integrate=self._integrate)
         law = self.law
         fault_before, dist_before = law.fault_hat_values, law.dist_hat_values
         u, s, _, _ = law.step(

@@ -27,6 +27,7 @@ class FtGains:
     resume_eta: float = 0.4  # hold yaw again when every eta is above this
     resume_spin_rad_s: float = 1.5  # ... and |r| is below this
     resume_delay_s: float = 1.0  # both for this long
+    yaw_return_rate_rad_s: float = 0.5  # then the heading returns to the reference's at this
     attitude_gain_1_s: float = 8.0  # thrust-axis error -> body rate wanted
     rate_time_constant_s: float = 0.006  # the roll-pitch rate loop's
     opposite_share: float = 0.1  # thrust (share of a rotor's maximum) the dead rotor's
@@ -43,7 +44,7 @@ class FtGains:
                     or v < 0:
                 raise ValueError(f"gain ft.{f.name} must be a finite number >= 0, got {v!r}")
         for name in ("effectiveness_filter_s", "rate_time_constant_s", "surrender_delay_s",
-                     "resume_delay_s"):
+                     "resume_delay_s", "yaw_return_rate_rad_s"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"gain ft.{name} must be > 0")
         if not self.surrender_eta < self.resume_eta:
