@@ -14,7 +14,10 @@ The paper's law (law.py, the tuned gains) stays at its core; around it:
 - the yaw surrender (ft_gains.YawSurrender): when the weakest rotor cannot hold yaw, the
   FOSMC roll, pitch and yaw channels hand over to the thrust-axis control of
   ft_attitude.py, the vehicle spins (relaxed hover) and the z law and position loop go on.
-  When yaw can be held again, the law's attitude channels start afresh.
+  When yaw can be held again, the law's attitude channels start afresh, and the heading
+  found returns to the reference's at `yaw_return_rate_rad_s`. While yaw is given up only
+  the rotor found failed is read (the others' reads are ill-conditioned by the spin), until
+  it reads healthy again.
 """
 
 from __future__ import annotations
