@@ -186,7 +186,7 @@ def test_yaw_is_held_again_once_a_dead_motor_comes_back(fly):
     assert r.summary["vehicle_lost"] is None, r.failures
     assert r.summary["spin"]["max_yaw_rate_rad_s"] > 6.0
     f = r.flight
-    late = f.t_s > 10.5  # yaw held again from about 9.9 s
+    late = f.t_s > 10.0  # yaw held again at 9.88 s
     # the heading returns to the reference's at the return rate, no faster
     assert np.abs(np.diff(np.unwrap(f.euler_rad[late, 2]))).max() / np.diff(f.t_s).min() \
         < 1.5 * FT.yaw_return_rate_rad_s
@@ -211,3 +211,15 @@ def test_a_yaw_given_up_in_a_saturated_start_is_held_again(fly):
     late = f.t_s > 9.0  # the heading is back on the reference's (0) and held there
     assert np.abs(np.unwrap(f.euler_rad[late, 2])).max() < 0.05
     assert f.position_error_m[late].max() < 0.1
+
+
+@pytest.mark.slow
+def test_a_misread_start_does_not_cycle_between_yaw_given_up_and_held(fly):
+    """Example 2 on a vehicle with half the believed inertia, integer order: the start gives
+    yaw up on a misread; turning the heading back at once when yaw was held again gave it
+    up again, over and over, until the vehicle was lost at 21.7 s."""
+    r = fly("paper-example-2", transport="in-process",
+            controller={"kind": "fosmc", "preset": "ft-beta0"},
+            changes={"vehicle.inertia_kg_m2": [0.00314, 0.00314, 0.00314]})
+    assert r.summary["vehicle_lost"] is None, r.failures
+    assert r.summary["rms_position_error_m"] < 0.02
