@@ -1,4 +1,4 @@
-"""The SITL bridge: JSBSim behind MAVLink 2 over UDP (console script `fosmc-sitl`).
+"""The SITL bridge: JSBSim behind MAVLink 2 over UDP, or TCP for PX4 (console script `fosmc-sitl`).
 
 It speaks PX4's simulator protocol to the offboard controller on one socket and
 ground-station telemetry on another (docs/mavlink.md lists every message, port
@@ -21,39 +21,37 @@ it ends the flight at once (exit code 5) instead of after the peer timeout.
 
 from __future__ import annotations
 
-import argparse
 import json
 import select
 import signal
 import sys
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, BinaryIO
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fosmc_link.protocol.ids import (
-    BRIDGE_COMPONENT_ID,
-    BRIDGE_SYSTEM_ID,
-    CONTROLLER_COMPONENT_ID,
-    CONTROLLER_SYSTEM_ID,
-    EXIT_CONFIG,
-)
+from fosmc_link.protocol.ids import BRIDGE_COMPONENT_ID, BRIDGE_SYSTEM_ID, EXIT_CONFIG
 from fosmc_link.protocol.lifetime import watch_parent
+from fosmc_link.protocol.mavlink_tcp import TcpServerEndpoint
 from fosmc_link.protocol.mavlink_udp import (
     LinkError,
     MavlinkEndpoint,
     peak_rss_mib,
     read_signing_key,
 )
+from fosmc_link.protocol.signing_state import refusal_lines
+from fosmc_link.protocol.tlog import tlog_clock
+from sitl.bridge_args import build_parser, config_from_args
 from sitl.bridge_log import BridgeCounters, BridgeLog, say
 from sitl.config import ConfigError, SimConfig
 from sitl.faults import FaultError
 from sitl.gcs import GroundStation, ack, targets_us
-from sitl.hil import ControlSample, HilFrames, control_sample, truth_of
+from sitl.hil import ControlSample, HilFrames, control_sample, streams_hil_state, truth_of
 from sitl.impairment import LinkImpairment
-from sitl.loop import run_lockstep, run_realtime
+from sitl.loop import CommandGate, run_lockstep, run_realtime
+from sitl.sensors import SensorModel
+from sitl.status import StatusSchedule
 
 GCS_LOOK_S = 0.002  # wall time between looks at the ground-station socket while spinning
 
@@ -73,17 +71,22 @@ class Bridge:
     def __post_init__(self) -> None:
         cfg = self.config
         self.vehicle = cfg.build_vehicle()
-        clock = self._sim_usec
-        self.sim = MavlinkEndpoint(cfg.sim_bind, system_id=BRIDGE_SYSTEM_ID,
-                                   component_id=BRIDGE_COMPONENT_ID, tlog=self.tlog,
-                                   clock_usec=clock, signing_key=self.signing_key)
+        self.start_time_unix_us, clock = tlog_clock(cfg.start_time_unix_us, self._sim_usec)
+        link = TcpServerEndpoint if cfg.sim_transport == "tcp" else MavlinkEndpoint
+        self.sim = link(cfg.sim_bind, system_id=BRIDGE_SYSTEM_ID,
+                        component_id=BRIDGE_COMPONENT_ID, tlog=self.tlog,
+                        clock_usec=clock, signing_key=self.signing_key)
         self.gcs = MavlinkEndpoint(cfg.gcs_bind, system_id=BRIDGE_SYSTEM_ID,
                                    component_id=BRIDGE_COMPONENT_ID, remote=cfg.gcs_target,
-                                   tlog=self.tlog, clock_usec=clock, signing_key=self.signing_key)
+                                   tlog=self.tlog, clock_usec=clock, signing_key=self.signing_key,
+                                   share_with=self.sim)  # one sequence, one log order
         self.station = GroundStation(self.gcs, self.vehicle, self.counters, self.event,
                                      cfg.gcs_target, cfg.failure_injection_enabled)
         self.log = BridgeLog(self.csv, cfg.log_every_n_ticks)
-        self.controller_addr: tuple[str, int] | None = None
+        #: UDP with `sim_remote`: the peer waits for the bridge to speak first
+        self.controller_addr: tuple[str, int] | None = cfg.sim_remote
+        self.autopilot_id = cfg.autopilot_id
+        self.lockstep_from_s: float | None = None  # free-running: when lockstep began
         self.latest: ControlSample | None = None
         self.failsafe = False
         self.events: list[str] = []
@@ -93,12 +96,16 @@ class Bridge:
         self.terminated = False  # the controller sent MAV_CMD_DO_FLIGHTTERMINATION
         self._steps_per_tick = cfg.steps_per_tick  # read once: properties of the config
         self.impairment = LinkImpairment(cfg.link) if cfg.link.active else None
+        self.gate = CommandGate(cfg, self.counters) \
+            if cfg.mode == "realtime" or cfg.lockstep_newest else None
         self.spin_s = cfg.spin_wait_s if cfg.mode == "lockstep" else 0.0
         self._next_gcs_look = 0.0
         self.sim.spin_s = self.spin_s
         # the actuator frame reaches the tlog after the state datagram it is answered with
         self.sim.defer_received_log = True
-        self.hil = HilFrames(self.sim.packer, cfg.px4_sensors)
+        self.hil = HilFrames(self.sim.packer, cfg.px4_sensors, sensors=SensorModel(
+            cfg, self.start_time_unix_us), odometry=cfg.send_odometry)
+        self.status = StatusSchedule(self.sim)
 
     def _sim_usec(self) -> int:
         return round(self.vehicle.t_s * 1e6)
@@ -120,13 +127,14 @@ class Bridge:
 
     def send_truth(self, time_usec: int, truth: tuple[float, ...]) -> None:
         """The state datagram (ODOMETRY), the one the controller waits for."""
-        if self.controller_addr is not None:
+        if self.controller_addr is not None and self.hil.odometry:
             self._send_to_controller([self.hil.state_frame(time_usec, truth)])
 
     def send_ground_truth(self, v: tuple[float, ...]) -> None:
         """The second datagram: sent while the controller already works on the first."""
         if self.controller_addr is not None:
             self._send_to_controller(self.hil.ground_truth_frames(v))
+            self.status.send_due(v, self.command_now()[1], self._send_to_controller)
 
     def _send_to_controller(self, msgs: list[bytes]) -> None:
         if self.impairment is not None:
@@ -152,8 +160,7 @@ class Bridge:
                 self.counters.malformed_messages += 1
 
     def _handle_sim_message(self, m, addr: tuple[str, int]) -> None:
-        if (m.get_srcSystem(), m.get_srcComponent()) != (CONTROLLER_SYSTEM_ID,
-                                                         CONTROLLER_COMPONENT_ID):
+        if (m.get_srcSystem(), m.get_srcComponent()) != self.autopilot_id:
             self.counters.wrong_system += 1
             return
         kind = m.get_type()
@@ -169,6 +176,8 @@ class Bridge:
             if sample is None:
                 self.counters.rejected_controls += 1
                 return
+            if self.gate is not None and not self.gate.admit(sample, self.latest, self._sim_usec()):
+                return  # real time: older than the command held, or than command_timeout_s
             self.controller_addr = addr
             self.latest = sample
         else:
@@ -182,6 +191,9 @@ class Bridge:
         if not targets_us(m):
             self.counters.wrong_system += 1
             return
+        if streams_hil_state(m):  # PX4 asks for the ground truth, which comes every tick
+            ack(self.sim, m, mavlink2.MAV_RESULT_ACCEPTED, addr)
+            return
         if m.command != mavlink2.MAV_CMD_DO_FLIGHTTERMINATION or not m.param1 >= 0.5:
             ack(self.sim, m, mavlink2.MAV_RESULT_UNSUPPORTED, addr)
             return
@@ -191,9 +203,9 @@ class Bridge:
             self.stopping = True
             self.event("flight terminated by the controller")
 
-    def poll(self, timeout_s: float) -> None:
-        """Wait up to `timeout_s` for traffic on either socket and handle one datagram each
-        (impaired controller traffic is handled when its delay is over)."""
+    def poll(self, timeout_s: float) -> int:
+        """Wait up to `timeout_s` for traffic on either socket, handle one datagram each
+        (impaired controller traffic once its delay is over); how many were read."""
         imp = self.impairment
         if imp is not None:
             nxt = imp.next_due()
@@ -214,14 +226,16 @@ class Bridge:
             msgs, addr = self.sim.receive(min(timeout_s, self.spin_s))
             if addr is not None:
                 self.handle_sim(msgs, addr)
-                return
+                return 1
             timeout_s = max(0.0, timeout_s - self.spin_s)
         ready, _, _ = select.select([self.sim.sock, self.gcs.sock], [], [], max(0.0, timeout_s))
+        n = 0
         for sock in ready:
             ep = self.sim if sock is self.sim.sock else self.gcs
             msgs, addr = ep.receive(0.0)
             if addr is None:
                 continue
+            n += 1
             if ep is self.gcs:
                 self.station.handle(msgs, addr)
             elif imp is not None:
@@ -230,6 +244,7 @@ class Bridge:
                 self.handle_sim(msgs, addr)
         if imp is not None:
             self._release_impaired()
+        return n
 
     # -- a tick ----------------------------------------------------------------------
     def stop(self, *_: object) -> None:
@@ -288,69 +303,36 @@ class Bridge:
                 self.tlog.flush()
 
     def summary(self) -> dict[str, Any]:
-        return {
+        free_run = {"lockstep_from_s": self.lockstep_from_s}  # free-running until then
+        return ({} if not self.config.free_run_until_command else free_run) | {
             "end": self.end,  # complete, terminated, interrupted (None: never flew)
             "t_end_s": self.vehicle.t_s,
+            "start_time_unix_us": self.start_time_unix_us,  # the tlog's stamps: this + t
             "ticks_logged": self.log.rows,
             "bridge": self.counters.as_dict(),
             "sim_link": self.sim.counters.as_dict(),
             "gcs_link": self.gcs.counters.as_dict(),
             "plant_clamped_commands": self.vehicle.plant.counters.clamped_commands,
             "link_impairment": None if self.impairment is None else self.impairment.counters,
+            "realtime": self.gate.stats.as_dict()  # type: ignore[union-attr]
+            if self.config.mode == "realtime" else None,
             "events": self.events,
             "peak_rss_mib": peak_rss_mib(),
         }
 
     def close(self) -> None:
+        for line in refusal_lines({"controller link": self.sim.counters,  # a key mismatch
+                                   "ground-station link": self.gcs.counters}):  # says so
+            say(line)
         self.sim.close()
         self.gcs.close()
         self.vehicle.close()
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="fosmc-sitl", description=__doc__.split("\n\n")[0],
-                                allow_abbrev=False,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--config", type=Path, help="simulation config (JSON, see sitl/config.py)")
-    p.add_argument("--duration", type=float, help="seconds of simulation (default: forever)")
-    p.add_argument("--mode", choices=SimConfig.MODES, help="clock mode (default lockstep)")
-    p.add_argument("--speed", type=float, help="real-time speed factor (default 1)")
-    p.add_argument("--physics-hz", type=int)
-    p.add_argument("--control-hz", type=int)
-    p.add_argument("--sim-port", type=int, help="controller socket (default 14560)")
-    p.add_argument("--gcs-port", type=int, help="ground-station socket (default 14551)")
-    p.add_argument("--gcs-target", type=int, help="send telemetry to this port (default 14550)")
-    p.add_argument("--failure-injection", action="store_true",
-                   help="start with SYS_FAILURE_EN = 1")
-    p.add_argument("--tlog", type=Path, help="write a MAVLink telemetry log")
-    p.add_argument("--csv", type=Path, help="write the time series")
-    p.add_argument("--summary", type=Path, help="write counters and events as JSON at exit")
-    p.add_argument("--key-file", help="MAVLink 2 signing key file (or $FOSMC_MAVLINK_KEY)")
-    p.add_argument("--ports-file", type=Path, help="once bound, write the actual ports as "
-                   "JSON here (bind port 0 to let the OS choose: no race for a free port)")
-    return p
-
-
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    args = build_parser(__doc__).parse_args(argv)
     try:
-        raw: dict[str, Any] = {}
-        if args.config:
-            raw = json.loads(args.config.read_text())
-        for key, value in (("duration_s", args.duration), ("mode", args.mode),
-                           ("speed_factor", args.speed), ("physics_hz", args.physics_hz),
-                           ("control_hz", args.control_hz)):
-            if value is not None:
-                raw[key] = value
-        if args.sim_port is not None:
-            raw["sim_bind"] = ["127.0.0.1", args.sim_port]
-        if args.gcs_port is not None:
-            raw["gcs_bind"] = ["127.0.0.1", args.gcs_port]
-        if args.gcs_target is not None:
-            raw["gcs_target"] = ["127.0.0.1", args.gcs_target]
-        if args.failure_injection:
-            raw["failure_injection_enabled"] = True
-        config = SimConfig.from_dict(raw, str(args.config or "command line"))
+        config = config_from_args(args)
         key = read_signing_key(args.key_file)
     except (ConfigError, LinkError, OSError, json.JSONDecodeError) as exc:
         say(f"error: {exc}")

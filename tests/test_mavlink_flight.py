@@ -1,11 +1,13 @@
 """Two processes over real UDP on 127.0.0.1: the bridge and the offboard controller."""
 
 import json
+import struct
 import time
 
 import numpy as np
 import pytest
 from mavlink_helpers import GroundStation, Processes, read_bridge_csv, wait_until_flying
+from patience import patience_s
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -118,7 +120,7 @@ def test_realtime_hover_holds_and_failsafe_fires_when_the_controller_dies(tmp_pa
         assert text is not None
         gcs.pump(2.0)
         assert len(gcs.seen["HEARTBEAT"]) >= beats_before + 2  # telemetry goes on
-        assert procs.bridge.wait(15) == 0
+        assert procs.bridge.wait(patience_s(15)) == 0
     finally:
         procs.close()
     rows = read_bridge_csv(tmp_path / "bridge.csv")
@@ -165,7 +167,8 @@ def test_ground_station_sees_the_vehicle_and_injects_failures(tmp_path):
         gcs.send(mav.param_set_encode(1, 1, b"SYS_FAILURE_EN", 1.0,
                                       mavlink2.MAV_PARAM_TYPE_REAL32))
         pv = gcs.wait_for("PARAM_VALUE", 3.0, lambda m: m.param_id.startswith("SYS_FAILURE"))
-        assert pv.param_value == 1.0
+        assert pv.param_type == mavlink2.MAV_PARAM_TYPE_INT32  # PX4's bytewise encoding
+        assert struct.unpack("<i", struct.pack("<f", pv.param_value))[0] == 1
         # 2. SLOW on motor 1 -> loss of effectiveness rho = FLT_INJ_RHO (0.5)
         gcs.send(mav.command_long_encode(1, 1, 420, 0, 101, 5, 1, 0, 0, 0, 0))
         ack = gcs.wait_for("COMMAND_ACK", 3.0, lambda m: m.command == 420)
@@ -178,7 +181,7 @@ def test_ground_station_sees_the_vehicle_and_injects_failures(tmp_path):
         out = gcs.wait_for("ACTUATOR_OUTPUT_STATUS", 3.0)
         assert out.active == 0b1111
         gcs.pump(1.0)
-        assert procs.bridge.wait(20) == 0
+        assert procs.bridge.wait(patience_s(20)) == 0
     finally:
         procs.close()
     rows = read_bridge_csv(tmp_path / "bridge.csv")
@@ -239,8 +242,8 @@ def test_bad_datagrams_are_dropped_counted_and_never_reach_the_plant(tmp_path):
             for k in sent:
                 sent[k] += 1
             time.sleep(0.002)
-        assert procs.bridge.wait(30) == 0
-        assert procs.controller.wait(30) == 0
+        assert procs.bridge.wait(patience_s(30)) == 0
+        assert procs.controller.wait(patience_s(30)) == 0
     finally:
         procs.close()
     summary = json.loads((tmp_path / "bridge.json").read_text())
