@@ -203,3 +203,31 @@ def test_a_ticks_disturbance_in_one_call_is_each_steps():
         for first in (0, 498, 499, 1000, 39_996):
             assert d.sim_steps(first, 4, 0.001) == [d.sim_values((first + k) * 0.001)
                                                    for k in range(4)]
+
+
+@pytest.mark.parametrize("enabled", [True, False])
+def test_the_loop_runs_without_the_cyclic_collector_and_restores_it(enabled):
+    """The collector is paused while the ticks run (the progress callback sees it off) and
+    left as it was found afterwards, also when the loop fails."""
+    import gc
+
+    from fosmc_link.experiment.runner import fly
+
+    seen: list[bool] = []
+    model = QuadModel.default()
+    was = gc.isenabled()
+    try:
+        (gc.enable if enabled else gc.disable)()
+        fly(config(), PidController(model, 1.0 / 250), make_trajectory("hover"),
+            progress=lambda _: seen.append(gc.isenabled()))
+        assert seen and not any(seen)
+        assert gc.isenabled() is enabled
+
+        def fail(_: float) -> None:
+            raise RuntimeError("stop")
+        with pytest.raises(RuntimeError):
+            fly(config(), PidController(model, 1.0 / 250), make_trajectory("hover"),
+                progress=fail)
+        assert gc.isenabled() is enabled
+    finally:
+        (gc.enable if was else gc.disable)()

@@ -12,6 +12,7 @@ one agree to the last bit.
 
 from __future__ import annotations
 
+import gc
 import time
 from collections.abc import Callable
 
@@ -55,6 +56,11 @@ def fly(sim: SimConfig, controller: Controller, trajectory: Trajectory,
         loss.reset()
     wire, reference, run_tick = vehicle.wire_values, trajectory.values, vehicle.run_tick
     tick_values = vehicle.tick_values
+    # The loop makes no reference cycles (reference counting frees all it drops), yet its
+    # allocations would start the cyclic collector, which walks the whole heap: paused
+    # while the ticks run (benchmarks/bench_in_process.py), as it was found afterwards.
+    collecting = gc.isenabled()
+    gc.disable()
     wall0 = time.perf_counter()
     try:
         for k in range(n_ticks):
@@ -83,8 +89,10 @@ def fly(sim: SimConfig, controller: Controller, trajectory: Trajectory,
             if progress is not None and k % 250 == 0:
                 progress(k / n_ticks)
     finally:
+        wall = time.perf_counter() - wall0
+        if collecting:
+            gc.enable()
         vehicle.close()
-    wall = time.perf_counter() - wall0
     flown_s = (rows[-1][0] if rows else 0.0) if lost is not None else sim.duration_s
     info = {"controller": controller.name, "duration_s": sim.duration_s,
             "physics_hz": sim.physics_hz, "control_hz": sim.control_hz, "wall_time_s": wall,
