@@ -303,8 +303,9 @@ class Bridge:
                 self.tlog.flush()
 
     def summary(self) -> dict[str, Any]:
-        free_run = {"lockstep_from_s": self.lockstep_from_s}  # free-running until then
-        return ({} if not self.config.free_run_until_command else free_run) | {
+        free_run = {"lockstep_from_s": self.lockstep_from_s} \
+            if self.config.free_run_until_command else {}  # free-running until then
+        return free_run | {
             "end": self.end,  # complete, terminated, interrupted (None: never flew)
             "t_end_s": self.vehicle.t_s,
             "start_time_unix_us": self.start_time_unix_us,  # the tlog's stamps: this + t

@@ -125,19 +125,25 @@ def wait_for_controller(b: Clocked) -> bool:
     return b.controller_addr is not None
 
 
+def _answers(command: ControlSample | None, t_usec: int, newest: bool) -> bool:
+    """Whether `command` answers the state at `t_usec`: stamped exactly t_usec, or with
+    `newest` (lockstep_newest) at or after it."""
+    return command is not None and (command.time_usec == t_usec
+                                    or (newest and command.time_usec > t_usec))
+
+
 def _await_command(b: Clocked, t_usec: int, state: tuple[float, ...]) -> bool:
     """Lockstep: poll until the command stamped `t_usec` came (True), the bridge stops
     (True, with `stopping`), or the controller was silent too long (False)."""
     waited = 0.0
     last_send = time.monotonic()
-    newest = b.config.lockstep_newest  # then at or after t_usec, else exactly t_usec
-    while not b.stopping and (b.latest is None or b.latest.time_usec != t_usec) \
-            and not (newest and b.latest is not None and b.latest.time_usec >= t_usec):
+    newest = b.config.lockstep_newest
+    while not b.stopping and not _answers(b.latest, t_usec, newest):
         before = b.latest
         b.poll(0.05)
-        if b.latest is not before and b.latest is not None and b.latest.time_usec != t_usec \
-                and not (newest and b.latest.time_usec > t_usec):
-            b.counters.stale_controls += 1
+        if b.latest is not before and b.latest is not None \
+                and not _answers(b.latest, t_usec, newest):
+            b.counters.stale_controls += 1  # a command of another state
         now = time.monotonic()
         if now - last_send > RESEND_AFTER_S:  # a datagram may be lost: send the state again
             waited += now - last_send
