@@ -93,6 +93,14 @@ class Telemetry:
         #: message -> its period in simulation time, None while stopped
         self.periods_s: dict[str, float | None] = dict(GCS_PERIODS_S)
         self._next = dict.fromkeys(GCS_PERIODS_S, 0.0)
+        self._values: tuple[float, ...] | None = None  # the state values last built ...
+        self._state: Any = None  # ... into this PlantState: once per tick, for every message
+
+    def state(self, v: tuple[float, ...]) -> Any:
+        """The PlantState of the state values `v`, built once for all of a tick's messages."""
+        if v is not self._values:
+            self._values, self._state = v, plant_state_from_values(v)
+        return self._state
 
     def due(self, t: float) -> list[str]:
         """The messages due at `t`, each then scheduled a period on."""
@@ -148,7 +156,7 @@ class Telemetry:
             return ProtocolVersion()
         if k == "FLIGHT_INFORMATION":
             return mav.flight_information_encode(round(t * 1000), 0, 0, 0)
-        return encode(mav, k, t, plant_state_from_values(v), motors_out, armed)
+        return encode(mav, k, t, self.state(v), motors_out, armed)
 
     def sys_status(self, t: float, armed: bool) -> Any:
         """SYS_STATUS: the sensors healthy, the controls enabled while armed, the motors
@@ -164,7 +172,7 @@ class Telemetry:
     def landed_state(self, v: tuple[float, ...]) -> int:
         """MAV_LANDED_STATE: on the ground while the feet touch the terrain, else in air."""
         plant = self.vehicle.plant
-        s = plant_state_from_values(v)
+        s = self.state(v)
         gap_m = plant.terrain_below_home_m - s.position_ned_m[2] - plant.params.contact_below_cg_m
         return mavlink2.MAV_LANDED_STATE_ON_GROUND if gap_m <= ON_GROUND_GAP_M \
             else mavlink2.MAV_LANDED_STATE_IN_AIR
