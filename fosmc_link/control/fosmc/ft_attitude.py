@@ -29,13 +29,6 @@ from fosmc_link.control.fosmc.ft_effectiveness import zoh_rotation
 from fosmc_link.control.model import QuadModel
 
 
-def body_z_world(phi: float, theta: float, psi: float) -> tuple[float, float, float]:
-    """The body z axis in the world (paper frame, ZYX Euler angles): Eq. 9's factors."""
-    cphi, sphi, cth, sth = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta)
-    cpsi, spsi = math.cos(psi), math.sin(psi)
-    return (sth * cphi * cpsi + sphi * spsi, sth * cphi * spsi - sphi * cpsi, cth * cphi)
-
-
 class ThrustAxisControl:
     """(wanted thrust direction, attitude, body rates, Omega) -> roll and pitch moments."""
 
@@ -50,8 +43,8 @@ class ThrustAxisControl:
 
     def moments(self, n_world: tuple[float, float, float], phi: float, theta: float,
                 psi: float, p: float, q: float, r: float,
-                rotor_speed_sum_rad_s: float) -> tuple[float, float, float]:
-        """U_2, U_3 (N*m) and the tilt error angle (rad) between the thrust axis and n."""
+                rotor_speed_sum_rad_s: float) -> tuple[float, float]:
+        """U_2, U_3 (N*m) that turn the thrust axis towards n."""
         nx, ny, nz = n_world
         cphi, sphi, cth, sth = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta)
         cpsi, spsi = math.cos(psi), math.sin(psi)
@@ -75,4 +68,4 @@ class ThrustAxisControl:
         dp, dq = a * (pw - pf), a * (qw - qf)
         u2 = ix * (ga * dp + gb * dq) + kax * p * abs(p)
         u3 = iy * (-gb * dp + ga * dq) + kay * q * abs(q)
-        return u2, u3, math.atan2(math.hypot(bx, by), bz)
+        return u2, u3

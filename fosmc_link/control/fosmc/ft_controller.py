@@ -137,12 +137,13 @@ class FtController:
         eff = self.effectiveness
         eta = eff.update(state, self._cmd, self._moment_n_m)
         om = eff.rotor_speed_sum(self._cmd) if self._cmd is not None else 0.0
-        surrendered = self.surrender.update(min(eta), r)
+        weakest = min(eta)
+        surrendered = self.surrender.update(weakest, r)
         if self.surrender.changed:
             # while spinning, the rotors' thrusts are ill-read (the yaw moment, scaled by
             # 1 / kappa, splits rotor 1 + 3 from 2 + 4): only the rotor found failed is
             # watched, for a return to normal; the others keep what they were read at
-            eff.isolated = eta.index(min(eta)) if surrendered else None
+            eff.isolated = eta.index(weakest) if surrendered else None
             if not surrendered:
                 self._restart_attitude_law()
                 self._yaw_offset_rad = wrap_angle(psi - ref[15])
@@ -166,9 +167,9 @@ class FtController:
             az = r_acc[2] + self._g
             az = 0.2 * self._g if az < 0.2 * self._g else az
             norm = math.sqrt(ax * ax + ay * ay + az * az)
-            u2, u3, _ = self.thrust_axis.moments((ax / norm, ay / norm, az / norm),
+            u2, u3 = self.thrust_axis.moments((ax / norm, ay / norm, az / norm),
                                                  phi, theta, psi, p, q, r, om)
-            j = eff.isolated if eff.isolated is not None else eta.index(min(eta))
+            j = eff.isolated if eff.isolated is not None else eta.index(weakest)
             if eta[j] < self.gains.resume_eta:
                 # the bias only while the rotor is weak: its yaw torque keeps a spin going,
                 # which would keep a rotor that came back (or a misread) from resuming
