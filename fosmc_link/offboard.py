@@ -368,8 +368,8 @@ def control_main(args: argparse.Namespace) -> int:
         _say(f"error: {exc}")
         return EXIT_CONFIG
     code = off.run()
-    if refusal_line(link.endpoint.counters):
-        _say(refusal_line(link.endpoint.counters))
+    if line := refusal_line(link.endpoint.counters):
+        _say(line)
     elif key is not None and code == EXIT_LINK_LOST and \
             not link.endpoint.counters.datagrams_received:
         _say("signed link, and nothing came back: a bridge with another key (or none) refuses "

@@ -323,8 +323,7 @@ class MavlinkEndpoint:
         for m in msgs:
             if isinstance(m, mavlink2.MAVLink_bad_data):
                 if "signature" in str(getattr(m, "reason", "")).lower():
-                    self.counters.bad_signature += 1
-                    self.counters.signature_mismatch += 1
+                    signing_state.refuse(self.counters, "signature_mismatch")
                 else:
                     self.counters.bad_data += 1
                 continue

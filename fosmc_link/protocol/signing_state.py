@@ -83,7 +83,8 @@ class SigningCounts:
     signature_unsigned: int = 0  # no signature (or not MAVLink 2)
 
 
-def _refuse(counts: SigningCounts, reason: str) -> None:
+def refuse(counts: SigningCounts, reason: str) -> None:
+    """Count a frame signing refused, by its reason; bad_signature is the sum of them."""
     counts.bad_signature += 1
     setattr(counts, reason, getattr(counts, reason) + 1)
 
@@ -162,7 +163,7 @@ class SigningState:
         truncated = top = 0
         while i < n:
             if data[i] != 0xFD or i + 12 > n:  # not a MAVLink 2 frame: nothing here is signed
-                _refuse(counts, "signature_unsigned")
+                refuse(counts, "signature_unsigned")
                 break
             total = 12 + data[i + 1] + (13 if data[i + 2] & 0x01 else 0)
             frame = data[i:i + total]
@@ -171,20 +172,20 @@ class SigningState:
                 truncated += 1
                 break
             if not frame[2] & 0x01:
-                _refuse(counts, "signature_unsigned")
+                refuse(counts, "signature_unsigned")
                 continue
             if hashlib.sha256(key + frame[:-6]).digest()[:6] != frame[-6:]:
-                _refuse(counts, "signature_mismatch")
+                refuse(counts, "signature_mismatch")
                 continue
             stream = (frame[5], frame[6], frame[-13])
             ts = int.from_bytes(frame[-12:-6], "little")
             last = newest.get(stream)
             if last is None:
                 if ts + FRESH_TICKS < self.now():
-                    _refuse(counts, "signature_stale")
+                    refuse(counts, "signature_stale")
                     continue
             elif ts <= last:
-                _refuse(counts, "signature_replayed")
+                refuse(counts, "signature_replayed")
                 continue
             newest[stream] = ts
             if ts > top:
