@@ -22,6 +22,20 @@ and, not in the limit, the two replays interleaved tick by tick in one loop: wha
 doing both in one thread pays at least (more than their sum: alternating them costs, most
 likely each one evicting the other's code and data from the caches).
 
+Also not in the limit, the whole simulated vehicle and the whole controller step, to show
+what the loop itself adds (`vehicle + step / flight`, printed beside the target's ratio, not
+instead of it):
+
+* vehicle - a fresh `SimulatedVehicle` fed the flight's commands as sent (float32, before
+  faults): `run_tick` (the faults and the disturbance evaluated as the flight evaluates
+  them, then JSBSim) and `tick_values`, per tick;
+* step - the controller's step as the flight takes it (`runner.controller_step`:
+  `command_values` and the 30 log values), per tick.
+
+What is left between them and the flight is the loop's own work: the state read from JSBSim
+and rounded to float32, the envelope check, the state's conversion, the reference, the row
+and the loss monitor.
+
 limit = plant + controller; the ratio limit / flight (1 would be a flight that costs no more
 than its physics and its control law). Medians over the rounds, the fastest beside them.
 `--parts` also times the flight's loop part by part (after the rounds, as many times).
@@ -114,6 +128,16 @@ class Replay:
                 for v, r in zip(self.states, self.refs, strict=True)]
         if not np.array_equal(np.array(cmds), self.flight_cmd.astype(np.float32)):
             raise SystemExit("the controller replay does not give the flight's commands")
+        # the vehicle's replay: the commands as sent, before faults
+        self.sent = [float32_command(c) for c in self.flight_cmd.tolist()]
+        vehicle = sim.build_vehicle()
+        applied = []
+        for k in range(n):
+            vehicle.run_tick(self.sent[k], self.steps_per_tick)
+            applied.append(vehicle.tick_values()[0])
+        vehicle.close()
+        if not np.array_equal(np.array(applied), result.data["motor_cmd_applied"]):
+            raise SystemExit("the vehicle replay does not give the flight's applied commands")
 
     def time_flight(self) -> float:
         return fly_in_process(self.mission).meta["wall_time_s"] / self.n_ticks
@@ -145,6 +169,30 @@ class Replay:
         dt = time.perf_counter() - t0
         vehicle.close()
         return dt / self.n_ticks
+
+    def time_vehicle(self) -> float:
+        vehicle = _sim(self.mission).build_vehicle()
+        run_tick, tick_values = vehicle.run_tick, vehicle.tick_values
+        sent, steps = self.sent, self.steps_per_tick
+        t0 = time.perf_counter()
+        for k in range(self.n_ticks):
+            run_tick(sent[k], steps)
+            tick_values()
+        dt = time.perf_counter() - t0
+        vehicle.close()
+        return dt / self.n_ticks
+
+    def time_step(self) -> float:
+        from fosmc_link.experiment.runner import controller_step
+
+        controller = _controller(self.mission)
+        controller.reset()
+        step = controller_step(controller)
+        states, refs = self.states, self.refs
+        t0 = time.perf_counter()
+        for k in range(self.n_ticks):
+            step(states[k], refs[k])
+        return (time.perf_counter() - t0) / self.n_ticks
 
     def time_controller(self) -> float:
         controller = _controller(self.mission)
@@ -243,12 +291,14 @@ def main() -> None:
     print(f"{MISSION}, {args.duration_s:g} s: {replay.n_ticks} ticks, "
           f"{replay.n_ticks * replay.steps_per_tick} physics steps; replay checked")
     rows: dict[str, list[float]] = {"flight": [], "plant": [], "controller": [],
-                                    "interleaved": []}
+                                    "interleaved": [], "vehicle": [], "step": []}
     for i in range(args.rounds):
         rows["flight"].append(replay.time_flight())
         rows["plant"].append(replay.time_plant())
         rows["controller"].append(replay.time_controller())
         rows["interleaved"].append(replay.time_interleaved())
+        rows["vehicle"].append(replay.time_vehicle())
+        rows["step"].append(replay.time_step())
         limit = rows["plant"][-1] + rows["controller"][-1]
         print(f"round {i + 1}: flight {rows['flight'][-1] * 1e6:.1f} us/tick, plant "
               f"{rows['plant'][-1] * 1e6:.1f}, controller {rows['controller'][-1] * 1e6:.1f}, "
@@ -269,11 +319,18 @@ def main() -> None:
     print(f"ratio limit / flight: median {statistics.median(ratios):.3f} "
           f"(rounds {min(ratios):.3f}-{max(ratios):.3f}; fastest of each "
           f"{(fast['plant'] + fast['controller']) / fast['flight']:.3f})")
+    whole = [(v + c) / f for f, v, c in
+             zip(rows["flight"], rows["vehicle"], rows["step"], strict=True)]
+    print(f"not the target: vehicle {med['vehicle'] * 1e6:.1f} us/tick (fastest "
+          f"{fast['vehicle'] * 1e6:.1f}), step {med['step'] * 1e6:.1f} "
+          f"({fast['step'] * 1e6:.1f}); (vehicle + step) / flight: median "
+          f"{statistics.median(whole):.3f} (rounds {min(whole):.3f}-{max(whole):.3f})")
     print(f"load average {os.getloadavg()}")
     if args.json:
         args.json.write_text(json.dumps({"us_per_tick": {k: [x * 1e6 for x in v]
                                                         for k, v in rows.items()},
-                                         "ratio": ratios}, indent=1))
+                                         "ratio": ratios, "vehicle_step_ratio": whole},
+                                        indent=1))
 
 
 if __name__ == "__main__":
