@@ -278,6 +278,16 @@ def test_a_fault_scales_the_axes_from_its_onset(drawn: dict, tmp_path: Path) -> 
     window = r.data["u_demand"][r.data["t_s"] >= 2.0, 1]  # ... from 2 s before the onset
     assert lo <= window.min() and hi >= window.max()
     assert any("start off scale" in s for s in _texts(u2))
+    # the note and its box sit inside the frame, 2 pt clear of its edges at least
+    fig = drawn["control_inputs.png"]
+    fig.canvas.draw()  # places the note's box
+    renderer = fig.canvas.get_renderer()
+    frame = u2.get_window_extent(renderer)
+    note = next(t for t in u2.texts if "start off scale" in t.get_text())
+    box = note.get_bbox_patch().get_window_extent(renderer)
+    clear_px = 2 * fig.dpi / 72  # 2 pt
+    assert box.x0 - frame.x0 > clear_px and frame.x1 - box.x1 > clear_px
+    assert box.y0 - frame.y0 > clear_px and frame.y1 - box.y1 > clear_px
     assert any(ln.get_xdata()[0] == 4.0 for ln in u2.get_lines())  # the onset, marked
     theta = drawn["attitude.png"].axes[1]
     assert theta.get_ylim()[1] < np.degrees(0.3)

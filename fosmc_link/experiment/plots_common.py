@@ -163,9 +163,10 @@ def _scale_from(axes: Iterable[Axes], t_from: float | None, margin: float = 0.05
             continue  # the start does not dominate: autoscale as without faults
         pad = margin * span if span > 0 else max(abs(hi), 1e-9) * margin
         ax.set_ylim(lo - pad, hi + pad)
-        ax.text(0.995, 0.97, f"scaled from t = {t_from:g} s; start off scale",
-                transform=ax.transAxes, ha="right", va="top", fontsize="x-small",
-                color="0.35", bbox=_NOTE_BOX)
+        # a few points in from the top-right corner, so that the note's box stays inside
+        ax.annotate(f"scaled from t = {t_from:g} s; start off scale", xy=(1.0, 1.0),
+                    xycoords="axes fraction", xytext=(-6, -5), textcoords="offset points",
+                    ha="right", va="top", fontsize="x-small", color="0.35", bbox=_NOTE_BOX)
         rescaled += 1
     return rescaled
 
