@@ -15,13 +15,32 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 from typing import Any
 
+from fosmc_link.protocol.bounds import UPPER_BOUNDS
 from fosmc_link.protocol.ids import EXIT_CONFIG as EXIT_MISSION
 from fosmc_link.protocol.ids import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK
 from fosmc_link.protocol.ids import EXIT_LINK_LOST as EXIT_FLIGHT  # a process of a run failed
+
+
+def _seconds_within(low_s: float, high_s: float, *, low_included: bool = False) -> Any:
+    """An argparse type: a number of seconds in (low_s, high_s], or [low_s, high_s] with
+    `low_included` (argparse names the option in its error)."""
+    def seconds(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+        above = value >= low_s if low_included else value > low_s
+        if not (math.isfinite(value) and above and value <= high_s):
+            raise argparse.ArgumentTypeError(
+                f"must be a number of seconds {'>=' if low_included else '>'} {low_s:g} "
+                f"and <= {high_s:g}, got {text}")
+        return value
+    return seconds
 
 
 def _hover_check(args: argparse.Namespace) -> int:
@@ -333,8 +352,13 @@ def main(argv: list[str] | None = None) -> int:
     ctl.set_defaults(func=control_main)
     hc = sub.add_parser("hover-check", allow_abbrev=False,
                          help="open-loop hover of the JSBSim plant")
-    hc.add_argument("--duration", type=float, default=10.0, help="seconds (default 10)")
-    hc.add_argument("--dt", type=float, default=0.001, help="physics step, s (default 0.001)")
+    hc.add_argument("--duration", default=10.0,
+                    type=_seconds_within(0.0, UPPER_BOUNDS["duration_s"]),
+                    help="seconds (default 10)")
+    # the plant's step: at most 0.05 s (JsbsimQuad), at least the finest physics rate's
+    hc.add_argument("--dt", default=0.001,
+                    type=_seconds_within(1.0 / UPPER_BOUNDS["physics_hz"], 0.05, low_included=True),
+                    help="physics step, s (default 0.001)")
     hc.set_defaults(func=_hover_check)
     args = parser.parse_args(argv)
     return int(args.func(args))

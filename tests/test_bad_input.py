@@ -156,3 +156,15 @@ def test_the_bridge_refuses_a_duration_past_its_bound():
                            "--sim-port", "0", "--gcs-port", "0"], capture_output=True,
                           text=True, timeout=patience_s(60))
     assert proc.returncode == 2 and "duration_s" in proc.stderr and "<= 86400" in proc.stderr
+
+
+@pytest.mark.parametrize(("args", "option"), [
+    (["--duration", "nan"], "--duration"), (["--duration", "-1"], "--duration"),
+    (["--duration", "1e300"], "--duration"), (["--duration", "soon"], "--duration"),
+    (["--dt", "0.1"], "--dt"), (["--dt", "0"], "--dt"), (["--dt", "1e-5"], "--dt")])
+def test_hover_check_refuses_a_time_it_cannot_fly(args, option):
+    proc = subprocess.run([sys.executable, "-m", "fosmc_link.cli", "hover-check", *args],
+                          capture_output=True, text=True, timeout=patience_s(60))
+    assert proc.returncode == 2, proc.stderr
+    assert option in proc.stderr and "Traceback" not in proc.stderr
+    assert "hover check:" not in proc.stdout  # refused before any step
