@@ -27,7 +27,8 @@ def _campaign(args: argparse.Namespace) -> int:
               f"{', '.join(campaign.axes)} ({campaign.transport}); table: {out}",
               file=sys.stderr)
         r = run_campaign(campaign, out, scheduler=args.scheduler, workers=args.workers,
-                         keep_logs=args.keep_logs, progress=not args.quiet)
+                         keep_logs=args.keep_logs, progress=not args.quiet,
+                         retry_errors=args.retry_errors)
     except CampaignError as exc:
         print(f"fosmc-link: {exc}", file=sys.stderr)
         return EXIT_MISSION
@@ -73,6 +74,8 @@ def add_campaign_commands(sub: Any) -> None:
                      "core; 0 flies here, one after another, without Dask)")
     cam.add_argument("--out", type=Path, help="folder of the table (default "
                      "runs/<name>-campaign); a rerun into it flies only the missing rows")
+    cam.add_argument("--retry-errors", action="store_true", help="in a rerun, fly again "
+                     "the rows that ended in an error (a worker lost, a port refused)")
     cam.add_argument("--keep-logs", action="store_true", help="keep each flight's run "
                      "folder under OUT/runs (default: its metrics only)")
     cam.add_argument("--transport", choices=["in-process", "mavlink"],

@@ -153,6 +153,32 @@ def test_a_serial_campaign_keeps_going_past_a_failing_flight_and_resumes(tmp_pat
     assert (again.flights, again.flown) == (3, 0)
 
 
+@pytest.mark.slow
+def test_a_rerun_flies_an_error_row_again_only_when_asked(tmp_path, monkeypatch):
+    from fosmc_link.experiment import flight
+
+    c = load_campaign(write(tmp_path, '"faults[0].rho" = [1.0, 0.5]\n'))
+    fly_mission, calls = flight.fly_mission, []
+
+    def lost_once(mission, *args, **kwargs):  # the second flight's worker is lost, once
+        calls.append(mission)
+        if len(calls) == 2:
+            raise OSError("worker lost")
+        return fly_mission(mission, *args, **kwargs)
+
+    monkeypatch.setattr(flight, "fly_mission", lost_once)
+    first = run_campaign(c, tmp_path / "out", workers=0)
+    assert (first.flown, first.errors) == (2, 1)
+    assert "worker lost" in read_rows(first.table)[1]["error"]
+    again = run_campaign(c, tmp_path / "out", workers=0)
+    assert (again.flown, again.errors) == (0, 1)
+    retried = run_campaign(c, tmp_path / "out", workers=0, retry_errors=True)
+    assert (retried.flights, retried.flown, retried.errors) == (2, 1, 0)
+    rows = read_rows(retried.table)
+    clean = read_rows(run_campaign(c, tmp_path / "clean", workers=0).table)
+    assert len(calls) == 5 and all(same_metrics(a, b) for a, b in zip(rows, clean, strict=True))
+
+
 def test_the_journal_gives_back_each_row_exactly_and_names_a_bad_line(tmp_path):
     from fosmc_link.experiment.campaign_table import JOURNAL, Journal, finished_rows
 

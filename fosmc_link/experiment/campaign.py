@@ -183,11 +183,15 @@ def _client(campaign: Campaign, scheduler: str | None, workers: int | None) -> A
 
 def run_campaign(campaign: Campaign, out_dir: Path | str, *, scheduler: str | None = None,
                  workers: int | None = None, keep_logs: bool = False,
-                 progress: bool = False) -> CampaignResult:
-    """Fly every flight not yet in `out_dir` and write out_dir/results.parquet."""
+                 progress: bool = False, retry_errors: bool = False) -> CampaignResult:
+    """Fly every flight not yet in `out_dir` (and, with `retry_errors`, again every one
+    whose row holds an error: a worker lost, a port refused) and write
+    out_dir/results.parquet."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     have = finished_rows(out, campaign)  # refuses another campaign's folder before flying
+    if retry_errors:  # their new rows replace them (the journal's rows win)
+        have = {i: row for i, row in have.items() if row.get("error") is None}
     (out / "campaign.json").write_text(json.dumps(
         {"name": campaign.name, "source": campaign.source, "flights": len(campaign),
          "transport": campaign.transport, "axes": list(campaign.axes)}, indent=2))
@@ -218,8 +222,8 @@ def run_campaign(campaign: Campaign, out_dir: Path | str, *, scheduler: str | No
     finally:
         journal.close()
         bar.close()
-    table = merge(out, campaign)
-    rows = list(finished_rows(out, campaign).values())
+    table, merged = merge(out, campaign)
+    rows = list(merged.values())
     return CampaignResult(table, len(rows), len(flown),
                           sum(r.get("error") is not None for r in rows),
                           sum(r.get("vehicle_lost_reason") is not None for r in rows),

@@ -126,13 +126,14 @@ def finished_rows(out_dir: Path, campaign: Campaign) -> dict[int, dict[str, Any]
     return rows
 
 
-def merge(out_dir: Path, campaign: Campaign) -> Path:
-    """results.parquet from every finished row; the journal is then deleted."""
+def merge(out_dir: Path, campaign: Campaign) -> tuple[Path, dict[int, dict[str, Any]]]:
+    """results.parquet from every finished row, and those rows by index; the journal is
+    then deleted."""
     rows = finished_rows(out_dir, campaign)
     path = out_dir / TABLE
     write_atomic(to_table(list(rows.values()), list(campaign.axes)), path)
     (out_dir / JOURNAL).unlink(missing_ok=True)
-    return path
+    return path, rows
 
 
 def read_rows(path: Path) -> list[dict[str, Any]]:
