@@ -125,10 +125,7 @@ def _run(args: argparse.Namespace) -> int:
     )
 
     try:
-        mission = load_mission(args.mission or DEFAULT_MISSION)
-        every = 1 if args.full_rate_logs else args.log_every_n_ticks
-        if every is not None:
-            mission = mission.with_changes({"log.every_n_ticks": every})
+        mission = _with_log_options(load_mission(args.mission or DEFAULT_MISSION), args)
     except MissionError as exc:
         print(f"fosmc-link: {exc}", file=sys.stderr)
         return EXIT_MISSION
@@ -141,6 +138,21 @@ def _run(args: argparse.Namespace) -> int:
         return result
     _print_summary(result.summary, out)
     return _print_outcome(result)
+
+
+def _with_log_options(mission: Any, args: argparse.Namespace) -> Any:
+    """`mission` with the command line's --full-rate-logs or --log-every-n-ticks."""
+    every = 1 if args.full_rate_logs else args.log_every_n_ticks
+    return mission if every is None else mission.with_changes({"log.every_n_ticks": every})
+
+
+def _add_log_options(parser: argparse.ArgumentParser) -> None:
+    logs = parser.add_mutually_exclusive_group()
+    logs.add_argument("--full-rate-logs", action="store_true", help="log every control tick "
+                      "however long the flight (default: past [log] row_budget ticks, 25,000, "
+                      "every k-th tick, k = ceil(ticks / row_budget))")
+    logs.add_argument("--log-every-n-ticks", type=int, metavar="N", help="log every N-th "
+                      "control tick (the mission's [log] every_n_ticks)")
 
 
 def _fly(mission: Any, out: Path, args: argparse.Namespace, label: str = "",
@@ -221,7 +233,7 @@ def _compare(args: argparse.Namespace) -> int:
     from fosmc_link.experiment.verdict import PASS, verdict, verdict_line
 
     try:
-        base = load_mission(args.mission or DEFAULT_MISSION)
+        base = _with_log_options(load_mission(args.mission or DEFAULT_MISSION), args)
         names = (args.controllers.split(",") if args.controllers
                  else list(base.compare) or ["fosmc:tuned", "fosmc:tuned-beta0", "smc", "pid"])
         missions = [(n, base.with_controller(parse_controller(n))) for n in names]
@@ -230,6 +242,7 @@ def _compare(args: argparse.Namespace) -> int:
         return EXIT_MISSION
     for note in mission_notes(base):
         print(f"fosmc-link: note: {note}", file=sys.stderr)
+    _print_log_policy(base)
     out = args.out or default_out_dir(base).with_name(default_out_dir(base).name + "-compare")
     try:
         with claimed(out):  # a new or empty folder: one subfolder per controller
@@ -316,12 +329,7 @@ def main(argv: list[str] | None = None) -> int:
     run.add_argument("--gcs-port", type=int, help="also send telemetry to a ground station "
                      "listening on this UDP port of 127.0.0.1 (e.g. 14550)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
-    logs = run.add_mutually_exclusive_group()
-    logs.add_argument("--full-rate-logs", action="store_true", help="log every control tick "
-                      "however long the flight (default: past [log] row_budget ticks, 25,000, "
-                      "every k-th tick, k = ceil(ticks / row_budget))")
-    logs.add_argument("--log-every-n-ticks", type=int, metavar="N", help="log every N-th "
-                      "control tick (the mission's [log] every_n_ticks)")
+    _add_log_options(run)
     run.set_defaults(func=_run)
     cmp_ = sub.add_parser("compare", allow_abbrev=False,
                          help="fly one mission with several controllers")
@@ -331,6 +339,7 @@ def main(argv: list[str] | None = None) -> int:
     cmp_.add_argument("--in-process", action="store_true")
     cmp_.add_argument("--no-figures", action="store_true")
     cmp_.add_argument("--quiet", action="store_true")
+    _add_log_options(cmp_)
     cmp_.set_defaults(func=_compare)
     from fosmc_link.cli_campaign import add_campaign_commands
 

@@ -128,3 +128,18 @@ def test_the_fault_estimate_band_is_the_missions_own():
     assert firsts[0.5] is not None and firsts[0.1] is not None
     assert firsts[0.5] < firsts[0.1]  # a wider band is reached sooner
     assert firsts[1e-6] is None or firsts[1e-6] > firsts[0.1]
+
+
+@pytest.mark.parametrize(("option", "rows"), [(["--log-every-n-ticks", "4"], 250),
+                                              (["--full-rate-logs"], 1000)])
+def test_compare_thins_its_logs_as_run_does(tmp_path, capsys, option, rows):
+    path = tmp_path / "u1-loss.toml"
+    path.write_text(HOVER_U1_LOSS + "[log]\nevery_n_ticks = 2\n")  # 4 s at 250 Hz: 1,000 ticks
+    out = tmp_path / "cmp"
+    main(["compare", str(path), "--controllers", "fosmc:tuned,pid", "--in-process",
+          "--no-figures", "--quiet", "--out", str(out), *option])
+    for name in ("fosmc-tuned", "pid"):
+        lines = (out / name / "timeseries.csv").read_text().splitlines()
+        assert len(lines) - 1 == rows, name
+        run = json.loads((out / name / "run.json").read_text())
+        assert run["log_every_n_ticks"] == 1000 // rows
