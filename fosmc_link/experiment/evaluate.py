@@ -55,12 +55,8 @@ def evaluate(result: FlightResult, mission: Mission) -> tuple[dict[str, Any], li
     check("chattering of U1", metrics["chattering_index"]["U1"], "max_chattering_u1_n_s", "N/s")
     if "recover_within_m" in e and onsets:
         band = e["recover_within_m"]
-        t = result.t_s
-        w = t >= onsets[0]
-        dzs = np.abs(result.position_m[w, 2] - result.ref_position_m[w, 2])
-        outside = np.nonzero(dzs > band)[0]
-        recovered_s = (t[w][outside[-1]] - onsets[0]) if len(outside) else 0.0
-        metrics["altitude_recovery_s"] = float(recovered_s)
+        recovered_s = back_within_s(result.t_s, result.altitude_error_m, onsets[0], band)
+        metrics["altitude_recovery_s"] = recovered_s
         if "recover_within_s" in e and recovered_s > e["recover_within_s"]:
             failures.append(f"altitude back within {band:g} m after {recovered_s:.3g} s > "
                             f"expected {e['recover_within_s']:g} s")
@@ -85,25 +81,27 @@ RECOVERY_BANDS_M = (0.01, 0.02)
 SETTLED_AFTER_S = 5.0
 
 
+def back_within_s(t_s: np.ndarray, error_m: np.ndarray, onset_s: float, band_m: float) -> float:
+    """The last time after `onset_s` (s, from the onset) that `error_m` is outside `band_m`:
+    0 if never; the flight's length after the onset if it ends outside."""
+    w = t_s >= onset_s
+    outside = np.nonzero(error_m[w] > band_m)[0]
+    return float(t_s[w][outside[-1]] - onset_s) if len(outside) else 0.0
+
+
 def recovery_figures(result: FlightResult, onset_s: float) -> dict[str, Any]:
     """How the position comes back after the first fault: the last time after the onset
     (s, from the onset) the position error is outside each band of RECOVERY_BANDS_M (0 if
     never; the flight's length after the onset if it ends outside), and the largest
     position error and altitude deviation from SETTLED_AFTER_S after the onset on (m; None
     for a flight that ends before)."""
-    t = result.t_s
-    w = t >= onset_s
-    err = result.position_error_m[w] if np.any(w) else np.zeros(0)
-    out: dict[str, Any] = {}
-    for band in RECOVERY_BANDS_M:
-        outside = np.nonzero(err > band)[0]
-        key = f"position_back_within_{band * 100:g}cm_s"
-        out[key] = float(t[w][outside[-1]] - onset_s) if len(outside) else 0.0
+    t, err = result.t_s, result.position_error_m
+    out: dict[str, Any] = {f"position_back_within_{band * 100:g}cm_s":
+                           back_within_s(t, err, onset_s, band) for band in RECOVERY_BANDS_M}
     late = t >= onset_s + SETTLED_AFTER_S
-    dz = np.abs(result.position_m[late, 2] - result.ref_position_m[late, 2])
-    out["max_position_error_settled_m"] = float(result.position_error_m[late].max()) \
+    out["max_position_error_settled_m"] = float(err[late].max()) if np.any(late) else None
+    out["max_altitude_deviation_settled_m"] = float(result.altitude_error_m[late].max()) \
         if np.any(late) else None
-    out["max_altitude_deviation_settled_m"] = float(dz.max()) if np.any(late) else None
     return out
 
 

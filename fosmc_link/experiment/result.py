@@ -111,10 +111,14 @@ class FlightResult:
     def saturation_fraction(self) -> float:
         return float(np.mean(self.data["saturated"])) if len(self.data["saturated"]) else 0.0
 
+    @property
+    def altitude_error_m(self) -> np.ndarray:
+        """|z - z_ref| per tick (m)."""
+        return np.abs(self.data["position_m"][:, 2] - self.data["ref_position_m"][:, 2])
+
     def altitude_deviation_m(self, start_s: float = 0.0, end_s: float = math.inf) -> float:
-        w = self.window(start_s, end_s)
-        dz = self.data["position_m"][w, 2] - self.data["ref_position_m"][w, 2]
-        return float(np.max(np.abs(dz))) if len(dz) else math.nan
+        dz = self.altitude_error_m[self.window(start_s, end_s)]
+        return float(np.max(dz)) if len(dz) else math.nan
 
     def metrics(self, settle_s: float = 5.0) -> dict[str, Any]:
         """Summary figures; tracking metrics from `settle_s` on (the paper's start has a
