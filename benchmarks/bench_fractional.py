@@ -4,9 +4,10 @@ long-record accuracy.
 Usage: python benchmarks/bench_fractional.py [--json out.json] [--figure errors.png]
 
 * construction: SoeGL(beta, 1 ms) with the kernel-fit cache cleared (a new beta), median of 5;
-* per-step cost (microseconds per call, 4 channels) of SoeGL.step and FullMemoryGL.step after
-  n = 1e3, 1e4, 1e5 samples of history: median over blocks of calls (block time / calls);
-  FullMemoryGL only while it stays under 5 ms per step;
+* per-step cost (microseconds per call, 4 channels) of SoeGL.step_floats and
+  FullMemoryGL.step_floats (a list of floats in and out: the control law's path; `step`, the
+  array API, wraps it) after n = 1e3, 1e4, 1e5 samples of history: median over blocks of
+  calls (block time / calls); FullMemoryGL only while it stays under 5 ms per step;
 * accuracy: SoeGL over 1.8e6 steps at h = 1 ms against the exact GL sum (FFT convolution),
   error_n = |D_soe - D_ref| / (h^-beta sum_k b_k |Delta f_{n-k}|), max over channels and over
   n, in all and for n in each decade (the error against n);
@@ -75,7 +76,7 @@ def construction_times() -> list[dict[str, float]]:
 def per_step_us(
     operator: FullMemoryGL | SoeGL, sample: np.ndarray, block: int, blocks: int
 ) -> float:
-    step = operator.step
+    step, sample = operator.step_floats, sample.tolist()
     costs = []
     for _ in range(blocks):
         start = time.perf_counter()
@@ -243,7 +244,7 @@ def main() -> None:
             f"  {'shipped (no fit)' if row['shipped'] else 'fitted'}"
         )
     print("\nPer-step cost, 4 channels, beta = 0.4 (median, us per call)")
-    print(f"{'history n':>10} {'SoeGL.step':>11} {'FullMemoryGL.step':>18}")
+    print(f"{'history n':>10} {'SoeGL':>11} {'FullMemoryGL':>18}  (step_floats, us)")
     for row in results["step_cost"]:
         full = "-" if row["full_step_us"] is None else f"{row['full_step_us']:.1f}"
         print(f"{row['history_steps']:10d} {row['soe_step_us']:11.2f} {full:>18}")
