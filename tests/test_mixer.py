@@ -4,7 +4,13 @@ import numpy as np
 import pytest
 
 from fosmc_link.control.mixer import Mixer, hover_command
-from fosmc_link.control.model import QuadModel, mixer_matrix
+from fosmc_link.control.model import (
+    QuadModel,
+    mixer_matrix,
+    rotor_thrusts,
+    thrust_moments,
+    yaw_pair_sum_n,
+)
 
 MODEL = QuadModel.default()
 MIX = Mixer(MODEL)
@@ -71,3 +77,20 @@ def test_bad_input():
         MIX(np.array([np.nan, 0, 0, 0]))
     with pytest.raises(ValueError, match="4 finite"):
         MIX(np.zeros(3))
+
+
+def test_eq1_on_rotor_thrusts_is_the_mixer_matrix_and_inverts():
+    """The fault-tolerant layers' form of Eq. 1, on thrusts x_i = b Omega_i^2: M with b
+    taken into the x_i, and `rotor_thrusts` (from the pair sum S13) its inverse."""
+    b, arm, kappa = MODEL.thrust_coeff_n_s2, MODEL.arm_m, MODEL.kappa_m
+    assert MODEL.rotor_thrust_max_n == b * MODEL.omega_max_rad_s**2
+    assert kappa == MODEL.yaw_coeff_n_m_s2 / b
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        x = rng.uniform(0.0, MODEL.rotor_thrust_max_n, 4)
+        u = thrust_moments(*x.tolist(), arm, kappa)
+        np.testing.assert_allclose(u, mixer_matrix(MODEL) @ (x / b), rtol=1e-12, atol=1e-15)
+        s13 = yaw_pair_sum_n(u[0], u[3], kappa)
+        assert s13 == pytest.approx(x[0] + x[2], rel=1e-12)
+        np.testing.assert_allclose(rotor_thrusts(u[0], s13, u[1] / arm, u[2] / arm), x,
+                                   rtol=1e-9, atol=1e-12)

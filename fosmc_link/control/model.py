@@ -58,11 +58,47 @@ class QuadModel:
     def omega_sq_max(self) -> float:
         return self.omega_max_rad_s**2
 
+    @property
+    def rotor_thrust_max_n(self) -> float:
+        """b omega_max^2: one healthy rotor's thrust at full command (N)."""
+        return self.thrust_coeff_n_s2 * self.omega_sq_max
+
+    @property
+    def kappa_m(self) -> float:
+        """kappa = d / b: a rotor's reaction torque per newton of its thrust (m), the yaw row
+        of Eq. 1 on rotor thrusts (`thrust_moments`)."""
+        return self.yaw_coeff_n_m_s2 / self.thrust_coeff_n_s2
+
 
 def mixer_matrix(model: QuadModel) -> np.ndarray:
     """M of Eq. 1: [U_z, U_phi, U_theta, U_psi] = M @ Omega^2 (N, N*m), paper body frame,
     for the believed rotor constants (`fosmc_aircraft.mixer_rows`)."""
     return np.array(fosmc_aircraft.mixer_rows(model))
+
+
+def thrust_moments(x1: float, x2: float, x3: float, x4: float, arm_m: float,
+                   kappa_m: float) -> list[float]:
+    """Eq. 1 on the rotor thrusts x_i = b Omega_i^2 (N; rotor 1 front, 2 right, 3 rear,
+    4 left): [U_1 (N), U_2, U_3, U_4 (N*m)], paper body frame, `mixer_matrix` with b taken
+    into the x_i. The form of the fault-tolerant allocation and the effectiveness estimate,
+    whose rotors are bounded in thrust (a weak rotor gives a share of b Omega^2)."""
+    return [x1 + x2 + x3 + x4, arm_m * (x4 - x2), arm_m * (x3 - x1),
+            kappa_m * (x2 + x4 - x1 - x3)]
+
+
+def yaw_pair_sum_n(u1_n: float, u4_n_m: float, kappa_m: float) -> float:
+    """S13 = x1 + x3 (N), the thrust of rotors 1 and 3 that makes U_1 and U_4 in Eq. 1 on
+    thrusts; x2 + x4 = U_1 - S13."""
+    return 0.5 * (u1_n - u4_n_m / kappa_m)
+
+
+def rotor_thrusts(u1_n: float, s13_n: float, x4_minus_x2_n: float,
+                  x3_minus_x1_n: float) -> list[float]:
+    """Eq. 1 on thrusts inverted: x_1..x_4 (N) for the total U_1, the pair sum S13
+    (`yaw_pair_sum_n`) and the two differences U_2 / l and U_3 / l."""
+    s24 = u1_n - s13_n
+    return [0.5 * (s13_n - x3_minus_x1_n), 0.5 * (s24 - x4_minus_x2_n),
+            0.5 * (s13_n + x3_minus_x1_n), 0.5 * (s24 + x4_minus_x2_n)]
 
 
 def rotor_speed_sum(omega_rad_s: np.ndarray) -> float:

@@ -6,7 +6,8 @@ effectiveness (ft_effectiveness.py). The commands follow as w_i = x_i / (eta_i b
 omega_max^2), u_i = sqrt(w_i): a weak rotor is asked for more so that it gives what the
 law wanted, up to its full command.
 
-Eq. 1 on the x_i (rotor 1 front, 2 right, 3 rear, 4 left; paper body frame):
+Eq. 1 on the x_i (rotor 1 front, 2 right, 3 rear, 4 left; paper body frame;
+control/model.py's `thrust_moments`, inverted by `rotor_thrusts`):
 
     U_1 = x1 + x2 + x3 + x4,  U_2 = l (x4 - x2),  U_3 = l (x3 - x1),
     U_4 = kappa (x2 + x4 - x1 - x3),  kappa = d / b.
@@ -26,7 +27,7 @@ from __future__ import annotations
 
 import math
 
-from fosmc_link.control.model import QuadModel
+from fosmc_link.control.model import QuadModel, rotor_thrusts, thrust_moments, yaw_pair_sum_n
 
 #: below this effectiveness a rotor is taken as dead: its bound is 0
 DEAD_ETA = 0.05
@@ -48,9 +49,9 @@ class FtAllocator:
     """U_1..U_4 -> motor commands, given per-rotor effectiveness estimates."""
 
     def __init__(self, model: QuadModel) -> None:
-        self._x_max = model.thrust_coeff_n_s2 * model.omega_sq_max  # N, one healthy rotor
+        self._x_max = model.rotor_thrust_max_n  # N, one healthy rotor
         self._arm = model.arm_m
-        self._kappa = model.yaw_coeff_n_m_s2 / model.thrust_coeff_n_s2  # m
+        self._kappa = model.kappa_m
 
     @property
     def rotor_thrust_max_n(self) -> float:
@@ -91,18 +92,14 @@ class FtAllocator:
         lo24, hi24 = abs(a2), min(c2 + a2, c4 - a2)
         lo = max(lo13, u1 - hi24)
         hi = min(hi13, u1 - lo24)
-        want = 0.5 * (u1 - u4 / kap)
+        want = yaw_pair_sum_n(u1, u4, kap)
         s13 = lo if want < lo else hi if want > hi else want
         if hi < lo:  # only by rounding: the k above made the interval non-empty
             s13 = 0.5 * (lo + hi)
-        s24 = u1 - s13
-        x = [0.5 * (s13 - a3), 0.5 * (s24 - a2), 0.5 * (s13 + a3), 0.5 * (s24 + a2)]
-        x = [0.0 if v < 0.0 else v for v in x]
+        x = [0.0 if v < 0.0 else v for v in rotor_thrusts(u1, s13, a2, a3)]
         cmd = [math.sqrt(min(v / (e * xm), 1.0)) if e > 0.0 else DEAD_PROBE_CMD
                for v, e in zip(x, (e1, e2, e3, e4), strict=True)]
-        x1, x2, x3, x4 = x
-        achieved = [x1 + x2 + x3 + x4, arm * (x4 - x2), arm * (x3 - x1),
-                    kap * (x2 + x4 - x1 - x3)]
+        achieved = thrust_moments(*x, arm, kap)
         yaw_met = abs(achieved[3] - u4) <= 1e-9 + 1e-6 * abs(u4)
         saturated = t_scale < 1.0 or k < 1.0 or not yaw_met or moment_clipped
         return cmd, x, achieved, saturated, (t_scale, k, yaw_met)

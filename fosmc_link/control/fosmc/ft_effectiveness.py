@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 
-from fosmc_link.control.model import QuadModel
+from fosmc_link.control.model import QuadModel, rotor_thrusts, yaw_pair_sum_n
 
 
 def zoh_rotation(g_rad_s: float, h_s: float) -> tuple[float, float, float, float]:
@@ -47,18 +47,18 @@ class EffectivenessEstimator:
         self._h = dt_s
         self.moment_gate_n_m = moment_gate_n_m
         self._alpha = 1.0 - math.exp(-dt_s / filter_s)
-        self._x_max = model.thrust_coeff_n_s2 * model.omega_sq_max
+        self._x_max = model.rotor_thrust_max_n
         self._min = min_share * self._x_max
         ix, iy, iz = model.inertia_kg_m2
         self._terms = (model.mass_kg, model.gravity_m_s2, *model.drag_coeff_n_s_m, ix, iy, iz,
                        *model.rot_drag_coeff_n_m_s2,
                        model.gyroscopic_sign * model.rotor_inertia_kg_m2,
-                       model.arm_m, model.yaw_coeff_n_m_s2 / model.thrust_coeff_n_s2,
-                       model.omega_max_rad_s)
+                       model.arm_m, model.kappa_m, model.omega_max_rad_s)
         self.reset()
 
     def reset(self) -> None:
         self.eta = [1.0, 1.0, 1.0, 1.0]
+        self._eta_root = [1.0, 1.0, 1.0, 1.0]  # sqrt(eta_i), taken when eta_i changes
         self._prev = None
         self._x_meas = [0.0] * 4
         self._x_cmd = [0.0] * 4
@@ -68,14 +68,14 @@ class EffectivenessEstimator:
         """Omega of the gyroscopic terms (rad/s) for the commands `cmd`, each rotor at the
         speed its estimated effectiveness leaves it (w = eta u^2)."""
         om = self._terms[-1]
-        e = self.eta
-        return om * (-math.sqrt(e[0]) * cmd[0] + math.sqrt(e[1]) * cmd[1]
-                     - math.sqrt(e[2]) * cmd[2] + math.sqrt(e[3]) * cmd[3])
+        e = self._eta_root
+        return om * (-e[0] * cmd[0] + e[1] * cmd[1] - e[2] * cmd[2] + e[3] * cmd[3])
 
     def update(self, state: tuple[float, ...], cmd: list[float] | None,
                moment_n_m: float = 0.0) -> list[float]:
         """Take the state (its 16 floats, frames.state_values' order) reached under `cmd`
-        (the last commands sent, u_i; None before the first); returns eta (held list).
+        (the last commands sent, u_i; None before the first); returns eta (the list held:
+        read it, never write it, as its roots are kept beside it).
         `moment_n_m`: the roll-pitch moment those commands asked for (N*m); above
         `moment_gate_n_m` eta is held, since an inertia the model has wrong would read a
         large commanded moment as rotors that do not deliver."""
@@ -102,17 +102,15 @@ class EffectivenessEstimator:
         u2 = ix * (ga * dp + gb * dq) + kax * pm * abs(pm)
         u3 = iy * (-gb * dp + ga * dq) + kay * qm * abs(qm)
         u4 = iz * (r - r0) / h - (ix - iy) * pm * qm + kaz * rm * abs(rm)
-        s13 = 0.5 * (u1 - u4 / kap)
-        s24 = u1 - s13
-        meas = (0.5 * (s13 - u3 / arm), 0.5 * (s24 - u2 / arm), 0.5 * (s13 + u3 / arm),
-                0.5 * (s24 + u2 / arm))
+        meas = rotor_thrusts(u1, yaw_pair_sum_n(u1, u4, kap), u2 / arm, u3 / arm)
         a, xm, lo = self._alpha, self._x_max, self._min
-        xf, xc, eta = self._x_meas, self._x_cmd, self.eta
+        xf, xc, eta, root = self._x_meas, self._x_cmd, self.eta, self._eta_root
         only = self.isolated
         for i in range(4):
             xf[i] += a * (meas[i] - xf[i])
             xc[i] += a * (xm * cmd[i] * cmd[i] - xc[i])
             if xc[i] > lo and (only is None or i == only):
                 e = xf[i] / xc[i]
-                eta[i] = 0.0 if e < 0.0 else 1.5 if e > 1.5 else e
+                e = 0.0 if e < 0.0 else 1.5 if e > 1.5 else e
+                eta[i], root[i] = e, math.sqrt(e)  # the root once, for rotor_speed_sum
         return eta
