@@ -25,33 +25,23 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 
-from fosmc_link.control.base import ControlOutput, output_from_values, require_finite
-from fosmc_link.control.fosmc.estimates import describe_estimates
 from fosmc_link.control.fosmc.ft_allocation import FtAllocator
 from fosmc_link.control.fosmc.ft_attitude import ThrustAxisControl
 from fosmc_link.control.fosmc.ft_effectiveness import EffectivenessEstimator
 from fosmc_link.control.fosmc.ft_gains import FtGains, YawSurrender
-from fosmc_link.control.fosmc.law import FosmcLaw, wrap_angle
-from fosmc_link.control.frames import VehicleState, all_finite, state_values
-from fosmc_link.control.model import QuadModel
-from fosmc_link.control.position_loop import PositionGains, PositionLoop
-from fosmc_link.control.trajectories import FlatOutput, flat_values
+from fosmc_link.control.fosmc.law import wrap_angle
+from fosmc_link.control.fosmc.shell import FosmcShell, check
+from fosmc_link.control.model import QuadModel, thrust_moments
+from fosmc_link.control.position_loop import PositionGains
 
 _ATTITUDE_CHANNELS = (1, 2, 3)
 
 
-class FtController:
+class FtController(FosmcShell):
     """Position loop + FOSMC + effectiveness-aware allocation + yaw surrender."""
 
     def __init__(self, model: QuadModel, gains: FtGains, dt_s: float,
                  position_gains: PositionGains = PositionGains(), name: str = "fosmc:ft") -> None:
-        self.name = name
-        self.model = model
-        self.gains = gains
-        self.dt_s = dt_s
-        self.law = FosmcLaw(model, gains.law, dt_s)
-        self.position = PositionLoop(
-            model, replace(position_gains, integral_zone_m=gains.integral_zone_m), dt_s)
         self.effectiveness = EffectivenessEstimator(model, dt_s, gains.effectiveness_filter_s,
                                                     moment_gate_n_m=gains.estimate_moment_gate_n_m)
         self.allocator = FtAllocator(model)
@@ -61,25 +51,22 @@ class FtController:
         self._yaw_step_rad = gains.yaw_return_rate_rad_s * dt_s
         self._spin_gain = model.inertia_kg_m2[2] * gains.spin_damping_1_s
         self._g = model.gravity_m_s2
-        self._rotor_terms = (model.thrust_coeff_n_s2 * model.omega_sq_max, model.arm_m,
-                             model.yaw_coeff_n_m_s2 / model.thrust_coeff_n_s2)
+        self._rotor_terms = (model.rotor_thrust_max_n, model.arm_m, model.kappa_m)
+        # b and omega_max^2 multiplied one after the other, not as rotor_thrust_max_n: the
+        # product grouped otherwise rounds differently for some shares (1.0, 0.25)
         self._bias_n_m = (gains.opposite_share * model.arm_m * model.thrust_coeff_n_s2
                           * model.omega_sq_max)
-        self.reset()
+        super().__init__(model, gains, gains.law, dt_s,
+                         replace(position_gains, integral_zone_m=gains.integral_zone_m), name)
 
     def reset(self) -> None:
-        self.law.reset()
-        self.position.reset()
+        super().reset()
         self.effectiveness.reset()
         self.surrender.reset()
         self._cmd: list[float] | None = None
         self._moment_n_m = 0.0
         self._yaw_offset_rad = 0.0
         self._integrate = True
-
-    def estimate_description(self) -> dict:
-        """Which of f_hat, d_hat adapt and their projection bounds (fosmc.estimates)."""
-        return describe_estimates(self.gains.law, self.model)
 
     @property
     def eta(self) -> list[float]:
@@ -90,17 +77,14 @@ class FtController:
     def yaw_surrendered(self) -> bool:
         return self.surrender.surrendered
 
-    def update(self, state: VehicleState, ref: FlatOutput) -> ControlOutput:
-        """The Controller protocol's step: the record of `command_values`."""
-        self.command_values(state_values(state), flat_values(ref))
-        return output_from_values(self.last_output_values())
-
     def _restart_attitude_law(self) -> None:
-        """A fresh law (its fractional memory and estimates at zero) that keeps the z
-        channel's estimates: what the attitude channels learnt while spinning is no use."""
-        fault, dist = self.law.fault_hat_values, self.law.dist_hat_values
-        self.law = FosmcLaw(self.model, self.gains.law, self.dt_s)
-        self.law.hold_estimates(fault, dist, (0,))
+        """The law afresh (its fractional memory and estimates at zero, as a new one's) but
+        for the z channel's estimates: what the attitude channels learnt while spinning is
+        no use."""
+        law = self.law
+        fault, dist = law.fault_hat_values, law.dist_hat_values  # reset leaves these lists
+        law.reset()
+        law.hold_estimates(fault, dist, (0,))
 
     def _returning_yaw(self, ref: tuple[float, ...]) -> tuple[float, float, float]:
         """The yaw reference (rad, rad/s, rad/s^2) while the heading found when yaw was held
@@ -127,13 +111,10 @@ class FtController:
         return (u2 + bias, u3) if j == 1 else (u2 - bias, u3)
 
     def command_values(self, state: tuple[float, ...], ref: tuple[float, ...]) -> list[float]:
-        """The step on floats, as FosmcController.command_values: motor commands u_1..u_4."""
-        (t_s, x, y, z, vx, vy, vz, phi, theta, psi, dphi, dtheta, dpsi,
-         p, q, r) = state
-        pos, vel = [x, y, z], [vx, vy, vz]
-        r_pos, r_vel, r_acc = ref[0:3], ref[3:6], ref[6:9]
-        require_finite(t_s, all_finite(t_s, x, y, z, vx, vy, vz, phi, theta, psi, p, q, r),
-                       r_pos, ref[15])
+        """FosmcShell.command_values: the effectiveness estimate and the yaw surrender before
+        the law, the thrust-axis control while yaw is given up, the allocation after it."""
+        t_s = check(state, ref)
+        (_, _, _, _, _, _, _, phi, theta, psi, _, _, _, p, q, r) = state
         eff = self.effectiveness
         eta = eff.update(state, self._cmd, self._moment_n_m)
         om = eff.rotor_speed_sum(self._cmd) if self._cmd is not None else 0.0
@@ -154,17 +135,13 @@ class FtController:
             eff.isolated = None
         yaw_ref = ref[15:18] if self._yaw_offset_rad == 0.0 or surrendered \
             else self._returning_yaw(ref)
-        att = self.position.update(pos, vel, r_pos, r_vel, r_acc, r_acc[2], yaw_ref,
-                                   yaw_measured_rad=psi, integrate=self._integrate)
         law = self.law
         fault_before, dist_before = law.fault_hat_values, law.dist_hat_values
-        u, s, _, _ = law.step(
-            [z, phi, theta, psi], [vz, dphi, dtheta, dpsi],
-            (r_pos[2], *att.euler_rad), (r_vel[2], *att.euler_rate_rad_s),
-            (r_acc[2], *att.euler_accel_rad_s2), om)
+        att, u, s = self.track(state, ref, yaw_ref, om, yaw_measured_rad=psi,
+                               integrate=self._integrate)
         if surrendered:
             ax, ay = att.accel_wanted_m_s2
-            az = r_acc[2] + self._g
+            az = ref[8] + self._g
             az = 0.2 * self._g if az < 0.2 * self._g else az
             norm = math.sqrt(ax * ax + ay * ay + az * az)
             u2, u3 = self.thrust_axis.moments((ax / norm, ay / norm, az / norm),
@@ -185,23 +162,19 @@ class FtController:
         self._integrate = not (att.tilt_limited or t_scale < 1.0 or rp_scale < 1.0)
         self._cmd = cmd
         self._moment_n_m = abs(achieved[1]) + abs(achieved[2])
-        self._last = (t_s, cmd, u, achieved, saturated, s, att)
-        return cmd
+        return self.keep(t_s, cmd, u, achieved, saturated, s, att)
 
-    def last_output_values(self) -> tuple:
-        """The last step's ControlOutput as `base.output_values` flattens it (30 values)."""
-        t_s, cmd, u, achieved, saturated, s, att = self._last
-        law = self.law
-        f = law.fault_hat_values
+    def logged_fault_hat(self, cmd: list[float]) -> tuple[float, float, float, float]:
+        """The law's f_hat plus `implied_fault`: the allocation, not f_hat_1, takes a loss
+        first, and the log shows the fault as the whole controller sees it."""
+        f = self.law.fault_hat_values
         i1, i2, i3, i4 = self.implied_fault(cmd)
-        return (t_s, *cmd, *u, *achieved, saturated, *s, f[0] + i1, f[1] + i2, f[2] + i3,
-                f[3] + i4, *law.dist_hat_values, *att.euler_rad, att.tilt_limited)
+        return f[0] + i1, f[1] + i2, f[2] + i3, f[3] + i4
 
-    def implied_fault(self, cmd: list[float]) -> tuple[float, float, float, float]:
+    def implied_fault(self, cmd: list[float]) -> list[float]:
         """The f_1..f_4 (N, N*m) the effectiveness estimate implies for the commands `cmd`:
-        M (x_eta - x_healthy), what the rotors give against what healthy ones would. The
-        log's f_hat is the law's plus this: the allocation, not f_hat_1, takes a loss first."""
+        M (x_eta - x_healthy), what the rotors give against what healthy ones would."""
         xm, arm, kap = self._rotor_terms
         e = self.effectiveness.eta
-        d1, d2, d3, d4 = [(ei - 1.0) * xm * c * c for ei, c in zip(e, cmd, strict=True)]
-        return d1 + d2 + d3 + d4, arm * (d4 - d2), arm * (d3 - d1), kap * (d2 + d4 - d1 - d3)
+        return thrust_moments(*[(ei - 1.0) * xm * c * c for ei, c in zip(e, cmd, strict=True)],
+                              arm, kap)
