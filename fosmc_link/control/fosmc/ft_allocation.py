@@ -53,10 +53,6 @@ class FtAllocator:
         self._arm = model.arm_m
         self._kappa = model.kappa_m
 
-    @property
-    def rotor_thrust_max_n(self) -> float:
-        return self._x_max
-
     def allocate(self, u1: float, u2: float, u3: float, u4: float,
                  eta: list[float]) -> tuple:
         """(U_1 N, U_2..U_4 N*m, eta of rotors 1..4) -> (motor commands u_i in [0, 1],
