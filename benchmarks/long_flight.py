@@ -41,6 +41,8 @@ from pathlib import Path
 
 import numpy as np
 
+from fosmc_link.protocol.wire import MAGIC_V2, frame_len
+
 ROOT = Path(__file__).resolve().parent.parent
 FOLDER_LIMIT_MB, REPORT_LIMIT_MB, GROWTH_LIMIT_MB = 100.0, 200.0, 20.0
 
@@ -104,8 +106,8 @@ def tlog_frames(path: Path) -> int:
     """The MAVLink frames of a tlog (8-byte stamp, then a MAVLink 2 frame, each)."""
     data = path.read_bytes()
     i, n, count = 0, len(data), 0
-    while i + 10 <= n and data[i + 8] == 0xFD:
-        i += 8 + 12 + data[i + 9] + (13 if data[i + 10] & 0x01 else 0)
+    while i + 11 <= n and data[i + 8] == MAGIC_V2:  # frame_len reads three bytes
+        i += 8 + frame_len(data, i + 8)
         count += 1
     return count
 

@@ -415,3 +415,21 @@ def test_a_state_file_that_cannot_be_read_is_an_error_naming_it(signing_state_di
     bad.write_text("{")
     with pytest.raises(LinkError, match="remove it only if no old signed frames"):
         receiver()
+
+
+def test_verify_passes_a_datagram_whole_or_keeps_only_its_good_frames():
+    from fosmc_link.protocol.signing_state import SigningCounts, SigningState
+
+    state, counts = SigningState(KEY, None), SigningCounts()
+    good = signed_frames(KEY, ticks_ago(0.5), 4)
+    whole = b"".join(good[:2])
+    kept, truncated = state.verify(whole, counts)
+    assert kept is whole and truncated == 0  # all of it taken: not copied
+    plain = mavlink2.MAVLink(None, 1, 191)
+    unsigned = plain.hil_actuator_controls_encode(0, [0.5] * 16, 128, 1).pack(plain)
+    mixed = good[2] + signed_frames(OTHER_KEY, ticks_ago(0.5), 1)[0] + unsigned + good[0] \
+        + good[3] + good[3][:20]  # a replay, then the newest, then a frame cut short
+    kept, truncated = state.verify(mixed, counts)
+    assert kept == good[2] + good[3] and truncated == 1
+    assert (counts.bad_signature, counts.signature_mismatch, counts.signature_unsigned,
+            counts.signature_replayed, counts.signature_stale) == (3, 1, 1, 1, 0)

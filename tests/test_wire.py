@@ -101,6 +101,25 @@ def test_frames_are_byte_identical_to_pymavlink_and_decode_back(cls, signed):
         assert ours_mav.signing.timestamp == ref_mav.signing.timestamp
 
 
+def test_frame_len_is_the_length_of_pymavlinks_frames_of_both_versions():
+    from pymavlink.dialects.v10 import common as mavlink1
+    rng = random.Random(5)
+    v1 = mavlink1.MAVLink(None, 1, 1)
+    frames = [mavlink1.MAVLink_heartbeat_message(2, 12, 0, 0, 0, 3).pack(v1),
+              mavlink1.MAVLink_statustext_message(4, b"x" * 50).pack(v1)]
+    for signed in (False, True):
+        m = mav(signed)
+        for cls in wire.HOT_PATH_TYPES:
+            frames += [cls(*random_fields(cls, rng, zero_chance)).pack(m)
+                       for zero_chance in (0.0, 1.0)]  # whole payloads and trimmed ones
+    assert {f[0] for f in frames} == {wire.MAGIC_V1, wire.MAGIC_V2}
+    stream = b"".join(frames)
+    i = 0
+    for f in frames:
+        assert wire.frame_len(stream, i) == len(f)
+        i += len(f)
+
+
 def test_trailing_fields_default_to_zero_like_pymavlinks_extensions():
     m1, m2 = mav(False), mav(False)
     ours = wire.Packer(m1, mavlink2.MAVLink_attitude_quaternion_message).frame(

@@ -23,10 +23,9 @@ from fosmc_link.protocol.mavlink_udp import (
     LinkError,
     MavlinkEndpoint,
 )
+from fosmc_link.protocol.wire import MAGIC_V1, MAGIC_V2, frame_len
 
-_STX_V2, _STX_V1 = 0xFD, 0xFE
-_SIGNED = 0x01  # MAVLINK_IFLAG_SIGNED in incompat_flags
-_SIGNATURE_LEN = 13
+_MAGICS = (MAGIC_V2, MAGIC_V1)
 
 
 def open_tcp_listener(bind: Address) -> socket.socket:
@@ -52,21 +51,16 @@ def split_frames(stream: bytearray) -> tuple[bytes, int]:
     junk = 0
     i, n = 0, len(stream)
     while i < n:
-        stx = stream[i]
-        if stx not in (_STX_V2, _STX_V1):
+        if stream[i] not in _MAGICS:
             j = i + 1
-            while j < n and stream[j] not in (_STX_V2, _STX_V1):
+            while j < n and stream[j] not in _MAGICS:
                 j += 1
             junk += 1
             i = j
             continue
-        if n - i < 3:
+        if n - i < 3:  # frame_len reads the first three bytes
             break
-        length = stream[i + 1]
-        if stx == _STX_V2:
-            size = 12 + length + (_SIGNATURE_LEN if stream[i + 2] & _SIGNED else 0)
-        else:
-            size = 8 + length
+        size = frame_len(stream, i)
         if n - i < size:
             break
         out += stream[i:i + size]

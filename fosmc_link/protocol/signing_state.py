@@ -37,6 +37,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from fosmc_link.protocol.wire import (
+    CRC_LEN,
+    HEADER_LEN,
+    IFLAG_SIGNED,
+    MAGIC_V2,
+    SIGNATURE_LEN,
+    frame_len,
+)
+
 MAVLINK_EPOCH_UNIX_S = 1_420_070_400  # 2015-01-01 00:00 UTC
 TICKS_PER_S = 100_000  # signing timestamps count 10 µs units
 FRESH_TICKS = 60 * TICKS_PER_S  # a new stream's first timestamp may lag our clock this much
@@ -155,29 +164,32 @@ class SigningState:
 
     # -- the check ----------------------------------------------------------------------
     def verify(self, data: bytes, counts: SigningCounts) -> tuple[bytes, int]:
-        """The frames of `data` that are correctly signed and new, joined, and the number of
-        frames cut short (bad data). Every other frame is counted in `counts` by reason."""
-        out = bytearray()
+        """The frames of `data` that are correctly signed and new, joined (`data` itself when
+        that is all of them, the usual case), and the number of frames cut short (bad data).
+        Every other frame is counted in `counts` by reason."""
+        kept: list[bytes] = []
+        kept_len = 0
         i, n = 0, len(data)
         key, newest = self.key, self.newest
         truncated = top = 0
         while i < n:
-            if data[i] != 0xFD or i + 12 > n:  # not a MAVLink 2 frame: nothing here is signed
-                refuse(counts, "signature_unsigned")
+            if data[i] != MAGIC_V2 or i + HEADER_LEN + CRC_LEN > n:
+                refuse(counts, "signature_unsigned")  # not MAVLink 2: nothing here is signed
                 break
-            total = 12 + data[i + 1] + (13 if data[i + 2] & 0x01 else 0)
-            frame = data[i:i + total]
+            total = frame_len(data, i)
+            frame = data[i:i + total]  # a copy: for a frame this small, cheaper than a view
             i += total
-            if len(frame) < total:
+            if i > n:
                 truncated += 1
                 break
-            if not frame[2] & 0x01:
+            if not frame[2] & IFLAG_SIGNED:
                 refuse(counts, "signature_unsigned")
                 continue
+            # the signature: link id (1), timestamp (6), then the hash (6) that ends the frame
             if hashlib.sha256(key + frame[:-6]).digest()[:6] != frame[-6:]:
                 refuse(counts, "signature_mismatch")
                 continue
-            stream = (frame[5], frame[6], frame[-13])
+            stream = (frame[5], frame[6], frame[-SIGNATURE_LEN])
             ts = int.from_bytes(frame[-12:-6], "little")
             last = newest.get(stream)
             if last is None:
@@ -190,14 +202,15 @@ class SigningState:
             newest[stream] = ts
             if ts > top:
                 top = ts
-            out += frame
+            kept.append(frame)
+            kept_len += total
         if top:  # the file is written if the last write was a second ago
             self._changed = True
             if top > self._top:
                 self._top = top
             if _monotonic() >= self._next_save and self.path is not None:
                 self.flush(durable=False)
-        return bytes(out), truncated
+        return (data if kept_len == n else b"".join(kept)), truncated
 
     def _catch_up(self) -> None:
         """The senders move up past the newest timestamp accepted (the spec: a system's

@@ -35,9 +35,22 @@ from typing import Any
 from pymavlink.dialects.v20 import common as mavlink2
 
 MAGIC_V2 = 0xFD
+MAGIC_V1 = 0xFE
 HEADER_LEN = 10  # magic, len, incompat, compat, seq, sysid, compid, msgid (3)
-SIGNATURE_LEN = 13
-IFLAG_SIGNED = 0x01
+HEADER_LEN_V1 = 6  # magic, len, seq, sysid, compid, msgid
+CRC_LEN = 2
+SIGNATURE_LEN = 13  # link id (1), timestamp (6), signature (6)
+IFLAG_SIGNED = 0x01  # in incompat_flags: a signature follows the CRC
+
+
+def frame_len(data: bytes | bytearray | memoryview, i: int) -> int:
+    """The length of the MAVLink frame (1 or 2) that starts at `data[i]`, from its first
+    three bytes, which must be there: header, payload, CRC, and a MAVLink 2 signature when
+    its incompat flags say so."""
+    if data[i] == MAGIC_V2:
+        return HEADER_LEN + data[i + 1] + CRC_LEN + \
+            (SIGNATURE_LEN if data[i + 2] & IFLAG_SIGNED else 0)
+    return HEADER_LEN_V1 + data[i + 1] + CRC_LEN
 
 _REVERSED_BITS = bytes(int(f"{i:08b}"[::-1], 2) for i in range(256))
 _HEADER = struct.Struct("<BBBBBBBHB")
@@ -253,14 +266,13 @@ def decode_datagram(data: bytes) -> list[LightMessage] | None:
         return None
     layouts = _LAYOUTS
     while i < n:
-        if n - i < HEADER_LEN + 2 or data[i] != MAGIC_V2:
+        if n - i < HEADER_LEN + CRC_LEN or data[i] != MAGIC_V2:
             return None
         plen = data[i + 1]
-        flags = data[i + 2]
-        if flags & ~IFLAG_SIGNED:
+        if data[i + 2] & ~IFLAG_SIGNED:
             return None
         end_crc = i + HEADER_LEN + plen
-        total = HEADER_LEN + plen + 2 + (SIGNATURE_LEN if flags & IFLAG_SIGNED else 0)
+        total = frame_len(data, i)
         if i + total > n:
             return None
         lay = layouts.get(data[i + 7] | (data[i + 8] << 8) | (data[i + 9] << 16))
