@@ -13,9 +13,10 @@ simulator never imports the controller.
   zero). `fault_u` = M (Omega'^2 - Omega^2) is computed from the output actually
   delivered, so it includes the effect of that clipping.
 * Held faults: at most `MAX_FAULTS` at once (a mission's are all held from the start),
-  `add` refuses one more. A fault is forgotten once `apply` is called at or after its
-  end (time only runs forward), so what a tick walks stays within that cap however many
-  faults a ground station starts and ends.
+  `add` refuses one more; `cap_refusal` is that rule, and its text, for every place that
+  takes faults. A fault is forgotten once `apply` is called at or after its end (time
+  only runs forward), so what a tick walks stays within that cap however many faults a
+  ground station starts and ends.
 * Everything is floats (`FaultInjector.apply`, `applied_values`); the in-process runner's
   record of a tick is built from them at the edge (`sitl.vehicle.tick_record`).
 """
@@ -45,6 +46,15 @@ MAX_FAULTS = 16
 _ROUNDING = 1e-12  # of w = Omega^2 / omega_max^2, in [0, 1]
 
 
+def cap_refusal(held: int, adding: int = 1) -> str | None:
+    """The one rule of `MAX_FAULTS` for every place that takes faults (the injector, the
+    ground station's gate, a mission): None when `adding` more fit beside `held`, else the
+    refusal's text (short enough for a STATUSTEXT after its prefix)."""
+    if held + adding <= MAX_FAULTS:
+        return None
+    return f"at most {MAX_FAULTS} faults at once"
+
+
 class FaultInjector:
     """Applies `Fault`s to motor commands; see the module docstring for the semantics."""
 
@@ -72,9 +82,9 @@ class FaultInjector:
         """Register a fault (runtime injection); it composes after those already added."""
         if not isinstance(fault, Fault):
             raise FaultError(f"add() takes a Fault, got {type(fault).__name__}")
-        if len(self._slots) >= MAX_FAULTS:
-            raise FaultError(f"at most {MAX_FAULTS} faults are held at once; "
-                             f"{fault.label()} refused")
+        refusal = cap_refusal(len(self._slots))
+        if refusal is not None:
+            raise FaultError(f"{refusal}; {fault.label()} refused")
         self._slots.append(FaultSlot(fault))
         self._note_ends()
 

@@ -15,7 +15,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from sitl.fault_injector import MAX_FAULTS
+from sitl.fault_injector import cap_refusal
 from sitl.faults import FAULT_KIND_TABLE, Fault, FaultError
 from sitl.vehicle import SimulatedVehicle
 
@@ -99,7 +99,8 @@ class FaultParameters:
     WRONG failure types. Every FLT_* parameter and MAV_CMD_INJECT_FAILURE is refused
     while SYS_FAILURE_EN is 0; a value is checked as the `Fault` it gives (rho in [0, 1],
     finite numbers, a stuck motor's u in [0, 1]), and a fault beyond the injector's
-    MAX_FAULTS is refused. `note` gets each fault replaced or ended by another.
+    MAX_FAULTS is refused (`cap_refusal`). `note` gets each fault replaced or ended by
+    another.
     """
 
     #: parameter suffix -> (fault kind, the Fault field it sets, that field's neutral value)
@@ -169,10 +170,11 @@ class FaultParameters:
                 return str(exc)
         faults = self.vehicle.faults
         old = self._active.get(name)
-        if fault is not None and old is None and len(faults.faults) >= MAX_FAULTS:
+        if fault is not None and old is None and cap_refusal(len(faults.faults)) is not None:
             faults.forget_ended(t_s)  # the ones over by now do not count
-            if len(faults.faults) >= MAX_FAULTS:
-                return f"{MAX_FAULTS} faults held already"
+            refusal = cap_refusal(len(faults.faults))
+            if refusal is not None:
+                return refusal
         if old is not None:
             del self._active[name]
             faults.end(old, t_s)
@@ -199,8 +201,9 @@ class FaultParameters:
         if name is not None:
             kept = sum(1 for f in faults.faults
                        if f.target not in targets and (f.end_s is None or f.end_s > t_s))
-            if kept + len(targets) > MAX_FAULTS:
-                return f"{MAX_FAULTS} faults held already"
+            refusal = cap_refusal(kept, len(targets))
+            if refusal is not None:
+                return refusal
         for i in motors:
             target = f"motor{i}"
             running = [f.label() for f in faults.faults if f.target == target and f.active(t_s)]

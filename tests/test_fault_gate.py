@@ -200,11 +200,11 @@ def test_a_fault_beyond_the_cap_is_refused_with_a_reason(station):
              for p in ("BIAS", "DRIFT", "RHO")]  # 18 parameters: 16 faults fit
     held = [gs.param_set(n, 0.5) for n in names]
     assert held == [0.5] * CAP + [0.0, 1.0]  # FLT_M2_DRIFT and FLT_M2_RHO refused
-    assert gs.texts() == ["param FLT_M2_DRIFT: 16 faults held already",
-                          "param FLT_M2_RHO: 16 faults held already"]
+    assert gs.texts() == ["param FLT_M2_DRIFT: at most 16 faults at once",
+                          "param FLT_M2_RHO: at most 16 faults at once"]
     assert len(gs.vehicle.faults.faults) == CAP
     assert gs.inject(1, 3) == mavlink2.MAV_RESULT_FAILED  # OFF on motor 3: no room
-    assert gs.texts() == ["cmd 420: 16 faults held already"]
+    assert gs.texts() == ["cmd 420: at most 16 faults at once"]
     assert len(gs.vehicle.faults.faults) == CAP  # nothing changed
     assert gs.param_set("FLT_U1_RHO", 0.9) == pytest.approx(0.9)  # a replacement fits
     gs.tick()
@@ -212,7 +212,7 @@ def test_a_fault_beyond_the_cap_is_refused_with_a_reason(station):
     assert [f.kind for f in gs.vehicle.faults.faults[-4:]] == ["off"] * 4
     assert len(gs.vehicle.faults.faults) == CAP
     assert gs.param_set("FLT_M1_RHO", 0.8) == 1.0  # its fault ended with the OFF: no room
-    assert gs.texts()[-1] == "param FLT_M1_RHO: 16 faults held already"
+    assert gs.texts()[-1] == "param FLT_M1_RHO: at most 16 faults at once"
 
 
 def test_an_ended_fault_is_forgotten(station):
@@ -232,6 +232,34 @@ def test_a_mission_with_more_faults_than_a_bridge_holds_is_refused_by_its_key():
     base = {"name": "many", "duration_s": 2.0,
             "trajectory": {"kind": "hover", "position_m": [0.0, 0.0, 2.0]}}
     assert len(mission_from_dict({**base, "faults": faults[:CAP]}).faults) == CAP
-    with pytest.raises(MissionError, match=r"many.toml: key 'faults' holds 17 faults; a flight "
-                                           r"holds at most 16"):
+    with pytest.raises(MissionError, match=r"many.toml: key 'faults' holds 17 faults; at most 16 "
+                                           r"faults at once"):
         mission_from_dict({**base, "faults": faults}, "many.toml")
+
+
+def test_the_injector_refuses_a_fault_beyond_the_cap_with_the_gates_text(tmp_path):
+    """The bridge's own config has no gate of its own: the injector refuses, in the words
+    the ground station and the mission use, and the bridge exits 2 on that one line."""
+    import json
+    import subprocess
+    import sys
+
+    from sitl.aircraft import load_params
+    from sitl.fault_injector import FaultInjector
+    from sitl.faults import FaultError
+
+    faults = [Fault("motor1", "bias", 0.1 * i, bias=0.01) for i in range(CAP + 1)]
+    assert len(FaultInjector(load_params(), faults[:CAP]).faults) == CAP
+    with pytest.raises(FaultError, match=r"^at most 16 faults at once; motor1:bias\(bias=0.01\) "
+                                         r"refused$"):
+        FaultInjector(load_params(), faults)
+    config = tmp_path / "sim.json"
+    config.write_text(json.dumps({
+        "sim_bind": ["127.0.0.1", 0], "gcs_bind": ["127.0.0.1", 0], "gcs_target": None,
+        "faults": [{"target": "motor1", "kind": "bias", "start_s": 0.1 * i, "bias": 0.01}
+                   for i in range(CAP + 1)]}))
+    run = subprocess.run([sys.executable, "-m", "sitl.bridge", "--config", str(config)],
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 2
+    assert run.stderr.strip().splitlines() == [
+        "fosmc-sitl: error: at most 16 faults at once; motor1:bias(bias=0.01) refused"]

@@ -29,7 +29,7 @@ from sitl.aircraft import AircraftParams, load_params
 from sitl.config import FAULT_KEYS, SimConfig
 from sitl.disturbances import DISTURBANCE_KINDS as SITL_DISTURBANCE_KINDS
 from sitl.disturbances import make_disturbance
-from sitl.fault_injector import MAX_FAULTS
+from sitl.fault_injector import cap_refusal
 from sitl.faults import Fault
 from sitl.impairment import ImpairmentConfig
 from sitl.turbulence import MAX_ALTITUDE_M, TURBULENCE_KINDS
@@ -215,9 +215,9 @@ def faults(v: Any, path: str) -> tuple[Fault, ...]:
     """[[faults]]: each a `sitl.faults.Fault`."""
     if not isinstance(v, (list, tuple)) or not all(isinstance(f, dict) for f in v):
         raise MissionError(f"{_key(path, 'faults')} must be an array of tables ([[faults]])")
-    if len(v) > MAX_FAULTS:  # the bridge holds them all from the start
-        raise MissionError(f"{_key(path, 'faults')} holds {len(v)} faults; a flight holds at "
-                           f"most {MAX_FAULTS}")
+    refusal = cap_refusal(0, len(v))  # the bridge holds them all from the start
+    if refusal is not None:
+        raise MissionError(f"{_key(path, 'faults')} holds {len(v)} faults; {refusal}")
     out = []
     for i, f in enumerate(v):
         where = f"faults[{i}]"
