@@ -63,6 +63,7 @@ class SensorModel:
         self.field_ned_gauss = dipole_field_ned_gauss(cfg.home.latitude_deg)
         self.start_time_unix_us = int(start_time_unix_us)
         self._cos_lat = math.cos(math.radians(cfg.home.latitude_deg))
+        #: the noise generator; None when the noise is off (then no noise is drawn at all)
         self.rng = np.random.default_rng([cfg.seed, _NOISE_STREAM]) if cfg.sensor_noise \
             else None
         root_hz = math.sqrt(cfg.control_hz)
@@ -75,15 +76,15 @@ class SensorModel:
         return self.start_time_unix_us + sim_usec
 
     def imu_noise(self) -> tuple[float, ...]:
-        """Noise to add to (accel xyz, gyro xyz, mag xyz, pressure in hPa); zeros when off."""
-        if self.rng is None:
-            return (0.0,) * 10
+        """Noise to add to (accel xyz, gyro xyz, mag xyz, pressure in hPa); only with the
+        noise on (`rng`): the frames skip the sums when it is off."""
+        assert self.rng is not None
         return tuple((self.rng.standard_normal(10) * self._imu_sigma).tolist())
 
     def gps_noise(self) -> tuple[float, float, float, float, float, float]:
-        """Noise to add to (latitude °, longitude °, altitude m, vn, ve, vd m/s)."""
-        if self.rng is None:
-            return (0.0,) * 6
+        """Noise to add to (latitude °, longitude °, altitude m, vn, ve, vd m/s); only with
+        the noise on (`rng`)."""
+        assert self.rng is not None
         n = self.rng.standard_normal(6)
         h, v, s = NOISE["gps_horizontal_m"], NOISE["gps_vertical_m"], NOISE["gps_velocity_m_s"]
         return (float(n[0]) * h / _M_PER_DEG_LAT,
