@@ -26,7 +26,7 @@ from sitl.gcs_commands import (
     Address,
     ack,
     command,
-    set_mode,
+    set_mode_message,
     targets_our_component,
     targets_us,
 )
@@ -62,7 +62,9 @@ class GroundStation:
         self.target = target
         #: the ground stations heard, by the wall time (monotonic) each last sent a message
         self.heard: dict[Address, float] = {}
-        self.peers: tuple[Address, ...] = () if target is None else (target,)
+        #: where telemetry goes: `target`, then `heard`; made by `_update_peers` alone
+        self.peers: tuple[Address, ...] = ()
+        self._update_peers()
         self.params = FaultParameters(vehicle, failure_enabled, self._note)
         self.telemetry = Telemetry(link.mav, vehicle)
         self.armed = False  # the motors run (the controller armed, no failsafe)
@@ -74,7 +76,7 @@ class GroundStation:
             "PARAM_SET": self._param_set,
             "COMMAND_LONG": lambda m, addr: command(self, m, addr),
             "COMMAND_INT": lambda m, addr: command(self, m, addr),
-            "SET_MODE": self._set_mode,
+            "SET_MODE": lambda m, addr: set_mode_message(self, m, addr),
             "MISSION_REQUEST_LIST": self._mission_request_list,
             "MISSION_CLEAR_ALL": self._mission_clear_all,
             "TIMESYNC": self._timesync,
@@ -226,20 +228,7 @@ class GroundStation:
         else:
             self._param_error(m, name, -1, addr)
 
-    # -- modes, mission, time ----------------------------------------------------
-    def _set_mode(self, m: Any, addr: Address) -> None:
-        """SET_MODE, answered as PX4 does, with the COMMAND_ACK of MAV_CMD_DO_SET_MODE."""
-        if not targets_us(m):
-            self.counters.wrong_system += 1
-            return
-        result, error = set_mode(m.base_mode, (m.custom_mode >> 16) & 0xFF)
-        if error is not None:
-            self.event(f"SET_MODE refused: {error}")
-            self.statustext(f"mode: {error}", mavlink2.MAV_SEVERITY_WARNING)
-        self.link.send([self.link.mav.command_ack_encode(
-            mavlink2.MAV_CMD_DO_SET_MODE, result, 0, 0, m.get_srcSystem(),
-            m.get_srcComponent())], addr)
-
+    # -- mission, time -----------------------------------------------------------
     def _mission_request_list(self, m: Any, addr: Address) -> None:
         """The mission (and the fence and rally points): empty, MISSION_COUNT 0."""
         if self._for_us(m):

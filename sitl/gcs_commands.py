@@ -77,10 +77,24 @@ def targets_our_component(m: Any) -> bool:
     return m.target_component in (0, BRIDGE_COMPONENT_ID)
 
 
-def ack(link: MavlinkEndpoint, m: Any, result: int, addr: Address) -> None:
-    """COMMAND_ACK of command `m` with `result`, to its sender over `link`."""
-    link.send([link.mav.command_ack_encode(m.command, result, 0, 0, m.get_srcSystem(),
-                                           m.get_srcComponent())], addr)
+def ack(link: MavlinkEndpoint, m: Any, result: int, addr: Address,
+        cmd: int | None = None) -> None:
+    """COMMAND_ACK of command `m` (of `cmd` for a message that stands for a command) with
+    `result`, to its sender over `link`."""
+    link.send([link.mav.command_ack_encode(m.command if cmd is None else cmd, result, 0, 0,
+                                           m.get_srcSystem(), m.get_srcComponent())], addr)
+
+
+def _answer(gs: GroundStation, m: Any, addr: Address, outcome: tuple[int, str | None],
+            cmd: int, said_as: tuple[str, str]) -> None:
+    """The COMMAND_ACK of `cmd` with `outcome`'s MAV_RESULT; a refusal with a reason is
+    said first, in the events and in a STATUSTEXT (`said_as`: how each names the command)."""
+    result, error = outcome
+    if error is not None:
+        event_name, text_prefix = said_as
+        gs.event(f"{event_name} refused: {error}")
+        gs.statustext(f"{text_prefix}: {error}"[:50], mavlink2.MAV_SEVERITY_WARNING)
+    ack(gs.link, m, result, addr, cmd)
 
 
 def command(gs: GroundStation, m: Any, addr: Address) -> None:
@@ -94,11 +108,18 @@ def command(gs: GroundStation, m: Any, addr: Address) -> None:
         gs.counters.wrong_system += 1
         ack(gs.link, m, mavlink2.MAV_RESULT_FAILED, addr)
         return
-    result, error = _result(gs, m, addr)
-    if error is not None:
-        gs.event(f"{_name(m.command)} refused: {error}")
-        gs.statustext(f"cmd {m.command}: {error}"[:50], mavlink2.MAV_SEVERITY_WARNING)
-    ack(gs.link, m, result, addr)
+    _answer(gs, m, addr, _result(gs, m, addr), m.command,
+            (_name(m.command), f"cmd {m.command}"))
+
+
+def set_mode_message(gs: GroundStation, m: Any, addr: Address) -> None:
+    """The SET_MODE message, answered as PX4 does: as MAV_CMD_DO_SET_MODE, with its
+    COMMAND_ACK."""
+    if not targets_us(m):
+        gs.counters.wrong_system += 1
+        return
+    _answer(gs, m, addr, set_mode(m.base_mode, (m.custom_mode >> 16) & 0xFF),
+            mavlink2.MAV_CMD_DO_SET_MODE, ("SET_MODE", "mode"))
 
 
 def _result(gs: GroundStation, m: Any, addr: Address) -> tuple[int, str | None]:

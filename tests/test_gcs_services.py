@@ -185,3 +185,13 @@ def test_arming_and_modes_are_the_controllers(link):
     assert ack_of(gs, mavlink2.MAV_CMD_DO_SET_MODE) == ACCEPTED
     gs.send(gs.ep.mav.set_mode_encode(1, custom, 4 << 16))  # AUTO: not this vehicle's
     assert ack_of(gs, mavlink2.MAV_CMD_DO_SET_MODE) == DENIED
+    command_long(gs, mavlink2.MAV_CMD_DO_SET_MODE, custom, 4)  # the command says it the same
+    assert ack_of(gs, mavlink2.MAV_CMD_DO_SET_MODE) == DENIED
+    gs.send(gs.ep.mav.set_mode_encode(2, custom, 4 << 16))  # another system's: not answered
+    command_long(gs, mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 0)
+    assert ack_of(gs, mavlink2.MAV_CMD_COMPONENT_ARM_DISARM) == ACCEPTED  # the one before: out
+    texts = [m.text for m in collect(gs, "STATUSTEXT", lambda m: "OFFBOARD" in m.text, 2)]
+    assert texts == ["mode: only OFFBOARD: the controller flies",
+                     "cmd 176: only OFFBOARD: the controller flies"]
+    assert [m.result for _, m in gs.seen["COMMAND_ACK"]
+            if m.command == mavlink2.MAV_CMD_DO_SET_MODE] == [ACCEPTED, DENIED, DENIED]
