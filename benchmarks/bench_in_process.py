@@ -38,7 +38,8 @@ and the loss monitor.
 
 limit = plant + controller; the ratio limit / flight (1 would be a flight that costs no more
 than its physics and its control law). Medians over the rounds, the fastest beside them.
-`--parts` also times the flight's loop part by part (after the rounds, as many times).
+`--parts` also times the flight's loop part by part (after the rounds, as many times), and
+the loop's own parts each alone and hot: their sum is what the loop adds at the least.
 
 Before timing, the replay is checked: the fresh plant driven by the recorded commands must
 give the flight's states bit for bit, and the fresh controller the flight's commands; the
@@ -264,6 +265,57 @@ def time_parts(replay: Replay) -> dict[str, float]:
     return {name: x / replay.n_ticks for name, x in zip(PARTS, spent, strict=True)}
 
 
+def time_parts_alone(replay: Replay, calls: int = 20_000) -> dict[str, float]:
+    """The loop's own parts (not the vehicle's tick, not the controller's step), each timed
+    alone and hot (timeit's best of 5 blocks of `calls`) on the flight's state at its middle
+    tick: what they would cost with no interference at all, per tick."""
+    import timeit
+
+    from fosmc_link.control.frames import state_values_from_wire
+    from fosmc_link.experiment.runner import controller_step
+    from fosmc_link.protocol.envelope import plausible_values
+    from fosmc_link.protocol.loss import monitor_from_config
+
+    mission, k = replay.mission, replay.n_ticks // 2
+    vehicle = _sim(mission).build_vehicle()
+    for j in range(k + 1):
+        vehicle.run_tick(replay.sent[j], replay.steps_per_tick)
+    trajectory = build_trajectory(mission.trajectory.to_dict())
+    loss = monitor_from_config(mission.loss.monitor_settings(
+        mission.world.terrain_below_home_m, mission.truth()), mission.source)
+    controller = _controller(mission)
+    controller.reset()
+    step = controller_step(controller)
+    for j in range(k + 1):
+        out = step(replay.states[j], replay.refs[j])
+    w = vehicle.wire_values()
+    values, ref = replay.states[k], replay.refs[k]
+    applied, fault_u, dist, clipped, active = vehicle.tick_values()
+
+    def row() -> None:
+        _ = (*values[:10], ref[0], ref[1], ref[2], ref[15], *out[26:29], *out[5:13], *out[1:5],
+             *applied, out[13], out[29], *out[14:26], *fault_u, *dist, clipped)
+        ";".join(active)
+
+    plant = vehicle.plant
+    parts = {  # the wire state's cost includes the plant's kinematics, computed once a step
+        "wire state": lambda: (setattr(plant, "_kinematics_cache", (-1, ())),
+                               vehicle.wire_values()),
+        "envelope": lambda: plausible_values(*w[1:]),
+        "state values": lambda: state_values_from_wire(*w),
+        "reference": lambda: trajectory.values(values[0]),
+        "command rounding": lambda: float32_command(out[1:5]),
+        "tick values": vehicle.tick_values,
+        "row": row,
+        "loss monitor": lambda: loss.update(values[0], values[1:4], values[4:7], values[7:10],
+                                            ref[0:3]),
+    }
+    alone = {name: min(timeit.repeat(f, number=calls, repeat=5)) / calls
+             for name, f in parts.items()}
+    vehicle.close()
+    return alone
+
+
 def _only(which: str, mission: Mission) -> None:
     if which == "flight":
         fly_in_process(mission)
@@ -307,6 +359,10 @@ def main() -> None:
         parts = [time_parts(replay) for _ in range(args.rounds)]
         print("the flight's loop by part, median us/tick: " + ", ".join(
             f"{name} {statistics.median(p[name] for p in parts) * 1e6:.1f}" for name in PARTS))
+        alone = time_parts_alone(replay)
+        print("the loop's own parts alone (hot), us: " + ", ".join(
+            f"{name} {x * 1e6:.2f}" for name, x in alone.items())
+            + f"; in all {sum(alone.values()) * 1e6:.1f}")
     ratios = [(p + c) / f for f, p, c in
               zip(rows["flight"], rows["plant"], rows["controller"], strict=True)]
     med = {k: statistics.median(v) for k, v in rows.items()}
