@@ -15,13 +15,32 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 from typing import Any
 
+from fosmc_link.protocol.bounds import UPPER_BOUNDS
 from fosmc_link.protocol.ids import EXIT_CONFIG as EXIT_MISSION
 from fosmc_link.protocol.ids import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK
 from fosmc_link.protocol.ids import EXIT_LINK_LOST as EXIT_FLIGHT  # a process of a run failed
+
+
+def _seconds_within(low_s: float, high_s: float, *, low_included: bool = False) -> Any:
+    """An argparse type: a number of seconds in (low_s, high_s], or [low_s, high_s] with
+    `low_included` (argparse names the option in its error)."""
+    def seconds(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+        above = value >= low_s if low_included else value > low_s
+        if not (math.isfinite(value) and above and value <= high_s):
+            raise argparse.ArgumentTypeError(
+                f"must be a number of seconds {'>=' if low_included else '>'} {low_s:g} "
+                f"and <= {high_s:g}, got {text}")
+        return value
+    return seconds
 
 
 def _hover_check(args: argparse.Namespace) -> int:
@@ -106,10 +125,7 @@ def _run(args: argparse.Namespace) -> int:
     )
 
     try:
-        mission = load_mission(args.mission or DEFAULT_MISSION)
-        every = 1 if args.full_rate_logs else args.log_every_n_ticks
-        if every is not None:
-            mission = mission.with_changes({"log.every_n_ticks": every})
+        mission = _with_log_options(load_mission(args.mission or DEFAULT_MISSION), args)
     except MissionError as exc:
         print(f"fosmc-link: {exc}", file=sys.stderr)
         return EXIT_MISSION
@@ -122,6 +138,21 @@ def _run(args: argparse.Namespace) -> int:
         return result
     _print_summary(result.summary, out)
     return _print_outcome(result)
+
+
+def _with_log_options(mission: Any, args: argparse.Namespace) -> Any:
+    """`mission` with the command line's --full-rate-logs or --log-every-n-ticks."""
+    every = 1 if args.full_rate_logs else args.log_every_n_ticks
+    return mission if every is None else mission.with_changes({"log.every_n_ticks": every})
+
+
+def _add_log_options(parser: argparse.ArgumentParser) -> None:
+    logs = parser.add_mutually_exclusive_group()
+    logs.add_argument("--full-rate-logs", action="store_true", help="log every control tick "
+                      "however long the flight (default: past [log] row_budget ticks, 25,000, "
+                      "every k-th tick, k = ceil(ticks / row_budget))")
+    logs.add_argument("--log-every-n-ticks", type=int, metavar="N", help="log every N-th "
+                      "control tick (the mission's [log] every_n_ticks)")
 
 
 def _fly(mission: Any, out: Path, args: argparse.Namespace, label: str = "",
@@ -202,7 +233,7 @@ def _compare(args: argparse.Namespace) -> int:
     from fosmc_link.experiment.verdict import PASS, verdict, verdict_line
 
     try:
-        base = load_mission(args.mission or DEFAULT_MISSION)
+        base = _with_log_options(load_mission(args.mission or DEFAULT_MISSION), args)
         names = (args.controllers.split(",") if args.controllers
                  else list(base.compare) or ["fosmc:tuned", "fosmc:tuned-beta0", "smc", "pid"])
         missions = [(n, base.with_controller(parse_controller(n))) for n in names]
@@ -211,6 +242,7 @@ def _compare(args: argparse.Namespace) -> int:
         return EXIT_MISSION
     for note in mission_notes(base):
         print(f"fosmc-link: note: {note}", file=sys.stderr)
+    _print_log_policy(base)
     out = args.out or default_out_dir(base).with_name(default_out_dir(base).name + "-compare")
     try:
         with claimed(out):  # a new or empty folder: one subfolder per controller
@@ -297,12 +329,7 @@ def main(argv: list[str] | None = None) -> int:
     run.add_argument("--gcs-port", type=int, help="also send telemetry to a ground station "
                      "listening on this UDP port of 127.0.0.1 (e.g. 14550)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
-    logs = run.add_mutually_exclusive_group()
-    logs.add_argument("--full-rate-logs", action="store_true", help="log every control tick "
-                      "however long the flight (default: past [log] row_budget ticks, 25,000, "
-                      "every k-th tick, k = ceil(ticks / row_budget))")
-    logs.add_argument("--log-every-n-ticks", type=int, metavar="N", help="log every N-th "
-                      "control tick (the mission's [log] every_n_ticks)")
+    _add_log_options(run)
     run.set_defaults(func=_run)
     cmp_ = sub.add_parser("compare", allow_abbrev=False,
                          help="fly one mission with several controllers")
@@ -312,6 +339,7 @@ def main(argv: list[str] | None = None) -> int:
     cmp_.add_argument("--in-process", action="store_true")
     cmp_.add_argument("--no-figures", action="store_true")
     cmp_.add_argument("--quiet", action="store_true")
+    _add_log_options(cmp_)
     cmp_.set_defaults(func=_compare)
     from fosmc_link.cli_campaign import add_campaign_commands
 
@@ -333,8 +361,13 @@ def main(argv: list[str] | None = None) -> int:
     ctl.set_defaults(func=control_main)
     hc = sub.add_parser("hover-check", allow_abbrev=False,
                          help="open-loop hover of the JSBSim plant")
-    hc.add_argument("--duration", type=float, default=10.0, help="seconds (default 10)")
-    hc.add_argument("--dt", type=float, default=0.001, help="physics step, s (default 0.001)")
+    hc.add_argument("--duration", default=10.0,
+                    type=_seconds_within(0.0, UPPER_BOUNDS["duration_s"]),
+                    help="seconds (default 10)")
+    # the plant's step: at most 0.05 s (JsbsimQuad), at least the finest physics rate's
+    hc.add_argument("--dt", default=0.001,
+                    type=_seconds_within(1.0 / UPPER_BOUNDS["physics_hz"], 0.05, low_included=True),
+                    help="physics step, s (default 0.001)")
     hc.set_defaults(func=_hover_check)
     args = parser.parse_args(argv)
     return int(args.func(args))
