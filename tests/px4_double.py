@@ -9,7 +9,8 @@ What it does as PX4 does:
   SET_MESSAGE_INTERVAL asking for HIL_STATE_QUATERNION (as `request_hil_state_quaternion`);
 - reads every frame but sends no HIL_ACTUATOR_CONTROLS for its boot (1.5 s of wall
   time), then answers each HIL_SENSOR with one, stamped with that sensor's time_usec
-  (PX4's clock in lockstep), `mode` 1 | 128 when armed, `flags` 1 (lockstep), 16 controls;
+  (PX4's clock in lockstep; a sensor sent again with the same time gets the same answer,
+  its loops not stepped again), `mode` 1 | 128 when armed, `flags` 1 (lockstep), 16 controls;
 - reads its geometry, thrust model and rate gains from the PX4 airframe file, and mixes
   as PX4's allocator does (normalised pseudo-inverse, THR_MDL_FAC = 1: u = sqrt(f)).
 
@@ -129,6 +130,10 @@ class Px4Double:
         self.sock = self._connect()
         self.booted_at = time.monotonic() + BOOT_S
         self.sent = 0
+        # the last answer: a HIL_SENSOR the simulator sends again (its resend while it waits)
+        # carries the same time, and PX4's lockstep clock does not move for it, so neither do
+        # its controllers: the same controls go back
+        self._answered: tuple[int, list[float]] | None = None
 
     def _connect(self) -> socket.socket:
         for _ in range(2000):  # bounded: as PX4, retry until the simulator listens
@@ -167,8 +172,12 @@ class Px4Double:
             self._hold_if_asked(m.time_usec)
             t_s = m.time_usec * 1e-6
             armed = t_s >= self.args.arm_at
-            gyro = np.array([m.xgyro, m.ygyro, m.zgyro])
-            motors = self.law.motors(self.state, gyro) if armed else [0.0] * 4
+            if self._answered is not None and self._answered[0] == m.time_usec:
+                motors = self._answered[1]
+            else:
+                gyro = np.array([m.xgyro, m.ygyro, m.zgyro])
+                motors = self.law.motors(self.state, gyro) if armed else [0.0] * 4
+                self._answered = (m.time_usec, motors)
             mode = 1 | (mavlink2.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
             self.send(self.mav.hil_actuator_controls_encode(
                 m.time_usec, [*motors, *([0.0] * 12)], mode, 1))

@@ -7,6 +7,7 @@ import math
 import socket
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -42,10 +43,12 @@ def stop(*procs: subprocess.Popen | None) -> None:
                 p.kill()
 
 
-def fly_px4_double(tmp: Path, duration_s: float, inject_at_s: float) -> dict:
+def fly_px4_double(tmp: Path, duration_s: float, inject_at_s: float,
+                   held_s: float = 0.0) -> dict:
     """A hover of the double over TCP, with a ground station's INJECT_FAILURE (SLOW, motor
     1) at exactly `inject_at_s` of sim time: the double holds the clock there until the
-    command is acknowledged. The bridge's summary; its CSV is in `tmp`."""
+    command is acknowledged, and `held_s` of wall time more (the bridge resends its state
+    meanwhile). The bridge's summary; its CSV is in `tmp`."""
     tmp.mkdir(exist_ok=True)
     gcs_port = free_udp_port()
     sim = {"duration_s": duration_s, "gcs_bind": ["127.0.0.1", 0],
@@ -68,6 +71,7 @@ def fly_px4_double(tmp: Path, duration_s: float, inject_at_s: float) -> dict:
         gcs.send(mav.command_long_encode(1, 1, 420, 0, 101, 5, 1, 0, 0, 0, 0))
         ack = gcs.wait_for("COMMAND_ACK", 30.0, lambda m: m.command == 420)
         assert ack.result == mavlink2.MAV_RESULT_ACCEPTED
+        time.sleep(held_s)
         go.write_text("go")
         assert bridge.wait(patience_s(120)) == 0, (tmp / "bridge.log").read_text()[-2000:]
         double.wait(patience_s(30))
@@ -81,7 +85,9 @@ def fly_px4_double(tmp: Path, duration_s: float, inject_at_s: float) -> dict:
 def test_the_px4_double_hovers_survives_a_failure_and_repeats_bit_for_bit(tmp_path):
     duration_s, inject_at_s = 24.0, 10.0
     a = fly_px4_double(tmp_path / "a", duration_s, inject_at_s)
-    b = fly_px4_double(tmp_path / "b", duration_s, inject_at_s)
+    # held longer: the bridge resends its state at the held time more often (every 0.2 s),
+    # as a loaded machine makes it do, and the flight must not change for it
+    b = fly_px4_double(tmp_path / "b", duration_s, inject_at_s, held_s=1.0)
     for s in (a, b):
         assert s["end"] == "complete" and s["bridge"]["wrong_system"] == 0
         assert s["lockstep_from_s"] is not None and s["lockstep_from_s"] < 3.0  # arms at 3
