@@ -266,8 +266,8 @@ class Bridge:
         # the sim link's traffic of the next tick (its state, the answer) goes to the tlog
         # when the log keeps that tick
         self.sim.log_traffic = self.log.keeps(self.log.ticks + 1)
-        if send_next and self.hil.odometry:  # the controller waits for these 13 floats only:
-            self.send_truth(self._sim_usec(), vehicle.plant.truth())  # send them first
+        if send_next:  # the controller waits for these 13 floats only: send them first
+            self.send_truth(self._sim_usec(), vehicle.plant.truth())
         new_state = vehicle.plant.state_values()
         if send_next:
             self.send_ground_truth(new_state)
