@@ -17,6 +17,7 @@ import argparse
 import json
 import math
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -26,7 +27,8 @@ from fosmc_link.protocol.ids import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK
 from fosmc_link.protocol.ids import EXIT_LINK_LOST as EXIT_FLIGHT  # a process of a run failed
 
 
-def _seconds_within(low_s: float, high_s: float, *, low_included: bool = False) -> Any:
+def _seconds_within(low_s: float, high_s: float, *,
+                    low_included: bool = False) -> Callable[[str], float]:
     """An argparse type: a number of seconds in (low_s, high_s], or [low_s, high_s] with
     `low_included` (argparse names the option in its error)."""
     def seconds(text: str) -> float:
