@@ -215,6 +215,7 @@ def time_parts(replay: Replay) -> dict[str, float]:
     about 0.1 us each), per tick, per part; its rows must be the flight's, bit for bit."""
     from fosmc_link.control.frames import state_values_from_wire
     from fosmc_link.experiment.runner import controller_step
+    from fosmc_link.experiment.tick_rows import TICK_ROW, series
     from fosmc_link.protocol.envelope import plausible_values
     from fosmc_link.protocol.logs import SERIES
     from fosmc_link.protocol.loss import monitor_from_config
@@ -226,7 +227,8 @@ def time_parts(replay: Replay) -> dict[str, float]:
         mission.world.terrain_below_home_m, mission.truth()), mission.source)
     vehicle = sim.build_vehicle()
     controller.reset()
-    step, spent, rows, labels = controller_step(controller), [0.0] * len(PARTS), [], []
+    step, spent, rows, labels = controller_step(controller), [0.0] * len(PARTS), bytearray(), []
+    keep, pack = rows.extend, TICK_ROW.pack
     wire, reference, run_tick = vehicle.wire_values, trajectory.values, vehicle.run_tick
     tick_values, steps_per_tick = vehicle.tick_values, sim.steps_per_tick
     clock = time.perf_counter
@@ -248,9 +250,7 @@ def time_parts(replay: Replay) -> dict[str, float]:
         t6 = clock()
         applied, fault_u, dist, clipped, active = tick_values()
         t7 = clock()
-        rows.append((*values[:10], ref[0], ref[1], ref[2], ref[15], *out[26:29], *out[5:13],
-                     *out[1:5], *applied, out[13], out[29], *out[14:26], *fault_u, *dist,
-                     clipped))
+        keep(pack(*values, *ref, *out, *applied, *fault_u, *dist, clipped))
         labels.append(";".join(active))
         t8 = clock()
         loss.update(values[0], values[1:4], values[4:7], values[7:10], ref[0:3])
@@ -259,8 +259,8 @@ def time_parts(replay: Replay) -> dict[str, float]:
                                     (t5, t6), (t6, t7), (t7, t8), (t8, t9))):
             spent[i] += b - a
     vehicle.close()
-    flown = np.hstack([replay.result.data[k].reshape(replay.n_ticks, -1) for k in SERIES])
-    if not np.array_equal(np.array(rows), flown):
+    kept = series(rows)
+    if any(not np.array_equal(kept[k], replay.result.data[k]) for k in SERIES):
         raise SystemExit("the written-out loop does not give the flight's rows")
     return {name: x / replay.n_ticks for name, x in zip(PARTS, spent, strict=True)}
 
@@ -273,6 +273,7 @@ def time_parts_alone(replay: Replay, calls: int = 20_000) -> dict[str, float]:
 
     from fosmc_link.control.frames import state_values_from_wire
     from fosmc_link.experiment.runner import controller_step
+    from fosmc_link.experiment.tick_rows import TICK_ROW
     from fosmc_link.protocol.envelope import plausible_values
     from fosmc_link.protocol.loss import monitor_from_config
 
@@ -292,9 +293,10 @@ def time_parts_alone(replay: Replay, calls: int = 20_000) -> dict[str, float]:
     values, ref = replay.states[k], replay.refs[k]
     applied, fault_u, dist, clipped, active = vehicle.tick_values()
 
+    pack = TICK_ROW.pack
+
     def row() -> None:
-        _ = (*values[:10], ref[0], ref[1], ref[2], ref[15], *out[26:29], *out[5:13], *out[1:5],
-             *applied, out[13], out[29], *out[14:26], *fault_u, *dist, clipped)
+        pack(*values, *ref, *out, *applied, *fault_u, *dist, clipped)
         ";".join(active)
 
     plant = vehicle.plant

@@ -33,6 +33,7 @@ from bench_in_process import Replay, _controller, _mission, _sim, time_parts_alo
 from fosmc_link.control.frames import state_values_from_wire
 from fosmc_link.control.registry import build_trajectory
 from fosmc_link.experiment.runner import controller_step
+from fosmc_link.experiment.tick_rows import TICK_ROW
 from fosmc_link.protocol.envelope import plausible_values
 from fosmc_link.protocol.loss import monitor_from_config
 
@@ -55,7 +56,8 @@ def time_variant(replay: Replay, parts: str) -> float:
         mission.world.terrain_below_home_m, mission.truth()), mission.source)
     states, refs, sent, steps = replay.states, replay.refs, replay.sent, replay.steps_per_tick
     wire, run_tick, tick_values = vehicle.wire_values, vehicle.run_tick, vehicle.tick_values
-    rows: list[tuple] = []
+    rows = bytearray()
+    keep, pack = rows.extend, TICK_ROW.pack
     w = applied = ()
     t0 = time.perf_counter()
     for k in range(replay.n_ticks):
@@ -73,9 +75,7 @@ def time_variant(replay: Replay, parts: str) -> float:
         if "t" in parts:
             applied, fault_u, dist, clipped, _ = tick_values()
         if "o" in parts:
-            rows.append((*values[:10], ref[0], ref[1], ref[2], ref[15], *out[26:29],
-                         *out[5:13], *out[1:5], *applied, out[13], out[29], *out[14:26],
-                         *fault_u, *dist, clipped))
+            keep(pack(*values, *ref, *out, *applied, *fault_u, *dist, clipped))
         if "l" in parts:
             loss.update(values[0], values[1:4], values[4:7], values[7:10], ref[0:3])
     dt = time.perf_counter() - t0

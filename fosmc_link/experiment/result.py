@@ -18,6 +18,18 @@ from fosmc_link.protocol.csvfloats import CsvError, format_row, minimal
 from fosmc_link.protocol.logs import SERIES, column_names
 
 _ROW_WIDTH = sum(SERIES.values())
+
+
+def _consecutive(schema: dict[str, int]) -> dict[str, list[int]]:
+    columns, at = {}, 0
+    for name, width in schema.items():
+        columns[name] = list(range(at, at + width))
+        at += width
+    return columns
+
+
+#: SERIES' columns in a row of SERIES' floats in order (FlightRecorder's)
+SERIES_COLUMNS = _consecutive(SERIES)
 #: rows write_csv turns into Python floats at a time (a full-rate 30-minute flight's
 #: 450,000 at once would take about 1 GB)
 WRITE_ROWS = 10_000
@@ -53,12 +65,18 @@ class FlightRecorder:
 
     def finish(self, meta: dict[str, Any]) -> FlightResult:
         table = np.array(self.rows, dtype=float).reshape(len(self.rows), _ROW_WIDTH)
-        data, col = {}, 0
-        for k, width in SERIES.items():
-            block = np.ascontiguousarray(table[:, col:col + width])
-            data[k] = block if width > 1 else block.reshape(len(table))
-            col += width
-        return FlightResult(data=data, meta=dict(meta), active_faults=list(self.active_faults))
+        return FlightResult(data=series_data(table, SERIES_COLUMNS), meta=dict(meta),
+                            active_faults=list(self.active_faults))
+
+
+def series_data(table: np.ndarray, columns: dict[str, list[int]]) -> dict[str, np.ndarray]:
+    """SERIES' arrays, each its own contiguous copy of `table`'s `columns` (one row per tick;
+    a series of width 1 as a vector)."""
+    data = {}
+    for name, cols in columns.items():
+        block = table.take(cols, axis=1)  # a C-contiguous copy ([:, cols] is not)
+        data[name] = block if len(cols) > 1 else block.reshape(len(table))
+    return data
 
 
 @dataclass

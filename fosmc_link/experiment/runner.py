@@ -19,7 +19,8 @@ from collections.abc import Callable
 from fosmc_link.control.base import Controller, output_values
 from fosmc_link.control.frames import state_values_from_wire, vehicle_state_from_values
 from fosmc_link.control.trajectories import Trajectory, flat_output
-from fosmc_link.experiment.result import FlightRecorder, FlightResult
+from fosmc_link.experiment.result import FlightResult
+from fosmc_link.experiment.tick_rows import TICK_ROW, series
 from fosmc_link.protocol.envelope import plausible_values
 from fosmc_link.protocol.loss import LossMonitor, envelope_loss
 from fosmc_link.protocol.state import float32_command
@@ -37,19 +38,21 @@ def fly(sim: SimConfig, controller: Controller, trajectory: Trajectory,
     Floats all the way, as the two processes pass them: the state as the wire carries it,
     the reference's floats (`Trajectory.values`), the controller's float path where it has
     one (`command_values`, `last_output_values`; a record through `update` otherwise), the
-    tick's values from the vehicle, and one row of floats per tick for the recorder."""
+    tick's values from the vehicle, and all of those packed whole into one row of doubles
+    per kept tick (`experiment.tick_rows`)."""
     if sim.duration_s is None:
         raise ValueError("an in-process flight needs a duration_s")
     if abs(controller.dt_s - 1.0 / sim.control_hz) > 1e-12:
         raise ValueError(f"controller dt {controller.dt_s} s does not match control_hz "
                          f"{sim.control_hz}")
     vehicle = sim.build_vehicle()
-    recorder = FlightRecorder()
     controller.reset()
     step = controller_step(controller)
     n_ticks = sim.n_ticks or 0
     steps_per_tick = sim.steps_per_tick
-    rows, labels = recorder.rows, recorder.active_faults
+    # one packed row of the tick's floats per kept tick (experiment.tick_rows), and its labels
+    rows, labels = bytearray(), []
+    keep, pack = rows.extend, TICK_ROW.pack
     every = sim.log_every_n_ticks  # the rows keep tick k when k % every == 0, as the logs do
     lost = None
     if loss is not None:
@@ -76,11 +79,8 @@ def fly(sim: SimConfig, controller: Controller, trajectory: Trajectory,
             out = step(values, ref)
             run_tick(float32_command(out[1:5]), steps_per_tick)
             applied, fault_u, dist, clipped, active = tick_values()
-            # SERIES' order (protocol.logs), out in output_values' (control.base)
-            if every == 1 or k % every == 0:
-                rows.append((*values[:10], ref[0], ref[1], ref[2], ref[15], *out[26:29],
-                             *out[5:13], *out[1:5], *applied, out[13], out[29], *out[14:26],
-                             *fault_u, *dist, clipped))
+            if every == 1 or k % every == 0:  # TICK_PIECES' order
+                keep(pack(*values, *ref, *out, *applied, *fault_u, *dist, clipped))
                 labels.append(";".join(active))
             if loss is not None:  # where the controller process would give the flight up
                 lost = loss.update(values[0], values[1:4], values[4:7], values[7:10], ref[0:3])
@@ -93,7 +93,9 @@ def fly(sim: SimConfig, controller: Controller, trajectory: Trajectory,
         if collecting:
             gc.enable()
         vehicle.close()
-    flown_s = (rows[-1][0] if rows else 0.0) if lost is not None else sim.duration_s
+    data = series(rows)
+    t_s = data["t_s"]
+    flown_s = (float(t_s[-1]) if len(t_s) else 0.0) if lost is not None else sim.duration_s
     info = {"controller": controller.name, "duration_s": sim.duration_s,
             "physics_hz": sim.physics_hz, "control_hz": sim.control_hz, "wall_time_s": wall,
             "real_time_factor": flown_s / wall, "transport": "in-process",
@@ -103,7 +105,7 @@ def fly(sim: SimConfig, controller: Controller, trajectory: Trajectory,
     describe = getattr(controller, "estimate_description", None)
     if describe is not None:  # which estimates adapt, their bounds: for the figures
         info["estimates"] = describe()
-    return recorder.finish({**info, **(meta or {})})
+    return FlightResult(data=data, meta={**info, **(meta or {})}, active_faults=labels)
 
 
 def controller_step(controller: Controller) -> Callable[[tuple, tuple], tuple]:
