@@ -16,6 +16,7 @@ from fosmc_link.protocol.bounds import UPPER_BOUNDS
 from fosmc_link.protocol.ids import CONTROLLER_COMPONENT_ID, CONTROLLER_SYSTEM_ID
 from sitl.aircraft import AircraftParams, load_params
 from sitl.disturbances import Disturbance, make_disturbance
+from sitl.fault_injector import cap_refusal
 from sitl.faults import Fault
 from sitl.impairment import ImpairmentConfig
 from sitl.plant import HomePosition, InitialState
@@ -291,6 +292,9 @@ def _faults(d: dict, where: str) -> tuple[Fault, ...]:
     faults_raw = d.get("faults", [])
     if not isinstance(faults_raw, list):
         raise ConfigError(f"{where}: key 'faults' must be a list of tables")
+    refusal = cap_refusal(0, len(faults_raw))  # the bridge holds them all from the start
+    if refusal is not None:
+        raise ConfigError(f"{where}: key 'faults' holds {len(faults_raw)} faults; {refusal}")
     return tuple(fault_from_dict(f, f"{where}: faults[{i}]") for i, f in enumerate(faults_raw))
 
 

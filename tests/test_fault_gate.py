@@ -238,8 +238,9 @@ def test_a_mission_with_more_faults_than_a_bridge_holds_is_refused_by_its_key():
 
 
 def test_the_injector_refuses_a_fault_beyond_the_cap_with_the_gates_text(tmp_path):
-    """The bridge's own config has no gate of its own: the injector refuses, in the words
-    the ground station and the mission use, and the bridge exits 2 on that one line."""
+    """The injector refuses, in the words the ground station and the mission use; the
+    bridge's config refuses a fault list beyond the cap before any vehicle is built, naming
+    the file and the key, and the bridge exits 2 on that one line."""
     import json
     import subprocess
     import sys
@@ -262,4 +263,4 @@ def test_the_injector_refuses_a_fault_beyond_the_cap_with_the_gates_text(tmp_pat
                          capture_output=True, text=True, timeout=300)
     assert run.returncode == 2
     assert run.stderr.strip().splitlines() == [
-        "fosmc-sitl: error: at most 16 faults at once; motor1:bias(bias=0.01) refused"]
+        f"fosmc-sitl: error: {config}: key 'faults' holds 17 faults; at most 16 faults at once"]
