@@ -101,7 +101,8 @@ def time_processes(pool, campaign, tmp: Path, n: int) -> float:
 
 def start_cluster(n: int, campaign, tmp: Path):
     start = time.perf_counter()
-    cluster = local_cluster(n)  # the cluster run_campaign starts, kept across rounds
+    # the cluster run_campaign starts (its flights all in process: pinned), kept across rounds
+    cluster = local_cluster(n, pin_cores=True)
     up_s = time.perf_counter() - start
     warm = campaign_from_dict({"name": "warm", "mission": "hover-motor-loss",
                                "set": {"duration_s": 0.5},

@@ -2,6 +2,7 @@
 
 import dataclasses
 import math
+import os
 from pathlib import Path
 
 import pytest
@@ -291,6 +292,52 @@ def test_a_local_cluster_flies_at_most_one_mavlink_flight_per_two_cores(tmp_path
     mavlink = load_campaign(path, transport="mavlink")
     assert engine.local_workers(mavlink, None) == 2 and engine.local_workers(mavlink, 4) == 2
     assert {p.transport for p in mavlink.plans} == {"mavlink"}
+
+
+def _affinities(client) -> tuple[list, list]:
+    """Each worker's cores, as its event loop and as a task (a thread started later) see them."""
+
+    def cores(_: int = 0) -> list[int]:
+        return sorted(os.sched_getaffinity(0))
+
+    loops = sorted(client.run(cores).values())
+    tasks = sorted({tuple(client.submit(cores, i, pure=False).result()) for i in range(8)})
+    return loops, [list(t) for t in tasks]
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_setaffinity"), reason="no CPU affinity here")
+def test_a_local_cluster_of_in_process_flights_pins_each_worker_to_a_core_of_its_own(monkeypatch):
+    from distributed import Client
+
+    from fosmc_link.experiment.campaign import local_cluster, pin_workers
+
+    cores = sorted(os.sched_getaffinity(0))
+    n = min(2, len(cores))
+    with local_cluster(n, pin_cores=True) as cluster, Client(cluster) as client:
+        loops, tasks = _affinities(client)
+        assert loops == [[c] for c in cores[:n]]  # one core each, none shared
+        assert all(t in loops for t in tasks)  # the flights' thread, started later, too
+    with local_cluster(1) as cluster, Client(cluster) as client:
+        assert _affinities(client) == ([cores], [cores])  # not asked: every core
+        # more workers than cores (as this process sees them): nothing is pinned
+        monkeypatch.setattr(os, "sched_getaffinity", lambda pid: set())
+        assert pin_workers(client) == {}
+        monkeypatch.undo()
+        assert _affinities(client) == ([cores], [cores])
+
+
+def test_only_a_campaign_of_in_process_flights_pins_its_workers(tmp_path, monkeypatch):
+    from fosmc_link.experiment import campaign as engine
+
+    asked = []
+    monkeypatch.setattr(engine, "local_cluster", lambda n, pin_cores: asked.append(pin_cores))
+    monkeypatch.setattr("distributed.Client", lambda cluster: None)
+    path = write(tmp_path, 'seed = [1, 2]\n')
+    engine._client(load_campaign(path), None, 1)
+    engine._client(load_campaign(path, transport="mavlink"), None, 1)
+    mixed = write(tmp_path, 'transport = ["in-process", "mavlink"]\n')
+    engine._client(load_campaign(mixed), None, 1)
+    assert asked == [True, False, False]
 
 
 @pytest.mark.slow

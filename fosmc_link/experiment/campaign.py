@@ -158,18 +158,52 @@ QUIET_WORKERS = {"distributed.worker.profile.enabled": False,
                  "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}
 
 
-def local_cluster(n_workers: int) -> Any:
+def local_cluster(n_workers: int, *, pin_cores: bool = False) -> Any:
     """The LocalCluster a campaign flies on: `n_workers` one-thread worker processes on
-    127.0.0.1, with QUIET_WORKERS."""
+    127.0.0.1, with QUIET_WORKERS; with `pin_cores` (a campaign of in-process flights
+    only), each worker on a core of its own (`pin_workers`)."""
     import dask
-    from distributed import LocalCluster
+    from distributed import Client, LocalCluster
 
     with dask.config.set(QUIET_WORKERS):  # read as the cluster and its workers start
-        return LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                            host="127.0.0.1",
-                            # no dashboard on a fixed port: its HTTP routes on a free one
-                            dashboard_address="127.0.0.1:0",
-                            worker_dashboard_address="127.0.0.1:0")
+        cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
+                               host="127.0.0.1",
+                               # no dashboard on a fixed port: its HTTP routes on a free one
+                               dashboard_address="127.0.0.1:0",
+                               worker_dashboard_address="127.0.0.1:0")
+    if pin_cores:
+        with Client(cluster) as client:
+            pin_workers(client)
+    return cluster
+
+
+def pin_workers(client: Any) -> dict[str, int]:
+    """Pin the worker named k (a LocalCluster's names are 0, 1, ...) to the k-th core this
+    process may run on: all its threads, so the threads it starts later too. Unpinned, the
+    same in-process flight flew 4-16 % slower in a worker than in a plain process (its event
+    loop wakes beside the flight: most likely the flight's thread then moves to the other
+    core and its cold caches), pinned 1 % (benchmarks/worker_vs_process.py). Nothing is
+    pinned where the workers outnumber the cores or the OS cannot pin (no
+    `os.sched_setaffinity`). Returns {address: core}."""
+    if not hasattr(os, "sched_setaffinity"):
+        return {}
+    cores = sorted(os.sched_getaffinity(0))
+    names = {address: w.get("name") for address, w in client.scheduler_info()["workers"].items()}
+    if len(names) > len(cores) or not all(isinstance(n, int) and 0 <= n < len(cores)
+                                          for n in names.values()):
+        return {}
+    for address, name in names.items():
+        client.run(_pin_process, cores[name], workers=[address])
+    return {address: cores[name] for address, name in names.items()}
+
+
+def _pin_process(core: int) -> None:
+    """In a worker: every thread of this process on `core`."""
+    for tid in os.listdir("/proc/self/task"):
+        try:
+            os.sched_setaffinity(int(tid), {core})
+        except ProcessLookupError:  # a thread that ended meanwhile
+            pass
 
 
 def _client(campaign: Campaign, scheduler: str | None, workers: int | None) -> Any:
@@ -177,7 +211,8 @@ def _client(campaign: Campaign, scheduler: str | None, workers: int | None) -> A
 
     if scheduler:
         return Client(scheduler, timeout="30s"), None
-    cluster = local_cluster(local_workers(campaign, workers))
+    in_process = all(p.transport == "in-process" for p in campaign.plans)
+    cluster = local_cluster(local_workers(campaign, workers), pin_cores=in_process)
     return Client(cluster), cluster
 
 
