@@ -7,6 +7,7 @@ import time
 
 import numpy as np
 import pytest
+from patience import patience_s
 from pymavlink import mavutil
 
 from fosmc_link.protocol.mavlink_udp import MavlinkEndpoint, peak_rss_mib
@@ -102,17 +103,35 @@ def test_polling_stops_for_a_peer_on_the_wall_clock_and_resumes_in_lockstep(monk
     b = MavlinkEndpoint(("127.0.0.1", 0), system_id=1, component_id=191)
     a.spin_s = 0.020
     polls = []
+    looked = threading.Event()  # the receive's first look at the socket
     receive_now = a._receive_now
-    monkeypatch.setattr(a, "_receive_now", lambda: polls.append(1) or receive_now())
+
+    def counted():  # noqa: ANN202 - _receive_now's own result
+        polls.append(1)
+        looked.set()
+        return receive_now()
+
+    monkeypatch.setattr(a, "_receive_now", counted)
     beat = [b.mav.heartbeat_encode(18, 8, 0, 0, 4)]
 
     def paced(n: int, period_s: float) -> list[int]:
-        """Polls per receive while b sends a heartbeat every period_s."""
+        """Polls per receive while b answers period_s after the receive's first look (not
+        after a timer started before it: on a busy machine the datagram could then be
+        waiting before the first look, which tells nothing of the pace)."""
         counts = []
         for _ in range(n):
-            threading.Timer(period_s, lambda: b.send(beat, a.address)).start()
             polls.clear()
-            msgs, _ = a.receive(5.0)
+            looked.clear()
+
+            def answer() -> None:
+                if looked.wait(patience_s(5.0)):
+                    time.sleep(period_s)
+                    b.send(beat, a.address)
+
+            sender = threading.Thread(target=answer)
+            sender.start()
+            msgs, _ = a.receive(patience_s(5.0))
+            sender.join()
             assert [m.get_type() for m in msgs] == ["HEARTBEAT"]
             counts.append(len(polls))
         return counts
