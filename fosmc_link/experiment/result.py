@@ -20,7 +20,8 @@ from fosmc_link.protocol.logs import SERIES, column_names
 _ROW_WIDTH = sum(SERIES.values())
 
 
-def _consecutive(schema: dict[str, int]) -> dict[str, list[int]]:
+def consecutive_columns(schema: dict[str, int]) -> dict[str, list[int]]:
+    """Each name's columns in a row that holds `schema`'s names in order, each `width` wide."""
     columns, at = {}, 0
     for name, width in schema.items():
         columns[name] = list(range(at, at + width))
@@ -29,7 +30,7 @@ def _consecutive(schema: dict[str, int]) -> dict[str, list[int]]:
 
 
 #: SERIES' columns in a row of SERIES' floats in order (FlightRecorder's)
-SERIES_COLUMNS = _consecutive(SERIES)
+SERIES_COLUMNS = consecutive_columns(SERIES)
 #: rows write_csv turns into Python floats at a time (a full-rate 30-minute flight's
 #: 450,000 at once would take about 1 GB)
 WRITE_ROWS = 10_000

@@ -23,7 +23,7 @@ import numpy as np
 
 from fosmc_link.control.base import OUTPUT_VALUES
 from fosmc_link.control.trajectories.base import FLAT_VALUES
-from fosmc_link.experiment.result import series_data
+from fosmc_link.experiment.result import consecutive_columns, series_data
 from fosmc_link.protocol.logs import SERIES
 
 #: a row's pieces and their widths, in the order the loop packs them
@@ -33,20 +33,17 @@ TICK_WIDTH = sum(TICK_PIECES.values())
 TICK_ROW = struct.Struct(f"<{TICK_WIDTH}d")
 
 
-def _flat_offset(name: str) -> int:
-    """Where `name` starts in a reference's 18 floats (FLAT_VALUES: name, width, ...)."""
-    names, widths = FLAT_VALUES[0::2], FLAT_VALUES[1::2]
-    return sum(widths[:names.index(name)])  # type: ignore[arg-type]
-
+#: where each piece's floats sit in a row, and each of a reference's quantities in its 18
+_PIECE_COLUMNS = consecutive_columns(TICK_PIECES)
+_FLAT = consecutive_columns(dict(zip(FLAT_VALUES[0::2], FLAT_VALUES[1::2], strict=True)))
 
 #: each series: its piece, and its place in the piece (an index, or a slice)
 _SOURCES: dict[str, tuple[str, int | slice]] = {
     # the state in VehicleState's field order: t_s, position, velocity, euler, ...
     "t_s": ("state", 0), "position_m": ("state", slice(1, 4)),
     "velocity_m_s": ("state", slice(4, 7)), "euler_rad": ("state", slice(7, 10)),
-    "ref_position_m": ("reference", slice(_flat_offset("position_m"),
-                                          _flat_offset("position_m") + 3)),
-    "ref_yaw_rad": ("reference", _flat_offset("yaw_rad")),
+    "ref_position_m": ("reference", slice(_FLAT["position_m"][0], _FLAT["position_m"][-1] + 1)),
+    "ref_yaw_rad": ("reference", _FLAT["yaw_rad"][0]),
     **{name: ("output", OUTPUT_VALUES[name]) for name in
        ("attitude_ref_rad", "u_demand", "u_achieved", "motor_cmd", "saturated",
         "tilt_limited", "s", "fault_hat", "dist_hat")},
@@ -56,16 +53,11 @@ _SOURCES: dict[str, tuple[str, int | slice]] = {
 
 
 def _columns() -> dict[str, list[int]]:
-    starts, at = {}, 0
-    for piece, width in TICK_PIECES.items():
-        starts[piece] = at
-        at += width
     columns = {}
     for name in SERIES:  # SERIES' order: a series missing here is a KeyError at import
         piece, place = _SOURCES[name]
-        at = starts[piece]
-        span = range(place.start, place.stop) if isinstance(place, slice) else (place,)
-        columns[name] = [at + i for i in span]
+        picked = _PIECE_COLUMNS[piece][place]
+        columns[name] = picked if isinstance(picked, list) else [picked]
         if len(columns[name]) != SERIES[name]:
             raise AssertionError(f"{name}: {len(columns[name])} columns, SERIES has "
                                  f"{SERIES[name]}")
