@@ -36,6 +36,11 @@ What is left between them and the flight is the loop's own work: the state read 
 and rounded to float32, the envelope check, the state's conversion, the reference, the row
 and the loss monitor.
 
+It measures the build it imports, and says which: a plain install (`pip install .`) runs the
+loop and the vehicle around JSBSim compiled (setup.py), an editable one as source, the same
+floats either way. The limit's two parts run the same code in both: JSBSim, and the
+controller, which stays source.
+
 limit = plant + controller; the ratio limit / flight (1 would be a flight that costs no more
 than its physics and its control law). Medians over the rounds, the fastest beside them.
 `--parts` also times the flight's loop part by part (after the rounds, as many times), and
@@ -68,6 +73,7 @@ import numpy as np
 from fosmc_link.control.frames import state_values_from_truth
 from fosmc_link.control.registry import build_controller, build_trajectory
 from fosmc_link.experiment.flight import fly_in_process
+from fosmc_link.experiment.provenance import compiled_modules
 from fosmc_link.experiment.spec import Mission, load_mission
 from fosmc_link.protocol.state import float32_command
 from sitl.config import SimConfig
@@ -341,6 +347,9 @@ def main() -> None:
         _only(args.only, mission)
         return
     print(f"load average {os.getloadavg()}")
+    compiled = compiled_modules()
+    print(f"this build: {len(compiled)} modules compiled" if compiled
+          else "this build: every module as source")
     replay = Replay(mission)
     print(f"{MISSION}, {args.duration_s:g} s: {replay.n_ticks} ticks, "
           f"{replay.n_ticks * replay.steps_per_tick} physics steps; replay checked")
@@ -387,7 +396,8 @@ def main() -> None:
     if args.json:
         args.json.write_text(json.dumps({"us_per_tick": {k: [x * 1e6 for x in v]
                                                         for k, v in rows.items()},
-                                         "ratio": ratios, "vehicle_step_ratio": whole},
+                                         "ratio": ratios, "vehicle_step_ratio": whole,
+                                         "compiled": list(compiled)},
                                         indent=1))
 
 

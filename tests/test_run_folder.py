@@ -3,6 +3,7 @@ provenance, and a report that `fosmc-link report DIR` rebuilds from the folder a
 
 from __future__ import annotations
 
+import importlib.machinery
 import json
 import re
 import sys
@@ -67,9 +68,24 @@ def test_a_run_folder_holds_the_resolved_mission_gains_and_provenance(tmp_path):
     assert re.fullmatch(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d\+00:00", p["date_utc"])
     commit, dirty = provenance.git_state()
     assert (p["git_commit"], p["git_dirty"]) == (commit, dirty)
+    assert p["compiled"] == list(provenance.compiled_modules())
     checkout = Path(provenance.__file__).resolve().parents[2]
     if (checkout / ".git").exists():  # run from a checkout (an editable install)
         assert re.fullmatch(r"[0-9a-f]{40}", p["git_commit"]) and isinstance(dirty, bool)
+
+
+def test_compiled_modules_names_the_extension_modules_of_both_packages(tmp_path):
+    suffix = importlib.machinery.EXTENSION_SUFFIXES[0]  # e.g. .cpython-311-x86_64-linux-gnu.so
+    for path in ("fosmc_link/experiment/runner.py", f"fosmc_link/experiment/runner{suffix}",
+                 "fosmc_link/experiment/flight.py", "fosmc_link/__init__.py",
+                 f"sitl/plant{suffix}", "sitl/plant.py", "sitl/bridge.py", f"other/x{suffix}"):
+        (tmp_path / path).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / path).write_bytes(b"")
+    found = provenance.compiled_modules.__wrapped__(tmp_path / "fosmc_link")
+    assert found == ("fosmc_link.experiment.runner", "sitl.plant")
+    (tmp_path / "fosmc_link/experiment" / f"runner{suffix}").unlink()
+    (tmp_path / "sitl" / f"plant{suffix}").unlink()
+    assert provenance.compiled_modules.__wrapped__(tmp_path / "fosmc_link") == ()
 
 
 def test_git_state_is_none_outside_a_checkout_or_without_git(tmp_path, monkeypatch):

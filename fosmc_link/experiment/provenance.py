@@ -7,11 +7,16 @@ absent or fails, both are None. Nothing here fails a flight. They are read once 
 process, at its first flight: a process flies the code it imported, whatever the checkout
 holds later, and a campaign's worker no longer starts three git processes per flight
 (about 10 ms each time, 5-8 % of a short flight).
+
+"compiled" names the project's modules this install runs compiled (setup.py compiles the
+in-process flight's loop in a plain install; an editable one runs every module as source):
+the same floats either way, at another speed.
 """
 
 from __future__ import annotations
 
 import functools
+import importlib.machinery
 import platform
 import subprocess
 from datetime import UTC, datetime
@@ -58,6 +63,22 @@ def git_state(package_dir: Path = _PACKAGE_DIR) -> tuple[str | None, bool | None
 
 
 @functools.cache
+def compiled_modules(package_dir: Path = _PACKAGE_DIR) -> tuple[str, ...]:
+    """The modules of fosmc_link and sitl that this install runs compiled (an extension
+    module beside, or instead of, the .py), by dotted name, sorted; () when all run as
+    source."""
+    suffixes = tuple(importlib.machinery.EXTENSION_SUFFIXES)
+    names = []
+    for package in ("fosmc_link", "sitl"):
+        for path in (package_dir.parent / package).rglob("*"):
+            suffix = next((s for s in suffixes if path.name.endswith(s)), None)
+            if suffix is not None:
+                relative = path.relative_to(package_dir.parent).as_posix()
+                names.append(relative.removesuffix(suffix).replace("/", "."))
+    return tuple(sorted(names))
+
+
+@functools.cache
 def _this_process() -> tuple[str | None, bool | None]:
     """git_state() of the code this process imported: it does not change while it runs."""
     return git_state()
@@ -73,4 +94,5 @@ def provenance() -> dict[str, Any]:
         "git_dirty": dirty, "date_utc": datetime.now(UTC).isoformat(timespec="seconds"),
         "python": platform.python_version(), "jsbsim": package_version("jsbsim"),
         "numpy": np.__version__, "platform": platform.platform(),
+        "compiled": list(compiled_modules()),
     }
