@@ -6,8 +6,9 @@ The campaign: `hover-motor-loss` cut to `--duration` s (default 4), the fault at
 4 values of rho and the 4 motors: 16 in-process flights. Each round flies it four ways,
 interleaved so that a slow spell of the machine touches all four alike:
 
-* bare: `fly_mission(..., transport="in-process", figures=False)` for each of the 16
-  missions, one after another, in this process (no campaign machinery at all);
+* bare: `fly_mission(..., transport="in-process", figures=False, logs=False)`, as a
+  campaign flies a flight whose logs it does not keep, for each of the 16 missions, one
+  after another, in this process (no campaign machinery at all);
 * serial: `run_campaign(workers=0)` (the campaign's plans, rows, Parquet parts and merge,
   without Dask);
 * 1 worker and 2 workers: `run_campaign` against a LocalCluster of that many one-thread
@@ -87,7 +88,7 @@ def time_bare_plans(plans, tmp: Path) -> float:
     start = time.perf_counter()
     for plan in plans:
         fly_mission(mission_from_dict(plan.mission, plan.source), tmp / f"bare-{plan.index}",
-                    transport="in-process", figures=False)
+                    transport="in-process", figures=False, logs=False)
     return time.perf_counter() - start
 
 

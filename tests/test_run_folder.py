@@ -74,6 +74,24 @@ def test_a_run_folder_holds_the_resolved_mission_gains_and_provenance(tmp_path):
         assert re.fullmatch(r"[0-9a-f]{40}", p["git_commit"]) and isinstance(dirty, bool)
 
 
+def test_a_flight_without_its_logs_has_the_same_summary_and_no_time_series(tmp_path):
+    m = short_mission()
+    with_logs = fly_mission(m, tmp_path / "logs", transport="in-process", figures=False)
+    without = fly_mission(m, tmp_path / "none", transport="in-process", figures=False,
+                          logs=False)
+    assert (tmp_path / "logs" / "timeseries.csv").is_file()
+    assert not (tmp_path / "none" / "timeseries.csv").exists()
+    assert not (tmp_path / "none" / "flight.json").exists()
+    assert (tmp_path / "none" / "summary.json").is_file()
+
+    def steady(summary):  # what does not depend on when and how fast it flew
+        return {k: v for k, v in summary.items() if k not in ("real_time_factor", "provenance")}
+    assert steady(without.summary) == steady(with_logs.summary)
+    assert without.summary["rms_position_error_m"] > 0
+    with pytest.raises(RunFolderError, match="timeseries.csv"):
+        rebuild_report(tmp_path / "none", figures=False)
+
+
 def test_compiled_modules_names_the_extension_modules_of_both_packages(tmp_path):
     suffix = importlib.machinery.EXTENSION_SUFFIXES[0]  # e.g. .cpython-311-x86_64-linux-gnu.so
     for path in ("fosmc_link/experiment/runner.py", f"fosmc_link/experiment/runner{suffix}",

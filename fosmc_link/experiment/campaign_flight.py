@@ -95,7 +95,8 @@ def fly_plan(plan: FlightPlan, keep_dir: str | None = None) -> dict[str, Any]:
     start = time.perf_counter()
     try:
         mission = mission_from_dict(plan.mission, plan.source)
-        result = fly_mission(mission, out, transport=plan.transport, figures=False)
+        result = fly_mission(mission, out, transport=plan.transport, figures=False,
+                             logs=keep_dir is not None)
         row.update(summary_row(result.summary))
         row.update(plan.values)  # the axis values win over a metric of the same name
     except Exception as exc:  # noqa: BLE001 - a failing flight is a row, not the end

@@ -337,10 +337,14 @@ def fly_mission(mission: Mission | str | Path, out_dir: Path | str | None = None
                 transport: str = "mavlink", figures: bool = True,
                 progress: Callable[[float], None] | None = None,
                 gcs_target: int | None = None,
-                signing_key: bytes | None = None) -> MissionResult:
+                signing_key: bytes | None = None, logs: bool = True) -> MissionResult:
     """Fly a mission (object, file or shipped name) and write its report to `out_dir`. When
     a child dies mid-flight, the report is written from the logs up to then, marked
-    partial (`partial_flight`), and FlightError says where it is."""
+    partial (`partial_flight`), and FlightError says where it is. `logs=False` leaves the
+    flight's time series out of the folder (timeseries.csv and flight.json, about a tenth
+    of a 10-s in-process flight's time), for a caller that keeps only the summary, as a
+    campaign does: the summary is the same, and `rebuild_report` cannot rebuild the
+    folder."""
     if not isinstance(mission, Mission):
         mission = load_mission(mission)
     out = Path(out_dir) if out_dir is not None else default_out_dir(mission)
@@ -364,7 +368,8 @@ def fly_mission(mission: Mission | str | Path, out_dir: Path | str | None = None
         result.meta.update(mission=mission.name, controller=kind, preset=preset,
                            fault_onsets_s=mission.fault_onsets_s,
                            true_mass_kg=mission.truth().mass_kg)  # f_1/m + d_z's truth
-        save_flight(result, out)  # what the report needs, before the report
+        if logs:
+            save_flight(result, out)  # what the report needs, before the report
         try:
             report = write_report(result, mission, out, figures=figures)
         except KeyboardInterrupt:

@@ -29,8 +29,11 @@ _PACKAGE_DIR = Path(__file__).resolve().parents[1]
 GIT_TIMEOUT_S = 5.0
 
 
+@functools.cache
 def package_version(name: str = "fosmc-link") -> str:
-    """An installed distribution's version (importlib.metadata)."""
+    """An installed distribution's version (importlib.metadata), read once per process: the
+    lookup scans the installed distributions, 2-3 ms a time, and a campaign's worker would
+    pay it twice per flight."""
     try:
         return version(name)
     except PackageNotFoundError:
