@@ -5,8 +5,8 @@ The modules listed in pyproject.toml under [tool.fosmc-link] `compiled` (the loo
 simulated vehicle around JSBSim, the state's conversions, the reference, the rows and the
 loss monitor) are compiled as they are written: Python's semantics, no type taken from
 an annotation, so that a compiled install flies the same floats as the source, bit for
-bit. What it saves is the interpreter's dispatch around the two parts no build can make
-faster, JSBSim's steps and the controller's (BENCHMARKS.md). The .py files are installed
+bit. What it saves is the interpreter's work around the two parts this build leaves as
+they are, JSBSim's steps and the controller's (BENCHMARKS.md). The .py files are installed
 beside the compiled modules and stay what tracebacks point to.
 
 The source stays the code that runs:
@@ -29,7 +29,7 @@ from setuptools.command.build_ext import build_ext
 ROOT = Path(__file__).resolve().parent
 COMPILED = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))[
     "tool"]["fosmc-link"]["compiled"]
-# Python's semantics throughout (no C types from annotations), and no debug information
+# Python's semantics throughout: no C type taken from an annotation
 DIRECTIVES = {"language_level": 3, "annotation_typing": False, "binding": True}
 
 
@@ -37,6 +37,8 @@ def _extension(path: str) -> Extension:
     if not (ROOT / path).is_file():  # a renamed module must not fall back quietly
         raise FileNotFoundError(f"pyproject.toml [tool.fosmc-link] compiled: no {path}")
     name = path.removesuffix(".py").replace("/", ".")
+    # optional: a module that does not compile is installed as source; -g0: no debug
+    # information, which made the compiled modules about eight times larger
     return Extension(name, [path], optional=True, extra_compile_args=["-g0"])
 
 
