@@ -38,7 +38,7 @@ def _extension(path: str) -> Extension:
         raise FileNotFoundError(f"pyproject.toml [tool.fosmc-link] compiled: no {path}")
     name = path.removesuffix(".py").replace("/", ".")
     # optional: a module that does not compile is installed as source; -g0: no debug
-    # information, which made the compiled modules about eight times larger
+    # information, which made the compiled modules about ten times larger
     return Extension(name, [path], optional=True, extra_compile_args=["-g0"])
 
 
