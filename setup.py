@@ -2,8 +2,8 @@
 flight's loop with Cython.
 
 The modules listed in pyproject.toml under [tool.fosmc-link] `compiled` (the loop, the
-simulated vehicle around JSBSim, the state's conversions, the reference, the rows and the
-loss monitor) are compiled as they are written: Python's semantics, no type taken from
+simulated vehicle around JSBSim, the state's conversions, the reference and the loss
+monitor) are compiled as they are written: Python's semantics, no type taken from
 an annotation, so that a compiled install flies the same floats as the source, bit for
 bit. What it saves is the interpreter's work around the two parts this build leaves as
 they are, JSBSim's steps and the controller's (BENCHMARKS.md). The .py files are installed
