@@ -288,6 +288,7 @@ def test_a_fault_scales_the_axes_from_its_onset(drawn: dict, tmp_path: Path) -> 
     clear_px = 2 * fig.dpi / 72  # 2 pt
     assert box.x0 - frame.x0 > clear_px and frame.x1 - box.x1 > clear_px
     assert box.y0 - frame.y0 > clear_px and frame.y1 - box.y1 > clear_px
+    assert not _points_in(u2, box)  # and over none of the curves
     assert any(ln.get_xdata()[0] == 4.0 for ln in u2.get_lines())  # the onset, marked
     theta = drawn["attitude.png"].axes[1]
     assert theta.get_ylim()[1] < np.degrees(0.3)
@@ -376,3 +377,41 @@ def test_a_flight_with_a_fault_draws_the_marks(kind: str, drawn: dict, tmp_path:
     peak = np.abs(r.flight.u_demand[:, 1]).max()
     assert u2.get_ylim()[1] < 0.1 * peak
     assert any("start off scale" in s for s in _texts(u2))
+
+
+def _points_in(ax, box) -> int:  # noqa: ANN001 - an Axes, a Bbox in display coordinates
+    """How many of the axes' data points fall inside `box` once drawn."""
+    inside = 0
+    for ln in ax.get_lines():
+        if ln.get_transform() is not ax.transData:
+            continue
+        xy = ax.transData.transform(np.column_stack([ln.get_xdata(), ln.get_ydata()]))
+        inside += int(np.sum((xy[:, 0] >= box.x0) & (xy[:, 0] <= box.x1)
+                             & (xy[:, 1] >= box.y0) & (xy[:, 1] <= box.y1)))
+    return inside
+
+
+@pytest.mark.parametrize("shape", ["rises at the end", "falls at the end", "fills the end"])
+def test_the_off_scale_note_takes_a_corner_the_curves_leave_free(shape: str) -> None:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    from fosmc_link.experiment.plots_common import _scale_from
+
+    t = np.linspace(0.0, 40.0, 4001)
+    y = {"rises at the end": t / 40.0, "falls at the end": 1.0 - t / 40.0,
+         "fills the end": 0.5 + 0.5 * np.sin(2.0 * t)}[shape]
+    y = np.where(t < 1.0, 50.0, y)  # a start transient that the window leaves off scale
+    fig = Figure(figsize=(7.0, 2.0), dpi=100, layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    ax.plot(t, y)
+    ax.set_xlim(0.0, 40.0)
+    assert _scale_from([ax], 8.0) == 1
+    fig.canvas.draw()
+    note = next(n for n in ax.texts if "start off scale" in n.get_text())
+    box = note.get_bbox_patch().get_window_extent(fig.canvas.get_renderer())
+    assert not _points_in(ax, box), shape
+    frame = ax.get_window_extent(fig.canvas.get_renderer())
+    at_top = frame.y1 - box.y1 < box.y0 - frame.y0
+    assert at_top == (shape != "rises at the end"), shape

@@ -163,12 +163,34 @@ def _scale_from(axes: Iterable[Axes], t_from: float | None, margin: float = 0.05
             continue  # the start does not dominate: autoscale as without faults
         pad = margin * span if span > 0 else max(abs(hi), 1e-9) * margin
         ax.set_ylim(lo - pad, hi + pad)
-        # a few points in from the top-right corner, so that the note's box stays inside
-        ax.annotate(f"scaled from t = {t_from:g} s; start off scale", xy=(1.0, 1.0),
-                    xycoords="axes fraction", xytext=(-6, -5), textcoords="offset points",
-                    ha="right", va="top", fontsize="x-small", color="0.35", bbox=_NOTE_BOX)
+        _note_off_scale(ax, f"scaled from t = {t_from:g} s; start off scale")
         rescaled += 1
     return rescaled
+
+
+def _note_off_scale(ax: Axes, text: str) -> None:
+    """The note of a rescaled axes in a right-hand corner its curves leave free: the top,
+    else the bottom, else the top with the y range widened to make room under it. The
+    corner is judged on the right 40 % of the x range (the note is narrower)."""
+    (x_lo, x_hi), (y_lo, y_hi) = ax.get_xlim(), ax.get_ylim()
+    right = []
+    for ln in _data_lines(ax):
+        x = np.asarray(ln.get_xdata(), dtype=float)
+        y = np.asarray(ln.get_ydata(), dtype=float)
+        ok = np.isfinite(x) & np.isfinite(y) & (x >= x_hi - 0.4 * (x_hi - x_lo))
+        right.append((y[ok] - y_lo) / (y_hi - y_lo))
+    level = np.concatenate(right or [[]])
+    level = level[(level >= 0.0) & (level <= 1.0)]  # what is drawn
+    room = 0.22  # of the height: the note's box and its offset in a panel of about 90 pt
+    top, bottom = (not len(level) or level.max() < 1.0 - room,
+                   not len(level) or level.min() > room)
+    if not top and not bottom:  # both corners taken: room above the curves
+        ax.set_ylim(y_lo, y_lo + (y_hi - y_lo) / (1.0 - room))
+    at_top = top or not bottom  # a few points in from that corner: the box stays inside
+    ax.annotate(text, xy=(1.0, 1.0 if at_top else 0.0), xycoords="axes fraction",
+                xytext=(-6, -5 if at_top else 5), textcoords="offset points", ha="right",
+                va="top" if at_top else "bottom", fontsize="x-small", color="0.35",
+                bbox=_NOTE_BOX)
 
 
 def _title(meta: dict[str, Any], what: str) -> str:
