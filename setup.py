@@ -1,13 +1,15 @@
-"""The build's one step beyond pyproject.toml: a plain install compiles the in-process
-flight's loop with Cython.
+"""The build's one step beyond pyproject.toml: a plain install compiles the in-process flight's
+loop with Cython.
 
 The modules listed in pyproject.toml under [tool.fosmc-link] `compiled` (the loop, the
 simulated vehicle around JSBSim, the state's conversions, the reference and the loss
-monitor) are compiled as they are written: Python's semantics, no type taken from
-an annotation, so that a compiled install flies the same floats as the source, bit for
-bit. What it saves is the interpreter's work around the two parts this build leaves as
-they are, JSBSim's steps and the controller's (BENCHMARKS.md). The .py files are installed
-beside the compiled modules and stay what tracebacks point to.
+monitor) are compiled as they are written: Python's semantics, no type taken from an
+annotation, so that a compiled install flies the same floats as the source, bit for bit. A
+.pxd beside a module gives C doubles to some of its float helpers, under rules that keep
+those floats too (CONTRIBUTING.md; CI compares each such function with its source). What it
+saves is the interpreter's work around the two parts this build leaves as they are, JSBSim's
+steps and the controller's (BENCHMARKS.md). The .py files are installed beside the compiled
+modules and stay what tracebacks point to.
 
 The source stays the code that runs:
 - in an editable install (`pip install -e .`), so that an edit takes effect;
@@ -38,8 +40,14 @@ def _extension(path: str) -> Extension:
         raise FileNotFoundError(f"pyproject.toml [tool.fosmc-link] compiled: no {path}")
     name = path.removesuffix(".py").replace("/", ".")
     # optional: a module that does not compile is installed as source; -g0: no debug
-    # information, which made the compiled modules about ten times larger
-    return Extension(name, [path], optional=True, extra_compile_args=["-g0"])
+    # information, which made the compiled modules about ten times larger;
+    # -ffp-contract=off: no a * b + c fused into one rounding (an FMA, where the machine has
+    # one), so that the typed modules' doubles round as Python's floats do, operation by
+    # operation; -fno-builtin-sin/-cos: no sin and cos of one angle merged into one sincos
+    # call, so that they are libm's sin and cos, the functions Python's math calls
+    return Extension(name, [path], optional=True,
+                     extra_compile_args=["-g0", "-ffp-contract=off", "-fno-builtin-sin",
+                                         "-fno-builtin-cos"])
 
 
 class CompileFlightLoop(build_ext):

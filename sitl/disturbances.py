@@ -204,42 +204,52 @@ class PaperSinusoid(_FromValues):
 
     def paper_values(self, t_s: float) -> tuple[float, ...]:
         """d_x, d_y, d_z (m/s^2), d_phi, d_theta, d_psi (rad/s^2) at `t_s`."""
-        if t_s < self.start_s:
-            return _ZERO_VALUES
-        s = self._signal(t_s)
-        a, b, c, d, e, f = self._mask_values
-        return (a * s, b * s, c * s, d * s, e * s, f * s)
+        return _sinusoid_values(t_s, self.start_s, self.amplitude, self.omega_rad_s,
+                                self.phase_rad, self._mask_values)
 
     def sim_values(self, t_s: float) -> tuple[float, ...]:
         """Force NED (N) and moment FRD (N*m) at `t_s` (called at every physics step)."""
-        if t_s < self.start_s:
-            return _ZERO_VALUES
-        s = self._signal(t_s)
-        a, b, c, d, e, f = self._sim_unit  # (force NED, moment FRD) per unit of the signal
-        return (a * s, b * s, c * s, d * s, e * s, f * s)
+        return _sinusoid_values(t_s, self.start_s, self.amplitude, self.omega_rad_s,
+                                self.phase_rad, self._sim_unit)
 
     def sim_steps(self, first_step: int, n_steps: int, dt_s: float) -> list[tuple[float, ...]]:
         """`sim_values` at each of `n_steps` physics steps from `first_step` (t = step * dt_s),
         in one loop: the vehicle's tick (a call per step cost more than the sine)."""
-        start, signal = self.start_s, self._signal
-        a, b, c, d, e, f = self._sim_unit
-        steps = []
-        for k in range(n_steps):
-            t_s = (first_step + k) * dt_s
-            if t_s < start:
-                steps.append(_ZERO_VALUES)
-                continue
-            s = signal(t_s)
-            steps.append((a * s, b * s, c * s, d * s, e * s, f * s))
-        return steps
-
-    def _signal(self, t_s: float) -> float:
-        return self.amplitude * math.sin(self.omega_rad_s * (t_s - self.start_s) + self.phase_rad)
+        return _sinusoid_steps(first_step, n_steps, dt_s, self.start_s, self.amplitude,
+                               self.omega_rad_s, self.phase_rad, self._sim_unit)
 
     def __repr__(self) -> str:
         return (f"PaperSinusoid(amplitude={self.amplitude:g}, omega_rad_s={self.omega_rad_s:g}, "
                 f"channels={self.channels}, start_s={self.start_s:g}, "
                 f"phase_rad={self.phase_rad:g})")
+
+
+def _sinusoid_values(t_s: float, start_s: float, amplitude: float, omega_rad_s: float,
+                     phase_rad: float, unit: tuple[float, ...]) -> tuple[float, ...]:
+    """PaperSinusoid's six floats at `t_s`: `unit` (the six channels per unit of the signal)
+    times amplitude * sin(omega (t - start_s) + phase), zero before start_s."""
+    if t_s < start_s:
+        return _ZERO_VALUES
+    s = amplitude * math.sin(omega_rad_s * (t_s - start_s) + phase_rad)
+    a, b, c, d, e, f = unit
+    return (a * s, b * s, c * s, d * s, e * s, f * s)
+
+
+def _sinusoid_steps(first_step: int, n_steps: int, dt_s: float, start_s: float,
+                    amplitude: float, omega_rad_s: float, phase_rad: float,
+                    unit: tuple[float, ...]) -> list[tuple[float, ...]]:
+    """`_sinusoid_values` at each of `n_steps` physics steps from `first_step`
+    (t = step * dt_s), in one loop."""
+    a, b, c, d, e, f = unit
+    steps = []
+    for k in range(n_steps):
+        t_s = (first_step + k) * dt_s
+        if t_s < start_s:
+            steps.append(_ZERO_VALUES)
+            continue
+        s = amplitude * math.sin(omega_rad_s * (t_s - start_s) + phase_rad)
+        steps.append((a * s, b * s, c * s, d * s, e * s, f * s))
+    return steps
 
 
 class ConstantDisturbance(_FromValues):

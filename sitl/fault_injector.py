@@ -196,11 +196,7 @@ class FaultInjector:
                 u[s.index] = s.step(s, t_s, u[s.index])
         w = [w0, w1, w2, w3]
         if u is not None:
-            u0, u1, u2, u3 = u
-            (a0, a1, a2, a3), (b0, b1, b2, b3), (c0, c1, c2, c3), (d0, d1, d2, d3) = \
-                self._inv_rows
-            w = [a0 * u0 + a1 * u1 + a2 * u2 + a3 * u3, b0 * u0 + b1 * u1 + b2 * u2 + b3 * u3,
-                 c0 * u0 + c1 * u1 + c2 * u2 + c3 * u3, d0 * u0 + d1 * u1 + d2 * u2 + d3 * u3]
+            w = _inverse_mix(*u, self._inv_rows)
             lo, hi = min(w), max(w)
             if lo < 0.0 or hi > 1.0:
                 w = [min(max(x, 0.0), 1.0) for x in w]
@@ -219,11 +215,24 @@ class FaultInjector:
                 tuple(active), clipped)
 
     def _virtual(self, w0: float, w1: float, w2: float, w3: float) -> tuple[float, ...]:
-        """U = M Omega^2 for w = u^2, in scalars: cheaper than numpy for 4x4, and exact
-        (zero moments) for equal commands."""
-        bw, blw, dw = self._bw, self._blw, self._dw
-        return (bw * (w0 + w1 + w2 + w3), blw * (w3 - w1), blw * (w2 - w0),
-                dw * (w1 + w3 - w0 - w2))
+        """U = M Omega^2 for w = u^2 (`_virtual_floats`)."""
+        return _virtual_floats(self._bw, self._blw, self._dw, w0, w1, w2, w3)
+
+
+def _virtual_floats(bw: float, blw: float, dw: float, w0: float, w1: float, w2: float,
+                    w3: float) -> tuple[float, ...]:
+    """U = M Omega^2 for w = u^2 (Eq. 1, paper frame; b, b l and d times omega_max^2), in
+    scalars: cheaper than numpy for 4x4, and exact (zero moments) for equal commands."""
+    return (bw * (w0 + w1 + w2 + w3), blw * (w3 - w1), blw * (w2 - w0),
+            dw * (w1 + w3 - w0 - w2))
+
+
+def _inverse_mix(u0: float, u1: float, u2: float, u3: float,
+                 rows: tuple[tuple[float, ...], ...]) -> list[float]:
+    """w = M_w^-1 U, from the four rows of M_w^-1, in scalars."""
+    (a0, a1, a2, a3), (b0, b1, b2, b3), (c0, c1, c2, c3), (d0, d1, d2, d3) = rows
+    return [a0 * u0 + a1 * u1 + a2 * u2 + a3 * u3, b0 * u0 + b1 * u1 + b2 * u2 + b3 * u3,
+            c0 * u0 + c1 * u1 + c2 * u2 + c3 * u3, d0 * u0 + d1 * u1 + d2 * u2 + d3 * u3]
 
 
 def applied_values(floats: tuple) -> tuple:

@@ -18,6 +18,7 @@ import numpy as np
 
 from sitl.aircraft import FT_M, AircraftParams, load_params
 from sitl.fdm import EXTRA_PROPERTIES, TRUTH_PROPERTIES, WRITTEN_PROPERTIES, load_fdm
+from sitl.kinematics import kinematics_floats
 from sitl.state import PlantState, plant_state_from_values
 from sitl.turbulence import GustSource, jsbsim_properties
 
@@ -347,16 +348,9 @@ class JsbsimQuad:
         r0, r1, r2, r3, r4, r5, r6, r7, r8, r9, r10, r11 = self._truth_reads
         lat, lon, h, vn, ve, vd, roll, pitch, yaw, p, q, r = (
             r0(), r1(), r2(), r3(), r4(), r5(), r6(), r7(), r8(), r9(), r10(), r11())
-        yaw = math.remainder(yaw, math.tau)  # JSBSim reports [0, 2 pi)
-        cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-        cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-        cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-        kin = ((lat - self._lat0) * self._r_home_m,
-               (lon - self._lon0) * self._r_home_m * self._cos_lat0,
-               self.home.altitude_m - h,
-               cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
-               cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy,
-               vn * FT_M, ve * FT_M, vd * FT_M, p, q, r, roll, pitch, yaw, lat, lon, h)
+        kin = kinematics_floats(lat, lon, h, vn, ve, vd, roll, pitch, yaw, p, q, r, self._lat0,
+                                self._lon0, self._r_home_m, self._cos_lat0,
+                                self.home.altitude_m)
         self._kinematics_cache = (self._steps, kin)
         return kin
 
@@ -398,3 +392,4 @@ class JsbsimQuad:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+

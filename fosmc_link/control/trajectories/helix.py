@@ -46,20 +46,23 @@ class PaperHelix(FlatTrajectory):
 
     def values(self, t_s: float) -> tuple[float, ...]:
         """Reference at ``t_s`` [s] as 18 floats; ``t_s < 0`` returns ``values(0.0)``."""
-        t = _check_time(t_s)
-        d = self.duration_s
-        k = math.pi / d
-        th0 = k * (2.0 * t - t * t / d)
-        th1 = k * (2.0 - 2.0 * t / d)
-        th2 = -2.0 * k / d
-        c0, s0, c1, s1, c2, s2, c3, s3, c4, s4 = _phasor_derivatives(th0, th1, th2, 0.0, 0.0)
-        r = self.radius_m
-        c = self.climb_rate_m_s
-        return _flat(
-            r * c0, r * s0, c * t,
-            r * c1, r * s1, c,
-            r * c2, r * s2, 0.0,
-            r * c3, r * s3, 0.0,
-            r * c4, r * s4, 0.0,
-            self.yaw_rad, 0.0, 0.0,
-        )
+        return _helix_values(_check_time(t_s), self.duration_s, self.radius_m,
+                             self.climb_rate_m_s, self.yaw_rad)
+
+
+def _helix_values(t: float, d: float, r: float, c: float, yaw: float) -> tuple[float, ...]:
+    """`PaperHelix.values` at the checked time `t` (s) on floats: duration `d` (s), radius
+    `r` (m), climb rate `c` (m/s), yaw (rad)."""
+    k = math.pi / d
+    th0 = k * (2.0 * t - t * t / d)
+    th1 = k * (2.0 - 2.0 * t / d)
+    th2 = -2.0 * k / d
+    c0, s0, c1, s1, c2, s2, c3, s3, c4, s4 = _phasor_derivatives(th0, th1, th2, 0.0, 0.0)
+    return _flat(
+        r * c0, r * s0, c * t,
+        r * c1, r * s1, c,
+        r * c2, r * s2, 0.0,
+        r * c3, r * s3, 0.0,
+        r * c4, r * s4, 0.0,
+        yaw, 0.0, 0.0,
+    )
