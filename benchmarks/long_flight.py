@@ -4,10 +4,12 @@
     python benchmarks/long_flight.py [--minutes 30] [--logs default|full|both] [--json F]
                                      [--out DIR]
 
-The mission flies a circle at 2 m while faults come and go every 20 s (U1 loss, a motor
-loss, a bias, a drift). Each flight (the default log policy, and with --full-rate-logs)
-runs `fosmc-link run` as a subprocess and samples its two processes' resident memory
-while it flies. Afterwards it measures and checks:
+The mission flies a circle at 2 m while faults come and go (U1 loss, a motor loss, a bias, a
+drift, in turn, 10 s each): every 20 s, or, on a flight longer than a mission's 16 faults
+fill that way (MAX_FAULTS, all held from the start), 16 spread evenly over it. Each flight
+(the default log policy, and with --full-rate-logs) runs `fosmc-link run` as a subprocess
+and samples its two processes' resident memory while it flies.
+Afterwards it measures and checks:
 
 - memory: RSS growth of the bridge and the controller from minute 1 to the end (limit
   20 MB);
@@ -42,6 +44,7 @@ from pathlib import Path
 import numpy as np
 
 from fosmc_link.protocol.wire import MAGIC_V2, frame_len
+from sitl.fault_injector import MAX_FAULTS
 
 ROOT = Path(__file__).resolve().parent.parent
 FOLDER_LIMIT_MB, REPORT_LIMIT_MB, GROWTH_LIMIT_MB = 100.0, 200.0, 20.0
@@ -83,10 +86,12 @@ def fault_schedule(duration_s: float) -> list[dict]:
         {"target": "motor3", "kind": "bias", "bias": 0.03},
         {"target": "motor4", "kind": "drift", "rate": -0.005},
     ]
+    # every 20 s from 10 s, as far as a mission's cap allows; beyond, the cap spread out
+    every_s = max(20.0, (duration_s - 20.0) / MAX_FAULTS)
     faults, t, i = [], 10.0, 0
-    while t + 10.0 < duration_s:
+    while t + 10.0 < duration_s and i < MAX_FAULTS:
         faults.append({**kinds[i % len(kinds)], "start_s": t, "end_s": t + 10.0})
-        t += 20.0
+        t += every_s
         i += 1
     return faults
 
