@@ -10,8 +10,10 @@ infinities, the largest and the smallest doubles). Every result must be the same
 float as its 8 bytes, so that -0.0 and 0.0 differ), but a NaN, which matches any NaN: a C
 compiler may swap the operands of a commutative operation, and of two NaN operands the
 machine keeps the first one's sign and payload, which Python cannot tell apart but by their
-bytes. Every exception must be the same type with the same message. Exits 1, naming the
-function and the arguments, on the first difference.
+bytes. Every exception must be the same type with the same message. A module loaded as
+source imports its neighbours from the install, so each function is compared on its own
+body; a typed function it calls is compared on its own in turn. Exits 1, naming the function
+and the arguments, on the first difference.
 """
 
 from __future__ import annotations

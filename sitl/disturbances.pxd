@@ -7,9 +7,7 @@ cimport fosmc_link.protocol._pymath as math
 cpdef tuple _sinusoid_values(double t_s, double start_s, double amplitude,
                              double omega_rad_s, double phase_rad, unit)
 
-@cython.locals(k=cython.long, t_s=cython.double, s=cython.double, a=cython.double,
-               b=cython.double, c=cython.double, d=cython.double, e=cython.double,
-               f=cython.double)
+@cython.locals(k=cython.long)
 cpdef list _sinusoid_steps(long first_step, long n_steps, double dt_s, double start_s,
                            double amplitude, double omega_rad_s, double phase_rad,
                            unit)

@@ -239,17 +239,9 @@ def _sinusoid_steps(first_step: int, n_steps: int, dt_s: float, start_s: float,
                     amplitude: float, omega_rad_s: float, phase_rad: float,
                     unit: tuple[float, ...]) -> list[tuple[float, ...]]:
     """`_sinusoid_values` at each of `n_steps` physics steps from `first_step`
-    (t = step * dt_s), in one loop."""
-    a, b, c, d, e, f = unit
-    steps = []
-    for k in range(n_steps):
-        t_s = (first_step + k) * dt_s
-        if t_s < start_s:
-            steps.append(_ZERO_VALUES)
-            continue
-        s = amplitude * math.sin(omega_rad_s * (t_s - start_s) + phase_rad)
-        steps.append((a * s, b * s, c * s, d * s, e * s, f * s))
-    return steps
+    (t = step * dt_s), in one call (compiled, the calls per step are C's)."""
+    return [_sinusoid_values((first_step + k) * dt_s, start_s, amplitude, omega_rad_s,
+                             phase_rad, unit) for k in range(n_steps)]
 
 
 class ConstantDisturbance(_FromValues):

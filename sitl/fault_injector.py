@@ -63,9 +63,9 @@ class FaultInjector:
         m = np.array(params.mixer_rows)  # Eq. 1, paper frame
         w_scale = params.omega_max_rad_s**2
         self._mixer_w = _read_only(m * w_scale)  # U = M_w @ w, w = u^2
-        self._bw = float(self._mixer_w[0, 0])
-        self._blw = float(self._mixer_w[1, 3])
-        self._dw = float(self._mixer_w[3, 1])
+        # b, b l and d times omega_max^2: `_virtual_floats`' first three arguments
+        self._mix = (float(self._mixer_w[0, 0]), float(self._mixer_w[1, 3]),
+                     float(self._mixer_w[3, 1]))
         self._mixer_w_inv = _read_only(np.linalg.inv(m) / w_scale)
         self._inv_rows = tuple(tuple(row) for row in self._mixer_w_inv.tolist())
         self._slots: list[FaultSlot] = []
@@ -181,7 +181,8 @@ class FaultInjector:
             self.forget_ended(t_s)
         v0, v1, v2, v3 = values
         w0, w1, w2, w3 = v0 * v0, v1 * v1, v2 * v2, v3 * v3
-        u_cmd = self._virtual(w0, w1, w2, w3)
+        mix = self._mix
+        u_cmd = _virtual_floats(*mix, w0, w1, w2, w3)
         active = []
         for s in self._slots:
             if s.fault.active(t_s):
@@ -211,12 +212,9 @@ class FaultInjector:
                 w[i] = wi
         w0, w1, w2, w3 = w
         sqrt = math.sqrt
-        return ([sqrt(w0), sqrt(w1), sqrt(w2), sqrt(w3)], u_cmd, self._virtual(w0, w1, w2, w3),
+        return ([sqrt(w0), sqrt(w1), sqrt(w2), sqrt(w3)], u_cmd,
+                _virtual_floats(*mix, w0, w1, w2, w3),
                 tuple(active), clipped)
-
-    def _virtual(self, w0: float, w1: float, w2: float, w3: float) -> tuple[float, ...]:
-        """U = M Omega^2 for w = u^2 (`_virtual_floats`)."""
-        return _virtual_floats(self._bw, self._blw, self._dw, w0, w1, w2, w3)
 
 
 def _virtual_floats(bw: float, blw: float, dw: float, w0: float, w1: float, w2: float,

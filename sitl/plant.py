@@ -392,4 +392,3 @@ class JsbsimQuad:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-

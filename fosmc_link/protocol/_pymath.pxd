@@ -26,10 +26,6 @@ cdef inline double asin(double x) except? -1.0:
     return _checked(c.asin(x), x)
 
 
-cdef inline double acos(double x) except? -1.0:
-    return _checked(c.acos(x), x)
-
-
 cdef inline double sqrt(double x) except? -1.0:
     return _checked(c.sqrt(x), x)
 
