@@ -115,6 +115,26 @@ def test_a_scheduler_and_two_workers_fly_the_table_a_local_cluster_and_a_serial_
     assert {r["worker"] for r in serial} == {"local"}
 
 
+def test_campaigns_on_a_client_of_the_callers_share_it_and_leave_it_open(
+        scheduler, campaign_file, tmp_path):
+    from distributed import Client
+
+    campaign = load_campaign(campaign_file)
+    with Client(scheduler, timeout="60s") as client:
+        first = run_campaign(campaign, tmp_path / "a", client=client)
+        assert client.status == "running"  # not closed by the campaign
+        again = run_campaign(campaign, tmp_path / "a", client=client)  # all rows there
+        other = run_campaign(campaign, tmp_path / "b", client=client)
+        assert client.status == "running"
+    assert (first.flown, again.flown, other.flown) == (12, 0, 12)
+    rows = read_rows(first.table)
+    assert len({r["worker"] for r in rows}) == 2  # the client's cluster flew them
+    for a, b in zip(rows, read_rows(other.table), strict=True):
+        assert same_metrics(a, b)
+    with pytest.raises(ValueError, match="a client, or a scheduler"):
+        run_campaign(campaign, tmp_path / "c", client=client, scheduler=scheduler)
+
+
 def _journal_lines(out: Path) -> int:
     """Whole lines in a campaign folder's journal (a kill may leave a last one cut short)."""
     path = out / JOURNAL

@@ -6,8 +6,9 @@
     result.table   # DIR/results.parquet: one row per flight, sorted by index
 
 The engine is `distributed`: a LocalCluster by default (one worker process per core, one
-thread each), or the scheduler at `scheduler` ("tcp://host:8786"); `workers=0` flies every
-flight here, one after another, without Dask. A Dask task flies a few short flights
+thread each), or the scheduler at `scheduler` ("tcp://host:8786"), or the caller's own
+`client` (left open for the next campaign); `workers=0` flies every flight here, one after
+another, without Dask. A Dask task flies a few short flights
 (`batches`), so that Dask's own cost per task is a small part of it. Each finished flight
 is appended at once to the folder's journal, so a rerun into the same folder flies only
 the missing rows.
@@ -217,11 +218,16 @@ def _client(campaign: Campaign, scheduler: str | None, workers: int | None) -> A
 
 
 def run_campaign(campaign: Campaign, out_dir: Path | str, *, scheduler: str | None = None,
-                 workers: int | None = None, keep_logs: bool = False,
+                 workers: int | None = None, client: Any = None, keep_logs: bool = False,
                  progress: bool = False, retry_errors: bool = False) -> CampaignResult:
     """Fly every flight not yet in `out_dir` (and, with `retry_errors`, again every one
     whose row holds an error: a worker lost, a port refused) and write
-    out_dir/results.parquet."""
+    out_dir/results.parquet. `client`, a `distributed.Client` of the caller's, flies them
+    on its cluster and is left open, so that many campaigns share one connection (a
+    connection costs some 25 ms to open and close: a part of a short campaign)."""
+    if client is not None and (scheduler or workers is not None):
+        raise ValueError("run_campaign: give a client, or a scheduler or a worker count, "
+                         "not both")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     have = finished_rows(out, campaign)  # refuses another campaign's folder before flying
@@ -244,14 +250,16 @@ def run_campaign(campaign: Campaign, out_dir: Path | str, *, scheduler: str | No
     try:
         if not todo:
             pass
+        elif client is not None:
+            _fly_dask(todo, keep, done, client)
         elif workers == 0 and not scheduler:
             _fly_serial(todo, keep, done)
         else:
-            client, cluster = _client(campaign, scheduler, workers)
+            own, cluster = _client(campaign, scheduler, workers)
             try:
-                _fly_dask(todo, keep, done, client)
+                _fly_dask(todo, keep, done, own)
             finally:
-                client.close()
+                own.close()
                 if cluster is not None:
                     cluster.close()
     finally:
