@@ -13,9 +13,10 @@ order reversed every other round:
   flying at once: the machine's own ceiling without Dask;
 * serial: `run_campaign(workers=0)` (the campaign's plans, rows, journal and merge, without
   Dask), in this process;
-* 1 worker, 2 workers: `run_campaign` against a LocalCluster of that many one-thread
-  worker processes, started (and warmed by one flight each) before the clock, so the figure
-  is the campaign's, not the cluster's start-up (printed apart).
+* 1 worker, 2 workers: `run_campaign(client=...)` on a LocalCluster of that many
+  one-thread worker processes, started (and warmed by one flight each) before the clock, so
+  the figure is the campaign's, not the cluster's start-up or a connection's (printed
+  apart).
 
 Everything that flies alone flies on the first core: the bare and serial ways in this
 thread, pinned for them; process k and worker k on core k. This machine's two cores do not
@@ -212,7 +213,8 @@ def time_processes(pools, campaign, tmp: Path, n: int) -> float:
 
 def start_cluster(n: int, campaign, tmp: Path):
     """The cluster run_campaign starts for in-process flights (pinned), warmed by a flight
-    per worker, kept across rounds; its start-up time; a Client for its task stream."""
+    per worker, kept across rounds; its start-up time; the Client the campaigns fly on
+    (and whose task stream times them); a connection's open and close, in seconds."""
     from distributed import Client
 
     start = time.perf_counter()
@@ -222,7 +224,12 @@ def start_cluster(n: int, campaign, tmp: Path):
                                "set": {"duration_s": 0.5},
                                "axes": {"seed": list(range(1, n + 1))}}, Path("warm.toml"))
     run_campaign(warm, tmp / f"warm-{n}", scheduler=cluster.scheduler_address)
-    return cluster, up_s, Client(cluster)
+    connect = []
+    for _ in range(3):  # what a campaign given a scheduler's address, not a client, pays
+        start = time.perf_counter()
+        Client(cluster.scheduler_address).close()
+        connect.append(time.perf_counter() - start)
+    return cluster, up_s, Client(cluster), statistics.median(connect)
 
 
 WAYS = ("bare", "1 process", "2 processes", "serial", "1 worker", "2 workers")
@@ -232,6 +239,22 @@ PAIRS = (("throughput 2 workers / 1 worker", "1 worker", "2 workers", True),
          ("cost per flight, serial vs bare", "serial", "bare", False),
          ("cost per flight, 1 worker vs bare", "1 worker", "bare", False),
          ("cost per flight, 1 worker vs a plain process", "1 worker", "1 process", False))
+
+
+#: three workers' seconds per flight this close (max / min) make a round of even speeds
+EVEN = 1.10
+
+
+def even_rounds(record: dict[str, list[dict]]) -> list[int]:
+    """The rounds in which the 1-worker campaign's worker and both of the 2-worker
+    campaign's flew at one speed: the round's 2 / 1 ratio is then the engine's, not the
+    cores' difference (each worker's seconds per flight from the rows' wall_time_s)."""
+    out = []
+    for r, (one, two) in enumerate(zip(record["1 worker"], record["2 workers"], strict=True)):
+        per_flight = [s / n for n, s in one["per_worker"] + two["per_worker"]]
+        if len(per_flight) == 3 and max(per_flight) / min(per_flight) <= EVEN:
+            out.append(r)
+    return out
 
 
 def _share(ws: list[dict], key: str) -> str:
@@ -267,17 +290,15 @@ def main() -> int:
                                                               2),
                     "serial": lambda r=r: time_serial(campaign, tmp / f"serial-{r}"),
                     "1 worker": lambda r=r: time_campaign(
-                        campaign, tmp / f"w1-{r}", clusters[1][2],
-                        scheduler=clusters[1][0].scheduler_address),
+                        campaign, tmp / f"w1-{r}", clusters[1][2], client=clusters[1][2]),
                     "2 workers": lambda r=r: time_campaign(
-                        campaign, tmp / f"w2-{r}", clusters[2][2],
-                        scheduler=clusters[2][0].scheduler_address)}
+                        campaign, tmp / f"w2-{r}", clusters[2][2], client=clusters[2][2])}
                 # every other round in the reverse order: a machine that drifts over a
                 # round's minute slows the first and the last ways alike
                 for key in (WAYS if r % 2 == 0 else WAYS[::-1]):
                     record[key].append(ways[key]())
         finally:
-            for cluster, _, client in clusters.values():
+            for cluster, _, client, _ in clusters.values():
                 client.close()
                 cluster.close()
     n = len(campaign)
@@ -317,8 +338,21 @@ def main() -> int:
               (f"; the slower worker's seconds per flight over the faster's: median "
                f"{statistics.median(speeds):.2f} ({', '.join(f'{x:.2f}' for x in speeds)})"
                if k == "2 workers" else ""))
-    print("cluster start-up (not in the figures): " + ", ".join(
-        f"{k} worker(s) {up:.2f} s" for k, (_, up, _) in clusters.items()))
+    even = even_rounds(record)
+    if even:
+        ratios = [record["1 worker"][r]["s"] / record["2 workers"][r]["s"] for r in even]
+        figures["throughput at even speeds"] = statistics.median(ratios)
+        print(f"throughput 2 workers / 1 worker in the {len(even)} of {args.rounds} rounds whose "
+              f"three workers' flights took the same time within {EVEN - 1:.0%} (each worker's "
+              f"seconds per flight, from the rows): median {statistics.median(ratios):.2f}x "
+              f"({', '.join(f'{x:.2f}' for x in ratios)})")
+    else:
+        print(f"no round whose three workers' flights took the same time within {EVEN - 1:.0%}")
+    print("not in the figures: cluster start-up " + ", ".join(
+        f"{k} worker(s) {up:.2f} s" for k, (_, up, _, _) in clusters.items()) +
+        "; a connection's open and close, which a campaign given an address and not a "
+        "client pays once: " + ", ".join(
+            f"{c * 1e3:.0f} ms" for (_, _, _, c) in clusters.values()))
     end = os.getloadavg()
     print(f"load average at the end {end[0]:.2f} {end[1]:.2f} {end[2]:.2f}")
     if args.json:
