@@ -9,14 +9,14 @@ every process under `valgrind --tool=callgrind --separate-threads=yes`, its coun
 after the imports and a warm flight (`callgrind_control -i on`, then `-z`, `-d`):
 
 * bare: one plain process flies them one after another (`fly_mission(..., logs=False)`);
-* campaign: `run_campaign(..., scheduler=ADDR)` from a client process, to a scheduler and
-  one worker (`dask worker --nthreads 1 --no-nanny`, with the campaign's quiet settings),
-  each a process of its own.
+* campaign: `run_campaign(..., client=)` from a client process, connected once, to a
+  scheduler and one worker (`dask worker --nthreads 1 --no-nanny`, with the campaign's
+  quiet settings), each a process of its own.
 
 It prints instructions per flight: the bare flights; the worker's thread that flew (the
 flights, fly_plan's folder and row, the task's call); the worker's other threads (its event
 loop: tasks in, rows out, heartbeats); the scheduler; the client (plans, results, journal,
-Parquet merge, client start and close). Each process's instructions per second while idle
+Parquet merge). Each process's instructions per second while idle
 are printed too: that part of a figure is periodic (heartbeats, monitors), and under
 valgrind a flight takes some 60 times its wall time, so those figures are upper bounds many
 times over. The last line takes off each process's idle rate times the campaign's time under
@@ -63,7 +63,11 @@ def serve_bare(duration_s: float) -> None:
 
 
 def serve_client(duration_s: float, address: str) -> None:
-    """The client: a warm campaign, READY, then per stdin line the campaign, DONE."""
+    """The client: connect, a warm campaign, READY, then per stdin line the campaign on
+    that same connection (`run_campaign(client=)`: a connection is per script, not per
+    flight), DONE."""
+    from distributed import Client
+
     from fosmc_link.experiment.campaign import run_campaign
     from fosmc_link.experiment.campaign_spec import campaign_from_dict
 
@@ -72,12 +76,13 @@ def serve_client(duration_s: float, address: str) -> None:
     warm = campaign_from_dict({"name": "warm", "mission": "hover-motor-loss",
                                "set": {"duration_s": 0.5}, "axes": {"seed": [1]}},
                               Path("warm.toml"))
-    run_campaign(warm, tmp / "warm", scheduler=address)
-    print("READY", flush=True)
-    for i, _ in enumerate(sys.stdin):
-        r = run_campaign(campaign, tmp / f"r{i}", scheduler=address)
-        assert r.flown == len(campaign) and r.errors == 0, r
-        print("DONE", flush=True)
+    with Client(address, timeout="600s") as client:
+        run_campaign(warm, tmp / "warm", client=client)
+        print("READY", flush=True)
+        for i, _ in enumerate(sys.stdin):
+            r = run_campaign(campaign, tmp / f"r{i}", client=client)
+            assert r.flown == len(campaign) and r.errors == 0, r
+            print("DONE", flush=True)
     shutil.rmtree(tmp, ignore_errors=True)
 
 
@@ -185,8 +190,15 @@ def count_campaign(duration_s: float, out: Path, env: dict[str, str]) -> dict:
                          "threads": sorted(_threads(out, role, p.pid, 2), reverse=True)}
         return got
     finally:
-        if "client" in procs and procs["client"].stdin:
-            procs["client"].stdin.close()
+        client = procs.pop("client", None)
+        if client is not None:  # its stdin closed, it closes its connection and its folder
+            if client.stdin:
+                client.stdin.close()
+            try:
+                client.wait(timeout=600)
+            except subprocess.TimeoutExpired:
+                client.kill()
+                client.wait()
         for p in reversed(list(procs.values())):
             p.terminate()
             p.wait(timeout=600)
