@@ -124,11 +124,12 @@ def time_campaign(campaign, out: Path, stream=None, **kwargs) -> dict:
     start = time.perf_counter()
     if stream is None:
         r = run_campaign(campaign, out, **kwargs)
+        elapsed = time.perf_counter() - start
     else:
         with get_task_stream(stream) as ts:
             r = run_campaign(campaign, out, **kwargs)
+            elapsed = time.perf_counter() - start  # not the stream's own fetch, on exit
         tasks = ts.data
-    elapsed = time.perf_counter() - start
     cpu_after = (_cpu_s(here), [_thread_cpu_s(w) for w in workers])
     end_wall = start_wall + elapsed
     assert r.flown == len(campaign) and r.errors == 0, r
