@@ -70,6 +70,14 @@ def make_campaign(duration_s: float):
     return campaign_from_dict(data, Path("bench.toml"))
 
 
+def warm_campaign(flights: int):
+    """A few 0.5-s flights that warm a worker (imports, JSBSim's first load)."""
+    return campaign_from_dict({"name": "warm", "mission": "hover-motor-loss",
+                               "set": {"duration_s": 0.5},
+                               "axes": {"seed": list(range(1, flights + 1))}},
+                              Path("warm.toml"))
+
+
 def time_bare(campaign, tmp: Path) -> dict:
     with on_core(0):
         return {"s": time_bare_plans(campaign.plans, tmp)}
@@ -91,13 +99,13 @@ class on_core:  # noqa: N801 - used as `with on_core(k):`
             os.sched_setaffinity(0, self.old)
 
 
-def time_campaign(campaign, out: Path, stream=None, **kwargs) -> dict:
-    """Fly the campaign: its wall time, and where the workers' time went. With `stream` (a
-    Client of the cluster), Dask's task stream gives each task's start and end on its
-    worker, and so the time no flight flew:
+def time_campaign(campaign, out: Path, **kwargs) -> dict:
+    """Fly the campaign (`run_campaign(campaign, out, **kwargs)`): its wall time, and where
+    the workers' time went. On a `client` (a Client of the cluster), Dask's task stream
+    gives each task's start and end on its worker, and so the time no flight flew:
 
-    * pre: from the call to the first task's start (client, plans, the first dispatch);
-    * post: from the last task's end to the return (results, journal, client close, merge);
+    * pre: from the call to the first task's start (plans, the first dispatch);
+    * post: from the last task's end to the return (results, journal, merge);
     * gaps: a worker's time between its tasks, summed over the workers;
     * tail: a worker's wait from its last task's end to the campaign's last;
     * in_task: the tasks' time outside the rows' own flights (fly_plan's wall_time_s):
@@ -116,6 +124,7 @@ def time_campaign(campaign, out: Path, stream=None, **kwargs) -> dict:
     from distributed import get_task_stream
 
     tasks: list = []
+    stream = kwargs.get("client")
     workers = [psutil.Process(pid) for pid in stream.run(os.getpid).values()] if stream \
         else []
     here = psutil.Process()
@@ -200,7 +209,7 @@ def _pin_here(k: int) -> None:
         os.sched_setaffinity(0, {cores()[k]})
 
 
-def time_processes(pools, campaign, tmp: Path, n: int) -> float:
+def time_processes(pools, campaign, tmp: Path, n: int) -> dict:
     """The bare flights dealt out to the first `n` pools' processes (process k pinned to the
     k-th core, as worker k is), flown at once."""
     plans = list(campaign.plans)
@@ -221,10 +230,7 @@ def start_cluster(n: int, campaign, tmp: Path):
     start = time.perf_counter()
     cluster = local_cluster(n, pin_cores=True)
     up_s = time.perf_counter() - start
-    warm = campaign_from_dict({"name": "warm", "mission": "hover-motor-loss",
-                               "set": {"duration_s": 0.5},
-                               "axes": {"seed": list(range(1, n + 1))}}, Path("warm.toml"))
-    run_campaign(warm, tmp / f"warm-{n}", scheduler=cluster.scheduler_address)
+    run_campaign(warm_campaign(n), tmp / f"warm-{n}", scheduler=cluster.scheduler_address)
     connect = []
     for _ in range(3):  # what a campaign given a scheduler's address, not a client, pays
         start = time.perf_counter()
@@ -252,10 +258,15 @@ def even_rounds(record: dict[str, list[dict]]) -> list[int]:
     cores' difference (each worker's seconds per flight from the rows' wall_time_s)."""
     out = []
     for r, (one, two) in enumerate(zip(record["1 worker"], record["2 workers"], strict=True)):
-        per_flight = [s / n for n, s in one["per_worker"] + two["per_worker"]]
+        per_flight = _per_flight(one) + _per_flight(two)
         if len(per_flight) == 3 and max(per_flight) / min(per_flight) <= EVEN:
             out.append(r)
     return out
+
+
+def _per_flight(way: dict) -> list[float]:
+    """Each worker's seconds per flight in one campaign (from its rows)."""
+    return [s / n for n, s in way["per_worker"]]
 
 
 def _share(ws: list[dict], key: str) -> str:
@@ -290,10 +301,10 @@ def main() -> int:
                     "2 processes": lambda r=r: time_processes(pools, campaign, tmp / f"r{r}",
                                                               2),
                     "serial": lambda r=r: time_serial(campaign, tmp / f"serial-{r}"),
-                    "1 worker": lambda r=r: time_campaign(
-                        campaign, tmp / f"w1-{r}", clusters[1][2], client=clusters[1][2]),
-                    "2 workers": lambda r=r: time_campaign(
-                        campaign, tmp / f"w2-{r}", clusters[2][2], client=clusters[2][2])}
+                    "1 worker": lambda r=r: time_campaign(campaign, tmp / f"w1-{r}",
+                                                          client=clusters[1][2]),
+                    "2 workers": lambda r=r: time_campaign(campaign, tmp / f"w2-{r}",
+                                                           client=clusters[2][2])}
                 # every other round in the reverse order: a machine that drifts over a
                 # round's minute slows the first and the last ways alike
                 for key in (WAYS if r % 2 == 0 else WAYS[::-1]):
@@ -326,8 +337,7 @@ def main() -> int:
         ws = record[k]
         part = {p: statistics.median(w[p] for w in ws) * 1e3
                 for p in ("s", "pre", "post", "gaps", "tail", "in_task")}
-        speeds = [max(a[1] / a[0] for a in w["per_worker"]) /
-                  min(a[1] / a[0] for a in w["per_worker"]) for w in ws]
+        speeds = [max(_per_flight(w)) / min(_per_flight(w)) for w in ws]
         print(f"  {k}: wall {part['s']:.0f}; before the first task {part['pre']:.0f}, after "
               f"the last {part['post']:.0f}; between tasks {part['gaps']:.0f}, waiting at the "
               f"end {part['tail']:.0f}, in tasks outside flights {part['in_task']:.0f}; "

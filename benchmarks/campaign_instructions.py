@@ -36,23 +36,15 @@ import tempfile
 import time
 from pathlib import Path
 
+from bench_campaign import make_campaign, time_bare_plans, warm_campaign  # beside this script
+
 VALGRIND = ["valgrind", "--tool=callgrind", "--instr-atstart=no", "--separate-threads=yes"]
 IDLE_S = 10.0
 
 
-def _campaign(duration_s: float):
-    sys.path.insert(0, str(Path(__file__).parent))
-    from bench_campaign import make_campaign
-
-    return make_campaign(duration_s)
-
-
 def serve_bare(duration_s: float) -> None:
     """A plain process: warm one flight, READY, then per stdin line the 16 bare, DONE."""
-    sys.path.insert(0, str(Path(__file__).parent))
-    from bench_campaign import time_bare_plans
-
-    campaign = _campaign(duration_s)
+    campaign = make_campaign(duration_s)
     tmp = Path(tempfile.mkdtemp(prefix="campaign-instructions-"))
     time_bare_plans(campaign.plans[:1], tmp / "warm")
     print("READY", flush=True)
@@ -69,15 +61,11 @@ def serve_client(duration_s: float, address: str) -> None:
     from distributed import Client
 
     from fosmc_link.experiment.campaign import run_campaign
-    from fosmc_link.experiment.campaign_spec import campaign_from_dict
 
-    campaign = _campaign(duration_s)
+    campaign = make_campaign(duration_s)
     tmp = Path(tempfile.mkdtemp(prefix="campaign-instructions-"))
-    warm = campaign_from_dict({"name": "warm", "mission": "hover-motor-loss",
-                               "set": {"duration_s": 0.5}, "axes": {"seed": [1]}},
-                              Path("warm.toml"))
     with Client(address, timeout="600s") as client:
-        run_campaign(warm, tmp / "warm", client=client)
+        run_campaign(warm_campaign(1), tmp / "warm", client=client)
         print("READY", flush=True)
         for i, _ in enumerate(sys.stdin):
             r = run_campaign(campaign, tmp / f"r{i}", client=client)
@@ -221,7 +209,7 @@ def main() -> int:
     if not shutil.which("valgrind") or not shutil.which("callgrind_control"):
         print("needs valgrind (callgrind and callgrind_control) on PATH", file=sys.stderr)
         return 2
-    n = len(_campaign(args.duration))
+    n = len(make_campaign(args.duration))
     # the same hash seed in every process: a dict's order, and so its work, is the same
     env = dict(os.environ, PYTHONHASHSEED="0", OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1")
     out = Path(tempfile.mkdtemp(prefix="campaign-instructions-"))

@@ -50,7 +50,7 @@ def cores() -> list[int]:
     return sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else [0]
 
 
-def core_times(on: list[int] | None = None, n: int = PROBE_N, repeat: int = 3) -> dict[int, float]:
+def core_times(n: int = PROBE_N, repeat: int = 3) -> dict[int, float]:
     """{core: the probe loop's best seconds there}. Without CPU affinity (not Linux): the
     calling thread's own core, whichever it is, as core 0."""
     if not hasattr(os, "sched_setaffinity"):
@@ -58,7 +58,7 @@ def core_times(on: list[int] | None = None, n: int = PROBE_N, repeat: int = 3) -
     old = os.sched_getaffinity(0)  # 0: the calling thread, on Linux
     out: dict[int, float] = {}
     try:
-        for core in on if on is not None else cores():
+        for core in cores():
             os.sched_setaffinity(0, {core})
             out[core] = _best_s(n, repeat)
     finally:
